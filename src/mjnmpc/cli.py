@@ -1,0 +1,101 @@
+"""The ``mjnmpc`` command line. Every user error exits 2 with one line on stderr, no traceback."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from mjnmpc.errors import MjnmpcError
+
+__all__ = ["main"]
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # one line, exit 2 (argparse prints usage too)
+        sys.stderr.write(f"mjnmpc: error: {message} (see '{self.prog} --help')\n")
+        raise SystemExit(2)
+
+
+def _cmd_validate(args) -> int:
+    from mjnmpc.validate import cross_validate, format_report
+
+    if args.samples < 1:
+        raise _usage("--samples", args.samples, "an integer >= 1")
+    rows = cross_validate(samples=args.samples, seed=args.seed)
+    ok = all(r.passed for r in rows)
+    if args.json:
+        print(json.dumps({"passed": ok, "rows": [r.to_dict() for r in rows]}, indent=2))
+    else:
+        print(format_report(rows))
+        print(f"\n{'all rows with a tolerance hold' if ok else 'SOME ROWS FAIL'}")
+    return 0 if ok else 1
+
+
+def _cmd_models(args) -> int:
+    from mjnmpc import mjcf
+
+    out = Path(args.out)
+    if args.check:
+        stale = [name for name, text in (("arm4dof.xml", mjcf.robot_xml()),
+                                          ("scene.xml", mjcf.scene_xml()))
+                 if not (out / name).is_file() or (out / name).read_text() != text]
+        if stale:
+            print(f"out of date in {out}: {', '.join(stale)} (run 'mjnmpc models')")
+            return 1
+        print(f"{out}/arm4dof.xml and scene.xml match mjnmpc.params")
+        return 0
+    for p in mjcf.write_models(out):
+        print(f"wrote {p}")
+    return 0
+
+
+def _usage(field, value, allowed):
+    from mjnmpc.errors import ConfigError
+
+    return ConfigError(field, value, allowed)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="mjnmpc", description=__doc__)
+    parser.add_argument("--debug", action="store_true", help="show tracebacks on errors")
+    sub = parser.add_subparsers(dest="command", parser_class=_Parser)
+
+    p = sub.add_parser("validate", help="cross-validate the analytic model against MuJoCo")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--samples", type=int, default=100, help="random states per row (default 100)")
+    p.add_argument("--seed", type=int, default=0)
+    p.set_defaults(func=_cmd_validate)
+
+    p = sub.add_parser("models", help="write models/arm4dof.xml and scene.xml from the parameters")
+    p.add_argument("--out", default="models", help="directory (default: models)")
+    p.add_argument("--check", action="store_true", help="only check that the files are current")
+    p.set_defaults(func=_cmd_models)
+
+    from mjnmpc import commands  # the simulation commands, registered in their own module
+
+    commands.register(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "command", None):
+        parser.print_help()
+        return 2
+    try:
+        return int(args.func(args) or 0)
+    except MjnmpcError as exc:
+        if args.debug:
+            raise
+        sys.stderr.write(f"mjnmpc: error: {exc}\n")
+        return 2
+    except KeyboardInterrupt:
+        sys.stderr.write("mjnmpc: interrupted\n")
+        return 130
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

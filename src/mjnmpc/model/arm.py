@@ -1,0 +1,160 @@
+"""`ArmModel`: the analytic twin of the MuJoCo arm, as CasADi Functions callable with numpy."""
+
+from __future__ import annotations
+
+from functools import cached_property
+
+import casadi as ca
+import numpy as np
+
+from mjnmpc.errors import ConfigError
+from mjnmpc.model import dynamics, kinematics
+from mjnmpc.params import PAPER_ARM, ArmParams
+
+__all__ = ["ArmModel", "PREDICTORS"]
+
+PREDICTORS = ("rk4", "eq12")
+
+
+class ArmModel:
+    """Kinematics (Eq. 1), dynamics (Eqs. 2, 7) and one-step predictors (Eq. 12, RK4).
+
+    Every ``*_fn`` attribute is a `casadi.Function` over SX, usable inside an NLP; the methods of
+    the same name without ``_fn`` take and return numpy arrays.
+
+    Args:
+        arm: Robot parameters.
+    """
+
+    def __init__(self, arm: ArmParams = PAPER_ARM) -> None:
+        if not isinstance(arm, ArmParams):
+            raise ConfigError("arm", arm, "an ArmParams")
+        self.arm = arm
+        q = ca.SX.sym("q", 4)
+        qd = ca.SX.sym("qd", 4)
+        v = ca.SX.sym("v", 4)
+        self.fk_fn = ca.Function("fk", [q], [kinematics.end_effector(arm, q)], ["q"], ["p"])
+        self.points_fn = ca.Function("points", [q], [kinematics.joint_points(arm, q)],
+                                     ["q"], ["points"])
+        self.jacobian_fn = ca.Function(
+            "ee_jacobian", [q], [ca.jacobian(kinematics.end_effector(arm, q), q)], ["q"], ["J"])
+        m = dynamics.mass_matrix(arm, q)
+        self.mass_fn = ca.Function("M", [q], [m], ["q"], ["M"])
+        g = dynamics.gravity_forces(arm, q)
+        self.gravity_fn = ca.Function("G", [q], [g], ["q"], ["G"])
+        c = dynamics.coriolis_forces(arm, q, qd)
+        self.coriolis_fn = ca.Function("C", [q, qd], [c], ["q", "qd"], ["C"])
+        self.bias_fn = ca.Function("bias", [q, qd], [c + g], ["q", "qd"], ["bias"])
+        qdd = dynamics.joint_acceleration(arm, q, qd, v, m=m, bias=c + g)
+        self.qdd_fn = ca.Function("qdd", [q, qd, v], [qdd], ["q", "qd", "v"], ["qdd"])
+        x = ca.vertcat(q, qd)
+        self.ode_fn = ca.Function("ode", [x, v], [ca.vertcat(qd, qdd)], ["x", "v"], ["xdot"])
+        self.appendix_mass_fn = ca.Function("M_appendix", [q],
+                                            [dynamics.appendix_mass_matrix(arm, q)])
+        self.appendix_gravity_fn = ca.Function("G_appendix", [q],
+                                               [dynamics.appendix_gravity(arm, q)])
+        self.appendix_coriolis_fn = ca.Function("C_appendix", [q, qd],
+                                                [dynamics.appendix_coriolis(arm, q, qd)])
+
+    # -- numpy conveniences ------------------------------------------------------------------
+    def fk(self, q) -> np.ndarray:
+        """End-effector position [m] (Eq. 1)."""
+        return np.asarray(self.fk_fn(q)).ravel()
+
+    def points(self, q) -> np.ndarray:
+        """Shoulder, elbow, wrist and end-effector positions, shape (4, 3) [m]."""
+        return np.asarray(self.points_fn(q)).T
+
+    def jacobian(self, q) -> np.ndarray:
+        """d(end-effector)/dq, shape (3, 4) [m/rad]."""
+        return np.asarray(self.jacobian_fn(q))
+
+    def mass(self, q) -> np.ndarray:
+        """M(theta) of Eq. (2), links only (no rotor inertia) [kg m^2]."""
+        return np.asarray(self.mass_fn(q))
+
+    def bias(self, q, qd) -> np.ndarray:
+        """C(theta, theta_dot) + G(theta) [N m]."""
+        return np.asarray(self.bias_fn(q, qd)).ravel()
+
+    def qdd(self, q, qd, v) -> np.ndarray:
+        """Joint accelerations of Eq. (7) for voltages ``v`` [rad/s^2]."""
+        return np.asarray(self.qdd_fn(q, qd, v)).ravel()
+
+    # -- predictors ---------------------------------------------------------------------------
+    def rk4_step_expr(self, x, v, dt: float, substeps: int):
+        """Second-order predictor: ``substeps`` RK4 steps of the Eq. (7) ODE over ``dt`` [s]."""
+        h = dt / substeps
+        for _ in range(substeps):
+            k1 = self.ode_fn(x, v)
+            k2 = self.ode_fn(x + h / 2 * k1, v)
+            k3 = self.ode_fn(x + h / 2 * k2, v)
+            k4 = self.ode_fn(x + h * k3, v)
+            x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        return x
+
+    def eq12_step_expr(self, q, v, dt: float):
+        """The paper's Eq. (12): theta(k+1) = f_d(theta(k), V(k)) with theta_dot ~ dtheta / T.
+
+        With theta the only state, Eq. (7)'s inertia term cannot be kept, so this is its
+        quasi-static reading: (B_m + K_E K_T/R_a)/r^2 (theta(k+1) - theta(k))/T
+        = K_T/(r R_a) V - G(theta(k)) (C, D and the rotor inertia neglected).
+        """
+        mot = self.arm.motor
+        damping = ca.DM(mot.damping) + ca.DM(self.arm.viscous_friction)
+        return q + dt * (ca.DM(mot.gain) * v - self.gravity_fn(q)) / damping
+
+    @cached_property
+    def _step_cache(self) -> dict:
+        return {}
+
+    def step_fn(self, predictor: str, dt: float, substeps: int = 1) -> ca.Function:
+        """A Function ``(x, v) -> x_next`` over one period ``dt`` [s]; x = (theta, theta_dot).
+
+        For ``eq12`` the returned velocity is the difference quotient (theta(k+1) - theta(k))/T.
+        """
+        if predictor not in PREDICTORS:
+            raise ConfigError("predictor", predictor, f"one of {list(PREDICTORS)}")
+        key = (predictor, float(dt), int(substeps))
+        if key not in self._step_cache:
+            x = ca.SX.sym("x", 8)
+            v = ca.SX.sym("v", 4)
+            if predictor == "rk4":
+                xn = self.rk4_step_expr(x, v, dt, substeps)
+            else:
+                qn = self.eq12_step_expr(x[:4], v, dt)
+                xn = ca.vertcat(qn, (qn - x[:4]) / dt)
+            self._step_cache[key] = ca.Function(f"step_{predictor}", [x, v], [xn],
+                                                ["x", "v"], ["x_next"])
+        return self._step_cache[key]
+
+    def predict(self, x0, voltages, dt: float, predictor: str = "rk4",
+                substeps: int = 4) -> np.ndarray:
+        """Roll the predictor over a (N, 4) voltage sequence [V]; returns (N+1, 8) states."""
+        f = self.step_fn(predictor, dt, substeps)
+        xs = [np.asarray(x0, dtype=float).ravel()]
+        for v in np.atleast_2d(voltages):
+            xs.append(np.asarray(f(xs[-1], v)).ravel())
+        return np.array(xs)
+
+    def inverse_kinematics(self, target, q0=None, *, posture=None, iterations: int = 200,
+                           tol: float = 1e-10) -> np.ndarray:
+        """Joint angles [rad] that put the end-effector at ``target`` [m].
+
+        Damped least squares from ``q0``; the redundant direction is pulled towards ``posture``
+        (default ``q0``), so the answer is the solution nearest that posture.
+        """
+        target = np.asarray(target, dtype=float)
+        q = np.array(q0 if q0 is not None else [0.0, 0.6, -1.0, 0.2], dtype=float)
+        rest = np.array(posture if posture is not None else q, dtype=float)
+        for _ in range(iterations):
+            e = target - self.fk(q)
+            if np.linalg.norm(e) < tol:
+                break
+            j = self.jacobian(q)
+            jp = j.T @ np.linalg.inv(j @ j.T + 1e-9 * np.eye(3))
+            null = np.eye(4) - jp @ j
+            q = q + jp @ e + 0.1 * null @ (rest - q)
+        if np.linalg.norm(target - self.fk(q)) > 1e-6:
+            raise ConfigError("target", target.tolist(), "a point within the arm's reach")
+        return q

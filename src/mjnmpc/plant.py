@@ -1,0 +1,191 @@
+"""The MuJoCo plant: the arm of ``models/`` plus the scenario's obstacles, stepped at its own
+timestep, with link-obstacle signed distances from MuJoCo at every physics step.
+
+No CasADi here; controllers never see `mujoco.MjData`, only `Measurement`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Sequence
+
+import mujoco
+import numpy as np
+from mujoco import rollout
+
+from mjnmpc import mjcf
+from mjnmpc.errors import ConfigError
+from mjnmpc.obstacles import SphereObstacle
+from mjnmpc.params import PAPER_ARM, ArmParams
+
+__all__ = ["Plant", "Measurement", "build_model"]
+
+DISTANCE_CUTOFF = 10.0  # [m] beyond any distance in the workspace; MuJoCo caps at this.
+
+
+@dataclass(frozen=True)
+class Measurement:
+    """What a controller sees at a sample.
+
+    Attributes:
+        t: Time [s].
+        q: Joint angles [rad].
+        qd: Joint velocities [rad/s].
+        ee: End-effector position [m] (MuJoCo's site).
+    """
+
+    t: float
+    q: np.ndarray
+    qd: np.ndarray
+    ee: np.ndarray
+
+
+def build_model(arm: ArmParams = PAPER_ARM, obstacles: Sequence[SphereObstacle] = (),
+                *, timestep: float = 1e-3, mjcf_path: str | Path | None = None,
+                extra_geoms=None) -> mujoco.MjModel:
+    """Compile the scene with ``obstacles`` as mocap spheres and one distance sensor per
+    (link capsule, obstacle) pair.
+
+    Args:
+        arm: Parameters the scene is generated from (ignored when ``mjcf_path`` is given).
+        obstacles: Spheres to add.
+        timestep: Physics timestep [s].
+        mjcf_path: A user scene to load instead of the generated one; it must contain the
+            arm's named bodies, joints, actuators and collision geoms.
+        extra_geoms: Optional callable ``(spec) -> None`` that adds more obstacle geoms.
+    """
+    if mjcf_path is not None:
+        path = Path(mjcf_path)
+        if not path.is_file():
+            raise ConfigError("plant.mjcf", str(mjcf_path), "an existing MJCF file")
+        try:
+            spec = mujoco.MjSpec.from_file(str(path))
+        except Exception as exc:  # MuJoCo raises ValueError with a multi-line message
+            msg = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+            raise ConfigError("plant.mjcf", str(mjcf_path), f"an MJCF that compiles ({msg})") from None
+    else:
+        spec = mujoco.MjSpec.from_string(mjcf.standalone_scene_xml(arm))
+    spec.option.timestep = timestep
+    for i, ob in enumerate(obstacles):
+        body = spec.worldbody.add_body(name=f"obstacle_{i}", pos=list(ob.centre), mocap=True)
+        body.add_geom(name=f"obstacle_{i}", type=mujoco.mjtGeom.mjGEOM_SPHERE,
+                      size=[ob.radius, 0, 0], rgba=[0.85, 0.15, 0.15, 1.0],
+                      contype=0, conaffinity=1)
+    if extra_geoms is not None:
+        extra_geoms(spec)
+    obstacle_geoms = [g.name for g in spec.geoms if g.name.startswith("obstacle_")]
+    for gname in mjcf.COLLISION_GEOMS:
+        for oname in obstacle_geoms:
+            spec.add_sensor(name=f"dist_{gname}_{oname}", type=mujoco.mjtSensor.mjSENS_GEOMDIST,
+                            objtype=mujoco.mjtObj.mjOBJ_GEOM, objname=gname,
+                            reftype=mujoco.mjtObj.mjOBJ_GEOM, refname=oname,
+                            cutoff=DISTANCE_CUTOFF)
+    try:
+        return spec.compile()
+    except Exception as exc:
+        msg = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise ConfigError("plant.mjcf", mjcf_path or "<generated>", f"an MJCF that compiles ({msg})") from None
+
+
+class Plant:
+    """The simulated arm. Holds each command for a number of physics steps (zero-order hold).
+
+    Args:
+        arm: Robot parameters (the plant's own; may differ from the planner's for mismatch).
+        obstacles: Sphere obstacles in the scene.
+        timestep: Physics timestep [s].
+        mjcf_path: Optional user scene (see `build_model`).
+    """
+
+    def __init__(self, arm: ArmParams = PAPER_ARM, obstacles: Sequence[SphereObstacle] = (),
+                 *, timestep: float = 1e-3, mjcf_path: str | Path | None = None,
+                 extra_geoms=None) -> None:
+        if not (np.isfinite(timestep) and timestep > 0):
+            raise ConfigError("plant.timestep", timestep, "a finite number > 0 [s]")
+        self.arm = arm
+        self.obstacles = tuple(obstacles)
+        self.model = build_model(arm, self.obstacles, timestep=timestep, mjcf_path=mjcf_path,
+                                 extra_geoms=extra_geoms)
+        self.data = mujoco.MjData(self.model)
+        m = self.model
+        for name in (*mjcf.JOINT_NAMES, *mjcf.ACTUATOR_NAMES, *mjcf.COLLISION_GEOMS, mjcf.EE_SITE):
+            kinds = (mujoco.mjtObj.mjOBJ_JOINT, mujoco.mjtObj.mjOBJ_ACTUATOR,
+                     mujoco.mjtObj.mjOBJ_GEOM, mujoco.mjtObj.mjOBJ_SITE)
+            if all(mujoco.mj_name2id(m, k, name) < 0 for k in kinds):
+                raise ConfigError("plant.mjcf", name, "a scene with the arm's named elements")
+        self.ee_site = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, mjcf.EE_SITE)
+        self.n_distances = m.nsensordata
+        self._mocap_moving = any(ob.moving for ob in self.obstacles)
+        self._spec = (mujoco.mjtState.mjSTATE_CTRL | mujoco.mjtState.mjSTATE_MOCAP_POS) \
+            if self._mocap_moving else mujoco.mjtState.mjSTATE_CTRL
+        self._state_spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+        self.reset()
+
+    @property
+    def timestep(self) -> float:
+        return float(self.model.opt.timestep)
+
+    def reset(self, q0=None, qd0=None) -> None:
+        """Reset to joint angles ``q0`` [rad] (default: the home keyframe) at rest, t = 0."""
+        m, d = self.model, self.data
+        mujoco.mj_resetDataKeyframe(m, d, 0)
+        if q0 is not None:
+            d.qpos[:] = q0
+        if qd0 is not None:
+            d.qvel[:] = qd0
+        d.ctrl[:] = 0
+        self._set_mocap(0.0)
+        mujoco.mj_forward(m, d)
+
+    def _set_mocap(self, t: float) -> None:
+        for i, ob in enumerate(self.obstacles):
+            self.data.mocap_pos[i] = ob.centre_at(t)
+
+    @property
+    def time(self) -> float:
+        return float(self.data.time)
+
+    def measure(self) -> Measurement:
+        """Current state as a controller sees it."""
+        d = self.data
+        return Measurement(t=float(d.time), q=d.qpos.copy(), qd=d.qvel.copy(),
+                           ee=d.site_xpos[self.ee_site].copy())
+
+    def distances(self) -> np.ndarray:
+        """Signed capsule-obstacle distances at the current state [m] (< 0: penetration)."""
+        mujoco.mj_forward(self.model, self.data)
+        return self.data.sensordata.copy()
+
+    def hold(self, voltages, n_steps: int) -> dict:
+        """Apply ``voltages`` [V] for ``n_steps`` physics steps (zero-order hold).
+
+        Returns per-step arrays for the states *before* each step (so consecutive calls cover
+        every physics state once): ``t`` [s], ``q`` [rad], ``qd`` [rad/s] and the minimum
+        signed distance ``clearance`` [m] (inf without obstacles).
+        """
+        m, d = self.model, self.data
+        v = np.asarray(voltages, dtype=float)
+        nstate = mujoco.mj_stateSize(m, self._state_spec)
+        x0 = np.empty(nstate)
+        mujoco.mj_getState(m, d, x0, self._state_spec)
+        t0 = float(d.time)
+        if self._mocap_moving:
+            ts = t0 + np.arange(n_steps) * m.opt.timestep
+            mocap = np.concatenate([ob.centre_at(ts) for ob in self.obstacles], axis=1)
+            control = np.concatenate([np.tile(v, (n_steps, 1)), mocap], axis=1)
+        else:
+            control = np.tile(v, (n_steps, 1))
+        states, sensors = rollout.rollout(m, d, x0[None], control[None], control_spec=self._spec,
+                                          nstep=n_steps)
+        states, sensors = states[0], sensors[0]
+        mujoco.mj_setState(m, d, states[-1], self._state_spec)
+        d.ctrl[:] = v
+        self._set_mocap(float(d.time))
+        mujoco.mj_forward(m, d)
+        # state layout of mjSTATE_FULLPHYSICS: time, qpos, qvel, act, ...
+        nq, nv = m.nq, m.nv
+        before = np.vstack([x0[None], states[:-1]])
+        clearance = sensors.min(axis=1) if self.n_distances else np.full(n_steps, np.inf)
+        return {"t": before[:, 0], "q": before[:, 1:1 + nq], "qd": before[:, 1 + nq:1 + nq + nv],
+                "clearance": clearance, "warnings": int(sum(w.number for w in d.warning))}
