@@ -103,3 +103,13 @@ def test_inverse_kinematics_reaches_target():
     target = np.array([0.6, 0.2, 0.1])
     q = am.inverse_kinematics(target)
     np.testing.assert_allclose(am.fk(q), target, atol=1e-8)
+
+
+def test_closed_form_equals_lagrangian_derivation():
+    """The closed-form M and C + G equal the rigid-body Lagrangian derivation."""
+    am = ArmModel()
+    rng = np.random.default_rng(5)
+    for q, qd in zip(rng.uniform(-3, 3, (30, 4)), rng.uniform(-3, 3, (30, 4))):
+        np.testing.assert_allclose(am.mass(q), np.asarray(am.lagrangian_mass_fn(q)), atol=1e-14)
+        np.testing.assert_allclose(am.bias(q, qd), np.asarray(am.lagrangian_bias_fn(q, qd)).ravel(),
+                                   atol=1e-13)

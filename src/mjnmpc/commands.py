@@ -1,7 +1,113 @@
-"""Simulation commands of the CLI (run, scenarios, ...); filled in as they land."""
+"""Simulation commands of the CLI: run, scenarios."""
 
 from __future__ import annotations
+
+import json
+import shutil
+import sys
+from pathlib import Path
+
+from mjnmpc.errors import ConfigError
+
+__all__ = ["register"]
+
+
+def _progress(stream):
+    last = {"pct": -1}
+
+    def show(t, duration):
+        pct = int(100 * min(t / duration, 1.0))
+        if pct != last["pct"] and stream.isatty():
+            stream.write(f"\r  simulating {t:6.1f} / {duration:.1f} s  [{pct:3d} %]")
+            stream.flush()
+        last["pct"] = pct
+
+    return show
+
+
+def _prepare_out(out: Path, overwrite: bool) -> None:
+    if out.exists() and not out.is_dir():
+        raise ConfigError("--out", str(out), "a directory path (a file of that name exists)")
+    if out.is_dir() and any(out.iterdir()):
+        if not overwrite:
+            raise ConfigError("--out", str(out), "a new or empty directory, or pass --overwrite")
+
+
+def _cmd_run(args) -> int:
+    from mjnmpc.scenario import load_scenario
+    from mjnmpc.sim import simulate, write_outputs
+
+    overrides = list(args.set or [])
+    if args.controller:
+        overrides.append(f"controller.kind={json.dumps(args.controller)}")
+    scenario = load_scenario(args.scenario, overrides)
+    out = Path(args.out or Path("runs") / f"{scenario.name}-{scenario.controller['kind'].replace(':', '_')}")
+    _prepare_out(out, args.overwrite)
+    if args.video is not None or args.plots:
+        from mjnmpc import render as _render  # noqa: F401  (fail early if unavailable)
+    print(f"{scenario.name}: {scenario.description}".rstrip(": "))
+    result = simulate(scenario, progress=_progress(sys.stderr))
+    if sys.stderr.isatty():
+        sys.stderr.write("\n")
+    log_path, metrics_path = write_outputs(result, out)
+    m = result.metrics
+    st = m["solve_time_ms"]
+    print(f"  status {m['status']}, {m['samples']} samples, {m['sim_time_s']:.1f} s simulated "
+          f"in {m['wall_time_s']:.2f} s ({m['realtime_factor']:.0f}x real time)")
+    print(f"  tracking error  rms {m['rms_tracking_error_m'] * 1e3:.2f} mm, "
+          f"max {m['max_tracking_error_m'] * 1e3:.2f} mm")
+    mc = m["min_clearance_m"]
+    print(f"  clearance       min {'-' if mc is None else f'{mc * 1e3:.1f} mm'}, "
+          f"collisions {m['collisions']} steps")
+    print(f"  solver          median {st['median']:.2f} ms, p95 {st['p95']:.2f} ms, "
+          f"max {st['max']:.2f} ms, failures {m['solver_failures']}")
+    print(f"  wrote {log_path} and {metrics_path}")
+    if args.video is not None:
+        from mjnmpc.render import render_log
+
+        video = Path(args.video) if args.video else out / "video.mp4"
+        render_log(out, video, speed=args.speed, width=args.width, height=args.height, fps=args.fps)
+        print(f"  wrote {video}")
+    if args.plots:
+        from mjnmpc.plot import plot_log
+
+        for p in plot_log(out):
+            print(f"  wrote {p}")
+    if result.status == "interrupted":
+        print("  interrupted: log and metrics hold the run up to the interruption")
+        return 130
+    if result.status == "failed":
+        print("  failed: the solver failure rate passed the threshold")
+        return 3
+    return 0
+
+
+def _cmd_scenarios(args) -> int:
+    from mjnmpc.scenario import bundled_scenarios, load_scenario
+
+    for name, path in sorted(bundled_scenarios().items()):
+        sc = load_scenario(name)
+        print(f"{name:<18} {sc.description}")
+    return 0
 
 
 def register(sub) -> None:
     """Add this module's subcommands to the CLI's subparsers."""
+    p = sub.add_parser("run", help="run a scenario in closed loop")
+    p.add_argument("scenario", help="a bundled scenario name (see 'mjnmpc scenarios') or a .toml path")
+    p.add_argument("--controller", help="fixed, fuzzy, an entry point, or package.module:Class")
+    p.add_argument("--set", action="append", metavar="KEY=VALUE",
+                   help="override a scenario field, e.g. controller.R=0 (repeatable)")
+    p.add_argument("--out", help="output directory (default runs/SCENARIO-CONTROLLER)")
+    p.add_argument("--overwrite", action="store_true", help="replace a non-empty output directory")
+    p.add_argument("--video", nargs="?", const="", default=None, metavar="FILE",
+                   help="also render an MP4 (default OUT/video.mp4)")
+    p.add_argument("--plots", action="store_true", help="also write the paper's figures as PNGs")
+    p.add_argument("--speed", type=float, default=1.0, help="video playback speed (default 1 = real time)")
+    p.add_argument("--width", type=int, default=640)
+    p.add_argument("--height", type=int, default=480)
+    p.add_argument("--fps", type=int, default=30)
+    p.set_defaults(func=_cmd_run)
+
+    p = sub.add_parser("scenarios", help="list the bundled scenarios")
+    p.set_defaults(func=_cmd_scenarios)

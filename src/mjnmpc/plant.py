@@ -6,7 +6,6 @@ No CasADi here; controllers never see `mujoco.MjData`, only `Measurement`.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Sequence
 
@@ -18,27 +17,11 @@ from mjnmpc import mjcf
 from mjnmpc.errors import ConfigError
 from mjnmpc.obstacles import SphereObstacle
 from mjnmpc.params import PAPER_ARM, ArmParams
+from mjnmpc.types import Measurement
 
 __all__ = ["Plant", "Measurement", "build_model"]
 
 DISTANCE_CUTOFF = 10.0  # [m] beyond any distance in the workspace; MuJoCo caps at this.
-
-
-@dataclass(frozen=True)
-class Measurement:
-    """What a controller sees at a sample.
-
-    Attributes:
-        t: Time [s].
-        q: Joint angles [rad].
-        qd: Joint velocities [rad/s].
-        ee: End-effector position [m] (MuJoCo's site).
-    """
-
-    t: float
-    q: np.ndarray
-    qd: np.ndarray
-    ee: np.ndarray
 
 
 def build_model(arm: ArmParams = PAPER_ARM, obstacles: Sequence[SphereObstacle] = (),

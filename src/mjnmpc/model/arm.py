@@ -38,14 +38,19 @@ class ArmModel:
                                      ["q"], ["points"])
         self.jacobian_fn = ca.Function(
             "ee_jacobian", [q], [ca.jacobian(kinematics.end_effector(arm, q), q)], ["q"], ["J"])
-        m = dynamics.mass_matrix(arm, q)
+        # The reference derivation (kinetic and potential energy of every rigid body)...
+        self.lagrangian_mass_fn = ca.Function("M_lagrange", [q], [dynamics.mass_matrix(arm, q)])
+        self.lagrangian_bias_fn = ca.Function("bias_lagrange", [q, qd],
+                                              [dynamics.bias_forces(arm, q, qd)])
+        # ...and the closed form used everywhere else (equal to it, tested; ~10x cheaper).
+        m = ca.cse(dynamics.mass_matrix_closed_form(arm, q))
         self.mass_fn = ca.Function("M", [q], [m], ["q"], ["M"])
-        g = dynamics.gravity_forces(arm, q)
+        g = dynamics.gravity_forces_closed_form(arm, q)
         self.gravity_fn = ca.Function("G", [q], [g], ["q"], ["G"])
-        c = dynamics.coriolis_forces(arm, q, qd)
+        c = ca.cse(dynamics.coriolis_forces(arm, q, qd, closed_form=True))
         self.coriolis_fn = ca.Function("C", [q, qd], [c], ["q", "qd"], ["C"])
         self.bias_fn = ca.Function("bias", [q, qd], [c + g], ["q", "qd"], ["bias"])
-        qdd = dynamics.joint_acceleration(arm, q, qd, v, m=m, bias=c + g)
+        qdd = ca.cse(dynamics.joint_acceleration(arm, q, qd, v, m=m, bias=c + g))
         self.qdd_fn = ca.Function("qdd", [q, qd, v], [qdd], ["q", "qd", "v"], ["qdd"])
         x = ca.vertcat(q, qd)
         self.ode_fn = ca.Function("ode", [x, v], [ca.vertcat(qd, qdd)], ["x", "v"], ["xdot"])

@@ -13,7 +13,7 @@ import casadi as ca
 from mjnmpc.model.kinematics import link_frames
 from mjnmpc.params import ArmParams
 
-__all__ = ["mass_matrix", "bias_forces", "gravity_forces", "coriolis_forces", "friction_forces",
+__all__ = ["mass_matrix", "mass_matrix_closed_form", "gravity_forces_closed_form", "bias_forces", "gravity_forces", "coriolis_forces", "friction_forces",
            "joint_acceleration", "appendix_mass_matrix", "appendix_gravity", "appendix_coriolis"]
 
 DRY_FRICTION_SMOOTHING = 1e-3  # [rad/s] sgn(qd) of Eq. (3) is replaced by tanh(qd / this).
@@ -49,6 +49,39 @@ def mass_matrix(arm: ArmParams, q):
     return m_total
 
 
+def mass_matrix_closed_form(arm: ArmParams, q):
+    """M(theta) in closed form: the appendix (A.2) with its typos corrected, plus the rods'
+    axial inertia (I_a sin^2 of each link's elevation in M(1,1)). Equal to `mass_matrix` (tested)
+    but an order of magnitude cheaper to evaluate and differentiate.
+    """
+    l1, a, b, c = arm.lengths
+    m1, m2, m3, m4 = arm.masses
+    ia = arm.axial_inertia
+    t2, t3, t4 = q[1], q[2], q[3]
+    c2, c23, c234 = ca.cos(t2), ca.cos(t2 + t3), ca.cos(t2 + t3 + t4)
+    s2, s23, s234 = ca.sin(t2), ca.sin(t2 + t3), ca.sin(t2 + t3 + t4)
+    c3, c4, c34 = ca.cos(t3), ca.cos(t4), ca.cos(t3 + t4)
+    m11 = (2 / 3 * m1 * l1**2 + (m2 / 3 + m3 + m4) * a**2 * c2**2 + (m3 / 3 + m4) * b**2 * c23**2
+           + m4 * c**2 / 3 * c234**2 + (m3 + 2 * m4) * a * b * c23 * c2
+           + m4 * b * c * c234 * c23 + m4 * a * c * c234 * c2
+           + ia * (s2**2 + s23**2 + s234**2))
+    m44 = m4 * c**2 / 3
+    m34 = m44 + m4 * b * c / 2 * c4
+    m33 = (m3 / 3 + m4) * b**2 + m44 + m4 * b * c * c4
+    m24 = m34 + m4 * a * c / 2 * c34
+    m23 = m33 + (m3 / 2 + m4) * a * b * c3 + m4 * a * c / 2 * c34
+    m22 = ((m2 / 3 + m3 + m4) * a**2 + (m3 + 2 * m4) * a * b * c3 + m4 * a * c * c34
+           + m33 + 0 * t2)
+    z = 0 * q[0]
+    return ca.vertcat(ca.horzcat(m11, z, z, z), ca.horzcat(z, m22, m23, m24),
+                      ca.horzcat(z, m23, m33, m34), ca.horzcat(z, m24, m34, m44))
+
+
+def gravity_forces_closed_form(arm: ArmParams, q):
+    """G(theta) of (A.1) (which is correct as printed) [N m]."""
+    return appendix_gravity(arm, q)
+
+
 def gravity_forces(arm: ArmParams, q):
     """G(theta) of Eq. (2) [N m]: gradient of the potential energy sum m g z_com."""
     potential = 0
@@ -57,9 +90,9 @@ def gravity_forces(arm: ArmParams, q):
     return ca.gradient(potential, q)
 
 
-def coriolis_forces(arm: ArmParams, q, qd):
+def coriolis_forces(arm: ArmParams, q, qd, *, closed_form: bool = False):
     """C(theta, theta_dot) of Eq. (2) [N m]: Mdot qd - 1/2 d(qd' M qd)/dq."""
-    m = mass_matrix(arm, q)
+    m = mass_matrix_closed_form(arm, q) if closed_form else mass_matrix(arm, q)
     mqd = ca.mtimes(m, qd)
     return ca.mtimes(ca.jacobian(mqd, q), qd) - 0.5 * ca.gradient(ca.dot(qd, mqd), q)
 

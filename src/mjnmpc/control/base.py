@@ -1,0 +1,55 @@
+"""The controller interface: anything with ``reset(task)`` and ``compute(measurement)``.
+
+A user's controller subclasses `Controller` (or just has the same methods and a ``period``)
+and plugs in with ``mjnmpc run SCENARIO --controller package.module:Class`` or through the
+``mjnmpc.controllers`` entry-point group.
+"""
+
+from __future__ import annotations
+
+import abc
+from dataclasses import dataclass
+
+import numpy as np
+
+from mjnmpc.obstacles import SphereObstacle
+from mjnmpc.params import ArmParams
+from mjnmpc.reference import PathReference
+from mjnmpc.types import ControlInfo, Measurement
+
+__all__ = ["Controller", "Task"]
+
+
+@dataclass(frozen=True)
+class Task:
+    """What the controller is asked to do.
+
+    Attributes:
+        arm: The planner's arm parameters (may differ from the plant's).
+        reference: The path and its timing.
+        obstacles: Sphere obstacles (the planner's view).
+        settings: The scenario's ``[controller]`` table, for controllers that read options.
+    """
+
+    arm: ArmParams
+    reference: PathReference
+    obstacles: tuple[SphereObstacle, ...]
+    settings: dict
+
+
+class Controller(abc.ABC):
+    """Base class of controllers. ``period`` is the sampling period T [s]."""
+
+    period: float = 0.5
+
+    def __init__(self, settings: dict | None = None) -> None:
+        self.settings = dict(settings or {})
+        self.last_info = ControlInfo()
+
+    @abc.abstractmethod
+    def reset(self, task: Task) -> None:
+        """Prepare for a new run of ``task``."""
+
+    @abc.abstractmethod
+    def compute(self, measurement: Measurement) -> np.ndarray:
+        """The motor voltages [V] to hold until the next sample."""

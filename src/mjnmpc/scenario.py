@@ -1,0 +1,322 @@
+"""Scenarios: TOML files with a validated schema (documented in the README).
+
+Top level: ``name``, ``description``, ``duration`` [s], ``initial_joints`` [rad];
+tables ``[path]``, ``[[obstacles]]``, ``[controller]``, ``[plant]``. Any field can be
+overridden with ``--set section.key=value`` (value in TOML syntax).
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import sys
+from dataclasses import dataclass, field, replace
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+from mjnmpc.errors import ConfigError, unknown_key
+from mjnmpc.obstacles import SphereObstacle
+from mjnmpc.params import PAPER_ARM, ArmParams
+from mjnmpc.reference import PathReference, rectangle
+
+__all__ = ["Scenario", "load_scenario", "bundled_scenarios", "parse_scenario", "apply_overrides"]
+
+TOP_KEYS = {"name", "description", "duration", "initial_joints", "path", "obstacles",
+            "controller", "plant"}
+PATH_KEYS = {"waypoints", "rectangle", "closed", "speed", "segment_times"}
+RECT_KEYS = {"centre", "size", "plane"}
+OBSTACLE_KEYS = {"centre", "radius", "velocity"}
+PLANT_KEYS = {"timestep", "viscous_friction", "dry_friction", "mass_scale", "mjcf"}
+BASE_RADIUS = 0.05  # [m] radius of link 1's column (the base), as drawn in the MJCF
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A validated scenario. ``raw`` is the dictionary it came from (after overrides)."""
+
+    name: str
+    description: str
+    duration: float
+    initial_joints: np.ndarray
+    reference: PathReference
+    obstacles: tuple[SphereObstacle, ...]
+    controller: dict
+    plant_arm: ArmParams
+    planner_arm: ArmParams
+    timestep: float
+    mjcf: str | None
+    raw: dict = field(repr=False)
+
+    @property
+    def period(self) -> float:
+        return float(self.controller.get("period", 0.5))
+
+
+def bundled_scenarios() -> dict[str, Path]:
+    """Names and paths of the scenarios shipped with the package."""
+    root = resources.files("mjnmpc") / "scenarios"
+    return {Path(str(p)).stem: Path(str(p)) for p in root.iterdir() if str(p).endswith(".toml")}
+
+
+def _read(source: str | Path) -> tuple[dict, str]:
+    bundled = bundled_scenarios()
+    if isinstance(source, str) and source in bundled:
+        path = bundled[source]
+    else:
+        path = Path(source)
+        if not path.is_file():
+            raise ConfigError("scenario", str(source),
+                              f"a bundled name ({', '.join(sorted(bundled))}) or an existing .toml file")
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ConfigError("scenario", str(path), f"a readable UTF-8 TOML file ({exc})") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError("scenario", str(path), f"valid TOML ({exc})") from None
+    return data, path.stem
+
+
+def _num(field_: str, v, *, lo=None, strict=True) -> float:
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        raise ConfigError(field_, v, "a number")
+    x = float(v)
+    if not math.isfinite(x):
+        raise ConfigError(field_, v, "a finite number")
+    if lo is not None and (x <= lo if strict else x < lo):
+        raise ConfigError(field_, v, f"a number {'>' if strict else '>='} {lo}")
+    return x
+
+
+def _check_finite_tree(value, where: str) -> None:
+    """NaN and inf are rejected anywhere in the file, with the field that holds them."""
+    if isinstance(value, dict):
+        for k, v in value.items():
+            _check_finite_tree(v, f"{where}.{k}" if where else k)
+    elif isinstance(value, list):
+        for i, v in enumerate(value):
+            _check_finite_tree(v, f"{where}[{i}]")
+    elif isinstance(value, float) and not math.isfinite(value):
+        raise ConfigError(where, value, "a finite number")
+
+
+def parse_scenario(data: dict, default_name: str = "scenario") -> Scenario:
+    """Validate a scenario dictionary. Raises `ConfigError` naming the first bad field."""
+    if not isinstance(data, dict):
+        raise ConfigError("scenario", type(data).__name__, "a TOML table")
+    _check_finite_tree(data, "")
+    for k in data:
+        if k not in TOP_KEYS:
+            raise unknown_key("scenario", k, TOP_KEYS)
+    name = data.get("name", default_name)
+    if not isinstance(name, str):
+        raise ConfigError("name", name, "a string")
+    description = data.get("description", "")
+    if not isinstance(description, str):
+        raise ConfigError("description", description, "a string")
+    if "duration" not in data:
+        raise ConfigError("duration", None, "a number > 0 [s] (required)")
+    duration = _num("duration", data["duration"], lo=0)
+
+    # -- plant and arm ----------------------------------------------------------------------
+    plant = data.get("plant", {})
+    if not isinstance(plant, dict):
+        raise ConfigError("plant", plant, "a table")
+    for k in plant:
+        if k not in PLANT_KEYS:
+            raise unknown_key("plant", k, PLANT_KEYS)
+    timestep = _num("plant.timestep", plant.get("timestep", 1e-3), lo=0)
+    mass_scale = _num("plant.mass_scale", plant.get("mass_scale", 1.0), lo=0)
+    try:
+        planner_arm = PAPER_ARM
+        plant_arm = replace(PAPER_ARM,
+                            viscous_friction=tuple(plant.get("viscous_friction", (0.0,) * 4)),
+                            dry_friction=tuple(plant.get("dry_friction", (0.0,) * 4)))
+    except TypeError:
+        raise ConfigError("plant.viscous_friction", plant.get("viscous_friction"),
+                          "a list of 4 numbers >= 0") from None
+    # The planner knows the friction (it is part of the model); mass mismatch is the plant's only.
+    planner_arm = replace(planner_arm, viscous_friction=plant_arm.viscous_friction,
+                          dry_friction=plant_arm.dry_friction)
+    if mass_scale != 1.0:
+        plant_arm = plant_arm.with_mass_scale(mass_scale)
+    mjcf_path = plant.get("mjcf")
+    if mjcf_path is not None and not isinstance(mjcf_path, str):
+        raise ConfigError("plant.mjcf", mjcf_path, "a path string")
+
+    # -- path -------------------------------------------------------------------------------
+    path = data.get("path")
+    if not isinstance(path, dict):
+        raise ConfigError("path", path, "a table with waypoints or rectangle (required)")
+    for k in path:
+        if k not in PATH_KEYS:
+            raise unknown_key("path", k, PATH_KEYS)
+    closed = path.get("closed", False)
+    if not isinstance(closed, bool):
+        raise ConfigError("path.closed", closed, "true or false")
+    if ("waypoints" in path) == ("rectangle" in path):
+        raise ConfigError("path", sorted(path), "exactly one of 'waypoints' or 'rectangle'")
+    if "rectangle" in path:
+        rect = path["rectangle"]
+        if not isinstance(rect, dict):
+            raise ConfigError("path.rectangle", rect, "a table {centre, size, plane}")
+        for k in rect:
+            if k not in RECT_KEYS:
+                raise unknown_key("path.rectangle", k, RECT_KEYS)
+        try:
+            centre = np.asarray(rect.get("centre"), dtype=float).reshape(3)
+        except (TypeError, ValueError):
+            raise ConfigError("path.rectangle.centre", rect.get("centre"), "[x, y, z] in metres") from None
+        size = rect.get("size")
+        if not (isinstance(size, list) and len(size) == 2
+                and all(isinstance(s, (int, float)) and not isinstance(s, bool) for s in size)):
+            raise ConfigError("path.rectangle.size", size, "[width, height] in metres")
+        waypoints = rectangle(centre, size, rect.get("plane", "yz"))
+    else:
+        try:
+            waypoints = np.asarray(path["waypoints"], dtype=float)
+        except (TypeError, ValueError):
+            raise ConfigError("path.waypoints", path["waypoints"], "a list of [x, y, z] points") from None
+    speed = path.get("speed", 0.03 if "segment_times" not in path else None)
+    if speed is not None:
+        speed = _num("path.speed", speed, lo=0)
+    seg = path.get("segment_times")
+    if seg is not None and not isinstance(seg, list):
+        raise ConfigError("path.segment_times", seg, "a list of times [s]")
+    reference = PathReference(waypoints, closed=closed, speed=None if seg else speed,
+                              segment_times=tuple(seg) if seg else None)
+    reach = PAPER_ARM.reach
+    floor = -PAPER_ARM.lengths[0]
+    for i, p in enumerate(reference.waypoints):
+        if np.linalg.norm(p) >= reach:
+            raise ConfigError(f"path.waypoints[{i}]", p.tolist(),
+                              f"a point closer than the arm's reach {reach} m to the shoulder (origin)")
+        if p[2] <= floor:
+            raise ConfigError(f"path.waypoints[{i}]", p.tolist(),
+                              f"a point above the floor z = {floor} m (the base)")
+
+    # -- obstacles --------------------------------------------------------------------------
+    obs_raw = data.get("obstacles", [])
+    if not isinstance(obs_raw, list):
+        raise ConfigError("obstacles", obs_raw, "an array of tables [[obstacles]]")
+    obstacles = []
+    for i, ob in enumerate(obs_raw):
+        where = f"obstacles[{i}]"
+        if not isinstance(ob, dict):
+            raise ConfigError(where, ob, "a table {centre, radius, velocity}")
+        for k in ob:
+            if k not in OBSTACLE_KEYS:
+                raise unknown_key(where, k, OBSTACLE_KEYS)
+        if "centre" not in ob or "radius" not in ob:
+            raise ConfigError(where, sorted(ob), "a table with 'centre' and 'radius'")
+        if isinstance(ob["radius"], bool) or not isinstance(ob["radius"], (int, float)):
+            raise ConfigError(f"{where}.radius", ob["radius"], "a number > 0 [m]")
+        sphere = SphereObstacle(ob["centre"], ob["radius"], ob.get("velocity", (0.0, 0.0, 0.0)),
+                                name=where)
+        # The base: link 1's column from the floor to the shoulder.
+        c = np.asarray(sphere.centre)
+        zc = min(max(c[2], floor), 0.0)
+        d_base = np.linalg.norm(c - np.array([0.0, 0.0, zc])) - sphere.radius - BASE_RADIUS
+        if d_base <= 0:
+            raise ConfigError(f"{where}.centre", list(sphere.centre),
+                              "an obstacle clear of the base (link 1's column and the shoulder)")
+        obstacles.append(sphere)
+
+    # -- initial state ----------------------------------------------------------------------
+    from mjnmpc.model.kinematics_np import capsule_clearance, joint_points_np
+
+    q0 = data.get("initial_joints")
+    if q0 is None:
+        raise ConfigError("initial_joints", None, "a list of 4 joint angles [rad] (required)")
+    try:
+        q0 = np.asarray(q0, dtype=float)
+    except (TypeError, ValueError):
+        raise ConfigError("initial_joints", q0, "a list of 4 numbers [rad]") from None
+    if q0.shape != (4,):
+        raise ConfigError("initial_joints", q0.tolist(), "a list of exactly 4 numbers [rad]")
+    pts = joint_points_np(planner_arm, q0)
+    if np.any(pts[:, 2] <= floor + planner_arm.capsule_radius):
+        raise ConfigError("initial_joints", q0.tolist(), "a posture with the arm above the floor")
+    for i, ob in enumerate(obstacles):
+        if capsule_clearance(planner_arm, pts, ob.centre, ob.radius) <= 0:
+            raise ConfigError("initial_joints", q0.tolist(),
+                              f"a posture that does not already penetrate obstacles[{i}]")
+
+    # -- controller -------------------------------------------------------------------------
+    ctrl = data.get("controller", {})
+    if not isinstance(ctrl, dict):
+        raise ConfigError("controller", ctrl, "a table")
+    ctrl = dict(ctrl)
+    kind = ctrl.setdefault("kind", "fixed")
+    if not isinstance(kind, str):
+        raise ConfigError("controller.kind", kind, "'fixed', 'fuzzy' or 'package.module:Class'")
+    period = _num("controller.period", ctrl.get("period", 0.5), lo=0)
+    n_hold = period / timestep
+    if abs(n_hold - round(n_hold)) > 1e-9 * n_hold or round(n_hold) < 1:
+        raise ConfigError("controller.period", period,
+                          f"a whole multiple of plant.timestep = {timestep} s")
+    if kind in ("fixed", "fuzzy"):
+        # Validate now, so that a bad field fails before anything runs.
+        from mjnmpc.control.nmpc import NmpcConfig
+
+        if kind == "fuzzy":
+            from mjnmpc.control.fuzzy_nmpc import FuzzyNmpcController
+
+            FuzzyNmpcController.check_settings(ctrl)
+        else:
+            NmpcConfig.from_settings(ctrl)
+    return Scenario(name=name, description=description, duration=duration, initial_joints=q0,
+                    reference=reference, obstacles=tuple(obstacles), controller=ctrl,
+                    plant_arm=plant_arm, planner_arm=planner_arm, timestep=timestep,
+                    mjcf=mjcf_path, raw=data)
+
+
+def _parse_value(text: str):
+    try:
+        return tomllib.loads(f"v = {text}")["v"]
+    except tomllib.TOMLDecodeError:
+        return text  # a bare word is a string
+
+
+def apply_overrides(data: dict, overrides: list[str]) -> dict:
+    """Apply ``section.key=value`` overrides (value in TOML syntax) to a copy of ``data``."""
+    data = copy.deepcopy(data)
+    for item in overrides:
+        if "=" not in item:
+            raise ConfigError("--set", item, "section.key=value")
+        key, text = item.split("=", 1)
+        parts = [p for p in key.strip().split(".") if p]
+        if not parts:
+            raise ConfigError("--set", item, "section.key=value")
+        node = data
+        for p in parts[:-1]:
+            if p.isdigit() and isinstance(node, list):
+                idx = int(p)
+                if idx >= len(node):
+                    raise ConfigError("--set", item, f"an index < {len(node)} for {key}")
+                node = node[idx]
+                continue
+            nxt = node.setdefault(p, {})
+            if not isinstance(nxt, (dict, list)):
+                raise ConfigError("--set", item, f"a key below a table ({p} is a value)")
+            node = nxt
+        if not isinstance(node, dict):
+            raise ConfigError("--set", item, "a key of a table")
+        node[parts[-1]] = _parse_value(text.strip())
+    return data
+
+
+def load_scenario(source: str | Path, overrides: list[str] | None = None) -> Scenario:
+    """Read, override and validate a scenario (a bundled name or a path)."""
+    data, stem = _read(source)
+    if overrides:
+        data = apply_overrides(data, overrides)
+    return parse_scenario(data, default_name=stem)

@@ -1,0 +1,298 @@
+"""The closed loop: the controller decides at its period, MuJoCo steps at its own timestep, the
+command is held in between (zero-order hold). Owns time, logging and metrics.
+
+Imports neither the renderer nor the plotter.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import tempfile
+import time
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+
+from mjnmpc.control.base import Controller, Task
+from mjnmpc.errors import ConfigError, MjnmpcError
+from mjnmpc.model.kinematics_np import joint_points_np
+from mjnmpc.plant import Plant
+from mjnmpc.scenario import Scenario
+
+__all__ = ["RunResult", "simulate", "make_controller", "write_outputs", "FINE_PERIOD",
+           "FUZZY_BOUNDARY"]
+
+FINE_PERIOD = 0.01  # [s] resolution of the fine log (tracking error between samples)
+FUZZY_BOUNDARY = 0.2  # [m] the paper's boundary region around obstacles (Section V)
+
+
+@dataclass
+class RunResult:
+    """What a run produced: ``log`` arrays (for log.npz) and ``metrics`` (for metrics.json)."""
+
+    log: dict
+    metrics: dict
+    status: str = "completed"
+
+
+def make_controller(kind: str, settings: dict) -> Controller:
+    """A controller by kind: ``fixed``, ``fuzzy``, an entry point of ``mjnmpc.controllers``,
+    or ``package.module:Class``."""
+    from importlib import import_module
+    from importlib.metadata import entry_points
+
+    cls = None
+    if kind == "fixed":
+        from mjnmpc.control.nmpc import NmpcController as cls
+    elif kind == "fuzzy":
+        from mjnmpc.control.fuzzy_nmpc import FuzzyNmpcController as cls
+    elif ":" in kind:
+        mod, _, name = kind.partition(":")
+        try:
+            cls = getattr(import_module(mod), name)
+        except (ImportError, AttributeError) as exc:
+            raise ConfigError("controller.kind", kind, f"an importable module:Class ({exc})") from None
+    else:
+        eps = {ep.name: ep for ep in entry_points(group="mjnmpc.controllers")}
+        if kind not in eps:
+            raise ConfigError("controller.kind", kind,
+                              f"one of {sorted(eps)} or 'package.module:Class'")
+        cls = eps[kind].load()
+    try:
+        ctrl = cls(settings)
+    except MjnmpcError:
+        raise
+    except Exception as exc:
+        raise ConfigError("controller.kind", kind, f"a class constructible from the settings ({exc})") from None
+    for attr in ("reset", "compute"):
+        if not callable(getattr(ctrl, attr, None)):
+            raise ConfigError("controller.kind", kind, f"a controller with a {attr}() method")
+    period = getattr(ctrl, "period", None)
+    if not isinstance(period, (int, float)) or not period > 0:
+        raise ConfigError("controller.kind", kind, "a controller with a period > 0 [s]")
+    return ctrl
+
+
+class _Interrupt(Exception):
+    pass
+
+
+def simulate(scenario: Scenario, controller: Controller | None = None, *,
+             progress=None, max_failure_rate: float = 0.5) -> RunResult:
+    """Run ``scenario`` in closed loop. Ctrl-C or SIGTERM end the run early with the log so far
+    (status ``interrupted``); a solver failure rate above ``max_failure_rate`` after 10 samples
+    ends it with status ``failed``.
+
+    Args:
+        scenario: The validated scenario.
+        controller: Defaults to the scenario's ``controller.kind``.
+        progress: Optional callable ``(t, duration)`` called after every sample.
+        max_failure_rate: Share of failed solves that ends the run.
+    """
+    settings = {k: v for k, v in scenario.controller.items() if k != "kind"}
+    if controller is None:
+        controller = make_controller(scenario.controller["kind"], settings)
+    plant = Plant(scenario.plant_arm, scenario.obstacles, timestep=scenario.timestep,
+                  mjcf_path=scenario.mjcf)
+    plant.reset(scenario.initial_joints)
+    task = Task(arm=scenario.planner_arm, reference=scenario.reference,
+                obstacles=scenario.obstacles, settings=dict(scenario.controller))
+    controller.reset(task)
+    period = float(controller.period)
+    n_hold = round(period / plant.timestep)
+    if n_hold < 1 or abs(n_hold * plant.timestep - period) > 1e-9:
+        raise ConfigError("controller.period", period,
+                          f"a whole multiple of plant.timestep = {plant.timestep} s")
+    n_fine = max(1, round(FINE_PERIOD / plant.timestep))
+    n_samples = int(np.ceil(scenario.duration / period - 1e-9))
+    vmax = np.asarray(scenario.plant_arm.motor.V_max)
+
+    rec = {k: [] for k in ("t", "q", "qd", "voltages", "ee", "ref", "clearance", "solve_time",
+                           "iterations", "success", "fallback", "Q", "R")}
+    fine = {k: [] for k in ("t_fine", "q_fine", "clearance_fine")}
+    collision_steps = 0
+    min_clear = np.inf
+    warnings = 0
+    invalid_commands = 0
+    failures = 0
+    status = "completed"
+    wall0 = time.perf_counter()
+    def on_term(signum, frame):
+        raise _Interrupt()
+
+    old = None
+    try:
+        old = signal.signal(signal.SIGTERM, on_term)
+    except ValueError:  # not in the main thread
+        old = None
+    try:
+        for k in range(n_samples):
+            # Sample times are k T exactly (MuJoCo's time accumulates rounding over steps).
+            m = replace(plant.measure(), t=k * period)
+            try:
+                v = np.asarray(controller.compute(m), dtype=float).ravel()
+            except (KeyboardInterrupt, _Interrupt):
+                raise
+            except Exception:  # a user controller may fail: contain it, count it, hold zero
+                v = np.full(4, np.nan)
+            info = getattr(controller, "last_info", None)
+            if v.shape != (4,) or not np.all(np.isfinite(v)):
+                invalid_commands += 1
+                v = np.zeros(4)
+            if np.any(np.abs(v) > vmax):
+                invalid_commands += 1
+                v = np.clip(v, -vmax, vmax)
+            ok = bool(getattr(info, "success", True)) and not bool(getattr(info, "fallback", False))
+            failures += 0 if ok else 1
+            rec["t"].append(m.t)
+            rec["q"].append(m.q)
+            rec["qd"].append(m.qd)
+            rec["voltages"].append(v)
+            rec["ee"].append(m.ee)
+            rec["ref"].append(scenario.reference.position_at(m.t))
+            rec["solve_time"].append(float(getattr(info, "solve_time", 0.0)))
+            rec["iterations"].append(int(getattr(info, "iterations", 0)))
+            rec["success"].append(ok)
+            rec["fallback"].append(bool(getattr(info, "fallback", False)))
+            qw = np.atleast_1d(np.asarray(getattr(info, "Q", [np.nan]), dtype=float))
+            rw = np.atleast_1d(np.asarray(getattr(info, "R", [np.nan]), dtype=float))
+            rec["Q"].append(qw)
+            rec["R"].append(rw)
+            r = plant.hold(v, n_hold)
+            warnings += r["warnings"]
+            clear = r["clearance"]
+            collision_steps += int(np.sum(clear <= 0))
+            min_clear = min(min_clear, float(clear.min()))
+            rec["clearance"].append(float(clear.min()))
+            fine["t_fine"].append(r["t"][::n_fine])
+            fine["q_fine"].append(r["q"][::n_fine])
+            fine["clearance_fine"].append(
+                np.minimum.reduceat(clear, np.arange(0, len(clear), n_fine)))
+            if progress is not None:
+                progress(plant.time, scenario.duration)
+            if k >= 10 and failures / (k + 1) > max_failure_rate:
+                status = "failed"
+                break
+    except (KeyboardInterrupt, _Interrupt):
+        status = "interrupted"
+    finally:
+        if old is not None:
+            signal.signal(signal.SIGTERM, old)
+    wall = time.perf_counter() - wall0
+    # the final state, which no hold has checked yet
+    final_clear = plant.distances()
+    if final_clear.size:
+        min_clear = min(min_clear, float(final_clear.min()))
+        collision_steps += int(np.sum(final_clear.min() <= 0))
+
+    log = _pack(rec, fine, scenario)
+    metrics = _metrics(log, scenario, controller, status, collision_steps, min_clear, wall,
+                       warnings, invalid_commands, failures)
+    return RunResult(log=log, metrics=metrics, status=status)
+
+
+def _stack(xs, width=None, dtype=float):
+    if not xs:
+        return np.zeros((0,) if width is None else (0, width), dtype=dtype)
+    if width == "ragged":
+        n = max(len(x) for x in xs)
+        out = np.full((len(xs), n), np.nan)
+        for i, x in enumerate(xs):
+            out[i, :len(x)] = x
+        return out
+    return np.asarray(xs, dtype=dtype)
+
+
+def _pack(rec, fine, scenario: Scenario) -> dict:
+    arm = scenario.planner_arm
+    log = {
+        "t": _stack(rec["t"]), "q": _stack(rec["q"], 4), "qd": _stack(rec["qd"], 4),
+        "voltages": _stack(rec["voltages"], 4), "ee": _stack(rec["ee"], 3),
+        "ref": _stack(rec["ref"], 3), "clearance": _stack(rec["clearance"]),
+        "solve_time": _stack(rec["solve_time"]), "iterations": _stack(rec["iterations"], dtype=int),
+        "success": _stack(rec["success"], dtype=bool), "fallback": _stack(rec["fallback"], dtype=bool),
+        "Q": _stack(rec["Q"], "ragged"), "R": _stack(rec["R"], "ragged"),
+    }
+    tf = np.concatenate(fine["t_fine"]) if fine["t_fine"] else np.zeros(0)
+    qf = np.concatenate(fine["q_fine"]) if fine["q_fine"] else np.zeros((0, 4))
+    log["t_fine"] = tf
+    log["q_fine"] = qf
+    log["ee_fine"] = joint_points_np(arm, qf)[:, 3, :] if len(qf) else np.zeros((0, 3))
+    log["ref_fine"] = scenario.reference.position_at(tf) if len(tf) else np.zeros((0, 3))
+    log["clearance_fine"] = (np.concatenate(fine["clearance_fine"]) if fine["clearance_fine"]
+                             else np.zeros(0))
+    obs = scenario.obstacles
+    log["obstacle_centres"] = np.array([o.centre for o in obs]).reshape(-1, 3)
+    log["obstacle_velocities"] = np.array([o.velocity for o in obs]).reshape(-1, 3)
+    log["obstacle_radii"] = np.array([o.radius for o in obs])
+    log["waypoints"] = scenario.reference.waypoints
+    log["closed"] = np.array(scenario.reference.closed)
+    log["period"] = np.array(scenario.period if "period" in scenario.controller else np.nan)
+    return log
+
+
+def _percentile(x, p):
+    return float(np.percentile(x, p)) if len(x) else float("nan")
+
+
+def _metrics(log, scenario, controller, status, collision_steps, min_clear, wall, warnings,
+             invalid, failures) -> dict:
+    err = np.linalg.norm(log["ee_fine"] - log["ref_fine"], axis=1)
+    away = log["clearance_fine"] > FUZZY_BOUNDARY
+    st = log["solve_time"] * 1e3
+    sim_time = float(log["t_fine"][-1] + FINE_PERIOD) if len(log["t_fine"]) else 0.0
+    kind = scenario.controller.get("kind", "fixed")
+    return {
+        "scenario": scenario.name,
+        "controller": kind if isinstance(kind, str) else type(controller).__name__,
+        "status": status,
+        "rms_tracking_error_m": float(np.sqrt(np.mean(err**2))) if len(err) else float("nan"),
+        "max_tracking_error_m": float(err.max()) if len(err) else float("nan"),
+        "rms_tracking_error_away_m": float(np.sqrt(np.mean(err[away] ** 2))) if away.any() else float("nan"),
+        "rms_tracking_error_near_m": float(np.sqrt(np.mean(err[~away] ** 2))) if (~away).any() else float("nan"),
+        "min_clearance_m": float(min_clear) if np.isfinite(min_clear) else None,
+        "collisions": int(collision_steps),
+        "solve_time_ms": {"median": _percentile(st, 50), "p95": _percentile(st, 95),
+                          "max": float(st.max()) if len(st) else float("nan")},
+        "solver_failures": int(failures),
+        "invalid_commands": int(invalid),
+        "samples": int(len(log["t"])),
+        "mujoco_warnings": int(warnings),
+        "sim_time_s": sim_time,
+        "wall_time_s": float(wall),
+        "realtime_factor": sim_time / wall if wall > 0 else float("nan"),
+    }
+
+
+def _atomic_write(path: Path, write) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    os.close(fd)
+    try:
+        write(tmp)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def write_outputs(result: RunResult, out_dir: str | Path) -> tuple[Path, Path]:
+    """Write ``log.npz`` and ``metrics.json`` atomically (temp file + rename)."""
+    out = Path(out_dir)
+
+    def npz(tmp):
+        with open(tmp, "wb") as fh:
+            np.savez(fh, **result.log)
+
+    def js(tmp):
+        with open(tmp, "w") as fh:
+            json.dump(result.metrics, fh, indent=2)
+            fh.write("\n")
+
+    _atomic_write(out / "log.npz", npz)
+    _atomic_write(out / "metrics.json", js)
+    return out / "log.npz", out / "metrics.json"
