@@ -82,6 +82,49 @@ def _cmd_run(args) -> int:
     return 0
 
 
+COMPARE_SETTINGS = (("fixed R=0.8", ["controller.kind=\"fixed\"", "controller.R=0.8"]),
+                    ("fixed R=1.3", ["controller.kind=\"fixed\"", "controller.R=1.3"]),
+                    ("fuzzy", ["controller.kind=\"fuzzy\""]))
+
+
+def compare(scenarios, extra=()) -> list[dict]:
+    """Run fixed (Q = 10, R = 0.8 and 1.3) and fuzzy NMPC on each scenario; one row per run."""
+    from mjnmpc.scenario import load_scenario
+    from mjnmpc.sim import simulate
+
+    rows = []
+    for name in scenarios:
+        for label, sets in COMPARE_SETTINGS:
+            m = simulate(load_scenario(name, sets + list(extra))).metrics
+            rows.append({"scenario": name, "setting": label, **m})
+    return rows
+
+
+def format_compare(rows) -> str:
+    head = (f"{'scenario':<16} {'setting':<12} {'rms mm':>8} {'max mm':>8} {'rms away':>9} "
+            f"{'rms near':>9} {'min clear mm':>12} {'collisions':>10} {'failures':>8}")
+    out = [head, "-" * len(head)]
+    for r in rows:
+        mc = r["min_clearance_m"]
+        out.append(f"{r['scenario']:<16} {r['setting']:<12} {r['rms_tracking_error_m'] * 1e3:>8.1f} "
+                   f"{r['max_tracking_error_m'] * 1e3:>8.1f} {r['rms_tracking_error_away_m'] * 1e3:>9.1f} "
+                   f"{r['rms_tracking_error_near_m'] * 1e3:>9.1f} "
+                   f"{(mc if mc is not None else float('nan')) * 1e3:>12.1f} {r['collisions']:>10d} "
+                   f"{r['solver_failures']:>8d}")
+    return "\n".join(out)
+
+
+def _cmd_compare(args) -> int:
+    rows = compare(args.scenarios or ["paper-workspace", "paper-on-path"], args.set or [])
+    if args.json:
+        print(json.dumps(rows, indent=2))
+    else:
+        print(format_compare(rows))
+        print("rms away/near: tracking error while every link is farther/closer than 0.2 m from "
+              "every obstacle")
+    return 0
+
+
 def _cmd_scenarios(args) -> int:
     from mjnmpc.scenario import bundled_scenarios, load_scenario
 
@@ -108,6 +151,12 @@ def register(sub) -> None:
     p.add_argument("--height", type=int, default=480)
     p.add_argument("--fps", type=int, default=30)
     p.set_defaults(func=_cmd_run)
+
+    p = sub.add_parser("compare", help="fixed (R = 0.8, 1.3) vs fuzzy NMPC on the same scenarios")
+    p.add_argument("scenarios", nargs="*", help="default: paper-workspace paper-on-path")
+    p.add_argument("--set", action="append", metavar="KEY=VALUE", help="override for every run")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=_cmd_compare)
 
     p = sub.add_parser("scenarios", help="list the bundled scenarios")
     p.set_defaults(func=_cmd_scenarios)
