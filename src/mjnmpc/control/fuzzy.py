@@ -91,8 +91,9 @@ class FuzzyVariable:
             raise ConfigError(f"{self.name}.terms", sorted(self.terms),
                               f"terms that cover the universe [{lo}, {hi}] (none at {gap:.4g})")
         for tname, mf in self.terms.items():
-            peak = grid[np.argmax(mf(grid))]
-            if mf(grid).max() <= 0 or not (lo <= peak <= hi):
+            p = mf.params
+            top = (p[0], p[0]) if mf.kind == "gauss" else ((p[1], p[1]) if mf.kind == "tri" else (p[1], p[2]))
+            if top[1] < lo or top[0] > hi:
                 raise ConfigError(f"{self.name}.{tname}", list(mf.params),
                                   f"a term that peaks inside the universe [{lo}, {hi}]")
 
@@ -224,7 +225,9 @@ def paper_fuzzy_system(*, boundary: float = 0.2, defuzzification: str = "lom",
       Very-Far rules (Q = VBig, R = VSmall) are the strongest.
     - Dot D_o [m/s] on [-0.1, 0.1]: Negative (approaching), Zero, Positive, overlapping so that
       some term has membership 1 at every rate; then the strongest rule is decided by D_o alone
-      and the boundary property holds exactly (a dead band of +-5 mm/s counts as Zero).
+      and the boundary property holds exactly (a dead band of +-5 mm/s counts as Zero). Where
+      two rate terms both exceed the D_o membership (|rate| between 5 and 10 mm/s), AND = min
+      caps both rules at the D_o membership and lom's tie rule takes the larger Q and R.
     - Q on [5, 10] and R on [0, 5]: five triangles each, VSmall..VBig peaking at 5, 6.25, 7.5,
       8.75, 10 and 0, 1.25, 2.5, 3.75, 5. With prod + lom each output is the peak of the
       strongest rule's consequent, so beyond the boundary Q = 10 and R = 0 exactly.

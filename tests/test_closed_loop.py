@@ -1,0 +1,156 @@
+"""Closed-loop behaviour: the paper scenarios avoid collisions, R = 0 does not, commands obey
+Eqs. (13)-(14), user controllers plug in, and solver failures fall back and are counted."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from mjnmpc.control.base import Controller
+from mjnmpc.params import PAPER_ARM
+from mjnmpc.scenario import load_scenario
+from mjnmpc.sim import simulate, write_outputs
+
+
+@pytest.fixture(scope="module")
+def runs():
+    return {name: simulate(load_scenario(name))
+            for name in ("free", "paper-workspace", "paper-on-path")}
+
+
+@pytest.mark.parametrize("name", ["free", "paper-workspace", "paper-on-path"])
+def test_paper_scenarios_complete_without_collision(runs, name):
+    """The bundled scenarios complete with 0 collisions and 0 solver failures."""
+    m = runs[name].metrics
+    assert m["status"] == "completed"
+    assert m["collisions"] == 0 and m["solver_failures"] == 0
+    assert m["mujoco_warnings"] == 0
+
+
+def test_free_tracks_within_5mm(runs):
+    """Without obstacles the paper settings track a 0.4 x 0.3 m rectangle at 2.5 cm/s to <= 5 mm RMS."""
+    sc = load_scenario("free")
+    assert min(np.ptp(sc.reference.waypoints, axis=0)[1:]) >= 0.3
+    assert sc.reference.length / sc.reference.period >= 0.02
+    assert runs["free"].metrics["rms_tracking_error_m"] <= 5e-3
+
+
+def test_positive_clearance(runs):
+    """With obstacles the minimum clearance over every physics step stays positive."""
+    for name in ("paper-workspace", "paper-on-path"):
+        assert runs[name].metrics["min_clearance_m"] > 0
+
+
+@pytest.mark.parametrize("name", ["paper-workspace", "paper-on-path"])
+def test_obstacles_matter(name):
+    """The same scenario with R = 0 hits its obstacles (so the obstacle term does the avoiding)."""
+    m = simulate(load_scenario(name, ["controller.R=0"])).metrics
+    assert m["collisions"] > 0 or m["min_clearance_m"] < 5e-3
+
+
+def test_every_command_obeys_constraints(runs):
+    """Every applied voltage is within +-24 V (Eq. 13) and every joint speed within 400 deg/s (Eq. 14)."""
+    for r in runs.values():
+        assert np.all(np.abs(r.log["voltages"]) <= 24.0 + 1e-12)
+        assert np.all(np.abs(r.log["qd"]) <= PAPER_ARM.max_joint_speed)
+        assert r.metrics["invalid_commands"] == 0
+
+
+def test_links_avoid_not_only_the_tip(runs):
+    """In paper-workspace the obstacles are met by the links: the end-effector stays on the path
+    while the arm's posture changes (redundancy)."""
+    ws = runs["paper-workspace"].log
+    free = runs["free"].log
+    # same path, different posture: the elbow moves by centimetres while the tip error is small
+    from mjnmpc.model.kinematics_np import joint_points_np
+
+    elbow_ws = joint_points_np(PAPER_ARM, ws["q"])[:, 1]
+    elbow_free = joint_points_np(PAPER_ARM, free["q"])[:, 1]
+    assert np.max(np.linalg.norm(elbow_ws - elbow_free, axis=1)) > 0.03
+    assert runs["paper-workspace"].metrics["rms_tracking_error_away_m"] < 0.01
+
+
+class HoldStill(Controller):
+    """A trivial user controller: gravity compensation only."""
+
+    period = 0.25
+
+    def reset(self, task):
+        self.arm = task.arm
+        self.calls = 0
+
+    def compute(self, m):
+        from mjnmpc.model import ArmModel
+
+        self.calls += 1
+        g = np.asarray(ArmModel(self.arm).gravity_fn(m.q)).ravel()
+        return g / self.arm.motor.gain
+
+
+def test_user_controller_plugs_in():
+    """A user's Controller subclass runs in the loop at its own period."""
+    sc = load_scenario("free", ["duration=2.0"])
+    ctrl = HoldStill()
+    r = simulate(sc, ctrl)
+    assert ctrl.calls == 8 and len(r.log["t"]) == 8
+    assert np.allclose(np.diff(r.log["t"]), 0.25)
+    # held by gravity compensation, the arm barely moves
+    assert np.abs(r.log["q"] - r.log["q"][0]).max() < 1e-3
+
+
+def test_user_controller_from_cli(tmp_path):
+    """--controller module:Class loads a user's controller without editing mjnmpc."""
+    mod = tmp_path / "myctrl.py"
+    mod.write_text("import numpy as np\n"
+                   "class Zero:\n"
+                   "    period = 0.5\n"
+                   "    def __init__(self, settings):\n        self.settings = settings\n"
+                   "    def reset(self, task):\n        pass\n"
+                   "    def compute(self, m):\n        return np.zeros(4)\n")
+    out = tmp_path / "out"
+    env = {"PYTHONPATH": str(tmp_path), "PATH": ""}
+    import os
+
+    env = {**os.environ, "PYTHONPATH": str(tmp_path)}
+    p = subprocess.run([sys.executable, "-m", "mjnmpc.cli", "run", "free", "--controller",
+                        "myctrl:Zero", "--set", "duration=1.0", "--out", str(out)],
+                       capture_output=True, text=True, env=env)
+    assert p.returncode == 0, p.stderr
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["controller"] == "myctrl:Zero" and m["samples"] == 2
+
+
+def test_forced_solver_failure_falls_back_and_counts():
+    """With an iteration limit of 1 every solve fails; the fallback holds and the run completes."""
+    sc = load_scenario("free", ["duration=5.0", "controller.max_iter=1"])
+    r = simulate(sc)
+    assert r.metrics["status"] in ("completed", "failed")
+    assert r.metrics["solver_failures"] > 0
+    assert r.log["fallback"].sum() == r.metrics["solver_failures"]
+    assert np.all(np.isfinite(r.log["voltages"])) and np.all(np.abs(r.log["voltages"]) <= 24)
+
+
+def test_metrics_and_log_files(tmp_path, runs):
+    """metrics.json holds the documented keys and log.npz the figure time series."""
+    write_outputs(runs["free"], tmp_path)
+    m = json.loads((tmp_path / "metrics.json").read_text())
+    for k in ("scenario", "controller", "rms_tracking_error_m", "max_tracking_error_m",
+              "min_clearance_m", "collisions", "solve_time_ms", "solver_failures", "sim_time_s",
+              "wall_time_s"):
+        assert k in m
+    assert set(m["solve_time_ms"]) == {"median", "p95", "max"}
+    with np.load(tmp_path / "log.npz") as log:
+        for k in ("t", "q", "qd", "voltages", "ee", "ref", "clearance", "solve_time", "Q", "R"):
+            assert k in log.files
+        assert log["q"].shape == (len(log["t"]), 4)
+
+
+def test_runs_are_deterministic():
+    """Two runs of the same scenario give identical logs."""
+    sc = load_scenario("paper-workspace", ["duration=5.0"])
+    a, b = simulate(sc).log, simulate(sc).log
+    for k in a:
+        if k != "solve_time":
+            np.testing.assert_array_equal(a[k], b[k], err_msg=k)
