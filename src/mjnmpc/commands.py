@@ -43,7 +43,7 @@ def _cmd_run(args) -> int:
     scenario = load_scenario(args.scenario, overrides)
     out = Path(args.out or Path("runs") / f"{scenario.name}-{scenario.controller['kind'].replace(':', '_')}")
     _prepare_out(out, args.overwrite)
-    if args.video is not None or args.plots:
+    if args.video is not None:
         from mjnmpc import render as _render  # noqa: F401  (fail early if unavailable)
     print(f"{scenario.name}: {scenario.description}".rstrip(": "))
     result = simulate(scenario, progress=_progress(sys.stderr))
@@ -125,6 +125,14 @@ def _cmd_compare(args) -> int:
     return 0
 
 
+def _cmd_plot(args) -> int:
+    from mjnmpc.plot import plot_log
+
+    for p in plot_log(args.log_dir, args.out):
+        print(f"wrote {p}")
+    return 0
+
+
 def _cmd_scenarios(args) -> int:
     from mjnmpc.scenario import bundled_scenarios, load_scenario
 
@@ -157,6 +165,11 @@ def register(sub) -> None:
     p.add_argument("--set", action="append", metavar="KEY=VALUE", help="override for every run")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=_cmd_compare)
+
+    p = sub.add_parser("plot", help="write the paper's figures (PNG) for a finished run")
+    p.add_argument("log_dir", help="a run directory with log.npz")
+    p.add_argument("--out", help="where to write (default: LOG_DIR)")
+    p.set_defaults(func=_cmd_plot)
 
     p = sub.add_parser("scenarios", help="list the bundled scenarios")
     p.set_defaults(func=_cmd_scenarios)
