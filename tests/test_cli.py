@@ -61,9 +61,11 @@ def test_sigint_saves_partial_log(tmp_path):
     import numpy as np
 
     out = tmp_path / "run"
-    p = subprocess.Popen([sys.executable, "-m", "mjnmpc.cli", "run", "paper-fuzzy", "--set", "duration=600.0", "--out",
+    p = subprocess.Popen([sys.executable, "-u", "-m", "mjnmpc.cli", "run", "paper-fuzzy", "--set", "duration=600.0", "--out",
                           str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    time.sleep(4.0)
+    # interrupt inside the loop: the header line is printed just before simulating starts
+    assert p.stdout.readline().startswith("paper-fuzzy")
+    time.sleep(2.0)
     p.send_signal(signal.SIGINT)
     _, err = p.communicate(timeout=60)
     assert p.returncode == 130, err

@@ -24,6 +24,12 @@ __all__ = ["Plant", "Measurement", "build_model"]
 DISTANCE_CUTOFF = 10.0  # [m] beyond any distance in the workspace; MuJoCo caps at this.
 
 
+def _first_line(exc: Exception) -> str:
+    """MuJoCo's errors span several lines; the CLI shows one."""
+    text = str(exc).strip()
+    return text.splitlines()[0] if text else type(exc).__name__
+
+
 def build_model(arm: ArmParams = PAPER_ARM, obstacles: Sequence[SphereObstacle] = (),
                 *, timestep: float = 1e-3, mjcf_path: str | Path | None = None,
                 extra_geoms=None) -> mujoco.MjModel:
@@ -45,8 +51,7 @@ def build_model(arm: ArmParams = PAPER_ARM, obstacles: Sequence[SphereObstacle] 
         try:
             spec = mujoco.MjSpec.from_file(str(path))
         except Exception as exc:  # MuJoCo raises ValueError with a multi-line message
-            msg = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-            raise ConfigError("plant.mjcf", str(mjcf_path), f"an MJCF that compiles ({msg})") from None
+            raise ConfigError("plant.mjcf", str(mjcf_path), f"an MJCF that compiles ({_first_line(exc)})") from None
     else:
         spec = mujoco.MjSpec.from_string(mjcf.standalone_scene_xml(arm))
     spec.option.timestep = timestep
@@ -67,8 +72,7 @@ def build_model(arm: ArmParams = PAPER_ARM, obstacles: Sequence[SphereObstacle] 
     try:
         return spec.compile()
     except Exception as exc:
-        msg = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        raise ConfigError("plant.mjcf", mjcf_path or "<generated>", f"an MJCF that compiles ({msg})") from None
+        raise ConfigError("plant.mjcf", mjcf_path or "<generated>", f"an MJCF that compiles ({_first_line(exc)})") from None
 
 
 class Plant:

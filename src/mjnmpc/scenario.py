@@ -96,6 +96,13 @@ def _num(field_: str, v, *, lo=None, strict=True) -> float:
     return x
 
 
+def _check_keys(table: dict, allowed: set[str], where: str) -> None:
+    """Reject the first key of ``table`` not in ``allowed``, suggesting the nearest valid one."""
+    for k in table:
+        if k not in allowed:
+            raise unknown_key(where, k, allowed)
+
+
 def _check_finite_tree(value, where: str) -> None:
     """NaN and inf are rejected anywhere in the file, with the field that holds them."""
     if isinstance(value, dict):
@@ -113,9 +120,7 @@ def parse_scenario(data: dict, default_name: str = "scenario") -> Scenario:
     if not isinstance(data, dict):
         raise ConfigError("scenario", type(data).__name__, "a TOML table")
     _check_finite_tree(data, "")
-    for k in data:
-        if k not in TOP_KEYS:
-            raise unknown_key("scenario", k, TOP_KEYS)
+    _check_keys(data, TOP_KEYS, "scenario")
     name = data.get("name", default_name)
     if not isinstance(name, str):
         raise ConfigError("name", name, "a string")
@@ -130,9 +135,7 @@ def parse_scenario(data: dict, default_name: str = "scenario") -> Scenario:
     plant = data.get("plant", {})
     if not isinstance(plant, dict):
         raise ConfigError("plant", plant, "a table")
-    for k in plant:
-        if k not in PLANT_KEYS:
-            raise unknown_key("plant", k, PLANT_KEYS)
+    _check_keys(plant, PLANT_KEYS, "plant")
     timestep = _num("plant.timestep", plant.get("timestep", 1e-3), lo=0)
     mass_scale = _num("plant.mass_scale", plant.get("mass_scale", 1.0), lo=0)
     try:
@@ -156,9 +159,7 @@ def parse_scenario(data: dict, default_name: str = "scenario") -> Scenario:
     path = data.get("path")
     if not isinstance(path, dict):
         raise ConfigError("path", path, "a table with waypoints or rectangle (required)")
-    for k in path:
-        if k not in PATH_KEYS:
-            raise unknown_key("path", k, PATH_KEYS)
+    _check_keys(path, PATH_KEYS, "path")
     closed = path.get("closed", False)
     if not isinstance(closed, bool):
         raise ConfigError("path.closed", closed, "true or false")
@@ -168,9 +169,7 @@ def parse_scenario(data: dict, default_name: str = "scenario") -> Scenario:
         rect = path["rectangle"]
         if not isinstance(rect, dict):
             raise ConfigError("path.rectangle", rect, "a table {centre, size, plane}")
-        for k in rect:
-            if k not in RECT_KEYS:
-                raise unknown_key("path.rectangle", k, RECT_KEYS)
+        _check_keys(rect, RECT_KEYS, "path.rectangle")
         try:
             centre = np.asarray(rect.get("centre"), dtype=float).reshape(3)
         except (TypeError, ValueError):
@@ -212,9 +211,7 @@ def parse_scenario(data: dict, default_name: str = "scenario") -> Scenario:
         where = f"obstacles[{i}]"
         if not isinstance(ob, dict):
             raise ConfigError(where, ob, "a table {centre, radius, velocity}")
-        for k in ob:
-            if k not in OBSTACLE_KEYS:
-                raise unknown_key(where, k, OBSTACLE_KEYS)
+        _check_keys(ob, OBSTACLE_KEYS, where)
         if "centre" not in ob or "radius" not in ob:
             raise ConfigError(where, sorted(ob), "a table with 'centre' and 'radius'")
         if isinstance(ob["radius"], bool) or not isinstance(ob["radius"], (int, float)):

@@ -331,10 +331,6 @@ class NmpcController(Controller):
         self.problem: NmpcProblem | None = None
         self.failures = 0
 
-    def _weights(self, sol: NmpcSolution | None, p_base) -> tuple[np.ndarray, np.ndarray]:
-        Np = self.config.Np
-        return np.full(Np, self.config.Q), np.full(Np, self.config.R)
-
     def reset(self, task: Task) -> None:
         self.task = task
         if self._model is None or self._model.arm != task.arm:
