@@ -1,4 +1,4 @@
-"""Simulation commands of the CLI: run, scenarios."""
+"""Simulation commands of the CLI: run, compare, plot, render, scenarios."""
 
 from __future__ import annotations
 
@@ -25,6 +25,15 @@ def _progress(stream):
     return show
 
 
+def _frames_progress(stream):
+    def show(i, n):
+        if stream.isatty() and (i % 30 == 0 or i == n):
+            stream.write(f"\r  rendering frame {i} / {n}" + ("\n" if i == n else ""))
+            stream.flush()
+
+    return show
+
+
 def _prepare_out(out: Path, overwrite: bool) -> None:
     if out.exists() and not out.is_dir():
         raise ConfigError("--out", str(out), "a directory path (a file of that name exists)")
@@ -43,8 +52,12 @@ def _cmd_run(args) -> int:
     scenario = load_scenario(args.scenario, overrides)
     out = Path(args.out or Path("runs") / f"{scenario.name}-{scenario.controller['kind'].replace(':', '_')}")
     _prepare_out(out, args.overwrite)
-    if args.video is not None:
-        from mjnmpc import render as _render  # noqa: F401  (fail early if unavailable)
+    if args.video is not None:  # fail before simulating, not after
+        from mjnmpc.render import check_options, choose_backend
+
+        check_options(speed=args.speed, width=args.width, height=args.height, fps=args.fps,
+                      video=args.video or None)
+        choose_backend()
     print(f"{scenario.name}: {scenario.description}".rstrip(": "))
     result = simulate(scenario, progress=_progress(sys.stderr))
     if sys.stderr.isatty():
@@ -66,7 +79,8 @@ def _cmd_run(args) -> int:
         from mjnmpc.render import render_log
 
         video = Path(args.video) if args.video else out / "video.mp4"
-        render_log(out, video, speed=args.speed, width=args.width, height=args.height, fps=args.fps)
+        render_log(out, video, speed=args.speed, width=args.width, height=args.height, fps=args.fps,
+                   progress=_frames_progress(sys.stderr))
         print(f"  wrote {video}")
     if args.plots:
         from mjnmpc.plot import plot_log
@@ -133,6 +147,32 @@ def _cmd_plot(args) -> int:
     return 0
 
 
+def _cmd_render(args) -> int:
+    import time
+
+    from mjnmpc.plot import load_log
+    from mjnmpc.render import check_options, render_log
+
+    video = Path(args.out) if args.out else Path(args.log_dir) / "video.mp4"
+    check_options(speed=args.speed, width=args.width, height=args.height, fps=args.fps, video=video,
+                  video_field="--out")
+    load_log(args.log_dir)  # a clear error for a wrong directory before anything else
+    if video.exists() and not args.overwrite:
+        raise ConfigError("--out", str(video), "a new file, or pass --overwrite")
+    t0 = time.perf_counter()
+    render_log(args.log_dir, video, speed=args.speed, width=args.width, height=args.height,
+               fps=args.fps, progress=_frames_progress(sys.stderr))
+    print(f"wrote {video} ({time.perf_counter() - t0:.1f} s)")
+    return 0
+
+
+def _video_options(p) -> None:
+    p.add_argument("--speed", type=float, default=1.0, help="video playback speed (default 1 = real time)")
+    p.add_argument("--width", type=int, default=640, help="frame width [px] (default 640)")
+    p.add_argument("--height", type=int, default=480, help="frame height [px] (default 480)")
+    p.add_argument("--fps", type=int, default=30, help="frames per second (default 30)")
+
+
 def _cmd_scenarios(args) -> int:
     from mjnmpc.scenario import bundled_scenarios, load_scenario
 
@@ -154,10 +194,7 @@ def register(sub) -> None:
     p.add_argument("--video", nargs="?", const="", default=None, metavar="FILE",
                    help="also render an MP4 (default OUT/video.mp4)")
     p.add_argument("--plots", action="store_true", help="also write the paper's figures as PNGs")
-    p.add_argument("--speed", type=float, default=1.0, help="video playback speed (default 1 = real time)")
-    p.add_argument("--width", type=int, default=640)
-    p.add_argument("--height", type=int, default=480)
-    p.add_argument("--fps", type=int, default=30)
+    _video_options(p)
     p.set_defaults(func=_cmd_run)
 
     p = sub.add_parser("compare", help="fixed (R = 0.8, 1.3) vs fuzzy NMPC on the same scenarios")
@@ -170,6 +207,13 @@ def register(sub) -> None:
     p.add_argument("log_dir", help="a run directory with log.npz")
     p.add_argument("--out", help="where to write (default: LOG_DIR)")
     p.set_defaults(func=_cmd_plot)
+
+    p = sub.add_parser("render", help="render a finished run to MP4 without re-simulating")
+    p.add_argument("log_dir", help="a run directory with log.npz")
+    p.add_argument("--out", help="the MP4 to write (default: LOG_DIR/video.mp4)")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing video")
+    _video_options(p)
+    p.set_defaults(func=_cmd_render)
 
     p = sub.add_parser("scenarios", help="list the bundled scenarios")
     p.set_defaults(func=_cmd_scenarios)

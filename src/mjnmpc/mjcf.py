@@ -161,7 +161,7 @@ def _scene_body(arm: ArmParams) -> str:
   </visual>
 
   <asset>
-    <texture type="skybox" builtin="gradient" rgb1="0.3 0.5 0.7" rgb2="0 0 0" width="512" height="3072"/>
+    <texture type="skybox" builtin="gradient" rgb1="0.3 0.5 0.7" rgb2="0 0 0" width="64" height="384"/>
     <texture type="2d" name="groundplane" builtin="checker" mark="edge" rgb1="0.2 0.3 0.4"
              rgb2="0.1 0.2 0.3" markrgb="0.8 0.8 0.8" width="300" height="300"/>
     <material name="groundplane" texture="groundplane" texuniform="true" texrepeat="5 5" reflectance="0.2"/>
@@ -172,7 +172,8 @@ def _scene_body(arm: ArmParams) -> str:
     <!-- The floor is where link 1 stands: l_1 below the shoulder (the world origin). -->
     <geom name="floor" pos="{_v(0, 0, z)}" size="0 0 0.05" type="plane" material="groundplane"
           contype="0" conaffinity="1"/>
-    <camera name="workspace" pos="2.2 -1.9 0.9" xyaxes="0.65 0.76 0 -0.3 0.26 0.92"/>
+    <!-- Frames the paper's workspace: 1.75 m from (0.42, 0, 0), seeing the path plane x = 0.7 obliquely. -->
+    <camera name="workspace" pos="1.837 -0.75 0.7" xyaxes="0.468 0.884 0 -0.354 0.187 0.916"/>
   </worldbody>"""
 
 

@@ -19,7 +19,7 @@ from mjnmpc.obstacles import SphereObstacle
 from mjnmpc.params import PAPER_ARM, ArmParams
 from mjnmpc.types import Measurement
 
-__all__ = ["Plant", "Measurement", "build_model"]
+__all__ = ["Plant", "Measurement", "build_model", "build_spec"]
 
 DISTANCE_CUTOFF = 10.0  # [m] beyond any distance in the workspace; MuJoCo caps at this.
 
@@ -33,7 +33,15 @@ def _first_line(exc: Exception) -> str:
 def build_model(arm: ArmParams = PAPER_ARM, obstacles: Sequence[SphereObstacle] = (),
                 *, timestep: float = 1e-3, mjcf_path: str | Path | None = None,
                 extra_geoms=None) -> mujoco.MjModel:
-    """Compile the scene with ``obstacles`` as mocap spheres and one distance sensor per
+    """Compile the scene (see `build_spec`)."""
+    return _compile(build_spec(arm, obstacles, timestep=timestep, mjcf_path=mjcf_path,
+                               extra_geoms=extra_geoms), mjcf_path)
+
+
+def build_spec(arm: ArmParams = PAPER_ARM, obstacles: Sequence[SphereObstacle] = (),
+               *, timestep: float = 1e-3, mjcf_path: str | Path | None = None,
+               extra_geoms=None) -> mujoco.MjSpec:
+    """The scene with ``obstacles`` as mocap spheres and one distance sensor per
     (link capsule, obstacle) pair.
 
     Args:
@@ -69,6 +77,10 @@ def build_model(arm: ArmParams = PAPER_ARM, obstacles: Sequence[SphereObstacle] 
                             objtype=mujoco.mjtObj.mjOBJ_GEOM, objname=gname,
                             reftype=mujoco.mjtObj.mjOBJ_GEOM, refname=oname,
                             cutoff=DISTANCE_CUTOFF)
+    return spec
+
+
+def _compile(spec: mujoco.MjSpec, mjcf_path=None) -> mujoco.MjModel:
     try:
         return spec.compile()
     except Exception as exc:
@@ -92,8 +104,9 @@ class Plant:
             raise ConfigError("plant.timestep", timestep, "a finite number > 0 [s]")
         self.arm = arm
         self.obstacles = tuple(obstacles)
-        self.model = build_model(arm, self.obstacles, timestep=timestep, mjcf_path=mjcf_path,
-                                 extra_geoms=extra_geoms)
+        self.spec = build_spec(arm, self.obstacles, timestep=timestep, mjcf_path=mjcf_path,
+                               extra_geoms=extra_geoms)
+        self.model = _compile(self.spec, mjcf_path)
         self.data = mujoco.MjData(self.model)
         m = self.model
         for name in (*mjcf.JOINT_NAMES, *mjcf.ACTUATOR_NAMES, *mjcf.COLLISION_GEOMS, mjcf.EE_SITE):
@@ -108,6 +121,13 @@ class Plant:
             if self._mocap_moving else mujoco.mjtState.mjSTATE_CTRL
         self._state_spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
         self.reset()
+
+    def to_mjb(self) -> bytes:
+        """The compiled model in MuJoCo's binary format, saved with each run so `mjnmpc render`
+        replays exactly this plant (MJCF round trips lose digits of the rods' tiny axial inertia)."""
+        buf = np.zeros(mujoco.mj_sizeModel(self.model), dtype=np.uint8)
+        mujoco.mj_saveModel(self.model, None, buf)
+        return buf.tobytes()
 
     @property
     def timestep(self) -> float:

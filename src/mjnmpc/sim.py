@@ -6,10 +6,9 @@ Imports neither the renderer nor the plotter.
 
 from __future__ import annotations
 
+import gzip
 import json
-import os
 import signal
-import tempfile
 import time
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -18,6 +17,7 @@ import numpy as np
 
 from mjnmpc.control.base import Controller, Task
 from mjnmpc.errors import ConfigError, MjnmpcError
+from mjnmpc.files import atomic_write
 from mjnmpc.model.kinematics_np import joint_points_np
 from mjnmpc.plant import Plant
 from mjnmpc.scenario import Scenario
@@ -36,6 +36,7 @@ class RunResult:
     log: dict
     metrics: dict
     status: str = "completed"
+    plant_mjb: bytes | None = None  # the plant's compiled model, for replays (`mjnmpc render`)
 
 
 def make_controller(kind: str, settings: dict) -> Controller:
@@ -191,7 +192,7 @@ def simulate(scenario: Scenario, controller: Controller | None = None, *,
     log = _pack(rec, fine, scenario)
     metrics = _metrics(log, scenario, controller, status, collision_steps, min_clear, wall,
                        warnings, invalid_commands, failures)
-    return RunResult(log=log, metrics=metrics, status=status)
+    return RunResult(log=log, metrics=metrics, status=status, plant_mjb=plant.to_mjb())
 
 
 def _stack(xs, width=None, dtype=float):
@@ -267,21 +268,8 @@ def _metrics(log, scenario, controller, status, collision_steps, min_clear, wall
     }
 
 
-def _atomic_write(path: Path, write) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    os.close(fd)
-    try:
-        write(tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-
-
 def write_outputs(result: RunResult, out_dir: str | Path) -> tuple[Path, Path]:
-    """Write ``log.npz`` and ``metrics.json`` atomically (temp file + rename)."""
+    """Write ``log.npz``, ``metrics.json`` and ``plant.mjb.gz`` (the compiled plant, for replays) atomically (temp file + rename)."""
     out = Path(out_dir)
 
     def npz(tmp):
@@ -293,6 +281,9 @@ def write_outputs(result: RunResult, out_dir: str | Path) -> tuple[Path, Path]:
             json.dump(result.metrics, fh, indent=2)
             fh.write("\n")
 
-    _atomic_write(out / "log.npz", npz)
-    _atomic_write(out / "metrics.json", js)
+    if result.plant_mjb is not None:
+        atomic_write(out / "plant.mjb.gz",
+                     lambda tmp: Path(tmp).write_bytes(gzip.compress(result.plant_mjb, 6, mtime=0)))
+    atomic_write(out / "log.npz", npz)
+    atomic_write(out / "metrics.json", js)
     return out / "log.npz", out / "metrics.json"

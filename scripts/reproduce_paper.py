@@ -1,0 +1,90 @@
+#!/usr/bin/env python
+"""Regenerate every figure and video of the paper's three cases into one folder.
+
+    python scripts/reproduce_paper.py [OUT]          # default: paper-figures/
+
+Cases (Sections IV and V of Jasour & Farrokhi):
+  paper-workspace  obstacles inside the workspace, fixed Q = 10, R = 0.8   (Figs. 3-7)
+  paper-on-path    an obstacle on the path, fixed Q = 10, R = 1.3          (Figs. 8-9)
+  paper-fuzzy      fuzzy-tuned Q, R (Tables IV-V)                          (Figs. 14-17)
+
+Each case gets OUT/CASE/ with log.npz, metrics.json, the figure PNGs, video.mp4 and still.png;
+OUT/summary.md tabulates the metrics. Takes about 3 minutes on a 2-core machine.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+CASES = (("paper-workspace", "Figs. 3-7"), ("paper-on-path", "Figs. 8-9"),
+         ("paper-fuzzy", "Figs. 14-17"))
+
+
+def still(run_dir: Path, t: float) -> Path:
+    """One frame of the run at time ``t`` [s] as ``still.png``."""
+    import mediapy
+
+    from mjnmpc.plot import load_log
+    from mjnmpc.render import Replay, _model_for
+
+    log = load_log(run_dir)
+    with Replay(_model_for(run_dir, log), log) as rp:
+        path = run_dir / "still.png"
+        mediapy.write_image(path, rp.frame(t))
+    return path
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("out", nargs="?", default="paper-figures", help="output folder")
+    ap.add_argument("--no-video", action="store_true", help="skip the MP4s (figures only)")
+    ap.add_argument("--speed", type=float, default=1.0, help="video playback speed")
+    ap.add_argument("--duration", type=float, help="shorten every case to this many seconds (a smoke test)")
+    args = ap.parse_args(argv)
+
+    from mjnmpc.errors import MjnmpcError
+    from mjnmpc.plot import plot_log
+    from mjnmpc.render import render_log
+    from mjnmpc.scenario import load_scenario
+    from mjnmpc.sim import simulate, write_outputs
+
+    out = Path(args.out)
+    rows = []
+    try:
+        for name, figs in CASES:
+            t0 = time.perf_counter()
+            sc = load_scenario(name, [f"duration={args.duration!r}"] if args.duration else [])
+            result = simulate(sc)
+            run = out / name
+            write_outputs(result, run)
+            made = plot_log(run)
+            if not args.no_video:
+                made.append(render_log(run, speed=args.speed))
+                made.append(still(run, 0.45 * sc.duration))
+            m = result.metrics
+            rows.append((name, figs, m))
+            print(f"{name:<16} {len(made)} files in {time.perf_counter() - t0:5.1f} s: "
+                  f"rms {m['rms_tracking_error_m'] * 1e3:.1f} mm, collisions {m['collisions']}")
+    except MjnmpcError as exc:
+        sys.stderr.write(f"reproduce_paper: error: {exc}\n")
+        return 2
+
+    lines = ["# The paper's three cases, reproduced", "",
+             "| case | paper | controller | rms error [mm] | max error [mm] | min clearance [mm] | "
+             "collision steps | solver median [ms] |",
+             "|---|---|---|---:|---:|---:|---:|---:|"]
+    for name, figs, m in rows:
+        mc = m["min_clearance_m"]
+        lines.append(f"| {name} | {figs} | {m['controller']} | {m['rms_tracking_error_m'] * 1e3:.1f} | "
+                     f"{m['max_tracking_error_m'] * 1e3:.1f} | {'-' if mc is None else f'{mc * 1e3:.1f}'} | "
+                     f"{m['collisions']} | {m['solve_time_ms']['median']:.2f} |")
+    (out / "summary.md").write_text("\n".join(lines) + "\n")
+    print(f"wrote {out / 'summary.md'}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
