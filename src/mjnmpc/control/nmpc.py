@@ -24,7 +24,7 @@ from mjnmpc.types import ControlInfo, Measurement
 
 __all__ = ["NmpcConfig", "NmpcProblem", "NmpcSolution", "NmpcController", "SOLVERS"]
 
-SOLVERS = ("sqp", "ipopt")
+SOLVERS = ("sqp", "exact-sqp", "ipopt")
 
 
 @dataclass(frozen=True)
@@ -47,7 +47,11 @@ class NmpcConfig:
         Do_sharpness: k of the soft minimum over link-obstacle pairs [1/m]; the soft minimum
             is a lower bound of the true minimum, within ln(pairs)/k.
         min_clearance: Optional hard constraint: every link-obstacle distance >= this [m].
-        solver: ``"sqp"`` (SQP, as the paper) or ``"ipopt"``.
+        solver: ``"sqp"`` (the fast condensed Gauss-Newton SQP of `mjnmpc.control.condensed`,
+            compiled), ``"exact-sqp"`` (exact-Hessian SQP on the flat SX NLP, eigenvalue-
+            clipped) or ``"ipopt"`` (CasADi + IPOPT, exact Hessian: the baseline).
+        codegen: Compile the ``sqp`` solver's functions to C (cached); False runs them in
+            CasADi's virtual machine.
         max_iter: Solver iteration limit.
         tol: Solver tolerance.
         time_budget: Optional wall-time limit per solve [s]; past it the solve counts as
@@ -68,6 +72,7 @@ class NmpcConfig:
     Do_sharpness: float = 100.0
     min_clearance: float | None = None
     solver: str = "sqp"
+    codegen: bool = True
     max_iter: int = 50
     tol: float = 1e-8
     time_budget: float | None = None
@@ -111,6 +116,8 @@ class NmpcConfig:
             raise ConfigError("controller.predictor", self.predictor, f"one of {list(PREDICTORS)}")
         if self.solver not in SOLVERS:
             raise ConfigError("controller.solver", self.solver, f"one of {list(SOLVERS)}")
+        if not isinstance(self.codegen, bool):
+            raise ConfigError("controller.codegen", self.codegen, "true or false")
         if self.min_clearance is not None:
             num("min_clearance", 0, strict=False)
         if self.time_budget is not None:
@@ -181,6 +188,34 @@ class NmpcProblem:
 
     # -- the NLP ----------------------------------------------------------------------------
     def _build(self) -> None:
+        cfg, arm = self.config, self.model.arm
+        Np, Nc, n_obs = cfg.Np, cfg.Nc, self.n_obstacles
+        wmax = math.radians(cfg.max_joint_speed_deg)
+        lbg, ubg = [], []
+        for _ in range(Np):
+            lbg += [-wmax] * 4  # Eq. (14)
+            ubg += [wmax] * 4
+            if cfg.min_clearance is not None and n_obs:
+                lbg += [cfg.min_clearance] * (3 * n_obs)
+                ubg += [ca.inf] * (3 * n_obs)
+        self._lbg = np.array(lbg, dtype=float)
+        self._ubg = np.array(ubg, dtype=float)
+        vmax = np.asarray(arm.motor.V_max)
+        self._lbx = np.tile(-vmax, Nc)
+        self._ubx = np.tile(vmax, Nc)
+        self._p_sizes = dict(x0=8, ref=3 * Np, obs_c=3 * max(n_obs, 1) * Np, obs_r=max(n_obs, 1),
+                             Q=Np, R=Np)
+        if self.solver_name == "sqp":
+            from mjnmpc.control.condensed import CondensedSqp
+
+            self.solver = CondensedSqp(self.model, cfg, n_obs, compile=cfg.codegen,
+                                       max_iter=cfg.max_iter, tol=cfg.tol)
+            self.nlp = None
+        else:
+            self._build_flat()
+
+    def _build_flat(self) -> None:
+        """The NLP as one SX expression (dynamics inlined): IPOPT's and exact-sqp's input."""
         cfg, am, arm = self.config, self.model, self.model.arm
         Np, Nc, n_obs = cfg.Np, cfg.Nc, self.n_obstacles
         u = ca.SX.sym("u", 4, Nc)
@@ -195,7 +230,7 @@ class NmpcProblem:
         do_lo, do_hi = cfg.Do_range
         delta = cfg.Dp_smoothing
         cost = 0
-        g, states, clearances, pair_d = [], [x0], [], []
+        g, states, clearances = [], [x0], []
         x = x0
         for j in range(Np):
             x = step(x, u[:, min(j, Nc - 1)])
@@ -217,26 +252,13 @@ class NmpcProblem:
                                                           arm.capsule_radius, c, obs_r[i]))
                 d_o = soft_min(ds, cfg.Do_sharpness)
                 clearances.append(ca.mmin(ca.vertcat(*ds)))
-                pair_d.extend(ds)
+                if cfg.min_clearance is not None:  # same order as the bounds of _build
+                    g.append(ca.vertcat(*ds))
                 # Eq. (11), obstacle term
                 cost = cost + w_r[j] * (ca.exp(-d_o) - math.exp(-do_hi)) / (
                     math.exp(-do_lo) - math.exp(-do_hi))
-        wmax = math.radians(cfg.max_joint_speed_deg)
-        lbg = [-wmax] * (4 * Np)
-        ubg = [wmax] * (4 * Np)
-        if cfg.min_clearance is not None and n_obs:
-            g.append(ca.vertcat(*pair_d))
-            lbg += [cfg.min_clearance] * len(pair_d)
-            ubg += [ca.inf] * len(pair_d)
         p = ca.vertcat(x0, ca.vec(ref), ca.vec(obs_c), obs_r, w_q, w_r)
-        self._p_sizes = dict(x0=8, ref=3 * Np, obs_c=3 * max(n_obs, 1) * Np, obs_r=max(n_obs, 1),
-                             Q=Np, R=Np)
         nlp = {"x": ca.vec(u), "p": p, "f": cost, "g": ca.vertcat(*g)}
-        self._lbg = np.array(lbg, dtype=float)
-        self._ubg = np.array(ubg, dtype=float)
-        vmax = np.asarray(arm.motor.V_max)
-        self._lbx = np.tile(-vmax, Nc)
-        self._ubx = np.tile(vmax, Nc)
         self._predict = ca.Function(
             "predict", [ca.vec(u), p],
             [ca.horzcat(*states).T, ca.vertcat(*clearances) if clearances else ca.DM.zeros(0, 1),
@@ -277,6 +299,11 @@ class NmpcProblem:
 
     def predict(self, u, p) -> tuple[np.ndarray, np.ndarray, float]:
         """Predicted states (Np+1, 8), clearances (Np,) and cost for moves ``u`` (Nc, 4)."""
+        if self.nlp is None:
+            states, clear, cost = self.solver.trajectory(u, p)
+            if not self.n_obstacles:
+                clear = np.full(self.config.Np, np.inf)
+            return states, clear, cost
         states, clear, cost = self._predict(np.asarray(u, dtype=float).ravel(), p)
         clear = np.asarray(clear).ravel()
         if not self.n_obstacles:
