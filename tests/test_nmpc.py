@@ -14,28 +14,106 @@ def problems():
     return NmpcProblem(am, NmpcConfig(), 2), NmpcProblem(am, NmpcConfig(solver="ipopt"), 2), am
 
 
-def test_sqp_and_ipopt_find_the_same_optimum(problems):
-    """On sample problems the SQP and IPOPT agree: from the same cold start they mostly reach the
+def _sample_problem(am, rng, Np=5, period=0.5):
+    q0 = am.inverse_kinematics([0.7, rng.uniform(-0.2, 0.2), rng.uniform(-0.15, 0.15)])
+    x0 = np.r_[q0, rng.uniform(-0.05, 0.05, 4)]
+    refs = am.fk(q0) + np.outer(np.arange(1, Np + 1) * period / 0.5, [0, 0.0125, 0])
+    oc = np.tile(np.array([[0.45, 0.05, 0.3], [0.1, -0.1, 0.3]]), (Np, 1, 1))
+    return x0, refs, oc
+
+
+@pytest.mark.parametrize("solver", ["sqp", "exact-sqp"])
+def test_sqp_and_ipopt_find_the_same_optimum(problems, solver):
+    """On sample problems each SQP and IPOPT agree: from the same cold start they mostly reach the
     same optimum, and each one's answer is a local optimum for the other (the NLP is non-convex,
-    so a cold start may land in another basin)."""
-    sqp, ipopt, am = problems
+    so a cold start may land in another basin). Costs agree to the SQP's tolerance."""
+    _, ipopt, am = problems
+    sqp = problems[0] if solver == "sqp" else NmpcProblem(am, NmpcConfig(solver=solver), 2)
     rng = np.random.default_rng(2)
     same = 0
     for _ in range(5):
-        q0 = am.inverse_kinematics([0.7, rng.uniform(-0.2, 0.2), rng.uniform(-0.15, 0.15)])
-        x0 = np.r_[q0, rng.uniform(-0.05, 0.05, 4)]
-        ee = am.fk(q0)
-        refs = ee + np.outer(np.arange(1, 6), [0, 0.0125, 0])
-        oc = np.tile(np.array([[0.45, 0.05, 0.3], [0.1, -0.1, 0.3]]), (5, 1, 1))
+        x0, refs, oc = _sample_problem(am, rng)
         p = sqp.parameters(x0, refs, oc, [0.05, 0.05], 10.0, 0.8)
         a = sqp.solve(p, np.zeros((1, 4)))
         b = ipopt.solve(p, np.zeros((1, 4)))
         assert a.found and b.found
         # IPOPT started at the SQP's answer stays there, and vice versa
-        assert ipopt.solve(p, a.u).cost == pytest.approx(a.cost, rel=1e-8)
-        assert sqp.solve(p, b.u).cost == pytest.approx(b.cost, rel=1e-8)
-        same += bool(np.allclose(a.u, b.u, atol=1e-2))
+        assert ipopt.solve(p, a.u).cost == pytest.approx(a.cost, rel=1e-6)
+        assert sqp.solve(p, b.u).cost == pytest.approx(b.cost, rel=1e-6)
+        # same basin: equal cost to the tolerance; the moves differ only along the nearly flat
+        # redundant direction (tens of millivolts at tol = 1e-6)
+        same += bool(a.cost == pytest.approx(b.cost, rel=2e-6) and np.allclose(a.u, b.u, atol=0.05))
     assert same >= 4
+
+
+def test_fast_solver_matches_ipopt_long_horizon_and_clearance_constraint():
+    """The condensed SQP at Np = Nc = 8 with a hard clearance constraint (min_clearance) finds
+    IPOPT's optimum from the same start: costs within 2e-6, constraints satisfied."""
+    am = ArmModel()
+    cfg = dict(period=0.25, Np=8, Nc=8, min_clearance=0.01)
+    fast = NmpcProblem(am, NmpcConfig(**cfg), 2)
+    ipopt = NmpcProblem(am, NmpcConfig(solver="ipopt", **cfg), 2)
+    rng = np.random.default_rng(5)
+    compared = 0
+    for _ in range(3):
+        x0, refs, _ = _sample_problem(am, rng, Np=8, period=0.25)
+        # one obstacle 4 cm from the forearm at the start, so the constraint can bind
+        pts = am.points(x0[:4])
+        mid = 0.5 * (pts[1] + pts[2]) + np.array([0.0, 0.0, 0.03 + 0.04 + 0.04])
+        oc = np.tile(np.array([mid, [0.1, -0.1, 0.3]]), (8, 1, 1))
+        p = fast.parameters(x0, refs, oc, [0.04, 0.05], 10.0, 0.8)
+        b = ipopt.solve(p, np.zeros((8, 4)))
+        if not b.found:  # the start may already make 1 cm unreachable: IPOPT says infeasible
+            continue
+        a = fast.solve(p, np.zeros((8, 4)))
+        assert a.found
+        assert a.cost == pytest.approx(b.cost, rel=2e-6, abs=1e-9)
+        assert np.all(a.clearance >= 0.01 - 1e-6)
+        assert np.all(np.abs(a.states[1:, 4:]) <= np.radians(400) + 1e-6)
+        compared += 1
+    assert compared >= 2
+
+
+def test_condensed_derivatives_equal_the_flat_nlp(problems):
+    """Cost, gradient, constraints and their Jacobian from the compiled condensed functions equal
+    CasADi's AD of the flat SX NLP; the VM (codegen off) gives the same numbers."""
+    import casadi as ca
+
+    fast, ipopt, am = problems
+    nlp = ipopt.nlp
+    flat = ca.Function("flat", [nlp["x"], nlp["p"]],
+                       [nlp["f"], ca.gradient(nlp["f"], nlp["x"]), nlp["g"],
+                        ca.jacobian(nlp["g"], nlp["x"])])
+    vm = NmpcProblem(am, NmpcConfig(codegen=False), 2)
+    assert fast.solver.compiled and not vm.solver.compiled
+    rng = np.random.default_rng(3)
+    x0, refs, oc = _sample_problem(am, rng)
+    p = fast.parameters(x0, refs, oc, [0.05, 0.05], 10.0, 0.8)
+    for _ in range(3):
+        u = rng.uniform(-10, 10, 4)
+        f, grad, g, jg = (np.asarray(v) for v in flat(u, p))
+        for pb in (fast, vm):
+            outs = [o.copy() for o in pb.solver._call("eval", u, p)]
+            assert outs[0][0] == pytest.approx(f.item(), rel=1e-12)
+            np.testing.assert_allclose(outs[1], grad.ravel(), rtol=1e-9, atol=1e-12)
+            np.testing.assert_allclose(outs[3].reshape(-1, 4), jg, rtol=1e-9, atol=1e-12)
+            # the QP's bounds are [lbx - u; lbg - g]
+            np.testing.assert_allclose(fast._lbg - outs[4][4:], g.ravel(), rtol=1e-9, atol=1e-12)
+            np.testing.assert_allclose(outs[4][:4], fast._lbx - u, rtol=1e-12)
+
+
+def test_compiled_solver_is_cached(tmp_path, monkeypatch):
+    """The second build of the same problem shape loads the cached library."""
+    from mjnmpc.control.condensed import CondensedSqp
+
+    monkeypatch.setenv("MJNMPC_CACHE", str(tmp_path))
+    am = ArmModel()
+    cfg = NmpcConfig(Np=3)
+    first = NmpcProblem(am, cfg, 1).solver
+    second = NmpcProblem(am, cfg, 1).solver
+    assert isinstance(first, CondensedSqp) and first.compiled and not first.cache_hit
+    assert second.cache_hit and second.library == first.library
+    assert list(tmp_path.glob("*.so")) == [first.library]
 
 
 def test_planner_distance_matches_plant(problems):

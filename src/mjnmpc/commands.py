@@ -166,6 +166,18 @@ def _cmd_render(args) -> int:
     return 0
 
 
+def _cmd_bench(args) -> int:
+    from mjnmpc.bench import format_table, run_benchmark
+
+    def say(msg):
+        sys.stderr.write(f"bench: {msg}\n")
+        sys.stderr.flush()
+
+    b = run_benchmark(quick=args.quick, progress=say)
+    print(json.dumps(b, indent=2) if args.json else format_table(b))
+    return 0
+
+
 def _video_options(p) -> None:
     p.add_argument("--speed", type=float, default=1.0, help="video playback speed (default 1 = real time)")
     p.add_argument("--width", type=int, default=640, help="frame width [px] (default 640)")
@@ -214,6 +226,12 @@ def register(sub) -> None:
     p.add_argument("--overwrite", action="store_true", help="replace an existing video")
     _video_options(p)
     p.set_defaults(func=_cmd_render)
+
+    p = sub.add_parser("bench", help="solver speed vs IPOPT, closed-loop throughput, build time, "
+                                     "render fps")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--quick", action="store_true", help="shorter runs (a smoke test, ~1 min)")
+    p.set_defaults(func=_cmd_bench)
 
     p = sub.add_parser("scenarios", help="list the bundled scenarios")
     p.set_defaults(func=_cmd_scenarios)

@@ -120,6 +120,7 @@ def simulate(scenario: Scenario, controller: Controller | None = None, *,
     invalid_commands = 0
     failures = 0
     status = "completed"
+    t_controller = t_plant = 0.0
     wall0 = time.perf_counter()
     def on_term(signum, frame):
         raise _Interrupt()
@@ -133,12 +134,14 @@ def simulate(scenario: Scenario, controller: Controller | None = None, *,
         for k in range(n_samples):
             # Sample times are k T exactly (MuJoCo's time accumulates rounding over steps).
             m = replace(plant.measure(), t=k * period)
+            tc = time.perf_counter()
             try:
                 v = np.asarray(controller.compute(m), dtype=float).ravel()
             except (KeyboardInterrupt, _Interrupt):
                 raise
             except Exception:  # a user controller may fail: contain it, count it, hold zero
                 v = np.full(4, np.nan)
+            t_controller += time.perf_counter() - tc
             info = getattr(controller, "last_info", None)
             if v.shape != (4,) or not np.all(np.isfinite(v)):
                 invalid_commands += 1
@@ -162,7 +165,9 @@ def simulate(scenario: Scenario, controller: Controller | None = None, *,
             rw = np.atleast_1d(np.asarray(getattr(info, "R", [np.nan]), dtype=float))
             rec["Q"].append(qw)
             rec["R"].append(rw)
+            tp = time.perf_counter()
             r = plant.hold(v, n_hold)
+            t_plant += time.perf_counter() - tp
             warnings += r["warnings"]
             clear = r["clearance"]
             collision_steps += int(np.sum(clear <= 0))
@@ -192,6 +197,9 @@ def simulate(scenario: Scenario, controller: Controller | None = None, *,
     log = _pack(rec, fine, scenario)
     metrics = _metrics(log, scenario, controller, status, collision_steps, min_clear, wall,
                        warnings, invalid_commands, failures)
+    solver = float(np.sum(log["solve_time"]))
+    metrics["wall_time_split_s"] = {"solver": solver, "controller_glue": max(t_controller - solver, 0.0),
+                                    "mujoco": t_plant, "loop_glue": max(wall - t_controller - t_plant, 0.0)}
     return RunResult(log=log, metrics=metrics, status=status, plant_mjb=plant.to_mjb())
 
 

@@ -45,7 +45,11 @@ from mjnmpc.model.distance import capsule_sphere_distance, soft_min
 
 __all__ = ["CondensedSqp", "cache_dir", "CFLAGS"]
 
-CFLAGS = ("-O1", "-shared", "-fPIC")  # -O2 compiles 40 % slower here for no measurable gain
+# -O3 -march=native: 15 us per evaluation at the paper's shape vs 22 us with -O1, for +0.7 s of
+# compile time. The cache key includes the CPU model, so a cache is never shared across CPUs.
+CFLAGS = ("-O3", "-march=native", "-shared", "-fPIC")
+DAQP_NONCONVEX = -5  # DAQP's exit flag for a Hessian that is not positive definite
+SMALL = 12  # up to this many decision variables the Hessian is condensed in C (n x n output)
 
 
 def cache_dir() -> Path:
@@ -54,6 +58,55 @@ def cache_dir() -> Path:
         return Path(os.environ["MJNMPC_CACHE"])
     base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
     return Path(base) / "mjnmpc"
+
+
+def _cpu_model() -> str:
+    import platform
+
+    try:
+        with open("/proc/cpuinfo") as fh:
+            for line in fh:
+                if line.startswith("model name") or line.startswith("flags"):
+                    return line + platform.machine()
+    except OSError:
+        pass
+    return platform.processor() + platform.machine()
+
+
+def _newton_step(n: int, m: int) -> ca.Function:
+    """(H, grad, lo, hi, J^T) -> (d, min pivot, predicted decrease, bound excess) for the QP
+    min g'd + d'Hd/2 s.t. lo <= [d; J d] <= hi.
+
+    d = -H^-1 g by an LDL^T factorisation without pivoting; ``min pivot`` = min_k D_k / max_k
+    H_kk is > 0 iff H is positive definite (the first non-positive pivot makes the minimum
+    non-positive, or NaN). If H is positive definite and d satisfies every bound (excess 0),
+    d *is* the QP's solution and no QP solver is needed.
+    """
+    h = ca.SX.sym("H", n, n)
+    gr = ca.SX.sym("g", n)
+    lo = ca.SX.sym("lo", n + m)
+    hi = ca.SX.sym("hi", n + m)
+    jt = ca.SX.sym("JT", n, m)
+    L = [[ca.SX(0)] * n for _ in range(n)]
+    D = []
+    for j in range(n):
+        dj = h[j, j] - sum((L[j][k] ** 2 * D[k] for k in range(j)), ca.SX(0))
+        D.append(dj)
+        for i in range(j + 1, n):
+            L[i][j] = (h[i, j] - sum((L[i][k] * L[j][k] * D[k] for k in range(j)), ca.SX(0))) / dj
+    y = []  # L y = -g
+    for i in range(n):
+        y.append(-gr[i] - sum((L[i][k] * y[k] for k in range(i)), ca.SX(0)))
+    z = [yi / di for yi, di in zip(y, D)]  # D z = y
+    d = [ca.SX(0)] * n  # L^T d = z
+    for i in reversed(range(n)):
+        d[i] = z[i] - sum((L[k][i] * d[k] for k in range(i + 1, n)), ca.SX(0))
+    d = ca.vertcat(*d)
+    pivot = ca.mmin(ca.vertcat(*D)) / ca.mmax(ca.diag(h))
+    predicted = -(ca.dot(gr, d) + 0.5 * ca.dot(d, h @ d))
+    zall = ca.vertcat(d, jt.T @ d) if m else d
+    excess = ca.mmax(ca.vertcat(ca.fmax(zall - hi, 0), ca.fmax(lo - zall, 0)))
+    return ca.Function("newton_step", [h, gr, lo, hi, jt], [d, pivot, predicted, excess])
 
 
 def _compiler() -> str | None:
@@ -67,19 +120,24 @@ class CondensedSqp:
         model: The planner's `ArmModel`.
         config: The `NmpcConfig`.
         n_obstacles: Number of sphere obstacles.
+        lbx, ubx, lbg, ubg: The bounds (baked into the generated code: the violation measure
+            and the QP's shifted bounds are computed there).
         compile: Generate and compile C (cached); False runs the CasADi VM.
         max_iter, tol: Iteration limit; stop when the constraint violation is below ``tol``
             and the QP's predicted decrease is below ``tol * (1 + |f|)`` (or the step's
             infinity norm below ``tol`` [V]).
     """
 
-    def __init__(self, model, config, n_obstacles: int, *, compile: bool = True,
-                 max_iter: int = 50, tol: float = 1e-8) -> None:
+    def __init__(self, model, config, n_obstacles: int, lbx, ubx, lbg, ubg, *,
+                 compile: bool = True, max_iter: int = 50, tol: float = 1e-6) -> None:
         self.config = config
+        self._bounds_x = (np.asarray(lbx, dtype=float), np.asarray(ubx, dtype=float))
+        self._bounds_g = (np.asarray(lbg, dtype=float), np.asarray(ubg, dtype=float))
         self.n_obs = int(n_obstacles)
         self.max_iter = int(max_iter)
         self.tol = float(tol)
         self.n = 4 * config.Nc
+        self.small = self.n <= SMALL
         t0 = time.perf_counter()
         self._eval, self._fg, self._traj = self._build(model)
         self.compiled = False
@@ -88,7 +146,8 @@ class CondensedSqp:
         if compile:
             self._compile()
         self.build_time = time.perf_counter() - t0
-        self.m = int(self._eval.size1_out(3))
+        self.m = int(self._eval.size1_out(4)) - self.n
+        self._eye = np.eye(self.n)
         self._bind()
 
     # -- symbolic pieces -----------------------------------------------------------------------
@@ -162,6 +221,7 @@ class CondensedSqp:
         # with sensitivities: f, grad, g, dg/du, and per stage S_q,j = dq_j/du and d2 l_j/dq2
         x, S = x0, ca.MX(8, nd)  # structurally zero: causality keeps S_j's later columns empty
         f, grad, g, jg, sqs, hqs = 0, ca.MX.zeros(nd, 1), [], [], [], []
+        hess = ca.MX.zeros(nd, nd)
         with_clear = cfg.min_clearance is not None and n_obs > 0
         for j in range(Np):
             c = min(j, Nc - 1)
@@ -176,15 +236,36 @@ class CondensedSqp:
             sq = S[:4, :]
             f = f + lj
             grad = grad + sq.T @ gq
-            sqs.append(ca.densify(sq))
-            hqs.append(hq)
+            if self.small:
+                hess = hess + sq.T @ hq @ sq
+            else:
+                sqs.append(ca.densify(sq))
+                hqs.append(hq)
             g.append(x[4:])  # Eq. (14)
             jg.append(S[4:, :])
             if with_clear:
                 g.append(dj)
                 jg.append(jdj @ sq)
         g, jg = ca.vertcat(*g), ca.vertcat(*jg)
-        ev = ca.Function("nmpc_eval", [U, P], [f, grad, g, jg, ca.vertcat(*sqs), ca.horzcat(*hqs)])
+        lbg, ubg = (ca.DM(b) for b in self._bounds_g)
+
+        def violation(gg):  # l1 constraint violation, for the merit function
+            return ca.sum1(ca.fmax(gg - ubg, 0) + ca.fmax(lbg - gg, 0)) if gg.numel() else ca.MX(0)
+
+        # Small problems condense the exact stage Hessians here (the numpy side projects the
+        # n x n sum if it is not positive definite); larger ones project each 4 x 4 stage
+        # Hessian first (batched in numpy). The transposed Jacobian's column-major buffer is
+        # the row-major (m, n) array DAQP takes.
+        lbx, ubx = (ca.DM(b) for b in self._bounds_x)
+        qp_lo = ca.vertcat(lbx - U, lbg - g)  # the QP's bounds on the step
+        qp_hi = ca.vertcat(ubx - U, ubg - g)
+        if self.small:
+            lev = 1e-9 * ca.fabs(ca.trace(hess)) / nd + 1e-12  # Levenberg term: R = 0 is flat
+            hreg = hess + lev * ca.DM.eye(nd)
+            hout = [hreg, *_newton_step(nd, g.numel())(hreg, grad, qp_lo, qp_hi, jg.T)]
+        else:
+            hout = [ca.vertcat(*sqs), ca.horzcat(*hqs)]
+        ev = ca.Function("nmpc_eval", [U, P], [f, grad, violation(g), jg.T, qp_lo, qp_hi, *hout])
 
         # without: f, g (line search) and the trajectory (prediction, clearance)
         x, f, g2, xs, clear = x0, 0, [], [x0], []
@@ -198,7 +279,7 @@ class CondensedSqp:
             if with_clear:
                 g2.append(dj)
             clear.append(cl)
-        fg = ca.Function("nmpc_fg", [U, P], [f, ca.vertcat(*g2)])
+        fg = ca.Function("nmpc_fg", [U, P], [f, violation(ca.vertcat(*g2))])
         traj = ca.Function("nmpc_traj", [U, P], [ca.horzcat(*xs).T, ca.vertcat(*clear), f])
         return ev, fg, traj
 
@@ -215,7 +296,8 @@ class CondensedSqp:
                 cg.add(fn)
             cg.generate(tmp + os.sep)
             src = Path(tmp, "nmpc_solver.c").read_bytes()
-            key = hashlib.sha256(src + " ".join(CFLAGS).encode() + ca.__version__.encode()).hexdigest()[:20]
+            key = hashlib.sha256(src + " ".join(CFLAGS).encode() + ca.__version__.encode()
+                                 + _cpu_model().encode()).hexdigest()[:20]
             lib = cache_dir() / f"nmpc_{key}.so"
             if lib.is_file():
                 self.cache_hit = True
@@ -242,91 +324,137 @@ class CondensedSqp:
 
     # -- evaluation ----------------------------------------------------------------------------
     def _bind(self) -> None:
-        """Zero-copy calls: CasADi's function buffers read and write these numpy arrays."""
+        """Zero-copy calls: CasADi function buffers read and write these numpy arrays. ``eval``
+        has two output sets, so a trial point's outputs do not overwrite the current ones."""
         self._calls = {}
-        for name, fn in (("eval", self._eval), ("fg", self._fg), ("traj", self._traj)):
-            buf, trigger = fn.buffer()
-            ins = [np.zeros(fn.numel_in(i)) for i in range(fn.n_in())]
-            outs = [np.zeros(fn.numel_out(i)) for i in range(fn.n_out())]
-            for i, a in enumerate(ins):
-                buf.set_arg(i, memoryview(a))
-            for i, a in enumerate(outs):
-                buf.set_res(i, memoryview(a))
-            self._calls[name] = (buf, trigger, ins, outs)
+        for name, fn, copies in (("eval", self._eval, 2), ("fg", self._fg, 1), ("traj", self._traj, 1)):
+            sets = []
+            for _ in range(copies):
+                buf, trigger = fn.buffer()
+                ins = [np.zeros(fn.numel_in(i)) for i in range(fn.n_in())]
+                outs = [np.zeros(fn.numel_out(i)) for i in range(fn.n_out())]
+                for i, a in enumerate(ins):
+                    buf.set_arg(i, memoryview(a))
+                for i, a in enumerate(outs):
+                    buf.set_res(i, memoryview(a))
+                sets.append((buf, trigger, ins, outs))
+            self._calls[name] = sets
 
-    def _call(self, name, u, p):
-        buf, trigger, ins, outs = self._calls[name]
+    def _call(self, name, u, p=None, which: int = 0):
+        _, trigger, ins, outs = self._calls[name][which]
         ins[0][:] = u
-        ins[1][:] = p
+        if p is not None:
+            ins[1][:] = p
         trigger()
         return outs
+
+    def _set_parameters(self, p) -> None:
+        for sets in self._calls.values():
+            for _, _, ins, _ in sets:
+                ins[1][:] = p
 
     def trajectory(self, u, p) -> tuple[np.ndarray, np.ndarray, float]:
         """Predicted states (Np+1, 8), minimum clearance per step (Np,) and cost."""
         xs, cl, f = self._call("traj", np.asarray(u, float).ravel(), p)
         return xs.reshape(8, -1).T.copy(), cl.copy(), float(f[0])
 
-    def _hessian(self, sq, hq) -> np.ndarray:
-        """sum_j S_q,j^T [d2 l_j/dq2]_+ S_q,j: each stage Hessian projected onto the PSD cone
-        (eigenvalues clipped at 0), then condensed."""
-        Np, n = self.config.Np, self.n
-        s = sq.reshape(n, 4 * Np).T.reshape(Np, 4, n)
-        h = hq.reshape(4 * Np, 4).reshape(Np, 4, 4)  # symmetric blocks: layout-free
-        lam, vec = np.linalg.eigh(h)
-        hc = (vec * np.maximum(lam, 0.0)[:, None, :]) @ vec.transpose(0, 2, 1)
-        return s.reshape(4 * Np, n).T @ (hc @ s).reshape(4 * Np, n)
+    def _hessian(self, outs) -> np.ndarray:
+        """The QP's Hessian: the exact stage Hessians d2 l_j / dq_j2, convexified.
 
-    @staticmethod
-    def _violation(g, lbg, ubg) -> float:
-        return float(np.sum(np.maximum(0, g - ubg)) + np.sum(np.maximum(0, lbg - g)))
+        Small n: H = sum_j S_q,j^T (d2 l_j/dq2) S_q,j + a tiny Levenberg term, from C, with
+        its Newton step (`_newton_step`); the caller projects H (eigenvalues clipped) only if
+        it is not positive definite.
+        Large n: each 4 x 4 stage Hessian is projected onto the PSD cone, then condensed, plus
+        the Levenberg term (R = 0 leaves the redundant direction flat)."""
+        n = self.n
+        if self.small:
+            return outs[6].reshape(n, n)  # symmetric: layout-free
+        Np = self.config.Np
+        s = outs[6].reshape(n, 4 * Np).T.reshape(Np, 4, n)  # CasADi is column-major
+        hq = outs[7].reshape(4 * Np, 4).reshape(Np, 4, 4)  # symmetric blocks
+        lam, vec = np.linalg.eigh(hq)
+        hc = (vec * np.maximum(lam, 0.0)[:, None, :]) @ vec.transpose(0, 2, 1)
+        h = s.reshape(4 * Np, n).T @ (hc @ s).reshape(4 * Np, n)
+        return h + (1e-9 * max(float(np.trace(h)) / n, 1e-12) + 1e-12) * self._eye
+
+    def _project(self, h) -> np.ndarray:
+        lam, vec = np.linalg.eigh(h)
+        top = max(float(np.abs(lam).max()), 1e-12)
+        return (vec * np.maximum(lam, 1e-9 * top)) @ vec.T
 
     def solve(self, x0, p, lbx, ubx, lbg, ubg) -> SqpResult:
-        """min f(u; p) s.t. lbx <= u <= ubx, lbg <= g(u; p) <= ubg, from ``x0``."""
+        """min f(u; p) s.t. lbx <= u <= ubx, lbg <= g(u; p) <= ubg, from ``x0``.
+
+        Each iteration: one evaluation with derivatives, one QP, a full step tried with the
+        next evaluation (kept if the l1 merit decreases enough), else backtracking on the
+        cheap cost-and-violation function. The bounds are those the solver was built with
+        (compiled in); the arguments are kept for `SqpSolver`'s interface.
+        """
         import daqp
 
-        n, m = self.n, self.m
-        u = np.clip(np.asarray(x0, dtype=float).ravel(), lbx, ubx)
-        p = np.asarray(p, dtype=float).ravel()
+        n, m, tol = self.n, self.m, self.tol
+        lo, hi = self._bounds_x
+        u = np.clip(np.asarray(x0, dtype=float).ravel(), lo, hi)
+        self._set_parameters(np.asarray(p, dtype=float).ravel())
         mu = 10.0
-        f = np.nan
         sense = np.zeros(n + m, dtype=np.int32)
+        cur = 0
+        outs = self._call("eval", u, None, cur)
+        f = float(outs[0][0])
         for it in range(1, self.max_iter + 1):
-            fo, grad, g, jg, sq, hq = self._call("eval", u, p)
-            f = float(fo[0])
-            if not (math.isfinite(f) and np.all(np.isfinite(grad)) and np.all(np.isfinite(hq))):
+            if not math.isfinite(f):
                 return SqpResult(u, False, it, "non-finite function value", f)
-            a = jg.reshape(n, m).T  # CasADi is column-major
-            hess = self._hessian(sq, hq)
-            hreg = hess + (1e-9 * max(float(np.trace(hess)) / n, 1e-12) + 1e-12) * np.eye(n)
-            bu = np.concatenate([ubx - u, ubg - g])
-            bl = np.concatenate([lbx - u, lbg - g])
-            d, _, flag, info = daqp.solve(hreg, grad, np.ascontiguousarray(a), bu, bl, sense)
-            if flag < 1 or not np.all(np.isfinite(d)):
-                return SqpResult(u, False, it, f"QP failed (DAQP exit flag {flag})", f)
-            lam = info["lam"]
-            sense = (lam != 0).astype(np.int32)  # warm-start the next QP's active set
-            if m:
-                mu = max(mu, 2.0 * float(np.abs(lam[n:]).max()))
-            viol = self._violation(g, lbg, ubg)
-            # Stop on the QP's predicted decrease, not on the step: with R = 0 the redundant
-            # direction is flat, and the step along it need not vanish at the optimum.
-            predicted = -(float(grad @ d) + 0.5 * float(d @ hess @ d))
-            if viol <= self.tol and (predicted <= self.tol * (1.0 + abs(f))
-                                     or np.abs(d).max() <= self.tol):
+            grad, viol = outs[1], float(outs[2][0])
+            h = self._hessian(outs)
+            a = outs[3].reshape(m, n)
+            if self.small and outs[8][0] > 1e-12 and outs[10][0] <= 1e-12:
+                # H positive definite and its Newton step within every bound: the QP's solution
+                d, fval = outs[7], -float(outs[9][0])
+                sense[:] = 0
+            else:
+                # DAQP does not always notice a slightly indefinite H: the LDL pivots (from C) do
+                if self.small and not outs[8][0] > 1e-12:
+                    h = self._project(h)
+                d, fval, flag, info = daqp.solve(h, grad, a, outs[5], outs[4], sense)
+                if flag == DAQP_NONCONVEX:
+                    h = self._project(h)
+                    d, fval, flag, info = daqp.solve(h, grad, a, outs[5], outs[4], sense)
+                if (flag < 1 or not math.isfinite(fval)) and sense.any():
+                    # a stale warm-start active set can be degenerate: solve cold
+                    sense[:] = 0
+                    d, fval, flag, info = daqp.solve(h, grad, a, outs[5], outs[4], sense)
+                if flag < 1 or not math.isfinite(fval):
+                    return SqpResult(u, False, it, f"QP failed (DAQP exit flag {flag})", f)
+                lam = info["lam"]
+                sense = (lam != 0).astype(np.int32)  # warm-start the next QP's active set
+                if m:
+                    mu = max(mu, 2.0 * float(np.abs(lam[n:]).max()))
+            # Stop on the QP's predicted decrease -(g'd + d'Hd/2), not on the step: with R = 0
+            # the redundant direction is flat, and the step along it need not vanish.
+            if viol <= tol and -fval <= tol * (1.0 + abs(f)):
                 return SqpResult(u, True, it, "Solve_Succeeded", f)
             merit = f + mu * viol
-            slope = float(grad @ d) - mu * viol
-            alpha = 1.0
+            slope = min(float(grad @ d) - mu * viol, 0.0)
+            ut = np.minimum(np.maximum(u + d, lo), hi)
+            trial = self._call("eval", ut, None, 1 - cur)
+            ft = float(trial[0][0])
+            mt = ft + mu * float(trial[2][0])
+            if math.isfinite(mt) and mt <= merit + 1e-4 * slope:
+                u, f, outs, cur = ut, ft, trial, 1 - cur
+                continue
+            alpha = 0.5
             for _ in range(30):
-                ut = np.clip(u + alpha * d, lbx, ubx)
-                ft, gt = self._call("fg", ut, p)
-                mt = float(ft[0]) + mu * self._violation(gt, lbg, ubg)
-                if math.isfinite(mt) and mt <= merit + 1e-4 * alpha * min(slope, 0.0):
+                ut = np.minimum(np.maximum(u + alpha * d, lo), hi)
+                ft_, vt = self._call("fg", ut)
+                mt = float(ft_[0]) + mu * float(vt[0])
+                if math.isfinite(mt) and mt <= merit + 1e-4 * alpha * slope:
                     break
                 alpha *= 0.5
             else:
-                if np.abs(d).max() <= 1e3 * self.tol and viol <= self.tol:
+                if float(np.abs(d).max()) <= 1e3 * tol and viol <= tol:
                     return SqpResult(u, True, it, "Solve_Succeeded (no further decrease)", f)
                 return SqpResult(u, False, it, "line search failed", f)
             u = ut
+            outs = self._call("eval", u, None, cur)
+            f = float(outs[0][0])
         return SqpResult(u, False, self.max_iter, "Maximum_Iterations_Exceeded", f)

@@ -53,7 +53,9 @@ class NmpcConfig:
         codegen: Compile the ``sqp`` solver's functions to C (cached); False runs them in
             CasADi's virtual machine.
         max_iter: Solver iteration limit.
-        tol: Solver tolerance.
+        tol: Solver tolerance. For the SQPs: stop when the QP's predicted decrease is below
+            tol (1 + |f|) -- 1e-6 is a voltage step of about a millivolt here. For IPOPT: its
+            ``tol`` (IPOPT's default is 1e-8; the benchmark's baseline uses IPOPT's defaults).
         time_budget: Optional wall-time limit per solve [s]; past it the solve counts as
             failed and the fallback is applied.
     """
@@ -74,7 +76,7 @@ class NmpcConfig:
     solver: str = "sqp"
     codegen: bool = True
     max_iter: int = 50
-    tol: float = 1e-8
+    tol: float = 1e-6
     time_budget: float | None = None
 
     def __post_init__(self) -> None:
@@ -208,7 +210,8 @@ class NmpcProblem:
         if self.solver_name == "sqp":
             from mjnmpc.control.condensed import CondensedSqp
 
-            self.solver = CondensedSqp(self.model, cfg, n_obs, compile=cfg.codegen,
+            self.solver = CondensedSqp(self.model, cfg, n_obs, self._lbx, self._ubx, self._lbg,
+                                       self._ubg, compile=cfg.codegen,
                                        max_iter=cfg.max_iter, tol=cfg.tol)
             self.nlp = None
         else:

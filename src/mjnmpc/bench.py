@@ -1,0 +1,238 @@
+"""``mjnmpc bench``: solver speed against CasADi + IPOPT on the same NLPs, closed-loop throughput,
+solver build time, memory and render throughput -- measured side by side in one process.
+
+How the comparison is made: the closed loop runs with the project's solver and every NLP it
+solves is recorded (parameters and warm start). IPOPT (CasADi defaults, exact Hessian, the flat
+SX NLP with the dynamics inlined) then solves exactly those instances from the same warm starts.
+Per-sample times for the fuzzy controller are the sum over its inner solves, for both.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import resource
+import subprocess
+import sys
+import tempfile
+import time
+
+import numpy as np
+
+__all__ = ["run_benchmark", "format_table"]
+
+PAPER = ("paper-workspace", "paper-on-path")
+EXTENDED_SETS = ["controller.period=0.1", "controller.Np=20", "controller.Nc=20"]
+
+
+def _stats(ms) -> dict:
+    ms = np.asarray(ms, dtype=float)
+    return {"median": float(np.median(ms)), "p95": float(np.percentile(ms, 95)),
+            "max": float(ms.max()), "n": int(ms.size)}
+
+
+@contextlib.contextmanager
+def _recording():
+    """Record every NmpcProblem.solve: (sample index, config, n_obs, p, u_init, solution)."""
+    from mjnmpc.control.nmpc import NmpcController, NmpcProblem
+
+    rec, sample = [], {"k": -1}
+    solve, compute = NmpcProblem.solve, NmpcController.compute
+
+    def rec_solve(self, p, u_init):
+        sol = solve(self, p, u_init)
+        rec.append((sample["k"], self.config, self.n_obstacles, np.array(p), np.array(u_init), sol))
+        return sol
+
+    def rec_compute(self, m):
+        sample["k"] += 1
+        return compute(self, m)
+
+    NmpcProblem.solve, NmpcController.compute = rec_solve, rec_compute
+    try:
+        yield rec
+    finally:
+        NmpcProblem.solve, NmpcController.compute = solve, compute
+
+
+def _closed_loop(names, sets=(), controller=None):
+    from mjnmpc.scenario import load_scenario
+    from mjnmpc.sim import simulate
+
+    results, records = [], []
+    for name in names:
+        over = list(sets) + ([f'controller.kind="{controller}"'] if controller else [])
+        with _recording() as rec:
+            results.append(simulate(load_scenario(name, over)))
+        records.append(rec)
+    return results, records
+
+
+def _ipopt_replay(records, every: int = 1):
+    """Solve the recorded instances with IPOPT; per-sample times [ms] and optimum agreement."""
+    from dataclasses import replace
+
+    from mjnmpc.control.nmpc import NmpcProblem
+    from mjnmpc.model import ArmModel
+
+    problems, times, ours, gaps, du = {}, [], [], [], []
+    model = None
+    for rec in records:
+        by_sample: dict[int, list] = {}
+        for item in rec:
+            by_sample.setdefault(item[0], []).append(item)
+        for k in sorted(by_sample)[::every]:
+            t_i = t_o = 0.0
+            for _, cfg, n_obs, p, u0, sol in by_sample[k]:
+                key = (cfg, n_obs)
+                if key not in problems:
+                    model = model or ArmModel()
+                    # IPOPT's own defaults: tol 1e-8, max_iter 3000
+                    problems[key] = NmpcProblem(model, replace(cfg, solver="ipopt", tol=1e-8,
+                                                               max_iter=3000), n_obs)
+                ref = problems[key].solve(p, u0)
+                t_i += ref.solve_time
+                t_o += sol.solve_time
+                if ref.found and sol.found:
+                    gaps.append((sol.cost - ref.cost) / max(abs(ref.cost), 1e-12))
+                    du.append(float(np.abs(sol.u - ref.u).max()))
+            times.append(1e3 * t_i)
+            ours.append(1e3 * t_o)
+    return times, ours, gaps, du
+
+
+def _solver_section(results, records, ipopt_every: int):
+    ours = np.concatenate([r.log["solve_time"] for r in results]) * 1e3
+    iters = np.concatenate([r.log["iterations"] for r in results])
+    ip, ours_sub, gaps, du = _ipopt_replay(records, ipopt_every)
+    out = {"solve_ms": _stats(ours), "iterations": {"median": float(np.median(iters)),
+                                                      "max": int(iters.max())},
+           "ipopt_ms": _stats(ip),
+           "speedup": float(np.median(ip) / np.median(ours_sub)),
+           "same_optimum": {"instances": len(gaps),
+                            "median_rel_cost_gap": float(np.median(gaps)) if gaps else float("nan"),
+                            "max_rel_cost_gap": float(np.max(gaps)) if gaps else float("nan"),
+                            "max_du_V": float(np.max(du)) if du else float("nan")},
+           "failures": int(sum(r.metrics["solver_failures"] for r in results)),
+           "collisions": int(sum(r.metrics["collisions"] for r in results)),
+           "rms_tracking_error_mm": [1e3 * r.metrics["rms_tracking_error_m"] for r in results]}
+    return out
+
+
+_BUILD = """
+import json, time, sys
+t0 = time.perf_counter()
+from mjnmpc.model import ArmModel
+from mjnmpc.control.nmpc import NmpcConfig, NmpcProblem
+cfg = NmpcConfig(**json.loads(sys.argv[1]))
+pb = NmpcProblem(ArmModel(), cfg, 2)
+print(json.dumps({"s": time.perf_counter() - t0, "compiled": pb.solver.compiled,
+                  "cache_hit": pb.solver.cache_hit}))
+"""
+
+
+def _build_times(config: dict) -> dict:
+    """Solver build in a fresh process: with an empty cache, then with it warm."""
+    with tempfile.TemporaryDirectory() as cache:
+        env = dict(os.environ, MJNMPC_CACHE=cache)
+        out = []
+        for _ in range(2):
+            p = subprocess.run([sys.executable, "-c", _BUILD, json.dumps(config)], env=env,
+                               capture_output=True, text=True, check=True)
+            out.append(json.loads(p.stdout.strip().splitlines()[-1]))
+    return {"cold": out[0]["s"], "warm": out[1]["s"], "compiled": out[0]["compiled"],
+            "warm_cache_hit": out[1]["cache_hit"]}
+
+
+def _render_fps(duration: float) -> dict:
+    from mjnmpc.errors import RenderError
+
+    try:
+        from mjnmpc.render import choose_backend, render_log
+
+        backend = choose_backend()
+    except RenderError as exc:
+        return {"fps": None, "skipped": str(exc)}
+    from mjnmpc.scenario import load_scenario
+    from mjnmpc.sim import simulate, write_outputs
+
+    with tempfile.TemporaryDirectory() as tmp:
+        write_outputs(simulate(load_scenario("paper-workspace", [f"duration={duration!r}"])), tmp)
+        t0 = time.perf_counter()
+        render_log(tmp, os.path.join(tmp, "v.mp4"), width=640, height=480, fps=30)
+        wall = time.perf_counter() - t0
+    n = int(round(duration * 30))
+    return {"fps": n / wall, "frames": n, "size": [640, 480], "backend": backend,
+            "note": "end to end: replay, rasterise, read back, H.264 encode"}
+
+
+def run_benchmark(quick: bool = False, progress=None) -> dict:
+    """Every figure of the benchmark as one dict (see module doc)."""
+    say = progress or (lambda msg: None)
+    out: dict = {"machine": {"cpus": os.cpu_count(), "python": sys.version.split()[0]}}
+    with contextlib.suppress(Exception):
+        import platform
+
+        out["machine"]["cpu"] = platform.processor() or platform.machine()
+    import casadi
+    import mujoco
+
+    out["machine"]["casadi"], out["machine"]["mujoco"] = casadi.__version__, mujoco.__version__
+    sets_short = ["duration=20.0"] if quick else []
+
+    say("paper configuration, fixed weights (Np=5, Nc=1, T=0.5 s)")
+    res, recs = _closed_loop(PAPER, sets_short)
+    out["paper"] = _solver_section(res, recs, 4 if quick else 1)
+    out["closed_loop"] = {"scenario": PAPER[0], "realtime_factor": res[0].metrics["realtime_factor"],
+                          "sim_time_s": res[0].metrics["sim_time_s"],
+                          "wall_time_s": res[0].metrics["wall_time_s"],
+                          "share": {k: v / res[0].metrics["wall_time_s"]
+                                    for k, v in res[0].metrics["wall_time_split_s"].items()}}
+
+    say("paper configuration, fuzzy weights")
+    res, recs = _closed_loop(PAPER, sets_short, controller="fuzzy")
+    out["paper_fuzzy"] = _solver_section(res, recs, 4 if quick else 1)
+
+    say("extended configuration (Np=Nc=20, T=0.1 s, RK4 second-order model)")
+    res, recs = _closed_loop(PAPER[:1], EXTENDED_SETS + (["duration=10.0"] if quick else []))
+    out["extended"] = _solver_section(res, recs, 20 if quick else 5)
+    out["extended"]["ipopt_every_nth_sample"] = 20 if quick else 5
+
+    say("solver build time (fresh processes, empty then warm cache)")
+    out["build_s"] = _build_times({})
+    out["build_s"]["extended"] = _build_times({"period": 0.1, "Np": 20, "Nc": 20})
+
+    say("render throughput")
+    out["render"] = _render_fps(4.0 if quick else 20.0)
+    out["memory"] = {"peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+                     "peak_child_rss_mb": resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024}
+    return out
+
+
+def format_table(b: dict) -> str:
+    rows = [f"machine: {b['machine']}", "",
+            f"{'configuration':<14} {'ours median':>11} {'p95':>7} {'max':>7} {'iters':>5} "
+            f"{'IPOPT median':>12} {'p95':>8} {'max':>8} {'speedup':>8} {'cost gap':>9}  [ms]"]
+    for key in ("paper", "paper_fuzzy", "extended"):
+        s = b[key]
+        o, i = s["solve_ms"], s["ipopt_ms"]
+        rows.append(f"{key:<14} {o['median']:>11.3f} {o['p95']:>7.2f} {o['max']:>7.2f} "
+                    f"{s['iterations']['median']:>5.0f} {i['median']:>12.2f} {i['p95']:>8.2f} "
+                    f"{i['max']:>8.2f} {s['speedup']:>7.0f}x {s['same_optimum']['max_rel_cost_gap']:>9.1e}")
+    cl = b["closed_loop"]
+    share = ", ".join(f"{k} {100 * v:.0f} %" for k, v in cl["share"].items())
+    bs = b["build_s"]
+    r = b["render"]
+    rows += ["",
+             f"closed loop {cl['scenario']}: {cl['realtime_factor']:.0f}x real time "
+             f"({cl['sim_time_s']:.0f} s in {cl['wall_time_s']:.2f} s; {share})",
+             f"solver build: cold {bs['cold']:.2f} s, warm {bs['warm']:.2f} s (paper); "
+             f"cold {bs['extended']['cold']:.2f} s, warm {bs['extended']['warm']:.2f} s (extended)",
+             "render: " + (f"{r['fps']:.0f} frames/s at 640x480 ({r['backend']}, {r['note']})"
+                           if r.get("fps") else f"skipped ({r.get('skipped')})"),
+             f"memory: peak RSS {b['memory']['peak_rss_mb']:.0f} MB (children "
+             f"{b['memory']['peak_child_rss_mb']:.0f} MB)",
+             "cost gap: max relative difference of our optimum's cost from IPOPT's on the same "
+             "instances (negative: ours lower)"]
+    return "\n".join(rows)
