@@ -111,6 +111,7 @@ def _solver_section(results, records, ipopt_every: int):
            "ipopt_ms": _stats(ip),
            "speedup": float(np.median(ip) / np.median(ours_sub)),
            "same_optimum": {"instances": len(gaps),
+                            "share_within_1e-5": float(np.mean(np.abs(gaps) <= 1e-5)) if gaps else float("nan"),
                             "median_rel_cost_gap": float(np.median(gaps)) if gaps else float("nan"),
                             "max_rel_cost_gap": float(np.max(gaps)) if gaps else float("nan"),
                             "max_du_V": float(np.max(du)) if du else float("nan")},
@@ -213,13 +214,13 @@ def run_benchmark(quick: bool = False, progress=None) -> dict:
 def format_table(b: dict) -> str:
     rows = [f"machine: {b['machine']}", "",
             f"{'configuration':<14} {'ours median':>11} {'p95':>7} {'max':>7} {'iters':>5} "
-            f"{'IPOPT median':>12} {'p95':>8} {'max':>8} {'speedup':>8} {'cost gap':>9}  [ms]"]
+            f"{'IPOPT median':>12} {'p95':>8} {'max':>8} {'speedup':>8} {'same opt':>9}  [ms]"]
     for key in ("paper", "paper_fuzzy", "extended"):
         s = b[key]
         o, i = s["solve_ms"], s["ipopt_ms"]
         rows.append(f"{key:<14} {o['median']:>11.3f} {o['p95']:>7.2f} {o['max']:>7.2f} "
                     f"{s['iterations']['median']:>5.0f} {i['median']:>12.2f} {i['p95']:>8.2f} "
-                    f"{i['max']:>8.2f} {s['speedup']:>7.0f}x {s['same_optimum']['max_rel_cost_gap']:>9.1e}")
+                    f"{i['max']:>8.2f} {s['speedup']:>7.0f}x {100 * s['same_optimum']['share_within_1e-5']:>8.1f}%")
     cl = b["closed_loop"]
     share = ", ".join(f"{k} {100 * v:.0f} %" for k, v in cl["share"].items())
     bs = b["build_s"]
@@ -233,6 +234,6 @@ def format_table(b: dict) -> str:
                            if r.get("fps") else f"skipped ({r.get('skipped')})"),
              f"memory: peak RSS {b['memory']['peak_rss_mb']:.0f} MB (children "
              f"{b['memory']['peak_child_rss_mb']:.0f} MB)",
-             "cost gap: max relative difference of our optimum's cost from IPOPT's on the same "
-             "instances (negative: ours lower)"]
+             "same opt: share of the replayed instances where our optimum's cost is within 1e-5 "
+             "(relative) of IPOPT's; the rest are other local optima of a non-convex NLP"]
     return "\n".join(rows)

@@ -1,0 +1,138 @@
+"""Property-based: random and mutated scenario files either run or are rejected with exit 2 and
+one line naming the problem -- never a traceback."""
+
+import contextlib
+import io
+import json
+import math
+import tempfile
+from pathlib import Path
+
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from mjnmpc.cli import main
+from mjnmpc.scenario import bundled_scenarios
+
+try:
+    import tomllib
+except ModuleNotFoundError:  # Python < 3.11
+    import tomli as tomllib
+
+BASE = tomllib.loads(Path(bundled_scenarios()["paper-workspace"]).read_text())
+BASE["duration"] = 1.0  # two samples: every run that passes validation stays short
+
+
+def _toml_value(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, float):
+        return "nan" if math.isnan(v) else ("inf" if v > 0 else "-inf") if math.isinf(v) else repr(v)
+    if isinstance(v, str):
+        return json.dumps(v)
+    if isinstance(v, list):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    if isinstance(v, dict):
+        return "{ " + ", ".join(f"{json.dumps(k)} = {_toml_value(x)}" for k, x in v.items()) + " }"
+    raise TypeError(v)
+
+
+def to_toml(doc: dict) -> str:
+    """A TOML document with every table inline (enough for any structure we generate)."""
+    return "".join(f"{json.dumps(k)} = {_toml_value(v)}\n" for k, v in doc.items())
+
+
+def _paths(node, prefix=()):
+    """Every key path in a nested dict/list document."""
+    items = node.items() if isinstance(node, dict) else enumerate(node) if isinstance(node, list) else ()
+    for k, v in items:
+        yield prefix + (k,)
+        yield from _paths(v, prefix + (k,))
+
+
+PATHS = sorted(_paths(BASE), key=str)
+# Values a careless hand (or a script) writes. No huge durations or tiny periods: a valid but
+# hour-long run would only test patience.
+ODD = st.sampled_from([-1, 0, 3, -0.5, 0.0, 0.25, 0.5, 2.0, float("nan"), float("inf"),
+                       -float("inf"), "x", "", "fuzzy", "fixed", "rk4", True, False, [], [0.1],
+                       [1, 2, 3], [0.7, 0.0, 0.15], ["a", "b", "c"], {}, {"centre": [0, 0, 0]},
+                       {"centre": [0.7, 0.2, 0.1], "radius": 0.03}])
+KEYS = st.sampled_from(["durration", "Np", "Q", "radius", "centre", "kind", "speed", "x"])
+
+
+def _mutate(doc, data):
+    import copy
+
+    doc = copy.deepcopy(doc)
+    for _ in range(data.draw(st.integers(1, 3))):
+        path = data.draw(st.sampled_from(PATHS))
+        parent = doc
+        try:
+            for k in path[:-1]:
+                parent = parent[k]
+            action = data.draw(st.sampled_from(["set", "delete", "add"]))
+            if action == "set":
+                parent[path[-1]] = data.draw(ODD)
+            elif action == "delete":
+                del parent[path[-1]]
+            elif isinstance(parent, dict):
+                parent[data.draw(KEYS)] = data.draw(ODD)
+        except (KeyError, IndexError, TypeError):
+            pass  # an earlier mutation removed or retyped this path
+    return doc
+
+
+def _run(text: str):
+    with tempfile.TemporaryDirectory() as tmp:
+        src = Path(tmp, "scenario.toml")
+        src.write_text(text)
+        out = Path(tmp, "out")
+        err = io.StringIO()
+        with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+            rc = main(["run", str(src), "--out", str(out), "--set", "controller.codegen=false"])
+        ran = (out / "log.npz").is_file() and (out / "metrics.json").is_file()
+        return rc, err.getvalue(), ran
+
+
+def _check(rc, stderr, ran):
+    if rc == 2:
+        lines = stderr.strip().splitlines()
+        assert len(lines) == 1 and lines[0].startswith("mjnmpc: error: "), stderr
+        assert ": got " in lines[0] or "expected" in lines[0], lines[0]
+    else:  # ran: completed (0) or ended on the failure-rate threshold (3), with outputs
+        assert rc in (0, 3) and ran, (rc, stderr)
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=list(HealthCheck))
+@given(st.data())
+def test_mutated_scenarios_run_or_fail_cleanly(data):
+    """Mutations of a valid scenario: changed values, deleted keys, unknown keys."""
+    _check(*_run(to_toml(_mutate(BASE, data))))
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=list(HealthCheck))
+@given(st.one_of(st.text(max_size=200), st.binary(max_size=100).map(lambda b: b.decode("latin-1"))))
+def test_random_text_is_rejected_cleanly(text):
+    """Arbitrary text is not a scenario: exit 2 with one line (or, by luck, a valid one)."""
+    _check(*_run(text))
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=list(HealthCheck))
+@given(st.text(min_size=0, max_size=40))
+def test_random_overrides_are_rejected_cleanly(item):
+    """``--set`` with arbitrary text: runs or exit 2 with one line."""
+    with tempfile.TemporaryDirectory() as tmp:
+        err = io.StringIO()
+        with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+            rc = main(["run", "free", "--out", str(Path(tmp, "o")), "--set", "duration=0.5",
+                       "--set", "controller.codegen=false", "--set", item])
+        _check(rc, err.getvalue(), (Path(tmp, "o") / "log.npz").is_file())
+
+
+def test_harness_runs_the_unmutated_scenario():
+    """The fuzz harness itself: the unmutated base runs and writes its outputs (so a rejection
+    above is the scenario's doing, not the harness's)."""
+    rc, stderr, ran = _run(to_toml(BASE))
+    assert rc == 0 and ran and stderr == ""
