@@ -132,6 +132,34 @@ def test_forced_solver_failure_falls_back_and_counts():
     assert np.all(np.isfinite(r.log["voltages"])) and np.all(np.abs(r.log["voltages"]) <= 24)
 
 
+def test_time_budget_overrun_falls_back_and_counts():
+    """A solve that exceeds controller.time_budget counts as failed and the fallback is applied;
+    past the failure-rate threshold the run ends with status 'failed', log intact."""
+    sc = load_scenario("free", ["duration=8.0", "controller.time_budget=1e-9"])
+    r = simulate(sc)
+    assert r.metrics["status"] == "failed" and r.metrics["solver_failures"] == r.metrics["samples"]
+    assert r.log["fallback"].all() and len(r.log["t"]) == r.metrics["samples"] >= 10
+    assert np.all(np.isfinite(r.log["voltages"]))
+
+
+def test_controller_returning_nan_is_contained():
+    """A controller whose command is NaN gets a zero-voltage hold, counted as invalid."""
+    from mjnmpc.control.base import Controller
+
+    class NaNs(Controller):
+        period = 0.5
+
+        def reset(self, task):
+            pass
+
+        def compute(self, m):
+            return np.full(4, np.nan)
+
+    r = simulate(load_scenario("free", ["duration=2.0"]), controller=NaNs())
+    assert r.metrics["status"] == "completed" and r.metrics["invalid_commands"] == 4
+    assert np.all(r.log["voltages"] == 0)
+
+
 def test_metrics_and_log_files(tmp_path, runs):
     """metrics.json holds the documented keys and log.npz the figure time series."""
     write_outputs(runs["free"], tmp_path)
