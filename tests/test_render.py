@@ -136,3 +136,17 @@ def test_reproduce_script_writes_every_case(tmp_path):
         names = {f.name for f in (tmp_path / case).iterdir()}
         assert {"path.png", "joint_positions.png", "weights.png", "video.mp4", "still.png"} <= names
     assert (tmp_path / "summary.md").read_text().count("| paper-") == 3
+
+
+def test_replay_uses_the_saved_plant(run_dir, recwarn):
+    """The replay loads the run's own compiled plant (plant.mjb.gz), not a rebuilt default."""
+    import mujoco
+
+    from mjnmpc.plot import load_log
+
+    m = render._model_for(run_dir, load_log(run_dir))
+    assert not [w for w in recwarn if issubclass(w.category, RuntimeWarning)]
+    names = {m.geom(i).name for i in range(m.ngeom)}
+    assert {"obstacle_0", "obstacle_1", "hand_collision"} <= names
+    assert m.nsensor == 6 and m.opt.timestep == pytest.approx(1e-3)
+    assert isinstance(m, mujoco.MjModel)

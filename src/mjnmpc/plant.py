@@ -32,15 +32,15 @@ def _first_line(exc: Exception) -> str:
 
 def build_model(arm: ArmParams = PAPER_ARM, obstacles: Sequence[SphereObstacle] = (),
                 *, timestep: float = 1e-3, mjcf_path: str | Path | None = None,
-                extra_geoms=None) -> mujoco.MjModel:
+                extra_geoms=None, shapes=()) -> mujoco.MjModel:
     """Compile the scene (see `build_spec`)."""
     return _compile(build_spec(arm, obstacles, timestep=timestep, mjcf_path=mjcf_path,
-                               extra_geoms=extra_geoms), mjcf_path)
+                               extra_geoms=extra_geoms, shapes=shapes), mjcf_path)
 
 
 def build_spec(arm: ArmParams = PAPER_ARM, obstacles: Sequence[SphereObstacle] = (),
                *, timestep: float = 1e-3, mjcf_path: str | Path | None = None,
-               extra_geoms=None) -> mujoco.MjSpec:
+               extra_geoms=None, shapes=()) -> mujoco.MjSpec:
     """The scene with ``obstacles`` as mocap spheres and one distance sensor per
     (link capsule, obstacle) pair.
 
@@ -51,6 +51,7 @@ def build_spec(arm: ArmParams = PAPER_ARM, obstacles: Sequence[SphereObstacle] =
         mjcf_path: A user scene to load instead of the generated one; it must contain the
             arm's named bodies, joints, actuators and collision geoms.
         extra_geoms: Optional callable ``(spec) -> None`` that adds more obstacle geoms.
+        shapes: `mjnmpc.shapes.ShapeObstacle`s (boxes, meshes) added as static geoms.
     """
     if mjcf_path is not None:
         path = Path(mjcf_path)
@@ -68,6 +69,8 @@ def build_spec(arm: ArmParams = PAPER_ARM, obstacles: Sequence[SphereObstacle] =
         body.add_geom(name=f"obstacle_{i}", type=mujoco.mjtGeom.mjGEOM_SPHERE,
                       size=[ob.radius, 0, 0], rgba=[0.85, 0.15, 0.15, 1.0],
                       contype=0, conaffinity=1)
+    for k, shape in enumerate(shapes):
+        shape.add_to_spec(spec, f"obstacle_shape_{k}")
     if extra_geoms is not None:
         extra_geoms(spec)
     obstacle_geoms = [g.name for g in spec.geoms if g.name.startswith("obstacle_")]
@@ -95,17 +98,19 @@ class Plant:
         obstacles: Sphere obstacles in the scene.
         timestep: Physics timestep [s].
         mjcf_path: Optional user scene (see `build_model`).
+        shapes: Static box and mesh obstacles (`mjnmpc.shapes`).
     """
 
     def __init__(self, arm: ArmParams = PAPER_ARM, obstacles: Sequence[SphereObstacle] = (),
                  *, timestep: float = 1e-3, mjcf_path: str | Path | None = None,
-                 extra_geoms=None) -> None:
+                 extra_geoms=None, shapes=()) -> None:
         if not (np.isfinite(timestep) and timestep > 0):
             raise ConfigError("plant.timestep", timestep, "a finite number > 0 [s]")
         self.arm = arm
         self.obstacles = tuple(obstacles)
+        self.shapes = tuple(shapes)
         self.spec = build_spec(arm, self.obstacles, timestep=timestep, mjcf_path=mjcf_path,
-                               extra_geoms=extra_geoms)
+                               extra_geoms=extra_geoms, shapes=self.shapes)
         self.model = _compile(self.spec, mjcf_path)
         self.data = mujoco.MjData(self.model)
         m = self.model

@@ -92,13 +92,22 @@ def _model_for(log_dir: Path, log: dict) -> mujoco.MjModel:
     mjb = log_dir / "plant.mjb.gz"
     if mjb.is_file():
         import gzip
+        import tempfile
 
         try:
-            vfs = mujoco.MjVFS()
-            vfs.add_from_buffer("plant.mjb", gzip.decompress(mjb.read_bytes()))
-            return mujoco.MjModel.from_binary_path("plant.mjb", vfs)
-        except Exception:  # another MuJoCo version's binary format: rebuild below
-            pass
+            data = gzip.decompress(mjb.read_bytes())
+        except (OSError, EOFError) as exc:
+            raise ConfigError("LOG_DIR", str(mjb), f"a readable plant.mjb.gz ({exc})") from None
+        with tempfile.TemporaryDirectory() as tmp:
+            path = Path(tmp, "plant.mjb")
+            path.write_bytes(data)
+            try:
+                return mujoco.MjModel.from_binary_path(str(path))
+            except Exception:  # another MuJoCo version's binary format: rebuild below
+                import warnings
+
+                warnings.warn(f"{mjb} is from another MuJoCo version: replaying the paper arm "
+                              "with the log's spheres instead", RuntimeWarning, stacklevel=2)
     from mjnmpc.obstacles import SphereObstacle
     from mjnmpc.plant import build_model
 

@@ -53,6 +53,12 @@ class Scenario:
     timestep: float
     mjcf: str | None
     raw: dict = field(repr=False)
+    shapes: tuple = ()  # `mjnmpc.shapes.ShapeObstacle`s: boxes and meshes
+
+    @property
+    def planner_obstacles(self) -> tuple[SphereObstacle, ...]:
+        """What the planner sees: the spheres, plus each shape's conservative sphere cover."""
+        return self.obstacles + tuple(s for sh in self.shapes for s in sh.planner_spheres())
 
     @property
     def period(self) -> float:
@@ -65,7 +71,7 @@ def bundled_scenarios() -> dict[str, Path]:
     return {Path(str(p)).stem: Path(str(p)) for p in root.iterdir() if str(p).endswith(".toml")}
 
 
-def _read(source: str | Path) -> tuple[dict, str]:
+def _read(source: str | Path) -> tuple[dict, Path]:
     bundled = bundled_scenarios()
     if isinstance(source, str) and source in bundled:
         path = bundled[source]
@@ -82,7 +88,7 @@ def _read(source: str | Path) -> tuple[dict, str]:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError("scenario", str(path), f"valid TOML ({exc})") from None
-    return data, path.stem
+    return data, path
 
 
 def _num(field_: str, v, *, lo=None, strict=True) -> float:
@@ -94,6 +100,15 @@ def _num(field_: str, v, *, lo=None, strict=True) -> float:
     if lo is not None and (x <= lo if strict else x < lo):
         raise ConfigError(field_, v, f"a number {'>' if strict else '>='} {lo}")
     return x
+
+
+def _check_clear_of_base(sphere: SphereObstacle, floor: float, field_: str) -> None:
+    """The base: link 1's column from the floor to the shoulder, which has no collision geom."""
+    c = np.asarray(sphere.centre)
+    zc = min(max(c[2], floor), 0.0)
+    if np.linalg.norm(c - np.array([0.0, 0.0, zc])) - sphere.radius - BASE_RADIUS <= 0:
+        raise ConfigError(field_, list(sphere.centre),
+                          "an obstacle clear of the base (link 1's column and the shoulder)")
 
 
 def _check_keys(table: dict, allowed: set[str], where: str) -> None:
@@ -115,8 +130,11 @@ def _check_finite_tree(value, where: str) -> None:
         raise ConfigError(where, value, "a finite number")
 
 
-def parse_scenario(data: dict, default_name: str = "scenario") -> Scenario:
-    """Validate a scenario dictionary. Raises `ConfigError` naming the first bad field."""
+def parse_scenario(data: dict, default_name: str = "scenario",
+                   base_dir: Path | None = None) -> Scenario:
+    """Validate a scenario dictionary. Raises `ConfigError` naming the first bad field.
+
+    ``base_dir`` resolves relative mesh paths (default: the working directory)."""
     if not isinstance(data, dict):
         raise ConfigError("scenario", type(data).__name__, "a TOML table")
     _check_finite_tree(data, "")
@@ -206,11 +224,20 @@ def parse_scenario(data: dict, default_name: str = "scenario") -> Scenario:
     obs_raw = data.get("obstacles", [])
     if not isinstance(obs_raw, list):
         raise ConfigError("obstacles", obs_raw, "an array of tables [[obstacles]]")
-    obstacles = []
+    obstacles, shapes = [], []
     for i, ob in enumerate(obs_raw):
         where = f"obstacles[{i}]"
         if not isinstance(ob, dict):
-            raise ConfigError(where, ob, "a table {centre, radius, velocity}")
+            raise ConfigError(where, ob, "a table {centre, radius, velocity} or {box|mesh, pos, ...}")
+        if "mesh" in ob or "box" in ob:
+            from mjnmpc.shapes import SHAPE_KEYS, parse_shape
+
+            _check_keys(ob, SHAPE_KEYS, where)
+            shape = parse_shape(ob, where, base_dir)
+            for sph in shape.planner_spheres():
+                _check_clear_of_base(sph, floor, where)
+            shapes.append(shape)
+            continue
         _check_keys(ob, OBSTACLE_KEYS, where)
         if "centre" not in ob or "radius" not in ob:
             raise ConfigError(where, sorted(ob), "a table with 'centre' and 'radius'")
@@ -218,13 +245,7 @@ def parse_scenario(data: dict, default_name: str = "scenario") -> Scenario:
             raise ConfigError(f"{where}.radius", ob["radius"], "a number > 0 [m]")
         sphere = SphereObstacle(ob["centre"], ob["radius"], ob.get("velocity", (0.0, 0.0, 0.0)),
                                 name=where)
-        # The base: link 1's column from the floor to the shoulder.
-        c = np.asarray(sphere.centre)
-        zc = min(max(c[2], floor), 0.0)
-        d_base = np.linalg.norm(c - np.array([0.0, 0.0, zc])) - sphere.radius - BASE_RADIUS
-        if d_base <= 0:
-            raise ConfigError(f"{where}.centre", list(sphere.centre),
-                              "an obstacle clear of the base (link 1's column and the shoulder)")
+        _check_clear_of_base(sphere, floor, f"{where}.centre")
         obstacles.append(sphere)
 
     # -- initial state ----------------------------------------------------------------------
@@ -242,10 +263,12 @@ def parse_scenario(data: dict, default_name: str = "scenario") -> Scenario:
     pts = joint_points_np(planner_arm, q0)
     if np.any(pts[:, 2] <= floor + planner_arm.capsule_radius):
         raise ConfigError("initial_joints", q0.tolist(), "a posture with the arm above the floor")
-    for i, ob in enumerate(obstacles):
+    for ob in obstacles + [s for sh in shapes for s in sh.planner_spheres()]:
         if capsule_clearance(planner_arm, pts, ob.centre, ob.radius) <= 0:
+            what = ob.name.split(".cover")[0]
+            extra = " (the planner's sphere cover of it)" if ".cover" in ob.name else ""
             raise ConfigError("initial_joints", q0.tolist(),
-                              f"a posture that does not already penetrate obstacles[{i}]")
+                              f"a posture that does not already penetrate {what}{extra}")
 
     # -- controller -------------------------------------------------------------------------
     ctrl = data.get("controller", {})
@@ -271,7 +294,8 @@ def parse_scenario(data: dict, default_name: str = "scenario") -> Scenario:
         else:
             NmpcConfig.from_settings(ctrl)
     return Scenario(name=name, description=description, duration=duration, initial_joints=q0,
-                    reference=reference, obstacles=tuple(obstacles), controller=ctrl,
+                    reference=reference, obstacles=tuple(obstacles), shapes=tuple(shapes),
+                    controller=ctrl,
                     plant_arm=plant_arm, planner_arm=planner_arm, timestep=timestep,
                     mjcf=mjcf_path, raw=data)
 
@@ -312,8 +336,9 @@ def apply_overrides(data: dict, overrides: list[str]) -> dict:
 
 
 def load_scenario(source: str | Path, overrides: list[str] | None = None) -> Scenario:
-    """Read, override and validate a scenario (a bundled name or a path)."""
-    data, stem = _read(source)
+    """Read, override and validate a scenario (a bundled name or a path). Mesh paths are
+    relative to the scenario file's folder."""
+    data, path = _read(source)
     if overrides:
         data = apply_overrides(data, overrides)
-    return parse_scenario(data, default_name=stem)
+    return parse_scenario(data, default_name=path.stem, base_dir=path.parent)

@@ -97,10 +97,10 @@ def simulate(scenario: Scenario, controller: Controller | None = None, *,
     if controller is None:
         controller = make_controller(scenario.controller["kind"], settings)
     plant = Plant(scenario.plant_arm, scenario.obstacles, timestep=scenario.timestep,
-                  mjcf_path=scenario.mjcf)
+                  mjcf_path=scenario.mjcf, shapes=scenario.shapes)
     plant.reset(scenario.initial_joints)
     task = Task(arm=scenario.planner_arm, reference=scenario.reference,
-                obstacles=scenario.obstacles, settings=dict(scenario.controller))
+                obstacles=scenario.planner_obstacles, settings=dict(scenario.controller))
     controller.reset(task)
     period = float(controller.period)
     n_hold = round(period / plant.timestep)
@@ -237,6 +237,9 @@ def _pack(rec, fine, scenario: Scenario) -> dict:
     log["obstacle_centres"] = np.array([o.centre for o in obs]).reshape(-1, 3)
     log["obstacle_velocities"] = np.array([o.velocity for o in obs]).reshape(-1, 3)
     log["obstacle_radii"] = np.array([o.radius for o in obs])
+    cover = [s for sh in scenario.shapes for s in sh.planner_spheres()]
+    log["cover_centres"] = np.array([s.centre for s in cover]).reshape(-1, 3)  # the planner's view
+    log["cover_radii"] = np.array([s.radius for s in cover])
     log["waypoints"] = scenario.reference.waypoints
     log["closed"] = np.array(scenario.reference.closed)
     log["period"] = np.array(scenario.period if "period" in scenario.controller else np.nan)

@@ -47,7 +47,10 @@ __all__ = ["CondensedSqp", "cache_dir", "CFLAGS"]
 
 # -O3 -march=native: 15 us per evaluation at the paper's shape vs 22 us with -O1, for +0.7 s of
 # compile time. The cache key includes the CPU model, so a cache is never shared across CPUs.
+# Large sources (many obstacles: 21 spheres give 1.5 MB of C) take 25 s at -O3 and 13 s at -O1.
 CFLAGS = ("-O3", "-march=native", "-shared", "-fPIC")
+CFLAGS_LARGE = ("-O1", "-shared", "-fPIC")
+LARGE_SOURCE = 400_000  # [bytes]
 DAQP_NONCONVEX = -5  # DAQP's exit flag for a Hessian that is not positive definite
 SMALL = 12  # up to this many decision variables the Hessian is condensed in C (n x n output)
 
@@ -296,7 +299,8 @@ class CondensedSqp:
                 cg.add(fn)
             cg.generate(tmp + os.sep)
             src = Path(tmp, "nmpc_solver.c").read_bytes()
-            key = hashlib.sha256(src + " ".join(CFLAGS).encode() + ca.__version__.encode()
+            flags = CFLAGS if len(src) <= LARGE_SOURCE else CFLAGS_LARGE
+            key = hashlib.sha256(src + " ".join(flags).encode() + ca.__version__.encode()
                                  + _cpu_model().encode()).hexdigest()[:20]
             lib = cache_dir() / f"nmpc_{key}.so"
             if lib.is_file():
@@ -304,7 +308,7 @@ class CondensedSqp:
             else:
                 lib.parent.mkdir(parents=True, exist_ok=True)
                 out = Path(tmp, "lib.so")
-                p = subprocess.run([cc, *CFLAGS, "-o", str(out), str(Path(tmp, "nmpc_solver.c")), "-lm"],
+                p = subprocess.run([cc, *flags, "-o", str(out), str(Path(tmp, "nmpc_solver.c")), "-lm"],
                                    capture_output=True, text=True)
                 if p.returncode != 0:
                     first = (p.stderr.strip().splitlines() or ["?"])[0]
@@ -315,6 +319,7 @@ class CondensedSqp:
                 fd, part = tempfile.mkstemp(dir=lib.parent, suffix=".so.part")
                 os.close(fd)
                 shutil.copyfile(out, part)
+                os.chmod(part, 0o755)
                 os.replace(part, lib)
         self._eval = ca.external("nmpc_eval", str(lib))
         self._fg = ca.external("nmpc_fg", str(lib))
