@@ -178,6 +178,32 @@ def _cmd_bench(args) -> int:
     return 0
 
 
+def _cmd_sweep(args) -> int:
+    from mjnmpc.sweep import load_sweep, main_progress, run_sweep
+
+    spec = load_sweep(args.spec)
+    if args.workers is not None and args.workers < 1:
+        raise ConfigError("--workers", args.workers, "an integer >= 1")
+    out = Path(args.out or Path("runs") / "sweeps" / spec.name)
+    s = run_sweep(spec, out, workers=args.workers, scheduler=args.scheduler,
+                  progress=main_progress())
+    counts = ", ".join(f"{v} {k}" for k, v in s["counts"].items() if v)
+    print(f"{spec.name}: {s['runs']} runs ({s['skipped']} done before, {s['ran']} now: "
+          f"{counts or 'nothing to do'}) in {s['wall_s']:.0f} s; table {s['table']}")
+    print(f"summary: mjnmpc sweep-summary {out}")
+    return 0
+
+
+def _cmd_sweep_summary(args) -> int:
+    from mjnmpc.sweep import plot_summary, summarize
+
+    text, stats = summarize(args.sweep_dir, args.baseline)
+    print(json.dumps(stats, indent=2) if args.json else text)
+    if not args.json:
+        print(f"wrote {plot_summary(args.sweep_dir)}")
+    return 0
+
+
 def _video_options(p) -> None:
     p.add_argument("--speed", type=float, default=1.0, help="video playback speed (default 1 = real time)")
     p.add_argument("--width", type=int, default=640, help="frame width [px] (default 640)")
@@ -232,6 +258,19 @@ def register(sub) -> None:
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--quick", action="store_true", help="shorter runs (a smoke test, ~1 min)")
     p.set_defaults(func=_cmd_bench)
+
+    p = sub.add_parser("sweep", help="run a scenario sweep on a process pool or a Dask cluster")
+    p.add_argument("spec", help="a sweep .toml, or a bundled one: fuzzy-vs-fixed, robustness")
+    p.add_argument("--workers", type=int, help="local worker processes (default: CPU count)")
+    p.add_argument("--scheduler", help="a Dask scheduler address, e.g. tcp://10.0.0.5:8786")
+    p.add_argument("--out", help="output directory (default runs/sweeps/NAME); rerun to resume")
+    p.set_defaults(func=_cmd_sweep)
+
+    p = sub.add_parser("sweep-summary", help="paired comparison of a finished sweep, and a plot")
+    p.add_argument("sweep_dir", help="a sweep output directory (with results.csv)")
+    p.add_argument("--baseline", help="the setting compared against the others (default: fuzzy)")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=_cmd_sweep_summary)
 
     p = sub.add_parser("scenarios", help="list the bundled scenarios")
     p.set_defaults(func=_cmd_scenarios)

@@ -1,0 +1,413 @@
+"""Scenario sweeps: a base scenario, varied fields, many runs on a process pool or a Dask cluster.
+
+A sweep file (TOML)::
+
+    name = "fuzzy-vs-fixed"
+    base = "paper-on-path"          # a bundled scenario or a .toml path (relative to this file)
+    seed = 0                        # the random draws are made up front from this seed
+    draws = 100                     # random draws (0: none)
+    set = ["duration=56.0"]         # overrides for every run (optional)
+
+    [random]                        # one value per draw, for each field
+    "obstacles.0.centre" = { uniform = [[0.55, -0.3, -0.25], [0.8, 0.3, 0.25]] }
+    "obstacles.0.radius" = { uniform = [0.03, 0.06] }
+
+    [grid]                          # the cartesian product of these, for each draw
+    "controller.Np" = [5, 10]
+
+    [[settings]]                    # labelled override sets, each run once per draw x grid point
+    label = "fixed R=0.8"
+    set = ['controller.kind="fixed"', "controller.R=0.8"]
+
+Every run is ``draw x grid point x setting``; its id is stable (``d0007-g01-s2``), its result a
+JSON file written atomically to ``OUT/runs/``, so a killed sweep resumed with the same command
+finishes only the missing runs. A run that fails (an invalid draw, a crash in the worker) is
+recorded with its error, never fatal. ``OUT/results.csv`` has one row per run: its parameters
+and its metrics. The executor is any ``concurrent.futures``-style executor: a local process pool
+by default, ``Client(address).get_executor()`` of Dask's distributed scheduler with
+``--scheduler``; both run the same function on the same inputs, so they give the same table
+(timing columns aside).
+"""
+
+from __future__ import annotations
+
+import csv
+import itertools
+import json
+import math
+import os
+import sys
+import time
+from concurrent.futures import as_completed
+from pathlib import Path
+
+import numpy as np
+
+from mjnmpc.errors import ConfigError, MjnmpcError, unknown_key
+from mjnmpc.files import atomic_write
+
+__all__ = ["SweepSpec", "load_sweep", "expand", "run_sweep", "summarize", "TIMING_COLUMNS"]
+
+SPEC_KEYS = {"name", "description", "base", "seed", "draws", "set", "random", "grid", "settings"}
+TIMING_COLUMNS = ("wall_time_s", "realtime_factor", "solve_median_ms", "solve_p95_ms",
+                  "solve_max_ms")
+METRIC_COLUMNS = ("status", "rms_tracking_error_m", "max_tracking_error_m",
+                  "rms_tracking_error_away_m", "rms_tracking_error_near_m", "min_clearance_m",
+                  "collisions", "solver_failures", "invalid_commands", "samples", "sim_time_s")
+
+
+class SweepSpec:
+    """A validated sweep file."""
+
+    def __init__(self, data: dict, base_dir: Path) -> None:
+        if not isinstance(data, dict):
+            raise ConfigError("sweep", type(data).__name__, "a TOML table")
+        for k in data:
+            if k not in SPEC_KEYS:
+                raise unknown_key("sweep", k, SPEC_KEYS)
+        self.name = data.get("name", "sweep")
+        if not isinstance(self.name, str):
+            raise ConfigError("name", self.name, "a string")
+        self.description = str(data.get("description", ""))
+        base = data.get("base")
+        if not isinstance(base, str):
+            raise ConfigError("base", base, "a bundled scenario name or a .toml path")
+        from mjnmpc.scenario import bundled_scenarios
+
+        if base not in bundled_scenarios():
+            p = Path(base)
+            base = str(p if p.is_absolute() else base_dir / p)
+        self.base = base
+        self.seed = data.get("seed", 0)
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
+            raise ConfigError("seed", self.seed, "an integer >= 0")
+        self.draws = data.get("draws", 0)
+        if isinstance(self.draws, bool) or not isinstance(self.draws, int) or not 0 <= self.draws <= 100_000:
+            raise ConfigError("draws", self.draws, "an integer in [0, 100000]")
+        self.common = data.get("set", [])
+        if not isinstance(self.common, list) or not all(isinstance(s, str) for s in self.common):
+            raise ConfigError("set", self.common, "a list of 'section.key=value' strings")
+        self.random = data.get("random", {})
+        if not isinstance(self.random, dict):
+            raise ConfigError("random", self.random, "a table of field = {uniform|choice|normal}")
+        for field, dist in self.random.items():
+            if not isinstance(dist, dict) or len(dist) != 1 or next(iter(dist)) not in ("uniform", "choice", "normal"):
+                raise ConfigError(f"random.{field}", dist,
+                                  "{ uniform = [lo, hi] }, { choice = [...] } or { normal = [mean, sd] }")
+            kind, arg = next(iter(dist.items()))
+            if kind in ("uniform", "normal") and not (isinstance(arg, list) and len(arg) == 2):
+                raise ConfigError(f"random.{field}.{kind}", arg, "[a, b] (numbers or equal-length lists)")
+            if kind == "choice" and not (isinstance(arg, list) and arg):
+                raise ConfigError(f"random.{field}.choice", arg, "a non-empty list")
+        if self.random and self.draws == 0:
+            raise ConfigError("draws", 0, "an integer >= 1 when [random] is given")
+        self.grid = data.get("grid", {})
+        if not isinstance(self.grid, dict) or not all(isinstance(v, list) and v for v in self.grid.values()):
+            raise ConfigError("grid", self.grid, "a table of field = [values...]")
+        self.settings = data.get("settings", [{"label": "base", "set": []}])
+        if not isinstance(self.settings, list) or not self.settings:
+            raise ConfigError("settings", self.settings, "an array of tables {label, set}")
+        for i, s in enumerate(self.settings):
+            if not isinstance(s, dict) or not isinstance(s.get("label"), str) or \
+                    not isinstance(s.get("set", []), list):
+                raise ConfigError(f"settings[{i}]", s, "a table {label = '...', set = [...]}")
+
+
+def load_sweep(path: str | Path) -> SweepSpec:
+    """Read a sweep file: a path, or the name of a bundled sweep (``mjnmpc/sweeps``)."""
+    from importlib import resources
+
+    try:
+        import tomllib
+    except ModuleNotFoundError:  # pragma: no cover
+        import tomli as tomllib
+    bundled = {Path(str(p)).stem: Path(str(p)) for p in (resources.files("mjnmpc") / "sweeps").iterdir()
+               if str(p).endswith(".toml")}
+    p = bundled.get(str(path), Path(path))
+    if not p.is_file():
+        raise ConfigError("SPEC", str(path), f"a sweep .toml file or one of {sorted(bundled)}")
+    try:
+        data = tomllib.loads(p.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
+        raise ConfigError("SPEC", str(p), f"a readable TOML file ({str(exc).splitlines()[0]})") from None
+    return SweepSpec(data, p.parent)
+
+
+def _toml(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, (int, np.integer)):
+        return str(int(v))
+    if isinstance(v, (float, np.floating)):
+        return repr(round(float(v), 12))
+    if isinstance(v, str):
+        return json.dumps(v)
+    if isinstance(v, (list, tuple, np.ndarray)):
+        return "[" + ", ".join(_toml(x) for x in v) + "]"
+    raise ConfigError("sweep value", v, "a number, string, boolean or list")
+
+
+def _draw(rng, kind, arg):
+    if kind == "uniform":
+        lo, hi = np.asarray(arg[0], float), np.asarray(arg[1], float)
+        v = lo + (hi - lo) * rng.random(lo.shape)
+    elif kind == "normal":
+        mu, sd = np.asarray(arg[0], float), np.asarray(arg[1], float)
+        v = mu + sd * rng.standard_normal(mu.shape)
+    else:
+        v = arg[int(rng.integers(len(arg)))]
+    return v.tolist() if isinstance(v, np.ndarray) else v
+
+
+def expand(spec: SweepSpec) -> list[dict]:
+    """Every run of the sweep: ``{"id", "setting", "params", "overrides"}``, in a fixed order."""
+    rng = np.random.default_rng(spec.seed)
+    draws = [{f: _draw(rng, *next(iter(d.items()))) for f, d in spec.random.items()}
+             for _ in range(max(spec.draws, 1))]
+    keys = list(spec.grid)
+    points = [dict(zip(keys, vals)) for vals in itertools.product(*(spec.grid[k] for k in keys))]
+    runs = []
+    for di, draw in enumerate(draws):
+        for gi, point in enumerate(points):
+            for si, setting in enumerate(spec.settings):
+                params = {**draw, **point}
+                over = list(spec.common) + [f"{k}={_toml(v)}" for k, v in params.items()] + \
+                    list(setting.get("set", []))
+                runs.append({"id": f"d{di:04d}-g{gi:02d}-s{si}", "draw": di, "setting": setting["label"],
+                             "params": params, "overrides": over})
+    return runs
+
+
+def run_one(base: str, run: dict) -> dict:
+    """One run (in a worker): its parameters and metrics, or the error that stopped it."""
+    import io
+    from contextlib import redirect_stdout
+
+    from mjnmpc.scenario import load_scenario
+    from mjnmpc.sim import simulate
+
+    out = {"id": run["id"], "draw": run["draw"], "setting": run["setting"], "params": run["params"]}
+    t0 = time.perf_counter()
+    try:
+        with redirect_stdout(io.StringIO()):
+            res = simulate(load_scenario(base, run["overrides"]))
+        out["metrics"] = res.metrics
+        out["error"] = ""
+    except MjnmpcError as exc:
+        out["metrics"] = {"status": "invalid"}
+        out["error"] = str(exc)
+    except Exception as exc:  # a crash is recorded, not fatal
+        out["metrics"] = {"status": "crashed"}
+        out["error"] = f"{type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}"
+    out["worker_wall_s"] = time.perf_counter() - t0
+    return out
+
+
+def _row(rec: dict) -> dict:
+    m = rec.get("metrics", {})
+    row = {"id": rec["id"], "draw": rec["draw"], "setting": rec["setting"]}
+    for k, v in sorted(rec["params"].items()):
+        row[f"param:{k}"] = json.dumps(v)
+    for k in METRIC_COLUMNS:
+        row[k] = m.get(k, "")
+    st = m.get("solve_time_ms", {})
+    row.update({"wall_time_s": m.get("wall_time_s", ""), "realtime_factor": m.get("realtime_factor", ""),
+                "solve_median_ms": st.get("median", ""), "solve_p95_ms": st.get("p95", ""),
+                "solve_max_ms": st.get("max", ""), "error": rec.get("error", "")})
+    return row
+
+
+def write_table(out: Path) -> Path:
+    """``OUT/results.csv`` from every finished run's JSON, sorted by run id."""
+    recs = [json.loads(p.read_text()) for p in sorted((out / "runs").glob("*.json"))]
+    rows = [_row(r) for r in recs]
+    cols = []
+    for r in rows:
+        cols.extend(c for c in r if c not in cols)
+
+    def write(tmp):
+        with open(tmp, "w", newline="") as fh:
+            w = csv.DictWriter(fh, fieldnames=cols)
+            w.writeheader()
+            w.writerows(rows)
+
+    return atomic_write(out / "results.csv", write)
+
+
+def _executor(workers: int, scheduler: str | None):
+    if scheduler:
+        try:
+            from dask.distributed import Client
+        except ImportError:
+            raise ConfigError("--scheduler", scheduler,
+                              "a Dask scheduler, with dask[distributed] installed (pip install 'mjnmpc[sweep]')") from None
+        try:
+            client = Client(scheduler, timeout="10s")
+        except Exception as exc:
+            raise ConfigError("--scheduler", scheduler, f"a reachable Dask scheduler ({str(exc).splitlines()[0]})") from None
+        return client.get_executor(), client.close
+    from concurrent.futures import ProcessPoolExecutor
+    import multiprocessing as mp
+
+    ex = ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"))
+    return ex, lambda: ex.shutdown(wait=True, cancel_futures=True)
+
+
+def run_sweep(spec: SweepSpec, out: str | Path, *, workers: int | None = None,
+              scheduler: str | None = None, executor=None, progress=None) -> dict:
+    """Run the missing runs of ``spec`` into ``out``; returns a summary of this invocation."""
+    out = Path(out)
+    (out / "runs").mkdir(parents=True, exist_ok=True)
+    runs = expand(spec)
+    manifest = {"name": spec.name, "base": spec.base, "runs": len(runs), "seed": spec.seed}
+    mpath = out / "sweep.json"
+    if mpath.is_file():
+        old = json.loads(mpath.read_text())
+        if {k: old.get(k) for k in manifest} != manifest:
+            raise ConfigError("--out", str(out), f"a new directory or one of this same sweep ({old.get('name')!r} is there)")
+    atomic_write(mpath, lambda tmp: Path(tmp).write_text(json.dumps(manifest, indent=2)))
+    done = {p.stem for p in (out / "runs").glob("*.json")}
+    todo = [r for r in runs if r["id"] not in done]
+    say = progress or (lambda msg: None)
+    say(f"{spec.name}: {len(runs)} runs, {len(done)} already done, {len(todo)} to run")
+    t0 = time.perf_counter()
+    counts = {"completed": 0, "failed": 0, "invalid": 0, "crashed": 0, "interrupted": 0}
+    close = None
+    if executor is None:
+        executor, close = _executor(workers or max(os.cpu_count() or 1, 1), scheduler)
+    try:
+        futures = {executor.submit(run_one, spec.base, r): r for r in todo}
+        for k, fut in enumerate(as_completed(futures), 1):
+            r = futures[fut]
+            try:
+                rec = fut.result()
+            except Exception as exc:  # the worker itself died
+                rec = {"id": r["id"], "draw": r["draw"], "setting": r["setting"], "params": r["params"],
+                       "metrics": {"status": "crashed"}, "error": f"{type(exc).__name__}: {exc}"}
+            atomic_write(out / "runs" / f"{rec['id']}.json",
+                         lambda tmp, rec=rec: Path(tmp).write_text(json.dumps(rec, indent=1)))
+            st = rec["metrics"].get("status", "?")
+            counts[st] = counts.get(st, 0) + 1
+            el = time.perf_counter() - t0
+            eta = el / k * (len(todo) - k)
+            m = rec["metrics"]
+            what = (f"rms {1e3 * m['rms_tracking_error_m']:.1f} mm, collisions {m['collisions']}"
+                    if "rms_tracking_error_m" in m else rec["error"][:70])
+            say(f"[{k}/{len(todo)}] {rec['id']} {rec['setting']}: {st}, {what}  ({el:.0f} s, eta {eta:.0f} s)")
+    finally:
+        if close is not None:
+            close()
+    table = write_table(out)
+    wall = time.perf_counter() - t0
+    return {"runs": len(runs), "ran": len(todo), "skipped": len(done), "wall_s": wall,
+            "counts": counts, "table": str(table)}
+
+
+def _read_table(out: Path) -> list[dict]:
+    path = Path(out) / "results.csv"
+    if not path.is_file():
+        raise ConfigError("SWEEP_DIR", str(out), "a sweep output directory with results.csv")
+    with open(path, newline="") as fh:
+        return list(csv.DictReader(fh))
+
+
+def _f(x) -> float:
+    try:
+        return float(x)
+    except (TypeError, ValueError):
+        return math.nan
+
+
+def summarize(out: str | Path, baseline: str | None = None) -> tuple[str, dict]:
+    """The paired comparison of a sweep's settings: a text table and its numbers."""
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN columns (e.g. never away)
+        return _summarize(out, baseline)
+
+
+def _summarize(out, baseline):
+    rows = _read_table(Path(out))
+    settings = list(dict.fromkeys(r["setting"] for r in rows))
+    by = {s: {int(r["draw"]): r for r in rows if r["setting"] == s} for s in settings}
+    valid = [d for d in sorted({int(r["draw"]) for r in rows})
+             if all(d in by[s] and by[s][d]["status"] in ("completed", "failed") for s in settings)]
+    stats = {}
+    lines = [f"{len(rows)} runs, {len(valid)} draws valid for every setting "
+             f"({len({int(r['draw']) for r in rows}) - len(valid)} invalid: e.g. the start penetrates "
+             "the obstacle)", "",
+             f"{'setting':<14} {'RMS median':>10} {'IQR':>15} {'RMS away':>9} {'collide':>8} "
+             f"{'clear med':>9} {'clear min':>9}   [mm; collide = runs with any contact]"]
+    for s in settings:
+        rms = np.array([_f(by[s][d]["rms_tracking_error_m"]) for d in valid]) * 1e3
+        away = np.array([_f(by[s][d]["rms_tracking_error_away_m"]) for d in valid]) * 1e3
+        col = np.array([_f(by[s][d]["collisions"]) for d in valid])
+        clr = np.array([_f(by[s][d]["min_clearance_m"]) for d in valid]) * 1e3
+        q1, q3 = (np.nanpercentile(rms, [25, 75]) if len(rms) else (math.nan, math.nan))
+        stats[s] = {"rms_median_mm": float(np.nanmedian(rms)) if len(rms) else math.nan,
+                    "rms_iqr_mm": [float(q1), float(q3)],
+                    "rms_away_median_mm": float(np.nanmedian(away)) if len(away) else math.nan,
+                    "runs_with_collision": int(np.sum(col > 0)),
+                    "clearance_median_mm": float(np.nanmedian(clr)) if len(clr) else math.nan,
+                    "clearance_min_mm": float(np.nanmin(clr)) if len(clr) else math.nan,
+                    "n": len(valid)}
+        st = stats[s]
+        lines.append(f"{s:<14} {st['rms_median_mm']:>10.1f} {f'[{q1:.1f}, {q3:.1f}]':>15} "
+                     f"{st['rms_away_median_mm']:>9.1f} {st['runs_with_collision']:>4d}/{len(valid):<3d} "
+                     f"{st['clearance_median_mm']:>9.1f} {st['clearance_min_mm']:>9.1f}")
+    base = baseline or next((s for s in settings if "fuzzy" in s.lower()), settings[0])
+    lines.append("")
+    for s in settings:
+        if s == base:
+            continue
+        a = np.array([_f(by[base][d]["rms_tracking_error_m"]) for d in valid])
+        b = np.array([_f(by[s][d]["rms_tracking_error_m"]) for d in valid])
+        ca = np.array([_f(by[base][d]["collisions"]) > 0 for d in valid])
+        cb = np.array([_f(by[s][d]["collisions"]) > 0 for d in valid])
+        better = float(np.mean(a < b)) if len(a) else math.nan
+        both_clear = ~ca & ~cb
+        better_clear = float(np.mean(a[both_clear] < b[both_clear])) if both_clear.any() else math.nan
+        stats[f"{base} vs {s}"] = {"share_lower_rms": better, "share_lower_rms_both_collision_free": better_clear,
+                                   "median_rms_difference_mm": float(np.nanmedian(a - b) * 1e3) if len(a) else math.nan}
+        lines.append(f"paired, {base} vs {s}: lower RMS in {100 * better:.0f} % of draws "
+                     f"({100 * better_clear:.0f} % of those where neither collides), "
+                     f"median difference {stats[f'{base} vs {s}']['median_rms_difference_mm']:+.1f} mm")
+    return "\n".join(lines), stats
+
+
+def plot_summary(out: str | Path) -> Path:
+    """``OUT/summary.png``: RMS error and minimum clearance per setting over the valid draws."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = _read_table(Path(out))
+    settings = list(dict.fromkeys(r["setting"] for r in rows))
+    ok = [r for r in rows if r["status"] in ("completed", "failed")]
+    fig, ax = plt.subplots(1, 2, figsize=(10, 4))
+    data = [[_f(r["rms_tracking_error_m"]) * 1e3 for r in ok if r["setting"] == s] for s in settings]
+    ax[0].boxplot(data)
+    ax[0].set_xticks(range(1, len(settings) + 1), settings)
+    ax[0].set_ylabel("RMS tracking error [mm]")
+    ax[0].set_yscale("log")
+    clr = [[_f(r["min_clearance_m"]) * 1e3 for r in ok if r["setting"] == s] for s in settings]
+    ax[1].boxplot(clr)
+    ax[1].set_xticks(range(1, len(settings) + 1), settings)
+    ax[1].axhline(0, color="r", lw=0.8)
+    ax[1].set_ylabel("minimum clearance [mm] (< 0: contact)")
+    fig.suptitle(f"{Path(out).name}: {len(ok)} runs")
+    fig.tight_layout()
+    path = Path(out) / "summary.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def main_progress(stream=sys.stderr):
+    def say(msg):
+        stream.write(msg + "\n")
+        stream.flush()
+
+    return say
