@@ -397,7 +397,11 @@ def plot_summary(out: str | Path) -> Path:
     ax[1].set_xticks(range(1, len(settings) + 1), settings)
     ax[1].axhline(0, color="r", lw=0.8)
     ax[1].set_ylabel("minimum clearance [mm] (< 0: contact)")
-    fig.suptitle(f"{Path(out).name}: {len(ok)} runs")
+    try:
+        name = json.loads((Path(out) / "sweep.json").read_text())["name"]
+    except (OSError, ValueError, KeyError):
+        name = Path(out).name
+    fig.suptitle(f"{name}: {len(ok)} runs that started collision-free")
     fig.tight_layout()
     path = Path(out) / "summary.png"
     fig.savefig(path, dpi=110)
