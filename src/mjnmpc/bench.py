@@ -77,6 +77,7 @@ def _ipopt_replay(records, every: int = 1):
     from mjnmpc.model import ArmModel
 
     problems, times, ours, gaps, du = {}, [], [], [], []
+    inner = {"ours": [], "ipopt": []}
     model = None
     for rec in records:
         by_sample: dict[int, list] = {}
@@ -94,18 +95,20 @@ def _ipopt_replay(records, every: int = 1):
                 ref = problems[key].solve(p, u0)
                 t_i += ref.solve_time
                 t_o += sol.solve_time
+                inner["ipopt"].append(1e3 * ref.solve_time)
+                inner["ours"].append(1e3 * sol.solve_time)
                 if ref.found and sol.found:
                     gaps.append((sol.cost - ref.cost) / max(abs(ref.cost), 1e-12))
                     du.append(float(np.abs(sol.u - ref.u).max()))
             times.append(1e3 * t_i)
             ours.append(1e3 * t_o)
-    return times, ours, gaps, du
+    return times, ours, gaps, du, inner
 
 
 def _solver_section(results, records, ipopt_every: int):
     ours = np.concatenate([r.log["solve_time"] for r in results]) * 1e3
     iters = np.concatenate([r.log["iterations"] for r in results])
-    ip, ours_sub, gaps, du = _ipopt_replay(records, ipopt_every)
+    ip, ours_sub, gaps, du, inner = _ipopt_replay(records, ipopt_every)
     out = {"solve_ms": _stats(ours), "iterations": {"median": float(np.median(iters)),
                                                       "max": int(iters.max())},
            "ipopt_ms": _stats(ip),
@@ -115,6 +118,9 @@ def _solver_section(results, records, ipopt_every: int):
                             "median_rel_cost_gap": float(np.median(gaps)) if gaps else float("nan"),
                             "max_rel_cost_gap": float(np.max(gaps)) if gaps else float("nan"),
                             "max_du_V": float(np.max(du)) if du else float("nan")},
+           # every NLP solve on its own (the fuzzy controller makes several per sample)
+           "per_nlp_solve": {"ours_ms": _stats(inner["ours"]), "ipopt_ms": _stats(inner["ipopt"]),
+                             "speedup": float(np.median(inner["ipopt"]) / np.median(inner["ours"]))},
            "failures": int(sum(r.metrics["solver_failures"] for r in results)),
            "collisions": int(sum(r.metrics["collisions"] for r in results)),
            "rms_tracking_error_mm": [1e3 * r.metrics["rms_tracking_error_m"] for r in results]}
@@ -221,6 +227,9 @@ def format_table(b: dict) -> str:
         rows.append(f"{key:<14} {o['median']:>11.3f} {o['p95']:>7.2f} {o['max']:>7.2f} "
                     f"{s['iterations']['median']:>5.0f} {i['median']:>12.2f} {i['p95']:>8.2f} "
                     f"{i['max']:>8.2f} {s['speedup']:>7.0f}x {100 * s['same_optimum']['share_within_1e-5']:>8.1f}%")
+    pf = b["paper_fuzzy"]["per_nlp_solve"]
+    rows.append(f"{'  fuzzy, per NLP solve':<22} ours median {pf['ours_ms']['median']:.3f} ms, IPOPT "
+                f"{pf['ipopt_ms']['median']:.2f} ms: {pf['speedup']:.0f}x ({pf['ours_ms']['n']} solves)")
     cl = b["closed_loop"]
     share = ", ".join(f"{k} {100 * v:.0f} %" for k, v in cl["share"].items())
     bs = b["build_s"]
