@@ -147,3 +147,14 @@ def test_config_validation():
         NmpcConfig(Do_range=(1.0, 0.5))
     with pytest.raises(ConfigError, match=r"controller\.solver"):
         NmpcConfig(solver="magic")
+
+
+def test_unwritable_cache_falls_back_to_temp(tmp_path, monkeypatch):
+    """A cache folder that cannot be created (read-only home) falls back to the temp directory."""
+    from mjnmpc.control.condensed import cache_dir
+
+    blocker = tmp_path / "file"
+    blocker.write_text("not a directory")
+    monkeypatch.setenv("MJNMPC_CACHE", str(blocker / "cache"))
+    d = cache_dir()
+    assert d.is_dir() and "mjnmpc-cache" in d.name

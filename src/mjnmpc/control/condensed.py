@@ -56,11 +56,23 @@ SMALL = 12  # up to this many decision variables the Hessian is condensed in C (
 
 
 def cache_dir() -> Path:
-    """Where compiled solvers are kept."""
+    """Where compiled solvers and sphere covers are kept: ``$MJNMPC_CACHE``, else
+    ``$XDG_CACHE_HOME/mjnmpc``, else ``~/.cache/mjnmpc``; if that cannot be written (a read-only
+    home on a cluster node), a per-user folder in the system's temp directory."""
     if os.environ.get("MJNMPC_CACHE"):
-        return Path(os.environ["MJNMPC_CACHE"])
-    base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
-    return Path(base) / "mjnmpc"
+        path = Path(os.environ["MJNMPC_CACHE"])
+    else:
+        base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
+        path = Path(base) / "mjnmpc"
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        if os.access(path, os.W_OK):
+            return path
+    except OSError:
+        pass
+    fallback = Path(tempfile.gettempdir()) / f"mjnmpc-cache-{os.getuid() if hasattr(os, 'getuid') else 'user'}"
+    fallback.mkdir(parents=True, exist_ok=True)
+    return fallback
 
 
 def _cpu_model() -> str:
