@@ -55,11 +55,14 @@ def test_expansion_is_deterministic(spec):
     assert a[0]["params"] == a[1]["params"] and a[0]["setting"] != a[1]["setting"]
 
 
-def test_process_pool_and_dask_give_the_same_table(spec, tmp_path):
-    """The same sweep on a local process pool and on a Dask LocalCluster: identical rows (timing
-    columns aside), invalid draws recorded, not fatal."""
+def test_process_pool_and_dask_give_the_same_table(tmp_path):
+    """The bundled fuzzy-vs-fixed sweep (its first 4 draws, 3 s runs) on a local process pool and
+    on a Dask LocalCluster: identical rows (timing columns aside), invalid draws recorded."""
     from dask.distributed import Client, LocalCluster
 
+    spec = load_sweep("fuzzy-vs-fixed")
+    spec.draws = 4
+    spec.common = ["duration=3.0"]
     s1 = run_sweep(spec, tmp_path / "pool", workers=2)
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
                       dashboard_address=None) as cluster, Client(cluster) as client:
@@ -67,8 +70,8 @@ def test_process_pool_and_dask_give_the_same_table(spec, tmp_path):
     assert s1["ran"] == s2["ran"] == 12
     t1, t2 = _table(tmp_path / "pool"), _table(tmp_path / "dask")
     assert t1 == t2
-    statuses = {r["status"] for r in t1}
-    assert "completed" in statuses  # the sweep ran real simulations
+    assert {r["status"] for r in t1} >= {"completed"}  # the sweep ran real simulations
+    assert [r["draw"] for r in t1[:3]] == ["0", "0", "0"]  # the same draws as the full sweep's
     text, stats = summarize(tmp_path / "pool")
     assert "paired, fuzzy vs fixed R=0.8" in text and stats["fuzzy"]["n"] >= 1
 
