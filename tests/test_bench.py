@@ -1,0 +1,23 @@
+"""The benchmark runs end to end and reports every key the README and issue name (no timing
+thresholds here: those are judged from the benchmark's output, not in tests)."""
+
+import json
+import subprocess
+import sys
+
+
+def test_bench_quick_json_has_every_key():
+    p = subprocess.run([sys.executable, "-m", "mjnmpc.cli", "bench", "--quick", "--json"],
+                       capture_output=True, text=True, timeout=900)
+    assert p.returncode == 0, p.stderr[-2000:]
+    b = json.loads(p.stdout)
+    for section in ("paper", "paper_fuzzy", "extended"):
+        s = b[section]
+        for key in ("solve_ms", "ipopt_ms"):
+            assert {"median", "p95", "max"} <= set(s[key]) and s[key]["median"] > 0
+        assert s["speedup"] > 0 and s["same_optimum"]["instances"] > 0
+        assert s["failures"] == 0
+    assert b["closed_loop"]["realtime_factor"] > 0
+    assert set(b["closed_loop"]["share"]) == {"solver", "controller_glue", "mujoco", "loop_glue"}
+    assert b["build_s"]["cold"] > b["build_s"]["warm"] > 0 and b["build_s"]["warm_cache_hit"]
+    assert "fps" in b["render"]
