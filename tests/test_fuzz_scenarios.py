@@ -5,6 +5,7 @@ import contextlib
 import io
 import json
 import math
+import os
 import tempfile
 from pathlib import Path
 
@@ -74,14 +75,22 @@ def _mutate(doc, data):
                 parent = parent[k]
             action = data.draw(st.sampled_from(["set", "delete", "add"]))
             if action == "set":
-                parent[path[-1]] = data.draw(ODD)
+                parent[path[-1]] = copy.deepcopy(data.draw(ODD))
             elif action == "delete":
                 del parent[path[-1]]
             elif isinstance(parent, dict):
-                parent[data.draw(KEYS)] = data.draw(ODD)
+                parent[data.draw(KEYS)] = copy.deepcopy(data.draw(ODD))
         except (KeyError, IndexError, TypeError):
             pass  # an earlier mutation removed or retyped this path
     return doc
+
+
+def _main(argv) -> int:
+    """The CLI in-process; argparse's own errors leave by SystemExit(2) after one line."""
+    try:
+        return main(argv)
+    except SystemExit as exc:
+        return int(exc.code or 0)
 
 
 def _run(text: str):
@@ -91,7 +100,7 @@ def _run(text: str):
         out = Path(tmp, "out")
         err = io.StringIO()
         with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
-            rc = main(["run", str(src), "--out", str(out), "--set", "controller.codegen=false"])
+            rc = _main(["run", str(src), "--out", str(out), "--set", "controller.codegen=false"])
         ran = (out / "log.npz").is_file() and (out / "metrics.json").is_file()
         return rc, err.getvalue(), ran
 
@@ -105,28 +114,37 @@ def _check(rc, stderr, ran):
         assert rc in (0, 3) and ran, (rc, stderr)
 
 
-@settings(max_examples=60, deadline=None, suppress_health_check=list(HealthCheck))
+# CI runs a fixed set of examples (derandomize) so that a red build means a regression; a deeper
+# campaign: MJNMPC_FUZZ_EXAMPLES=3000 python -m pytest tests/test_fuzz_scenarios.py
+EXAMPLES = int(os.environ.get("MJNMPC_FUZZ_EXAMPLES", "0"))
+DEEP = EXAMPLES > 0
+
+
+@settings(max_examples=EXAMPLES or 80, deadline=None, derandomize=not DEEP,
+          suppress_health_check=list(HealthCheck))
 @given(st.data())
 def test_mutated_scenarios_run_or_fail_cleanly(data):
     """Mutations of a valid scenario: changed values, deleted keys, unknown keys."""
     _check(*_run(to_toml(_mutate(BASE, data))))
 
 
-@settings(max_examples=40, deadline=None, suppress_health_check=list(HealthCheck))
+@settings(max_examples=EXAMPLES or 40, deadline=None, derandomize=not DEEP,
+          suppress_health_check=list(HealthCheck))
 @given(st.one_of(st.text(max_size=200), st.binary(max_size=100).map(lambda b: b.decode("latin-1"))))
 def test_random_text_is_rejected_cleanly(text):
     """Arbitrary text is not a scenario: exit 2 with one line (or, by luck, a valid one)."""
     _check(*_run(text))
 
 
-@settings(max_examples=40, deadline=None, suppress_health_check=list(HealthCheck))
+@settings(max_examples=EXAMPLES or 40, deadline=None, derandomize=not DEEP,
+          suppress_health_check=list(HealthCheck))
 @given(st.text(min_size=0, max_size=40))
 def test_random_overrides_are_rejected_cleanly(item):
     """``--set`` with arbitrary text: runs or exit 2 with one line."""
     with tempfile.TemporaryDirectory() as tmp:
         err = io.StringIO()
         with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
-            rc = main(["run", "free", "--out", str(Path(tmp, "o")), "--set", "duration=0.5",
+            rc = _main(["run", "free", "--out", str(Path(tmp, "o")), "--set", "duration=0.5",
                        "--set", "controller.codegen=false", "--set", item])
         _check(rc, err.getvalue(), (Path(tmp, "o") / "log.npz").is_file())
 

@@ -196,7 +196,10 @@ def parse_scenario(data: dict, default_name: str = "scenario",
         if not (isinstance(size, list) and len(size) == 2
                 and all(isinstance(s, (int, float)) and not isinstance(s, bool) for s in size)):
             raise ConfigError("path.rectangle.size", size, "[width, height] in metres")
-        waypoints = rectangle(centre, size, rect.get("plane", "yz"))
+        plane = rect.get("plane", "yz")
+        if not isinstance(plane, str) or plane not in ("yz", "xz", "xy"):
+            raise ConfigError("path.rectangle.plane", plane, "one of 'yz', 'xz', 'xy'")
+        waypoints = rectangle(centre, size, plane)
     else:
         try:
             waypoints = np.asarray(path["waypoints"], dtype=float)
