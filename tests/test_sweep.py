@@ -67,7 +67,14 @@ def test_process_pool_and_dask_give_the_same_table(tmp_path):
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
                       dashboard_address=None) as cluster, Client(cluster) as client:
         s2 = run_sweep(spec, tmp_path / "dask", executor=client.get_executor())
+        # and the command line's --scheduler path, on the same cluster
+        (tmp_path / "spec.toml").write_text(SPEC)
+        p = subprocess.run([sys.executable, "-m", "mjnmpc.cli", "sweep", str(tmp_path / "spec.toml"),
+                            "--out", str(tmp_path / "cli"), "--scheduler", cluster.scheduler_address],
+                           capture_output=True, text=True, timeout=600)
+        assert p.returncode == 0, p.stderr[-1500:]
     assert s1["ran"] == s2["ran"] == 12
+    assert len(_table(tmp_path / "cli")) == 12
     t1, t2 = _table(tmp_path / "pool"), _table(tmp_path / "dask")
     assert t1 == t2
     assert {r["status"] for r in t1} >= {"completed"}  # the sweep ran real simulations
