@@ -150,3 +150,22 @@ def test_replay_uses_the_saved_plant(run_dir, recwarn):
     assert {"obstacle_0", "obstacle_1", "hand_collision"} <= names
     assert m.nsensor == 6 and m.opt.timestep == pytest.approx(1e-3)
     assert isinstance(m, mujoco.MjModel)
+
+
+def test_missing_gl_library_is_one_line(run_dir):
+    """MUJOCO_GL naming a backend whose library is missing: simulation still works, rendering
+    exits 2 with one line (plain `import mujoco` would die with a traceback)."""
+    import os
+    from ctypes.util import find_library
+
+    if find_library("OSMesa") is not None:
+        pytest.skip("libOSMesa is installed here")
+    env = dict(os.environ, MUJOCO_GL="osmesa")
+    env.pop("PYOPENGL_PLATFORM", None)
+    p = subprocess.run([sys.executable, "-m", "mjnmpc.cli", "render", str(run_dir), "--out",
+                        str(run_dir / "osmesa.mp4")], capture_output=True, text=True, env=env)
+    lines = p.stderr.strip().splitlines()
+    assert p.returncode == 2 and len(lines) == 1 and "MUJOCO_GL=osmesa" in lines[0], p.stderr
+    p = subprocess.run([sys.executable, "-m", "mjnmpc.cli", "validate", "--samples", "2"],
+                       capture_output=True, text=True, env=env)
+    assert p.returncode == 0, p.stderr
