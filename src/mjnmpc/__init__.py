@@ -14,7 +14,12 @@ def _guard_gl_env() -> None:
     `mjnmpc.render` report the problem in one line."""
     gl = _os.environ.get("MUJOCO_GL", "").strip().lower()
     libs = {"osmesa": "OSMesa", "egl": "EGL"}
-    if gl in libs and "mujoco" not in _sys.modules:
+    valid = {"", "disable", "disabled", "off", "false", "0", "enable", "enabled", "on", "true",
+             "1", "glfw", "glx", "egl", "osmesa"}
+    if gl not in valid and "mujoco" not in _sys.modules:
+        _os.environ["MJNMPC_GL_PROBLEM"] = f"MUJOCO_GL={gl} is not a backend (egl, osmesa, glfw)"
+        _os.environ["MUJOCO_GL"] = "disable"
+    elif gl in libs and "mujoco" not in _sys.modules:
         from ctypes.util import find_library
 
         if find_library(libs[gl]) is None:

@@ -56,8 +56,8 @@ def choose_backend(probe=_probe) -> str:
     """The OpenGL backend to render with; `RenderError` naming each failure if none works."""
     requested = os.environ.get("MUJOCO_GL", "").strip().lower()
     if os.environ.get("MJNMPC_GL_PROBLEM"):  # set by mjnmpc/__init__ before importing mujoco
-        raise RenderError(f"{os.environ['MJNMPC_GL_PROBLEM']}: install it, or unset MUJOCO_GL "
-                          "to use EGL")
+        raise RenderError(f"{os.environ['MJNMPC_GL_PROBLEM']}; set MUJOCO_GL=egl or osmesa with "
+                          "its library installed, or unset it")
     if requested in ("egl", "osmesa", "glfw"):
         order = (requested,)
     elif requested in ("", "enable", "enabled", "on", "true", "1"):
