@@ -126,3 +126,42 @@ def test_fuzzy_nmpc_logs_weights_it_used():
     assert r.metrics["solver_failures"] == 0
     far = r.log["clearance"] > 0.3
     assert np.all(rr[far, 0] == 0.0)
+
+
+@pytest.mark.parametrize("update", ["fixed-point", "monotone"])
+def test_fuzzy_weight_iteration_settles_or_is_counted(update):
+    """The weights are re-evaluated on each solution until they repeat. The monotone update
+    (weights move only towards caution within a sample) settles in every sample, by
+    construction: lom's outputs are finitely many; the plain fixed point may cycle and is then
+    counted as unsettled."""
+    from mjnmpc.sim import make_controller, simulate
+    from mjnmpc.scenario import load_scenario
+
+    sc = load_scenario("paper-on-path", ['controller.kind="fuzzy"', "duration=25.0",
+                                         f'controller.fuzzy_update="{update}"'])
+    from mjnmpc.bench import _recording
+
+    c = make_controller("fuzzy", {k: v for k, v in sc.controller.items() if k != "kind"})
+    with _recording() as rec:
+        r = simulate(sc, controller=c)
+    assert r.metrics["solver_failures"] == 0
+    passes = {}
+    for k, cfg, _, p, _, _ in rec:  # the weights each pass was solved with: p ends in Q, R
+        passes.setdefault(k, []).append((p[-2 * cfg.Np:-cfg.Np], p[-cfg.Np:]))
+    assert max(len(v) for v in passes.values()) <= 4
+    if update == "monotone":
+        assert c.unsettled == 0
+        for seq in passes.values():  # within a sample: Q never rises, R never falls
+            for (q0, r0), (q1, r1) in zip(seq, seq[1:]):
+                assert np.all(q1 <= q0) and np.all(r1 >= r0)
+        assert any(len(v) > 1 for v in passes.values())  # the weights did change somewhere
+    else:
+        assert 0 <= c.unsettled <= r.metrics["samples"]
+
+
+def test_fuzzy_update_is_validated():
+    from mjnmpc.control.fuzzy_nmpc import FuzzyNmpcController
+    from mjnmpc.errors import ConfigError
+
+    with pytest.raises(ConfigError, match=r"controller\.fuzzy_update"):
+        FuzzyNmpcController({"fuzzy_update": "sometimes"})

@@ -56,7 +56,7 @@ def test_expansion_is_deterministic(spec):
 
 
 def test_process_pool_and_dask_give_the_same_table(tmp_path):
-    """The bundled fuzzy-vs-fixed sweep (its first 4 draws, 3 s runs) on a local process pool and
+    """The bundled fuzzy-vs-fixed sweep (its first 4 draws, 3 s runs, 4 settings) on a local process pool and
     on a Dask LocalCluster: identical rows (timing columns aside), invalid draws recorded."""
     from dask.distributed import Client, LocalCluster
 
@@ -73,12 +73,12 @@ def test_process_pool_and_dask_give_the_same_table(tmp_path):
                             "--out", str(tmp_path / "cli"), "--scheduler", cluster.scheduler_address],
                            capture_output=True, text=True, timeout=600)
         assert p.returncode == 0, p.stderr[-1500:]
-    assert s1["ran"] == s2["ran"] == 12
-    assert len(_table(tmp_path / "cli")) == 12
+    assert s1["ran"] == s2["ran"] == 4 * len(spec.settings) == 16
+    assert len(_table(tmp_path / "cli")) == 12  # the tiny SPEC: 3 draws x 2 grid x 2 settings
     t1, t2 = _table(tmp_path / "pool"), _table(tmp_path / "dask")
     assert t1 == t2
     assert {r["status"] for r in t1} >= {"completed"}  # the sweep ran real simulations
-    assert [r["draw"] for r in t1[:3]] == ["0", "0", "0"]  # the same draws as the full sweep's
+    assert [r["draw"] for r in t1[:4]] == ["0"] * 4  # the same draws as the full sweep's
     text, stats = summarize(tmp_path / "pool")
     assert "paired, fuzzy vs fixed R=0.8" in text and stats["fuzzy"]["n"] >= 1
 

@@ -21,7 +21,8 @@ from mjnmpc.types import Measurement
 
 __all__ = ["FuzzyNmpcController"]
 
-FUZZY_KEYS = {"boundary", "defuzzification", "implication", "fuzzy_iterations"}
+FUZZY_KEYS = {"boundary", "defuzzification", "implication", "fuzzy_iterations", "fuzzy_update"}
+FUZZY_UPDATES = ("fixed-point", "monotone")
 
 
 class FuzzyNmpcController(NmpcController):
@@ -52,6 +53,9 @@ class FuzzyNmpcController(NmpcController):
         if settings.get("implication", "prod") not in IMPLICATIONS:
             raise ConfigError("controller.implication", settings.get("implication"),
                               f"one of {list(IMPLICATIONS)}")
+        if settings.get("fuzzy_update", "fixed-point") not in FUZZY_UPDATES:
+            raise ConfigError("controller.fuzzy_update", settings.get("fuzzy_update"),
+                              f"one of {list(FUZZY_UPDATES)}")
         it = settings.get("fuzzy_iterations", 4)
         if isinstance(it, bool) or not isinstance(it, int) or it < 1:
             raise ConfigError("controller.fuzzy_iterations", it, "an integer >= 1")
@@ -68,6 +72,7 @@ class FuzzyNmpcController(NmpcController):
                                         defuzzification=fuzzy.get("defuzzification", "lom"),
                                         implication=fuzzy.get("implication", "prod"))
         self.fuzzy_iterations = int(fuzzy.get("fuzzy_iterations", 4))
+        self.fuzzy_update = fuzzy.get("fuzzy_update", "fixed-point")
         self.unsettled = 0
 
     def reset(self, task) -> None:
@@ -102,6 +107,8 @@ class FuzzyNmpcController(NmpcController):
                 break
             u = sol.u
             q_new, r_new = self.weights_for(now, sol.clearance)
+            if self.fuzzy_update == "monotone":  # only towards caution within a sample
+                q_new, r_new = np.minimum(q_new, q_w), np.maximum(r_new, r_w)
             if np.array_equal(q_new, q_w) and np.array_equal(r_new, r_w):
                 break
             q_w, r_w = q_new, r_new
