@@ -25,14 +25,13 @@ from __future__ import annotations
 
 import hashlib
 import math
-import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from mjnmpc.errors import ConfigError
+from mjnmpc.files import atomic_write
 from mjnmpc.obstacles import SphereObstacle, _point
 
 __all__ = ["ShapeObstacle", "SphereCover", "parse_shape", "SHAPE_KEYS", "COVER_VERSION"]
@@ -80,7 +79,14 @@ class ShapeObstacle:
     key: str = ""
 
     def cover(self) -> SphereCover:
-        """The planner's sphere cover (cached on disk by `key`)."""
+        """The planner's sphere cover (cached on disk by `key`, and on this object)."""
+        cached = self.__dict__.get("_cover")
+        if cached is None:
+            cached = self._load_or_compute_cover()
+            object.__setattr__(self, "_cover", cached)  # frozen: only this memo is set later
+        return cached
+
+    def _load_or_compute_cover(self) -> SphereCover:
         from mjnmpc.control.condensed import cache_dir
 
         path = cache_dir() / "covers" / f"{self.key}.npz"
@@ -91,15 +97,14 @@ class ShapeObstacle:
             except Exception:
                 pass  # a damaged cache file: recompute
         cov = sphere_cover(self.vertices, self.faces, self.max_spheres)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".npz")
-        os.close(fd)
+        def write(tmp):
+            with open(tmp, "wb") as fh:
+                np.savez(fh, centres=cov.centres, radii=cov.radii, slack=cov.slack)
+
         try:
-            np.savez(tmp, centres=cov.centres, radii=cov.radii, slack=cov.slack)
-            os.replace(tmp, path)
+            atomic_write(path, write)
         except OSError:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
+            pass  # an unwritable cache costs only the recomputation
         return cov
 
     def planner_spheres(self) -> list[SphereObstacle]:

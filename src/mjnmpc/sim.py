@@ -237,7 +237,7 @@ def _pack(rec, fine, scenario: Scenario) -> dict:
     log["obstacle_centres"] = np.array([o.centre for o in obs]).reshape(-1, 3)
     log["obstacle_velocities"] = np.array([o.velocity for o in obs]).reshape(-1, 3)
     log["obstacle_radii"] = np.array([o.radius for o in obs])
-    cover = [s for sh in scenario.shapes for s in sh.planner_spheres()]
+    cover = scenario.planner_obstacles[len(obs):]  # the shapes' sphere covers
     log["cover_centres"] = np.array([s.centre for s in cover]).reshape(-1, 3)  # the planner's view
     log["cover_radii"] = np.array([s.radius for s in cover])
     log["waypoints"] = scenario.reference.waypoints

@@ -1,23 +1,22 @@
-"""The fast NMPC solver: condensed single shooting, generalized Gauss-Newton SQP, compiled code.
+"""The fast NMPC solver: condensed single shooting, SQP with exact stage Hessians, compiled code.
 
-The NLP is the one of `mjnmpc.control.nmpc` (Eqs. 8-14) -- same cost, same constraints, same
-parameter vector -- but its derivatives are assembled from small pieces instead of one flat
-expansion:
+The NLP is the one of `mjnmpc.control.nmpc` (Eqs. 8-14) -- same cost (`eq11_stage`), same
+constraints, same parameter vector -- but its derivatives are assembled from small pieces instead
+of one flat expansion:
 
 * **One period of the predictor** (RK4 of Eq. 7, or Eq. 12) with its forward sensitivities,
-  a called function: for Nc = 1 the four directions d x_j / d u are propagated (``fwd``), for
-  longer control horizons the step's Jacobians A_j, B_j are formed and the condensed
+  a called function: for up to ``SMALL`` decision variables the directions d x_j / d u are
+  propagated (``fwd``), beyond that the step's Jacobians A_j, B_j are formed and the condensed
   sensitivity S_{j+1} = A_j S_j + B_j E_j is accumulated (``ab``).
-* **One stage of Eq. (11)**: cost l_j(q_j), its gradient and a *generalized Gauss-Newton*
-  Hessian J_e^T (d^2 phi_p / de^2) J_e + J_d^T (d^2 phi_o / dd^2) J_d, where e is the tip's
-  error and d the link-obstacle distances. phi_p = exp(D_p) with D_p = sqrt(|e|^2+delta^2) - delta
-  and phi_o = exp(-softmin(d)) are convex in e and d (exp of a convex norm; a k-norm of
-  exp(-d_i)), so the Hessian is positive semi-definite by construction: no eigenvalue
-  clipping, no indefinite QPs. It leaves out the curvature of the kinematics and dynamics,
-  which the line search and the iteration absorb.
-* Condensing, the QP (DAQP, dense: 4 Nc variables, called directly: CasADi's ``conic``
-  wrapper costs 130 us a call here, DAQP itself 7 us), its active set carried to the next
-  iteration, and an l1-merit backtracking line search.
+* **One stage of Eq. (11)**: cost l_j(q_j), its gradient and its exact Hessian in q_j, condensed
+  to H = sum_j S_q,j^T (d2 l_j / dq_j2) S_q,j. Only the dynamics' second derivatives are left
+  out. (A generalized Gauss-Newton Hessian was tried and is not enough: the smoothed |e| is
+  norm-like, not least squares, and the solves stalled with R = 0.) H is used if positive
+  definite, else its eigenvalues are clipped (per 4 x 4 stage block for large problems).
+* If H is positive definite and its Newton step satisfies every bound, that step is the QP's
+  solution; otherwise DAQP (dense, 4 Nc variables, called directly: CasADi's ``conic`` wrapper
+  costs 130 us a call here, DAQP itself 7 us) solves the QP, its active set carried to the next
+  iteration. An l1-merit backtracking line search.
 
 Everything but the QP and the loop is generated as C, compiled once with the system's C
 compiler and cached by the hash of its source (``$MJNMPC_CACHE``, else
@@ -40,8 +39,8 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from mjnmpc.control.sqp import SqpResult
-from mjnmpc.model.distance import capsule_sphere_distance, soft_min
+from mjnmpc.control.nmpc import eq11_stage
+from mjnmpc.control.sqp import SqpResult, clip_eigenvalues
 
 __all__ = ["CondensedSqp", "cache_dir", "CFLAGS"]
 
@@ -139,8 +138,7 @@ class CondensedSqp:
             and the QP's shifted bounds are computed there).
         compile: Generate and compile C (cached); False runs the CasADi VM.
         max_iter, tol: Iteration limit; stop when the constraint violation is below ``tol``
-            and the QP's predicted decrease is below ``tol * (1 + |f|)`` (or the step's
-            infinity norm below ``tol`` [V]).
+            and the QP's predicted decrease is below ``tol * (1 + |f|)``.
     """
 
     def __init__(self, model, config, n_obstacles: int, lbx, ubx, lbg, ubg, *,
@@ -172,7 +170,7 @@ class CondensedSqp:
         v = ca.SX.sym("v", 4)
         xn = model.step_fn(cfg.predictor, cfg.period, cfg.substeps)(x, v)
         nd = self.n
-        if nd <= 12:  # propagate the nd sensitivity directions through the step
+        if nd <= SMALL:  # propagate the nd sensitivity directions through the step
             sx = ca.SX.sym("Sx", 8, nd)
             su = ca.SX.sym("Su", 4, nd)
             sn = ca.jtimes(xn, ca.vertcat(x, v), ca.vertcat(sx, su))
@@ -181,29 +179,18 @@ class CondensedSqp:
 
     def _stage_function(self, model):
         """l_j(q), its gradient and exact Hessian in q, the pair distances and their Jacobian."""
-        cfg, arm, n_obs = self.config, model.arm, self.n_obs
+        cfg, n_obs = self.config, self.n_obs
         q = ca.SX.sym("q", 4)
         ref = ca.SX.sym("ref", 3)
         oc = ca.SX.sym("oc", 3, max(n_obs, 1))
         orad = ca.SX.sym("orad", max(n_obs, 1))
         wq = ca.SX.sym("wq")
         wr = ca.SX.sym("wr")
-        dp_lo, dp_hi = cfg.Dp_range
-        do_lo, do_hi = cfg.Do_range
-        delta = cfg.Dp_smoothing
-        pts = model.points_fn(q)
-        e = pts[:, 3] - ref
-        # Eq. (11), tracking term (D_p smoothed at 0)
-        cost = wq * (ca.exp(ca.sqrt(ca.dot(e, e) + delta**2) - delta) - math.exp(dp_lo)) / (
-            math.exp(dp_hi) - math.exp(dp_lo))
+        cost, ds = eq11_stage(model, cfg, q, ref, [oc[:, i] for i in range(n_obs)],
+                              [orad[i] for i in range(n_obs)], wq, wr)
         outs_d = [ca.SX.zeros(0, 1), ca.SX.zeros(0, 4), ca.SX(ca.inf)]
         if n_obs:
-            ds = ca.vertcat(*[capsule_sphere_distance(pts[:, k], pts[:, k + 1], arm.capsule_radius,
-                                                      oc[:, i], orad[i])
-                              for i in range(n_obs) for k in range(3)])
-            # Eq. (11), obstacle term (D_o as a soft minimum over the link-obstacle pairs)
-            cost = cost + wr * (ca.exp(-soft_min(ds, cfg.Do_sharpness)) - math.exp(-do_hi)) / (
-                math.exp(-do_lo) - math.exp(-do_hi))
+            ds = ca.vertcat(*ds)
             outs_d = [ds, ca.jacobian(ds, q), ca.mmin(ds)]
         hess, grad = ca.hessian(cost, q)
         full = ca.Function("nmpc_stage", [q, ref, oc, orad, wq, wr], [cost, grad, hess, *outs_d])
@@ -318,7 +305,6 @@ class CondensedSqp:
             if lib.is_file():
                 self.cache_hit = True
             else:
-                lib.parent.mkdir(parents=True, exist_ok=True)
                 out = Path(tmp, "lib.so")
                 p = subprocess.run([cc, *flags, "-o", str(out), str(Path(tmp, "nmpc_solver.c")), "-lm"],
                                    capture_output=True, text=True)
@@ -394,10 +380,9 @@ class CondensedSqp:
         h = s.reshape(4 * Np, n).T @ (hc @ s).reshape(4 * Np, n)
         return h + (1e-9 * max(float(np.trace(h)) / n, 1e-12) + 1e-12) * self._eye
 
-    def _project(self, h) -> np.ndarray:
-        lam, vec = np.linalg.eigh(h)
-        top = max(float(np.abs(lam).max()), 1e-12)
-        return (vec * np.maximum(lam, 1e-9 * top)) @ vec.T
+    @staticmethod
+    def _project(h) -> np.ndarray:
+        return clip_eigenvalues(h, 1e-9)
 
     def solve(self, x0, p, lbx, ubx, lbg, ubg) -> SqpResult:
         """min f(u; p) s.t. lbx <= u <= ubx, lbg <= g(u; p) <= ubg, from ``x0``.

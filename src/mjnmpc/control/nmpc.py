@@ -22,9 +22,35 @@ from mjnmpc.model import PREDICTORS, ArmModel
 from mjnmpc.model.distance import capsule_sphere_distance, soft_min
 from mjnmpc.types import ControlInfo, Measurement
 
-__all__ = ["NmpcConfig", "NmpcProblem", "NmpcSolution", "NmpcController", "SOLVERS"]
+__all__ = ["NmpcConfig", "NmpcProblem", "NmpcSolution", "NmpcController", "SOLVERS",
+           "eq11_stage"]
 
 SOLVERS = ("sqp", "exact-sqp", "ipopt")
+
+
+def eq11_stage(model: ArmModel, cfg: "NmpcConfig", q, ref, centres, radii, wq, wr):
+    """Eq. (11) at one prediction step, as SX: the cost and the link-obstacle pair distances.
+
+    The one definition both formulations use (the flat NLP here, the condensed stages of
+    `mjnmpc.control.condensed`), so they are the same NLP. D_p is smoothed at 0 (``Dp_smoothing``),
+    D_o is a soft minimum over the pairs (``Do_sharpness``); ``centres``/``radii`` list the
+    obstacles (none: no obstacle term).
+    """
+    dp_lo, dp_hi = cfg.Dp_range
+    do_lo, do_hi = cfg.Do_range
+    delta = cfg.Dp_smoothing
+    pts = model.points_fn(q)
+    e = pts[:, 3] - ref
+    d_p = ca.sqrt(ca.dot(e, e) + delta**2) - delta
+    # Eq. (11), tracking term
+    cost = wq * (ca.exp(d_p) - math.exp(dp_lo)) / (math.exp(dp_hi) - math.exp(dp_lo))
+    ds = [capsule_sphere_distance(pts[:, k], pts[:, k + 1], model.arm.capsule_radius, c, r)
+          for c, r in zip(centres, radii) for k in range(3)]
+    if ds:
+        # Eq. (11), obstacle term
+        d_o = soft_min(ds, cfg.Do_sharpness)
+        cost = cost + wr * (ca.exp(-d_o) - math.exp(-do_hi)) / (math.exp(-do_lo) - math.exp(-do_hi))
+    return cost, ds
 
 
 @dataclass(frozen=True)
@@ -47,8 +73,7 @@ class NmpcConfig:
         Do_sharpness: k of the soft minimum over link-obstacle pairs [1/m]; the soft minimum
             is a lower bound of the true minimum, within ln(pairs)/k.
         min_clearance: Optional hard constraint: every link-obstacle distance >= this [m].
-        solver: ``"sqp"`` (the fast condensed Gauss-Newton SQP of `mjnmpc.control.condensed`,
-            compiled), ``"exact-sqp"`` (exact-Hessian SQP on the flat SX NLP, eigenvalue-
+        solver: ``"sqp"`` (the fast condensed SQP of `mjnmpc.control.condensed`, compiled), ``"exact-sqp"`` (exact-Hessian SQP on the flat SX NLP, eigenvalue-
             clipped) or ``"ipopt"`` (CasADi + IPOPT, exact Hessian: the baseline).
         codegen: Compile the ``sqp`` solver's functions to C (cached); False runs them in
             CasADi's virtual machine.
@@ -219,7 +244,7 @@ class NmpcProblem:
 
     def _build_flat(self) -> None:
         """The NLP as one SX expression (dynamics inlined): IPOPT's and exact-sqp's input."""
-        cfg, am, arm = self.config, self.model, self.model.arm
+        cfg, am = self.config, self.model
         Np, Nc, n_obs = cfg.Np, cfg.Nc, self.n_obstacles
         u = ca.SX.sym("u", 4, Nc)
         x0 = ca.SX.sym("x0", 8)
@@ -229,37 +254,21 @@ class NmpcProblem:
         w_q = ca.SX.sym("Q", Np)
         w_r = ca.SX.sym("R", Np)
         step = am.step_fn(cfg.predictor, cfg.period, cfg.substeps)
-        dp_lo, dp_hi = cfg.Dp_range
-        do_lo, do_hi = cfg.Do_range
-        delta = cfg.Dp_smoothing
         cost = 0
         g, states, clearances = [], [x0], []
         x = x0
         for j in range(Np):
             x = step(x, u[:, min(j, Nc - 1)])
             states.append(x)
-            q = x[:4]
-            pts = am.points_fn(q)
-            ee = pts[:, 3]
-            e = ee - ref[:, j]
-            d_p = ca.sqrt(ca.dot(e, e) + delta**2) - delta
-            # Eq. (11), tracking term
-            cost = cost + w_q[j] * (ca.exp(d_p) - math.exp(dp_lo)) / (math.exp(dp_hi) - math.exp(dp_lo))
+            lj, ds = eq11_stage(am, cfg, x[:4], ref[:, j],
+                                [obs_c[:, j * n_obs + i] for i in range(n_obs)],
+                                [obs_r[i] for i in range(n_obs)], w_q[j], w_r[j])
+            cost = cost + lj
             g.append(x[4:])  # Eq. (14)
             if n_obs:
-                ds = []
-                for i in range(n_obs):
-                    c = obs_c[:, j * n_obs + i]
-                    for k in range(3):
-                        ds.append(capsule_sphere_distance(pts[:, k], pts[:, k + 1],
-                                                          arm.capsule_radius, c, obs_r[i]))
-                d_o = soft_min(ds, cfg.Do_sharpness)
                 clearances.append(ca.mmin(ca.vertcat(*ds)))
                 if cfg.min_clearance is not None:  # same order as the bounds of _build
                     g.append(ca.vertcat(*ds))
-                # Eq. (11), obstacle term
-                cost = cost + w_r[j] * (ca.exp(-d_o) - math.exp(-do_hi)) / (
-                    math.exp(-do_lo) - math.exp(-do_hi))
         p = ca.vertcat(x0, ca.vec(ref), ca.vec(obs_c), obs_r, w_q, w_r)
         nlp = {"x": ca.vec(u), "p": p, "f": cost, "g": ca.vertcat(*g)}
         self._predict = ca.Function(

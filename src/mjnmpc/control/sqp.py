@@ -14,7 +14,15 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-__all__ = ["SqpSolver", "SqpResult"]
+__all__ = ["SqpSolver", "SqpResult", "clip_eigenvalues"]
+
+
+def clip_eigenvalues(h: np.ndarray, floor: float) -> np.ndarray:
+    """The symmetric ``h`` with its eigenvalues raised to at least ``floor`` times the largest
+    magnitude: a positive definite Hessian for the QP where the exact one is indefinite."""
+    lam, vec = np.linalg.eigh(h)
+    top = max(float(np.abs(lam).max()), 1e-12)
+    return (vec * np.maximum(lam, floor * top)) @ vec.T
 
 
 @dataclass
@@ -72,9 +80,7 @@ class SqpSolver:
                 return SqpResult(x, False, it, "non-finite function value", f)
             grad = grad.ravel()
             g = g.ravel()
-            lam, vec = np.linalg.eigh(0.5 * (hess + hess.T))
-            top = max(float(np.abs(lam).max()), 1e-12)
-            hc = (vec * np.maximum(lam, self.floor * top)) @ vec.T
+            hc = clip_eigenvalues(0.5 * (hess + hess.T), self.floor)
             res = self._qp(h=hc, g=grad, a=jg, lba=lbg - g, uba=ubg - g, lbx=lbx - x,
                            ubx=ubx - x)
             d = np.asarray(res["x"]).ravel()
