@@ -47,9 +47,11 @@ __all__ = ["CondensedSqp", "cache_dir", "CFLAGS"]
 # -O3 -march=native: 15 us per evaluation at the paper's shape vs 22 us with -O1, for +0.7 s of
 # compile time. The cache key includes the CPU model, so a cache is never shared across CPUs.
 # Large sources (many obstacles: 21 spheres give 1.5 MB of C) take 25 s at -O3 and 13 s at -O1.
+# The paper's shape is 404 kB, the extended one (Np = Nc = 20) 705 kB: both get -O3 (cold
+# builds 2.8 s and 4.7 s); a 400 kB limit had silently put the paper's shape at -O1.
 CFLAGS = ("-O3", "-march=native", "-shared", "-fPIC")
 CFLAGS_LARGE = ("-O1", "-shared", "-fPIC")
-LARGE_SOURCE = 400_000  # [bytes]
+LARGE_SOURCE = 800_000  # [bytes]
 DAQP_NONCONVEX = -5  # DAQP's exit flag for a Hessian that is not positive definite
 SMALL = 12  # up to this many decision variables the Hessian is condensed in C (n x n output)
 

@@ -12,6 +12,8 @@ the non-settling is counted in the log.
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 
 from mjnmpc.control.fuzzy import DEFUZZIFIERS, IMPLICATIONS, paper_fuzzy_system
@@ -114,9 +116,8 @@ class FuzzyNmpcController(NmpcController):
             q_w, r_w = q_new, r_new
         else:
             self.unsettled += 1
-        sol.solve_time = total_time
-        sol.iterations = total_iter
-        return sol, q_w, r_w
+        # a new object: the problem's own solution keeps its single-solve time and iterations
+        return replace(sol, solve_time=total_time, iterations=total_iter), q_w, r_w
 
     def _clearance_now(self, m: Measurement) -> float:
         if not self.task.obstacles:
