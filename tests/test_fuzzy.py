@@ -146,8 +146,9 @@ def test_fuzzy_weight_iteration_settles_or_is_counted(update):
         r = simulate(sc, controller=c)
     assert r.metrics["solver_failures"] == 0
     passes = {}
-    for k, cfg, _, p, _, _ in rec:  # the weights each pass was solved with: p ends in Q, R
-        passes.setdefault(k, []).append((p[-2 * cfg.Np:-cfg.Np], p[-cfg.Np:]))
+    for k, pb, p, _, _ in rec:  # the weights each pass was solved with: p ends in Q, R
+        n = pb.config.Np
+        passes.setdefault(k, []).append((p[-2 * n:-n], p[-n:]))
     assert max(len(v) for v in passes.values()) <= 4
     if update == "monotone":
         assert c.unsettled == 0
@@ -155,8 +156,8 @@ def test_fuzzy_weight_iteration_settles_or_is_counted(update):
             for (q0, r0), (q1, r1) in zip(seq, seq[1:]):
                 assert np.all(q1 <= q0) and np.all(r1 >= r0)
         assert any(len(v) > 1 for v in passes.values())  # the weights did change somewhere
-    else:
-        assert 0 <= c.unsettled <= r.metrics["samples"]
+    else:  # only a sample that used every pass can be unsettled
+        assert c.unsettled <= sum(len(v) == 4 for v in passes.values())
 
 
 def test_fuzzy_update_is_validated():

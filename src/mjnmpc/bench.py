@@ -2,9 +2,14 @@
 solver build time, memory and render throughput -- measured side by side in one process.
 
 How the comparison is made: the closed loop runs with the project's solver and every NLP it
-solves is recorded (parameters and warm start). IPOPT (CasADi defaults, exact Hessian, the flat
-SX NLP with the dynamics inlined) then solves exactly those instances from the same warm starts.
-Per-sample times for the fuzzy controller are the sum over its inner solves, for both.
+solves is recorded (parameters and warm start). Then both solvers solve exactly those instances
+from the same warm starts, side by side in blocks of samples: ours (the loop's own problem
+object), then IPOPT (CasADi defaults, exact Hessian, the flat SX NLP with the dynamics inlined).
+The speedup is the ratio of those two medians. The closed-loop solve times are reported too
+(``solve_ms``: the acceptance figures), and their ratio to IPOPT's replayed times
+(``speedup_vs_closed_loop_times``), which is lower: inside the loop MuJoCo's steps evict the
+solver's code and data from the caches between samples. Per-sample times for the fuzzy
+controller are the sum over its inner solves, for both.
 """
 
 from __future__ import annotations
@@ -34,7 +39,7 @@ def _stats(ms) -> dict:
 
 @contextlib.contextmanager
 def _recording():
-    """Record every NmpcProblem.solve: (sample index, config, n_obs, p, u_init, solution)."""
+    """Record every NmpcProblem.solve: (sample index, problem, p, u_init, solution)."""
     from mjnmpc.control.nmpc import NmpcController, NmpcProblem
 
     rec, sample = [], {"k": -1}
@@ -42,7 +47,7 @@ def _recording():
 
     def rec_solve(self, p, u_init):
         sol = solve(self, p, u_init)
-        rec.append((sample["k"], self.config, self.n_obstacles, np.array(p), np.array(u_init), sol))
+        rec.append((sample["k"], self, np.array(p), np.array(u_init), sol))
         return sol
 
     def rec_compute(self, m):
@@ -69,58 +74,77 @@ def _closed_loop(names, sets=(), controller=None):
     return results, records
 
 
-def _ipopt_replay(records, every: int = 1):
-    """Solve the recorded instances with IPOPT; per-sample times [ms] and optimum agreement."""
+REPLAY_BLOCK = 16  # samples per block: ours solves a block, then IPOPT the same block
+
+
+def _replay(records, every: int = 1) -> dict:
+    """Both solvers on the recorded NLP instances, side by side: blocks of samples, each solved
+    first by our solver (the problem object of the loop, same warm start) and then by IPOPT
+    (CasADi defaults, exact Hessian, the flat SX NLP), so both meet the same instances under the
+    same conditions. Per-sample times [ms] are sums over a sample's solves."""
     from dataclasses import replace
 
     from mjnmpc.control.nmpc import NmpcProblem
-    from mjnmpc.model import ArmModel
 
-    problems, times, ours, gaps, du = {}, [], [], [], []
-    inner = {"ours": [], "ipopt": []}
-    model = None
+    ipopt: dict = {}
+    out = {"ours": [], "ipopt": [], "ours_nlp": [], "ipopt_nlp": [], "gaps": [], "du": [],
+           "loop_du": []}
+    samples = []
     for rec in records:
         by_sample: dict[int, list] = {}
         for item in rec:
-            by_sample.setdefault(item[0], []).append(item)
-        for k in sorted(by_sample)[::every]:
-            t_i = t_o = 0.0
-            for _, cfg, n_obs, p, u0, sol in by_sample[k]:
-                key = (cfg, n_obs)
-                if key not in problems:
-                    model = model or ArmModel()
+            by_sample.setdefault(item[0], []).append(item[1:])
+        samples += [by_sample[k] for k in sorted(by_sample)[::every]]
+    for b in range(0, len(samples), REPLAY_BLOCK):
+        block = samples[b:b + REPLAY_BLOCK]
+        mine = []
+        for solves in block:
+            mine.append([pb.solve(p, u0) for pb, p, u0, _ in solves])
+        for solves, sols in zip(block, mine):
+            t_o = t_i = 0.0
+            for (pb, p, u0, loop_sol), sol in zip(solves, sols):
+                key = (pb.config, pb.n_obstacles)
+                if key not in ipopt:
                     # IPOPT's own defaults: tol 1e-8, max_iter 3000
-                    problems[key] = NmpcProblem(model, replace(cfg, solver="ipopt", tol=1e-8,
-                                                               max_iter=3000), n_obs)
-                ref = problems[key].solve(p, u0)
-                t_i += ref.solve_time
+                    ipopt[key] = NmpcProblem(pb.model, replace(pb.config, solver="ipopt", tol=1e-8,
+                                                               max_iter=3000), pb.n_obstacles)
+                ref = ipopt[key].solve(p, u0)
                 t_o += sol.solve_time
-                inner["ipopt"].append(1e3 * ref.solve_time)
-                inner["ours"].append(1e3 * sol.solve_time)
+                t_i += ref.solve_time
+                out["ours_nlp"].append(1e3 * sol.solve_time)
+                out["ipopt_nlp"].append(1e3 * ref.solve_time)
+                out["loop_du"].append(float(np.abs(sol.u - loop_sol.u).max()))
                 if ref.found and sol.found:
-                    gaps.append((sol.cost - ref.cost) / max(abs(ref.cost), 1e-12))
-                    du.append(float(np.abs(sol.u - ref.u).max()))
-            times.append(1e3 * t_i)
-            ours.append(1e3 * t_o)
-    return times, ours, gaps, du, inner
+                    out["gaps"].append((sol.cost - ref.cost) / max(abs(ref.cost), 1e-12))
+                    out["du"].append(float(np.abs(sol.u - ref.u).max()))
+            out["ours"].append(1e3 * t_o)
+            out["ipopt"].append(1e3 * t_i)
+    return out
 
 
 def _solver_section(results, records, ipopt_every: int):
     ours = np.concatenate([r.log["solve_time"] for r in results]) * 1e3
     iters = np.concatenate([r.log["iterations"] for r in results])
-    ip, ours_sub, gaps, du, inner = _ipopt_replay(records, ipopt_every)
+    rp = _replay(records, ipopt_every)
+    gaps = rp["gaps"]
     out = {"solve_ms": _stats(ours), "iterations": {"median": float(np.median(iters)),
                                                       "max": int(iters.max())},
-           "ipopt_ms": _stats(ip),
-           "speedup": float(np.median(ip) / np.median(ours_sub)),
+           # the same instances replayed side by side: our solver, then IPOPT
+           "replay_ms": _stats(rp["ours"]),
+           "ipopt_ms": _stats(rp["ipopt"]),
+           "speedup": float(np.median(rp["ipopt"]) / np.median(rp["ours"])),
+           # conservative: our closed-loop times (caches cold after MuJoCo's steps) against
+           # IPOPT's replayed ones
+           "speedup_vs_closed_loop_times": float(np.median(rp["ipopt"]) / np.median(ours)),
+           "replay_reproduces_loop_max_du_V": float(np.max(rp["loop_du"])),
            "same_optimum": {"instances": len(gaps),
                             "share_within_1e-5": float(np.mean(np.abs(gaps) <= 1e-5)) if gaps else float("nan"),
                             "median_rel_cost_gap": float(np.median(gaps)) if gaps else float("nan"),
                             "max_rel_cost_gap": float(np.max(gaps)) if gaps else float("nan"),
-                            "max_du_V": float(np.max(du)) if du else float("nan")},
+                            "max_du_V": float(np.max(rp["du"])) if rp["du"] else float("nan")},
            # every NLP solve on its own (the fuzzy controller makes several per sample)
-           "per_nlp_solve": {"ours_ms": _stats(inner["ours"]), "ipopt_ms": _stats(inner["ipopt"]),
-                             "speedup": float(np.median(inner["ipopt"]) / np.median(inner["ours"]))},
+           "per_nlp_solve": {"ours_ms": _stats(rp["ours_nlp"]), "ipopt_ms": _stats(rp["ipopt_nlp"]),
+                             "speedup": float(np.median(rp["ipopt_nlp"]) / np.median(rp["ours_nlp"]))},
            "failures": int(sum(r.metrics["solver_failures"] for r in results)),
            "collisions": int(sum(r.metrics["collisions"] for r in results)),
            "rms_tracking_error_mm": [1e3 * r.metrics["rms_tracking_error_m"] for r in results]}
@@ -219,17 +243,22 @@ def run_benchmark(quick: bool = False, progress=None) -> dict:
 
 def format_table(b: dict) -> str:
     rows = [f"machine: {b['machine']}", "",
-            f"{'configuration':<14} {'ours median':>11} {'p95':>7} {'max':>7} {'iters':>5} "
-            f"{'IPOPT median':>12} {'p95':>8} {'max':>8} {'speedup':>8} {'same opt':>9}  [ms]"]
+            "per control sample [ms]     in the closed loop         | replayed side by side, same instances",
+            f"{'configuration':<14} {'ours median':>11} {'p95':>7} {'max':>7} {'iters':>5} |"
+            f" {'ours median':>11} {'IPOPT median':>12} {'p95':>8} {'max':>8} {'speedup':>8} {'same opt':>9}"]
     for key in ("paper", "paper_fuzzy", "extended"):
         s = b[key]
-        o, i = s["solve_ms"], s["ipopt_ms"]
+        o, i, r = s["solve_ms"], s["ipopt_ms"], s["replay_ms"]
         rows.append(f"{key:<14} {o['median']:>11.3f} {o['p95']:>7.2f} {o['max']:>7.2f} "
-                    f"{s['iterations']['median']:>5.0f} {i['median']:>12.2f} {i['p95']:>8.2f} "
-                    f"{i['max']:>8.2f} {s['speedup']:>7.0f}x {100 * s['same_optimum']['share_within_1e-5']:>8.1f}%")
+                    f"{s['iterations']['median']:>5.0f} | {r['median']:>11.3f} {i['median']:>12.2f} "
+                    f"{i['p95']:>8.2f} {i['max']:>8.2f} {s['speedup']:>7.0f}x "
+                    f"{100 * s['same_optimum']['share_within_1e-5']:>8.1f}%")
     pf = b["paper_fuzzy"]["per_nlp_solve"]
     rows.append(f"{'  fuzzy, per NLP solve':<22} ours median {pf['ours_ms']['median']:.3f} ms, IPOPT "
                 f"{pf['ipopt_ms']['median']:.2f} ms: {pf['speedup']:.0f}x ({pf['ours_ms']['n']} solves)")
+    rows.append("  IPOPT's replayed median over our closed-loop median (caches cold after MuJoCo): "
+                + ", ".join(f"{k} {b[k]['speedup_vs_closed_loop_times']:.0f}x"
+                            for k in ("paper", "paper_fuzzy", "extended")))
     cl = b["closed_loop"]
     share = ", ".join(f"{k} {100 * v:.0f} %" for k, v in cl["share"].items())
     bs = b["build_s"]

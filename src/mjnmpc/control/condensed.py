@@ -94,7 +94,7 @@ def _newton_step(n: int, m: int) -> ca.Function:
     min g'd + d'Hd/2 s.t. lo <= [d; J d] <= hi.
 
     d = -H^-1 g by an LDL^T factorisation without pivoting; ``min pivot`` = min_k D_k / max_k
-    H_kk is > 0 iff H is positive definite (the first non-positive pivot makes the minimum
+    |H_kk| is > 0 iff H is positive definite (the first non-positive pivot makes the minimum
     non-positive, or NaN). If H is positive definite and d satisfies every bound (excess 0),
     d *is* the QP's solution and no QP solver is needed.
     """
@@ -118,11 +118,34 @@ def _newton_step(n: int, m: int) -> ca.Function:
     for i in reversed(range(n)):
         d[i] = z[i] - sum((L[k][i] * d[k] for k in range(i + 1, n)), ca.SX(0))
     d = ca.vertcat(*d)
-    pivot = ca.mmin(ca.vertcat(*D)) / ca.mmax(ca.diag(h))
+    # |H_kk|: a Hessian with a negative diagonal must not pass as negative / negative > 0
+    pivot = ca.mmin(ca.vertcat(*D)) / ca.fmax(ca.mmax(ca.fabs(ca.diag(h))), 1e-300)
     predicted = -(ca.dot(gr, d) + 0.5 * ca.dot(d, h @ d))
     zall = ca.vertcat(d, jt.T @ d) if m else d
     excess = ca.mmax(ca.vertcat(ca.fmax(zall - hi, 0), ca.fmax(lo - zall, 0)))
     return ca.Function("newton_step", [h, gr, lo, hi, jt], [d, pivot, predicted, excess])
+
+
+CSQP_SOURCE = Path(__file__).with_name("csqp.c")
+# csqp.c's return codes
+C_STATUS = {0: "Solve_Succeeded", 1: "Solve_Succeeded (no further decrease)",
+            2: "Maximum_Iterations_Exceeded", 3: "non-finite function value",
+            4: "QP failed (dual active set)", 5: "line search failed",
+            6: "bad problem size", 7: "out of memory"}
+
+
+def _load_c_sqp(lib: Path):
+    """``mjnmpc_sqp`` of a compiled library, as a ctypes function."""
+    import ctypes
+
+    dll = ctypes.CDLL(str(lib))
+    fn = dll.mjnmpc_sqp
+    ptr = ctypes.c_void_p
+    fn.argtypes = [ctypes.c_int, ctypes.c_int, ptr, ptr, ptr, ptr, ctypes.c_double,
+                   ctypes.c_int, ptr]
+    fn.restype = ctypes.c_int
+    fn._dll = dll  # keep the library loaded
+    return fn
 
 
 def _compiler() -> str | None:
@@ -139,12 +162,16 @@ class CondensedSqp:
         lbx, ubx, lbg, ubg: The bounds (baked into the generated code: the violation measure
             and the QP's shifted bounds are computed there).
         compile: Generate and compile C (cached); False runs the CasADi VM.
+        c_loop: For up to ``SMALL`` decision variables, run the whole SQP loop in C
+            (`csqp.c`, compiled into the same library); False keeps the loop in Python (the
+            reference implementation; the tests compare the two).
         max_iter, tol: Iteration limit; stop when the constraint violation is below ``tol``
             and the QP's predicted decrease is below ``tol * (1 + |f|)``.
     """
 
     def __init__(self, model, config, n_obstacles: int, lbx, ubx, lbg, ubg, *,
-                 compile: bool = True, max_iter: int = 50, tol: float = 1e-6) -> None:
+                 compile: bool = True, max_iter: int = 50, tol: float = 1e-6,
+                 c_loop: bool = True) -> None:
         self.config = config
         self._bounds_x = (np.asarray(lbx, dtype=float), np.asarray(ubx, dtype=float))
         self._bounds_g = (np.asarray(lbg, dtype=float), np.asarray(ubg, dtype=float))
@@ -158,8 +185,10 @@ class CondensedSqp:
         self.compiled = False
         self.cache_hit = False
         self.library: Path | None = None
+        self._c_sqp = None
         if compile:
             self._compile()
+        self.loop = "c" if (self._c_sqp is not None and c_loop) else "python"
         self.build_time = time.perf_counter() - t0
         self.m = int(self._eval.size1_out(4)) - self.n
         self._eye = np.eye(self.n)
@@ -299,7 +328,11 @@ class CondensedSqp:
             for fn in (self._eval, self._fg, self._traj):
                 cg.add(fn)
             cg.generate(tmp + os.sep)
-            src = Path(tmp, "nmpc_solver.c").read_bytes()
+            sources = [Path(tmp, "nmpc_solver.c")]
+            if self.small and self._dense_outputs():  # the whole SQP loop in C as well
+                Path(tmp, "csqp.c").write_bytes(CSQP_SOURCE.read_bytes())
+                sources.append(Path(tmp, "csqp.c"))
+            src = b"".join(f.read_bytes() for f in sources)
             flags = CFLAGS if len(src) <= LARGE_SOURCE else CFLAGS_LARGE
             key = hashlib.sha256(src + " ".join(flags).encode() + ca.__version__.encode()
                                  + _cpu_model().encode()).hexdigest()[:20]
@@ -308,7 +341,7 @@ class CondensedSqp:
                 self.cache_hit = True
             else:
                 out = Path(tmp, "lib.so")
-                p = subprocess.run([cc, *flags, "-o", str(out), str(Path(tmp, "nmpc_solver.c")), "-lm"],
+                p = subprocess.run([cc, *flags, "-o", str(out), *map(str, sources), "-lm"],
                                    capture_output=True, text=True)
                 if p.returncode != 0:
                     first = (p.stderr.strip().splitlines() or ["?"])[0]
@@ -326,6 +359,13 @@ class CondensedSqp:
         self._traj = ca.external("nmpc_traj", str(lib))
         self.compiled = True
         self.library = lib
+        if len(sources) > 1:
+            self._c_sqp = _load_c_sqp(lib)
+
+    def _dense_outputs(self) -> bool:
+        """The C loop reads nmpc_eval's outputs as dense arrays."""
+        return all(f.nnz_out(i) == f.numel_out(i) for f in (self._eval, self._fg)
+                   for i in range(f.n_out()))
 
     # -- evaluation ----------------------------------------------------------------------------
     def _bind(self) -> None:
@@ -344,6 +384,12 @@ class CondensedSqp:
                     buf.set_res(i, memoryview(a))
                 sets.append((buf, trigger, ins, outs))
             self._calls[name] = sets
+        if self._c_sqp is not None:  # persistent, contiguous arguments of mjnmpc_sqp
+            c = {"u": np.zeros(self.n), "p": np.zeros(self._eval.numel_in(1)), "info": np.zeros(3),
+                 "lo": np.ascontiguousarray(self._bounds_x[0]),
+                 "hi": np.ascontiguousarray(self._bounds_x[1])}
+            c.update({f"{k}_ptr": c[k].ctypes.data for k in ("u", "p", "info", "lo", "hi")})
+            self._c_args = c
 
     def _call(self, name, u, p=None, which: int = 0):
         _, trigger, ins, outs = self._calls[name][which]
@@ -394,6 +440,8 @@ class CondensedSqp:
         cheap cost-and-violation function. The bounds are those the solver was built with
         (compiled in); the arguments are kept for `SqpSolver`'s interface.
         """
+        if self.loop == "c":
+            return self._solve_c(x0, p)
         import daqp
 
         n, m, tol = self.n, self.m, self.tol
@@ -430,7 +478,9 @@ class CondensedSqp:
                 if flag < 1 or not math.isfinite(fval):
                     return SqpResult(u, False, it, f"QP failed (DAQP exit flag {flag})", f)
                 lam = info["lam"]
-                sense = (lam != 0).astype(np.int32)  # warm-start the next QP's active set
+                # warm-start the next QP's active set: DAQP's flags are ACTIVE = 1 and
+                # LOWER = 2, so a constraint at its lower bound (lam < 0) is 3
+                sense = np.where(lam > 0, 1, np.where(lam < 0, 3, 0)).astype(np.int32)
                 if m:
                     mu = max(mu, 2.0 * float(np.abs(lam[n:]).max()))
             # Stop on the QP's predicted decrease -(g'd + d'Hd/2), not on the step: with R = 0
@@ -462,3 +512,14 @@ class CondensedSqp:
             outs = self._call("eval", u, None, cur)
             f = float(outs[0][0])
         return SqpResult(u, False, self.max_iter, "Maximum_Iterations_Exceeded", f)
+
+    def _solve_c(self, x0, p) -> SqpResult:
+        """The same loop in C (`csqp.c`): one foreign call per solve."""
+        c = self._c_args
+        c["u"][:] = np.asarray(x0, dtype=float).ravel()
+        c["p"][:] = np.asarray(p, dtype=float).ravel()
+        code = self._c_sqp(self.n, self.m, c["p_ptr"], c["u_ptr"], c["lo_ptr"], c["hi_ptr"],
+                           self.tol, self.max_iter, c["info_ptr"])
+        f, iters = float(c["info"][0]), int(c["info"][1])
+        status = C_STATUS.get(code, f"C SQP status {code}")
+        return SqpResult(c["u"].copy(), code in (0, 1), iters, status, f)

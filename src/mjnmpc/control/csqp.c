@@ -1,0 +1,478 @@
+/* The SQP loop of mjnmpc.control.condensed.CondensedSqp, in C, for small problems.
+ *
+ * Compiled into the same shared library as the CasADi-generated nmpc_eval / nmpc_fg (see
+ * condensed.py), so one call from Python runs a whole solve: no interpreter between the
+ * iterations. It is the Python loop of CondensedSqp.solve, step for step:
+ *
+ *   - nmpc_eval gives f, its gradient, the l1 violation, the constraint Jacobian, the QP's
+ *     shifted bounds, the condensed exact Hessian H and its LDL Newton step (pivot test,
+ *     predicted decrease, bound excess);
+ *   - H positive definite and its Newton step within every bound: that step is the QP's
+ *     solution. Otherwise H is projected (eigenvalues raised to 1e-9 of the largest, cyclic
+ *     Jacobi) if it is not positive definite, and the QP is solved by a dense dual active-set
+ *     method (Goldfarb & Idnani 1983, with the active set's QR recomputed at each change:
+ *     n <= 12, so that costs nothing);
+ *   - l1-merit backtracking line search, the full step tried with nmpc_eval, shorter ones
+ *     with the cheap nmpc_fg.
+ *
+ * No global state: every call allocates its own workspace, so concurrent calls are safe.
+ */
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+#ifndef casadi_int
+#define casadi_int long long int
+#endif
+
+int nmpc_eval(const double** arg, double** res, casadi_int* iw, double* w, int mem);
+int nmpc_eval_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
+int nmpc_fg(const double** arg, double** res, casadi_int* iw, double* w, int mem);
+int nmpc_fg_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w);
+
+/* status codes, mapped to text in condensed.py */
+enum {
+  SQP_SUCCESS = 0,
+  SQP_SUCCESS_NO_DECREASE = 1,
+  SQP_MAX_ITER = 2,
+  SQP_NONFINITE = 3,
+  SQP_QP_FAILED = 4,
+  SQP_LINE_SEARCH_FAILED = 5,
+  SQP_BAD_SIZE = 6,
+  SQP_NO_MEMORY = 7
+};
+
+enum { QP_OK = 0, QP_NONCONVEX = 1, QP_INFEASIBLE = 2, QP_MAX_ITER = 3 };
+
+#define MAXN 12
+#define QP_PRIMAL_TOL 1e-9 /* a constraint counts as violated past this (scaled by |c_k|) */
+#define N_EVAL_OUT 11
+
+/* ---------------------------------------------------------------------------------------- */
+/* symmetric eigenvalue projection: h <- V max(lambda, floor * max|lambda|) V^T (cyclic Jacobi) */
+static void project_psd(int n, double* h, double floor_rel) {
+  double a[MAXN * MAXN], v[MAXN * MAXN], lam[MAXN];
+  int i, j, k, p, q, sweep;
+  memcpy(a, h, sizeof(double) * n * n);
+  for (i = 0; i < n * n; ++i) v[i] = 0.0;
+  for (i = 0; i < n; ++i) v[i * n + i] = 1.0;
+  for (sweep = 0; sweep < 100; ++sweep) {
+    double off = 0.0, tot = 0.0;
+    for (i = 0; i < n; ++i)
+      for (j = 0; j < n; ++j) {
+        double x = a[i * n + j] * a[i * n + j];
+        tot += x;
+        if (i != j) off += x;
+      }
+    if (off <= 1e-30 * tot || off == 0.0) break;
+    for (p = 0; p < n - 1; ++p)
+      for (q = p + 1; q < n; ++q) {
+        double apq = a[p * n + q], theta, t, c, s;
+        if (fabs(apq) <= 1e-300) continue;
+        theta = (a[q * n + q] - a[p * n + p]) / (2.0 * apq);
+        t = (theta >= 0 ? 1.0 : -1.0) / (fabs(theta) + sqrt(theta * theta + 1.0));
+        c = 1.0 / sqrt(t * t + 1.0);
+        s = t * c;
+        for (k = 0; k < n; ++k) { /* columns p, q */
+          double akp = a[k * n + p], akq = a[k * n + q];
+          a[k * n + p] = c * akp - s * akq;
+          a[k * n + q] = s * akp + c * akq;
+        }
+        for (k = 0; k < n; ++k) { /* rows p, q */
+          double apk = a[p * n + k], aqk = a[q * n + k];
+          a[p * n + k] = c * apk - s * aqk;
+          a[q * n + k] = s * apk + c * aqk;
+        }
+        for (k = 0; k < n; ++k) {
+          double vkp = v[k * n + p], vkq = v[k * n + q];
+          v[k * n + p] = c * vkp - s * vkq;
+          v[k * n + q] = s * vkp + c * vkq;
+        }
+      }
+  }
+  {
+    double top = 1e-12;
+    for (i = 0; i < n; ++i) {
+      lam[i] = a[i * n + i];
+      if (fabs(lam[i]) > top) top = fabs(lam[i]);
+    }
+    for (i = 0; i < n; ++i)
+      if (lam[i] < floor_rel * top) lam[i] = floor_rel * top;
+    for (i = 0; i < n; ++i)
+      for (j = 0; j < n; ++j) {
+        double x = 0.0;
+        for (k = 0; k < n; ++k) x += v[i * n + k] * lam[k] * v[j * n + k];
+        h[i * n + j] = x;
+      }
+  }
+}
+
+/* ---------------------------------------------------------------------------------------- */
+/* Dense strictly convex QP: min g'x + x'Hx/2  s.t.  lo_k <= c_k'x <= hi_k, k < n + m, where
+ * c_k = e_k for k < n and c_k = row k - n of the m x n Jacobian, stored as jt (n x m,
+ * column-major: row r of the Jacobian is jt[r n .. r n + n - 1]). Goldfarb-Idnani dual
+ * active set on one-sided constraints s'(c_k x) >= s b_k. Returns the QP status; x, fval and
+ * lam (lam_k > 0 at an active upper bound, < 0 at a lower one) on QP_OK. */
+typedef struct {
+  int n, m;
+  const double *h, *g, *jt, *lo, *hi;
+} Qp;
+
+static void qp_normal(const Qp* qp, int k, double* out) { /* c_k */
+  int i, n = qp->n;
+  if (k < n) {
+    for (i = 0; i < n; ++i) out[i] = 0.0;
+    out[k] = 1.0;
+  } else {
+    memcpy(out, qp->jt + (size_t)(k - n) * n, sizeof(double) * n);
+  }
+}
+
+static double qp_dot_row(const Qp* qp, int k, const double* x) {
+  int i, n = qp->n;
+  double s = 0.0;
+  if (k < n) return x[k];
+  for (i = 0; i < n; ++i) s += qp->jt[(size_t)(k - n) * n + i] * x[i];
+  return s;
+}
+
+static int qp_solve(const Qp* qp, double* x, double* fval, double* lam) {
+  const int n = qp->n, nc = qp->n + qp->m;
+  double L[MAXN * MAXN], B[MAXN * MAXN], Q[MAXN * MAXN], R[MAXN * MAXN];
+  double w[MAXN], v[MAXN], z[MAXN], r[MAXN], u_act[MAXN], tmp[MAXN], np_[MAXN];
+  int act[MAXN], q = 0, i, j, k, it, max_it = 10 * (nc + n) + 50;
+  /* Cholesky H = L L' */
+  for (j = 0; j < n; ++j) {
+    double d = qp->h[j * n + j];
+    for (k = 0; k < j; ++k) d -= L[j * n + k] * L[j * n + k];
+    if (!(d > 0.0)) return QP_NONCONVEX;
+    d = sqrt(d);
+    L[j * n + j] = d;
+    for (i = j + 1; i < n; ++i) {
+      double s = qp->h[i * n + j];
+      for (k = 0; k < j; ++k) s -= L[i * n + k] * L[j * n + k];
+      L[i * n + j] = s / d;
+    }
+    for (i = 0; i < j; ++i) L[i * n + j] = 0.0;
+  }
+  /* unconstrained minimum x = -H^-1 g */
+  for (i = 0; i < n; ++i) { /* L y = -g */
+    double s = -qp->g[i];
+    for (k = 0; k < i; ++k) s -= L[i * n + k] * tmp[k];
+    tmp[i] = s / L[i * n + i];
+  }
+  for (i = n - 1; i >= 0; --i) { /* L' x = y */
+    double s = tmp[i];
+    for (k = i + 1; k < n; ++k) s -= L[k * n + i] * x[k];
+    x[i] = s / L[i * n + i];
+  }
+  for (it = 0; it < max_it; ++it) {
+    /* most violated one-sided constraint (violation scaled by |c_k|) */
+    int p = -1, p_upper = 0;
+    double worst = 0.0, sp, up = 0.0;
+    for (k = 0; k < nc; ++k) {
+      double ck = qp_dot_row(qp, k, x), scale = 1.0, viol;
+      int a_low = 0, a_up = 0;
+      for (j = 0; j < q; ++j) {
+        if (act[j] == 2 * k) a_low = 1;
+        if (act[j] == 2 * k + 1) a_up = 1;
+      }
+      if (k >= n) {
+        double s2 = 0.0;
+        for (i = 0; i < n; ++i) s2 += qp->jt[(size_t)(k - n) * n + i] * qp->jt[(size_t)(k - n) * n + i];
+        scale = sqrt(s2) + 1e-300;
+      }
+      if (!a_low && isfinite(qp->lo[k])) {
+        viol = (ck - qp->lo[k]) / scale;
+        if (viol < -QP_PRIMAL_TOL && viol < worst) { worst = viol; p = k; p_upper = 0; }
+      }
+      if (!a_up && isfinite(qp->hi[k])) {
+        viol = (qp->hi[k] - ck) / scale;
+        if (viol < -QP_PRIMAL_TOL && viol < worst) { worst = viol; p = k; p_upper = 1; }
+      }
+    }
+    if (p < 0) break; /* primal feasible: optimal */
+    qp_normal(qp, p, np_);
+    if (p_upper)
+      for (i = 0; i < n; ++i) np_[i] = -np_[i];
+    sp = 0.0; /* s_p = n_p'x - b_p < 0 */
+    for (i = 0; i < n; ++i) sp += np_[i] * x[i];
+    sp -= p_upper ? -qp->hi[p] : qp->lo[p];
+    /* w = L^-1 n_p */
+    for (i = 0; i < n; ++i) {
+      double s = np_[i];
+      for (k = 0; k < i; ++k) s -= L[i * n + k] * w[k];
+      w[i] = s / L[i * n + i];
+    }
+    for (;;) {
+      double t1 = INFINITY, t2 = INFINITY, t, vv = 0.0, ww = 0.0;
+      int l = -1;
+      /* QR of B = [L^-1 n_j], j in the active set (modified Gram-Schmidt, twice) */
+      for (j = 0; j < q; ++j) {
+        for (i = 0; i < n; ++i) Q[i * MAXN + j] = B[i * MAXN + j];
+        for (k = 0; k < j; ++k) R[k * MAXN + j] = 0.0;
+        for (int pass = 0; pass < 2; ++pass)
+          for (k = 0; k < j; ++k) {
+            double s = 0.0;
+            for (i = 0; i < n; ++i) s += Q[i * MAXN + k] * Q[i * MAXN + j];
+            R[k * MAXN + j] += s;
+            for (i = 0; i < n; ++i) Q[i * MAXN + j] -= s * Q[i * MAXN + k];
+          }
+        {
+          double s = 0.0;
+          for (i = 0; i < n; ++i) s += Q[i * MAXN + j] * Q[i * MAXN + j];
+          s = sqrt(s);
+          R[j * MAXN + j] = s;
+          for (i = 0; i < n; ++i) Q[i * MAXN + j] /= (s > 0 ? s : 1.0);
+        }
+      }
+      /* r = R^-1 Q'w, v = w - Q Q'w, z = L^-T v */
+      for (j = 0; j < q; ++j) {
+        double s = 0.0;
+        for (i = 0; i < n; ++i) s += Q[i * MAXN + j] * w[i];
+        tmp[j] = s;
+      }
+      for (j = q - 1; j >= 0; --j) {
+        double s = tmp[j];
+        for (k = j + 1; k < q; ++k) s -= R[j * MAXN + k] * r[k];
+        r[j] = s / R[j * MAXN + j];
+      }
+      for (i = 0; i < n; ++i) {
+        double s = w[i];
+        for (j = 0; j < q; ++j) s -= Q[i * MAXN + j] * tmp[j];
+        v[i] = s;
+        vv += s * s;
+        ww += w[i] * w[i];
+      }
+      for (i = n - 1; i >= 0; --i) {
+        double s = v[i];
+        for (k = i + 1; k < n; ++k) s -= L[k * n + i] * z[k];
+        z[i] = s / L[i * n + i];
+      }
+      if (vv > 1e-20 * ww) t2 = -sp / vv; /* z'n_p = v'w = |v|^2 */
+      for (j = 0; j < q; ++j)
+        if (r[j] > 0.0 && u_act[j] / r[j] < t1) {
+          t1 = u_act[j] / r[j];
+          l = j;
+        }
+      t = t1 < t2 ? t1 : t2;
+      if (!isfinite(t)) return QP_INFEASIBLE;
+      if (isfinite(t2))
+        for (i = 0; i < n; ++i) x[i] += t * z[i];
+      for (j = 0; j < q; ++j) u_act[j] -= t * r[j];
+      up += t;
+      if (isfinite(t2)) sp += t * vv;
+      if (t2 <= t1) { /* full step: p joins the active set */
+        if (q >= n) return QP_INFEASIBLE;
+        act[q] = 2 * p + p_upper;
+        u_act[q] = up;
+        for (i = 0; i < n; ++i) B[i * MAXN + q] = w[i];
+        ++q;
+        break;
+      }
+      /* partial step: drop l and try p again */
+      for (j = l; j < q - 1; ++j) {
+        act[j] = act[j + 1];
+        u_act[j] = u_act[j + 1];
+        for (i = 0; i < n; ++i) B[i * MAXN + j] = B[i * MAXN + j + 1];
+      }
+      --q;
+      if (++it >= max_it) return QP_MAX_ITER;
+    }
+  }
+  if (it >= max_it) return QP_MAX_ITER;
+  for (k = 0; k < nc; ++k) lam[k] = 0.0;
+  for (j = 0; j < q; ++j) lam[act[j] / 2] += (act[j] % 2) ? u_act[j] : -u_act[j];
+  {
+    double f = 0.0;
+    for (i = 0; i < n; ++i) {
+      double hx = 0.0;
+      for (k = 0; k < n; ++k) hx += qp->h[i * n + k] * x[k];
+      f += qp->g[i] * x[i] + 0.5 * x[i] * hx;
+    }
+    *fval = f;
+  }
+  return QP_OK;
+}
+
+/* exported for the tests: one QP, the arguments as above */
+int mjnmpc_qp(int n, int m, const double* h, const double* g, const double* jt, const double* lo,
+              const double* hi, double* x, double* fval, double* lam) {
+  Qp qp = {n, m, h, g, jt, lo, hi};
+  if (n < 1 || n > MAXN || m < 0) return -1;
+  return qp_solve(&qp, x, fval, lam);
+}
+
+int mjnmpc_project(int n, double* h, double floor_rel) {
+  if (n < 1 || n > MAXN) return -1;
+  project_psd(n, h, floor_rel);
+  return 0;
+}
+
+/* ---------------------------------------------------------------------------------------- */
+typedef struct {
+  const double* arg[64];
+  double* res[64];
+  casadi_int* iw;
+  double* w;
+} Call;
+
+static double clip(double x, double lo, double hi) { return x < lo ? lo : (x > hi ? hi : x); }
+
+/* One solve. u: in, the initial guess; out, the solution. info: [f, iterations, QP solves].
+ * Returns an SQP_* status. */
+int mjnmpc_sqp(int n, int m, const double* p, double* u, const double* lbx, const double* ubx,
+               double tol, int max_iter, double* info) {
+  const int nc = n + m;
+  casadi_int e_arg, e_res, e_iw, e_w, f_arg, f_res, f_iw, f_w;
+  size_t sz_out, nd;
+  double *mem, *out[2], *ut, *d, *hw, *lam, *x;
+  double mu = 10.0, f, fval = 0.0;
+  int cur = 0, it, status = SQP_MAX_ITER, n_qp = 0, i;
+  Call ce, cf;
+  size_t off[N_EVAL_OUT + 1];
+  if (n < 1 || n > MAXN || m < 0) return SQP_BAD_SIZE;
+  nmpc_eval_work(&e_arg, &e_res, &e_iw, &e_w);
+  nmpc_fg_work(&f_arg, &f_res, &f_iw, &f_w);
+  if (e_arg > 64 || e_res > 64 || f_arg > 64 || f_res > 64) return SQP_BAD_SIZE;
+  /* eval outputs: f, grad, viol, J^T, qp_lo, qp_hi, H, d, pivot, predicted, excess */
+  {
+    size_t s[N_EVAL_OUT] = {1, (size_t)n, 1, (size_t)n * m, (size_t)nc, (size_t)nc,
+                            (size_t)n * n, (size_t)n, 1, 1, 1};
+    off[0] = 0;
+    for (i = 0; i < N_EVAL_OUT; ++i) off[i + 1] = off[i] + s[i];
+    sz_out = off[N_EVAL_OUT];
+  }
+  nd = 2 * sz_out + 3 * (size_t)n + (size_t)n * n + (size_t)nc + 2 +
+       (size_t)(e_w > f_w ? e_w : f_w);
+  mem = (double*)malloc(sizeof(double) * nd);
+  ce.iw = (casadi_int*)malloc(sizeof(casadi_int) * (size_t)((e_iw > f_iw ? e_iw : f_iw) + 1));
+  if (!mem || !ce.iw) {
+    free(mem);
+    free(ce.iw);
+    return SQP_NO_MEMORY;
+  }
+  out[0] = mem;
+  out[1] = mem + sz_out;
+  ut = mem + 2 * sz_out;
+  d = ut + n;
+  x = d + n;
+  hw = x + n;
+  lam = hw + (size_t)n * n;
+  ce.w = lam + nc + 2;
+  cf.iw = ce.iw;
+  cf.w = ce.w;
+  for (i = 0; i < 64; ++i) {
+    ce.arg[i] = cf.arg[i] = 0;
+    ce.res[i] = cf.res[i] = 0;
+  }
+  ce.arg[1] = cf.arg[1] = p;
+
+#define EVAL(xp, set)                                              \
+  do {                                                             \
+    int o_;                                                        \
+    ce.arg[0] = (xp);                                              \
+    for (o_ = 0; o_ < N_EVAL_OUT; ++o_) ce.res[o_] = out[set] + off[o_]; \
+    nmpc_eval(ce.arg, ce.res, ce.iw, ce.w, 0);                     \
+  } while (0)
+#define O(set, k) (out[set] + off[k])
+
+  for (i = 0; i < n; ++i) u[i] = clip(u[i], lbx[i], ubx[i]);
+  EVAL(u, cur);
+  f = O(cur, 0)[0];
+  for (it = 1; it <= max_iter; ++it) {
+    const double* grad = O(cur, 1);
+    double viol = O(cur, 2)[0], merit, slope, ft, mt, alpha, dmax;
+    int accepted = 0, k;
+    if (!isfinite(f)) {
+      status = SQP_NONFINITE;
+      goto done;
+    }
+    if (O(cur, 8)[0] > 1e-12 && O(cur, 10)[0] <= 1e-12) {
+      /* H positive definite and its Newton step within every bound: the QP's solution */
+      memcpy(d, O(cur, 7), sizeof(double) * n);
+      fval = -O(cur, 9)[0];
+    } else {
+      Qp qp;
+      int rc;
+      memcpy(hw, O(cur, 6), sizeof(double) * n * n);
+      if (!(O(cur, 8)[0] > 1e-12)) project_psd(n, hw, 1e-9);
+      qp.n = n;
+      qp.m = m;
+      qp.h = hw;
+      qp.g = grad;
+      qp.jt = O(cur, 3);
+      qp.lo = O(cur, 4);
+      qp.hi = O(cur, 5);
+      rc = qp_solve(&qp, x, &fval, lam);
+      ++n_qp;
+      if (rc == QP_NONCONVEX) {
+        project_psd(n, hw, 1e-9);
+        rc = qp_solve(&qp, x, &fval, lam);
+        ++n_qp;
+      }
+      if (rc != QP_OK || !isfinite(fval)) {
+        status = SQP_QP_FAILED;
+        goto done;
+      }
+      memcpy(d, x, sizeof(double) * n);
+      for (k = n; k < nc; ++k)
+        if (2.0 * fabs(lam[k]) > mu) mu = 2.0 * fabs(lam[k]);
+    }
+    /* stop on the QP's predicted decrease (see condensed.py) */
+    if (viol <= tol && -fval <= tol * (1.0 + fabs(f))) {
+      status = SQP_SUCCESS;
+      goto done;
+    }
+    merit = f + mu * viol;
+    slope = -mu * viol;
+    for (i = 0; i < n; ++i) slope += grad[i] * d[i];
+    if (slope > 0.0) slope = 0.0;
+    for (i = 0; i < n; ++i) ut[i] = clip(u[i] + d[i], lbx[i], ubx[i]);
+    EVAL(ut, 1 - cur);
+    ft = O(1 - cur, 0)[0];
+    mt = ft + mu * O(1 - cur, 2)[0];
+    if (isfinite(mt) && mt <= merit + 1e-4 * slope) {
+      memcpy(u, ut, sizeof(double) * n);
+      f = ft;
+      cur = 1 - cur;
+      continue;
+    }
+    alpha = 0.5;
+    for (k = 0; k < 30; ++k) {
+      double fo[2];
+      for (i = 0; i < n; ++i) ut[i] = clip(u[i] + alpha * d[i], lbx[i], ubx[i]);
+      cf.arg[0] = ut;
+      cf.res[0] = fo;
+      cf.res[1] = fo + 1;
+      nmpc_fg(cf.arg, cf.res, cf.iw, cf.w, 0);
+      mt = fo[0] + mu * fo[1];
+      if (isfinite(mt) && mt <= merit + 1e-4 * alpha * slope) {
+        accepted = 1;
+        break;
+      }
+      alpha *= 0.5;
+    }
+    if (!accepted) {
+      dmax = 0.0;
+      for (i = 0; i < n; ++i)
+        if (fabs(d[i]) > dmax) dmax = fabs(d[i]);
+      status = (dmax <= 1e3 * tol && viol <= tol) ? SQP_SUCCESS_NO_DECREASE
+                                                  : SQP_LINE_SEARCH_FAILED;
+      goto done;
+    }
+    memcpy(u, ut, sizeof(double) * n);
+    EVAL(u, cur);
+    f = O(cur, 0)[0];
+  }
+  it = max_iter;
+done:
+  info[0] = f;
+  info[1] = (double)it;
+  info[2] = (double)n_qp;
+  free(ce.iw);
+  free(mem);
+  return status;
+#undef EVAL
+#undef O
+}

@@ -1,0 +1,172 @@
+"""The SQP loop in C (csqp.c): its QP solver satisfies the KKT conditions and agrees with DAQP,
+its eigenvalue projection equals numpy's, and the whole C loop reaches the Python loop's optimum."""
+
+import ctypes
+
+import daqp
+import numpy as np
+import pytest
+
+from mjnmpc.control.nmpc import NmpcConfig, NmpcProblem
+from mjnmpc.control.sqp import clip_eigenvalues
+from mjnmpc.model import ArmModel
+from mjnmpc.model.kinematics_np import capsule_clearance, joint_points_np
+
+QP_OK, QP_NONCONVEX, QP_INFEASIBLE = 0, 1, 2
+
+
+@pytest.fixture(scope="module")
+def am():
+    return ArmModel()
+
+
+@pytest.fixture(scope="module")
+def paper(am):
+    pb = NmpcProblem(am, NmpcConfig(), 2)
+    if pb.solver.loop != "c":
+        pytest.skip("no C compiler: the C loop is not built")
+    return pb
+
+
+@pytest.fixture(scope="module")
+def dll(paper):
+    return paper.solver._c_sqp._dll
+
+
+def _ptr(a):
+    return ctypes.c_void_p(a.ctypes.data)
+
+
+def _c_qp(dll, h, g, a, lo, hi):
+    n, m = len(g), a.shape[0]
+    h, g, lo, hi = (np.ascontiguousarray(x, dtype=float) for x in (h, g, lo, hi))
+    jt = np.ascontiguousarray(a, dtype=float)  # row-major (m, n) = column-major J^T
+    x, fval, lam = np.zeros(n), np.zeros(1), np.zeros(n + m)
+    rc = dll.mjnmpc_qp(n, m, _ptr(h), _ptr(g), _ptr(jt), _ptr(lo), _ptr(hi), _ptr(x), _ptr(fval),
+                       _ptr(lam))
+    return rc, x, float(fval[0]), lam
+
+
+def _random_qp(rng):
+    n = int(rng.integers(1, 13))
+    m = int(rng.integers(0, 25))
+    b = rng.normal(size=(n, n))
+    h = b @ b.T + 10.0 ** rng.uniform(-6, 0) * np.eye(n)
+    g = rng.normal(size=n) * 10
+    a = rng.normal(size=(m, n))
+    x_feasible = rng.uniform(-1, 1, n)  # keeps the constraints consistent
+    c = np.vstack([np.eye(n), a])
+    cx = c @ x_feasible
+    lo = cx - rng.uniform(0.0, 2.0, n + m)
+    hi = cx + rng.uniform(0.0, 2.0, n + m)
+    lo[rng.random(n + m) < 0.2] = -np.inf
+    hi[rng.random(n + m) < 0.2] = np.inf
+    return h, g, a, lo, hi
+
+
+def test_c_qp_satisfies_kkt_and_agrees_with_daqp(dll):
+    """300 random strictly convex QPs (n <= 12, up to 24 general constraints, some bounds
+    infinite): KKT conditions hold to 1e-7 and the solution equals DAQP's."""
+    rng = np.random.default_rng(0)
+    for _ in range(300):
+        h, g, a, lo, hi = _random_qp(rng)
+        n, m = len(g), a.shape[0]
+        rc, x, fval, lam = _c_qp(dll, h, g, a, lo, hi)
+        assert rc == QP_OK
+        c = np.vstack([np.eye(n), a])
+        cx = c @ x
+        scale = 1.0 + np.abs(g).max() + np.abs(h).max()
+        assert np.all(cx >= lo - 1e-7) and np.all(cx <= hi + 1e-7)  # primal feasible
+        assert np.abs(h @ x + g + c.T @ lam).max() <= 1e-7 * scale  # stationary
+        assert np.all(np.abs(cx[lam > 0] - hi[lam > 0]) <= 1e-7)  # complementary
+        assert np.all(np.abs(cx[lam < 0] - lo[lam < 0]) <= 1e-7)
+        assert fval == pytest.approx(g @ x + 0.5 * x @ h @ x, rel=1e-9, abs=1e-12)
+        xd, fd, flag, _ = daqp.solve(h, g, a, hi.copy(), lo.copy(), np.zeros(n + m, dtype=np.int32))
+        assert flag == 1
+        assert fval == pytest.approx(fd, rel=1e-6, abs=1e-8)
+
+
+def test_c_qp_reports_infeasible_and_nonconvex(dll):
+    h, g = np.eye(2), np.zeros(2)
+    a = np.array([[1.0, 1.0], [1.0, 1.0]])
+    lo = np.array([-1.0, -1.0, 1.0, -np.inf])
+    hi = np.array([1.0, 1.0, np.inf, 0.0])  # x1 + x2 >= 1 and x1 + x2 <= 0
+    assert _c_qp(dll, h, g, a, lo, hi)[0] == QP_INFEASIBLE
+    assert _c_qp(dll, np.diag([1.0, -1e-3]), g, np.zeros((0, 2)), lo[:2], hi[:2])[0] == QP_NONCONVEX
+    # a negative diagonal (the case an LDL pivot ratio min D / max H_kk once misjudged)
+    assert _c_qp(dll, -np.eye(2), g, np.zeros((0, 2)), lo[:2], hi[:2])[0] == QP_NONCONVEX
+
+
+def test_c_projection_equals_numpy(dll):
+    rng = np.random.default_rng(1)
+    for _ in range(100):
+        n = int(rng.integers(1, 13))
+        b = rng.normal(size=(n, n))
+        h = np.ascontiguousarray(b + b.T)
+        want = clip_eigenvalues(h, 1e-9)
+        got = h.copy()
+        assert dll.mjnmpc_project(n, _ptr(got), ctypes.c_double(1e-9)) == 0
+        assert np.abs(got - want).max() <= 1e-11 * np.abs(h).max()
+        assert np.linalg.eigvalsh(got).min() > 0
+
+
+def _instances(am, rng, count, Np=5, near=False):
+    out = []
+    for _ in range(count):
+        q0 = am.inverse_kinematics([0.7, rng.uniform(-0.2, 0.2), rng.uniform(-0.15, 0.15)])
+        x0 = np.r_[q0, rng.uniform(-0.1, 0.1, 4)]
+        refs = am.fk(q0) + np.outer(np.arange(1, Np + 1), [0, 0.0125, 0]) + rng.normal(0, 0.03, 3)
+        if near:  # an obstacle 2-5 cm from the arm: the clearance term and constraint act
+            pts = joint_points_np(am.arm, q0)
+            while True:
+                c = 0.5 * (pts[1] + pts[2]) + rng.normal(0.0, 0.08, 3)
+                if 0.02 <= capsule_clearance(am.arm, pts, c, 0.04) <= 0.05:
+                    break
+        else:
+            c = np.array([0.45, 0.05, 0.3])
+        oc = np.tile(np.array([c, [0.1, -0.1, 0.3]]), (Np, 1, 1))
+        out.append((x0, refs, oc))
+    return out
+
+
+@pytest.mark.parametrize("cfg", [dict(), dict(min_clearance=0.01), dict(Nc=3, period=0.25)],
+                         ids=["paper", "clearance-constraint", "Nc3"])
+def test_c_loop_reaches_the_python_loops_optimum(am, paper, cfg):
+    """The C loop and the Python loop (DAQP) from the same starts: both succeed (or both find the
+    QP infeasible), costs equal to the stopping tolerance, moves within 1 mV where they are well determined, the same iteration counts
+    but for a few; the hard clearance constraint holds."""
+    pb = paper if not cfg else NmpcProblem(am, NmpcConfig(**cfg), 2)
+    assert pb.solver.loop == "c"
+    py = NmpcProblem(am, NmpcConfig(**cfg), 2)
+    py.solver.loop = "python"
+    rng = np.random.default_rng(3)
+    same_iters = total = solved = 0
+    for x0, refs, oc in _instances(am, rng, 6, near=True) + _instances(am, rng, 4):
+        for q, r in ((10.0, 0.8), (10.0, 0.0), (0.2, 5.0)):  # paper and fuzzy-like weights
+            p = pb.parameters(x0, refs, oc, [0.04, 0.05], q, r)
+            for u0 in (np.zeros((pb.config.Nc, 4)), rng.uniform(-10, 10, (pb.config.Nc, 4))):
+                a, b = pb.solve(p, u0), py.solve(p, u0)
+                # a start inside the hard clearance can make the linearised constraints
+                # infeasible: then both must say so
+                assert a.found == b.found, (a.status, b.status)
+                total += 1
+                if not a.found:
+                    continue
+                solved += 1
+                # both stop once the QP's predicted decrease is below tol (1 + |f|), tol = 1e-6
+                assert abs(a.cost - b.cost) <= 2e-6 * (1.0 + abs(b.cost))
+                if r > 0 and pb.config.Nc == 1:
+                    # with R = 0 the redundant direction is flat, and with Nc = 3 whole move
+                    # combinations are (equal costs to 1e-7, moves volts apart): compare moves
+                    # only where the optimum is well determined
+                    assert np.abs(a.u - b.u).max() <= 1e-3
+                if pb.config.min_clearance:
+                    assert a.clearance.min() >= pb.config.min_clearance - 1e-6
+                same_iters += a.iterations == b.iterations
+    assert solved >= 0.6 * total and same_iters >= 0.9 * solved
+
+
+def test_python_loop_without_compiled_code(am):
+    """Without generated C (CasADi's VM) the solver falls back to the Python loop."""
+    pb = NmpcProblem(am, NmpcConfig(codegen=False), 2)
+    assert pb.solver.loop == "python" and not pb.solver.compiled
