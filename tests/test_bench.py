@@ -16,6 +16,10 @@ def test_bench_quick_json_has_every_key():
         for key in ("solve_ms", "ipopt_ms"):
             assert {"median", "p95", "max"} <= set(s[key]) and s[key]["median"] > 0
         assert s["speedup"] > 0 and s["same_optimum"]["instances"] > 0
+        assert s["speedup_vs_closed_loop_times"] > 0 and s["replay_ms"]["median"] > 0
+        # the replay is the loop's own problem from the loop's warm start: the same solution
+        assert s["replay_reproduces_loop_max_du_V"] == 0.0
+        assert s["per_nlp_solve"]["ours_ms"]["n"] >= s["replay_ms"]["n"]
         assert s["failures"] == 0
     assert b["closed_loop"]["realtime_factor"] > 0
     assert set(b["closed_loop"]["share"]) == {"solver", "controller_glue", "mujoco", "loop_glue"}

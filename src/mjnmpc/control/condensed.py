@@ -16,12 +16,21 @@ of one flat expansion:
 * If H is positive definite and its Newton step satisfies every bound, that step is the QP's
   solution; otherwise DAQP (dense, 4 Nc variables, called directly: CasADi's ``conic`` wrapper
   costs 130 us a call here, DAQP itself 7 us) solves the QP, its active set carried to the next
-  iteration. An l1-merit backtracking line search.
+  iteration (DAQP's flags: 1 active at the upper bound, 3 at the lower one). An l1-merit
+  backtracking line search.
 
 Everything but the QP and the loop is generated as C, compiled once with the system's C
 compiler and cached by the hash of its source (``$MJNMPC_CACHE``, else
 ``$XDG_CACHE_HOME/mjnmpc``, else ``~/.cache/mjnmpc``). Without a compiler the same functions
 run in CasADi's virtual machine (correct, slower) and `CondensedSqp.compiled` says so.
+
+For up to ``SMALL`` decision variables (the paper's Nc = 1 is 4) the loop itself runs in C too
+(`csqp.c`, compiled into the same library, ``CondensedSqp.loop == "c"``): the same iteration,
+with a dense Goldfarb-Idnani dual active-set QP solver and a Jacobi eigenvalue projection in
+place of DAQP and numpy. One foreign call per solve; measured on the paper's fuzzy instances it
+halves the time per solve (0.13 against 0.24 ms), the interpreter between iterations having been
+half of it. The Python loop stays as the reference (``c_loop=False``) and for larger problems,
+whose QPs profit from DAQP's warm-started active set.
 """
 
 from __future__ import annotations
@@ -329,7 +338,7 @@ class CondensedSqp:
                 cg.add(fn)
             cg.generate(tmp + os.sep)
             sources = [Path(tmp, "nmpc_solver.c")]
-            if self.small and self._dense_outputs():  # the whole SQP loop in C as well
+            if self.small and CSQP_SOURCE.is_file() and self._dense_outputs():  # the loop in C too
                 Path(tmp, "csqp.c").write_bytes(CSQP_SOURCE.read_bytes())
                 sources.append(Path(tmp, "csqp.c"))
             src = b"".join(f.read_bytes() for f in sources)
