@@ -147,6 +147,44 @@ def test_config_validation():
         NmpcConfig(Do_range=(1.0, 0.5))
     with pytest.raises(ConfigError, match=r"controller\.solver"):
         NmpcConfig(solver="magic")
+    with pytest.raises(ConfigError, match=r"controller\.rti"):
+        NmpcConfig(rti=True, solver="ipopt")
+    with pytest.raises(ConfigError, match=r"controller\.rti"):
+        NmpcConfig(rti="yes")
+
+
+@pytest.mark.parametrize("c_loop", [True, False], ids=["C loop", "Python loop"])
+def test_real_time_iteration_applies_one_feasible_iterate(problems, c_loop):
+    """rti = true, max_iter = 1: one SQP iteration, accepted (it is feasible) where the same
+    iteration limit without rti counts as a failure; the iterate lowers the cost, and the C and
+    Python loops take the same step."""
+    _, _, am = problems
+    rti = NmpcProblem(am, NmpcConfig(rti=True, max_iter=1), 2)
+    plain = NmpcProblem(am, NmpcConfig(max_iter=1), 2)
+    for pb in (rti, plain):
+        pb.solver.loop = "c" if c_loop and pb.solver.loop == "c" else "python"
+    rng = np.random.default_rng(4)
+    for _ in range(4):
+        x0, refs, oc = _sample_problem(am, rng)
+        p = rti.parameters(x0, refs, oc, [0.05, 0.05], 10.0, 0.8)
+        u0 = np.zeros((1, 4))
+        a, b = rti.solve(p, u0), plain.solve(p, u0)
+        assert a.found and a.iterations == 1 and a.status == "RTI_ITERATION_LIMIT"
+        assert not b.found and b.status == "Maximum_Iterations_Exceeded"
+        np.testing.assert_array_equal(a.u, b.u)  # the same iterate, only its verdict differs
+        assert a.cost < rti.predict(u0, p)[2]
+
+
+def test_real_time_iteration_tracks_in_closed_loop():
+    """One SQP iteration per sample on the obstacle-free path: no failure, RMS error within
+    6 mm (converged: 3.6 mm)."""
+    from mjnmpc.scenario import load_scenario
+    from mjnmpc.sim import simulate
+
+    r = simulate(load_scenario("free", ["controller.rti=true", "controller.max_iter=1"]))
+    assert r.metrics["solver_failures"] == 0
+    assert r.metrics["rms_tracking_error_m"] <= 0.006
+    assert np.all(r.log["iterations"] == 1)
 
 
 def test_unwritable_cache_falls_back_to_temp(tmp_path, monkeypatch):

@@ -136,6 +136,7 @@ def _newton_step(n: int, m: int) -> ca.Function:
 
 
 CSQP_SOURCE = Path(__file__).with_name("csqp.c")
+RTI_STATUS = "RTI_ITERATION_LIMIT"  # a feasible iterate at the limit, accepted (rti = True)
 # csqp.c's return codes
 C_STATUS = {0: "Solve_Succeeded", 1: "Solve_Succeeded (no further decrease)",
             2: "Maximum_Iterations_Exceeded", 3: "non-finite function value",
@@ -171,6 +172,8 @@ class CondensedSqp:
         lbx, ubx, lbg, ubg: The bounds (baked into the generated code: the violation measure
             and the QP's shifted bounds are computed there).
         compile: Generate and compile C (cached); False runs the CasADi VM.
+        rti: Real-time iteration: at the iteration limit, a feasible iterate (violation
+            <= tol) counts as a success (status ``RTI_ITERATION_LIMIT``).
         c_loop: For up to ``SMALL`` decision variables, run the whole SQP loop in C
             (`csqp.c`, compiled into the same library); False keeps the loop in Python (the
             reference implementation; the tests compare the two).
@@ -180,13 +183,14 @@ class CondensedSqp:
 
     def __init__(self, model, config, n_obstacles: int, lbx, ubx, lbg, ubg, *,
                  compile: bool = True, max_iter: int = 50, tol: float = 1e-6,
-                 c_loop: bool = True) -> None:
+                 c_loop: bool = True, rti: bool = False) -> None:
         self.config = config
         self._bounds_x = (np.asarray(lbx, dtype=float), np.asarray(ubx, dtype=float))
         self._bounds_g = (np.asarray(lbg, dtype=float), np.asarray(ubg, dtype=float))
         self.n_obs = int(n_obstacles)
         self.max_iter = int(max_iter)
         self.tol = float(tol)
+        self.rti = bool(rti)
         self.n = 4 * config.Nc
         self.small = self.n <= SMALL
         t0 = time.perf_counter()
@@ -394,7 +398,7 @@ class CondensedSqp:
                 sets.append((buf, trigger, ins, outs))
             self._calls[name] = sets
         if self._c_sqp is not None:  # persistent, contiguous arguments of mjnmpc_sqp
-            c = {"u": np.zeros(self.n), "p": np.zeros(self._eval.numel_in(1)), "info": np.zeros(3),
+            c = {"u": np.zeros(self.n), "p": np.zeros(self._eval.numel_in(1)), "info": np.zeros(4),
                  "lo": np.ascontiguousarray(self._bounds_x[0]),
                  "hi": np.ascontiguousarray(self._bounds_x[1])}
             c.update({f"{k}_ptr": c[k].ctypes.data for k in ("u", "p", "info", "lo", "hi")})
@@ -520,6 +524,8 @@ class CondensedSqp:
             u = ut
             outs = self._call("eval", u, None, cur)
             f = float(outs[0][0])
+        if self.rti and float(outs[2][0]) <= tol:
+            return SqpResult(u, True, self.max_iter, RTI_STATUS, f)
         return SqpResult(u, False, self.max_iter, "Maximum_Iterations_Exceeded", f)
 
     def _solve_c(self, x0, p) -> SqpResult:
@@ -530,5 +536,7 @@ class CondensedSqp:
         code = self._c_sqp(self.n, self.m, c["p_ptr"], c["u_ptr"], c["lo_ptr"], c["hi_ptr"],
                            self.tol, self.max_iter, c["info_ptr"])
         f, iters = float(c["info"][0]), int(c["info"][1])
+        if code == 2 and self.rti and c["info"][3] <= self.tol:
+            return SqpResult(c["u"].copy(), True, iters, RTI_STATUS, f)
         status = C_STATUS.get(code, f"C SQP status {code}")
         return SqpResult(c["u"].copy(), code in (0, 1), iters, status, f)

@@ -319,8 +319,8 @@ typedef struct {
 
 static double clip(double x, double lo, double hi) { return x < lo ? lo : (x > hi ? hi : x); }
 
-/* One solve. u: in, the initial guess; out, the solution. info: [f, iterations, QP solves].
- * Returns an SQP_* status. */
+/* One solve. u: in, the initial guess; out, the solution. info: [f, iterations, QP solves,
+ * violation at u]. Returns an SQP_* status. */
 int mjnmpc_sqp(int n, int m, const double* p, double* u, const double* lbx, const double* ubx,
                double tol, int max_iter, double* info) {
   const int nc = n + m;
@@ -470,6 +470,7 @@ done:
   info[0] = f;
   info[1] = (double)it;
   info[2] = (double)n_qp;
+  info[3] = O(cur, 2)[0];
   free(ce.iw);
   free(mem);
   return status;

@@ -83,6 +83,11 @@ class NmpcConfig:
             ``tol`` (IPOPT's default is 1e-8; the benchmark's baseline uses IPOPT's defaults).
         time_budget: Optional wall-time limit per solve [s]; past it the solve counts as
             failed and the fallback is applied.
+        rti: Real-time iteration (``sqp`` only): at most ``max_iter`` SQP iterations a sample
+            (``max_iter = 1`` is the classic scheme), and when that limit is reached the last
+            iterate is applied if it satisfies the constraints (violation <= tol) instead of
+            counting as a failure. The plan is then not converged; the next sample's iterations
+            continue from it (the warm start).
     """
 
     period: float = 0.5
@@ -103,6 +108,7 @@ class NmpcConfig:
     max_iter: int = 50
     tol: float = 1e-6
     time_budget: float | None = None
+    rti: bool = False
 
     def __post_init__(self) -> None:
         def num(name, lo=None, strict=True, integer=False):
@@ -149,6 +155,10 @@ class NmpcConfig:
             num("min_clearance", 0, strict=False)
         if self.time_budget is not None:
             num("time_budget", 0)
+        if not isinstance(self.rti, bool):
+            raise ConfigError("controller.rti", self.rti, "true or false")
+        if self.rti and self.solver != "sqp":
+            raise ConfigError("controller.rti", self.rti, 'false unless controller.solver = "sqp"')
 
     @classmethod
     def from_settings(cls, settings: dict, *, ignore=("kind",)) -> "NmpcConfig":
@@ -237,7 +247,7 @@ class NmpcProblem:
 
             self.solver = CondensedSqp(self.model, cfg, n_obs, self._lbx, self._ubx, self._lbg,
                                        self._ubg, compile=cfg.codegen,
-                                       max_iter=cfg.max_iter, tol=cfg.tol)
+                                       max_iter=cfg.max_iter, tol=cfg.tol, rti=cfg.rti)
             self.nlp = None
         else:
             self._build_flat()
