@@ -47,7 +47,7 @@ def _c_qp(dll, h, g, a, lo, hi):
     return rc, x, float(fval[0]), lam
 
 
-def _random_qp(rng):
+def _random_qp(rng, degenerate=False):
     n = int(rng.integers(1, 13))
     m = int(rng.integers(0, 25))
     b = rng.normal(size=(n, n))
@@ -61,15 +61,22 @@ def _random_qp(rng):
     hi = cx + rng.uniform(0.0, 2.0, n + m)
     lo[rng.random(n + m) < 0.2] = -np.inf
     hi[rng.random(n + m) < 0.2] = np.inf
+    if degenerate and m >= 2:  # repeated rows, and equalities (lo = hi) through the feasible point
+        a[-1] = a[0]
+        lo[-1], hi[-1] = lo[n], hi[n]
+        k = n + int(rng.integers(0, m - 1))
+        lo[k] = hi[k] = cx[k]
     return h, g, a, lo, hi
 
 
-def test_c_qp_satisfies_kkt_and_agrees_with_daqp(dll):
+@pytest.mark.parametrize("degenerate", [False, True], ids=["general", "repeated-rows-and-equalities"])
+def test_c_qp_satisfies_kkt_and_agrees_with_daqp(dll, degenerate):
     """300 random strictly convex QPs (n <= 12, up to 24 general constraints, some bounds
-    infinite): KKT conditions hold to 1e-7 and the solution equals DAQP's."""
+    infinite; then with a repeated row and an equality each): KKT conditions hold to 1e-7 and
+    the optimal value equals DAQP's."""
     rng = np.random.default_rng(0)
     for _ in range(300):
-        h, g, a, lo, hi = _random_qp(rng)
+        h, g, a, lo, hi = _random_qp(rng, degenerate)
         n, m = len(g), a.shape[0]
         rc, x, fval, lam = _c_qp(dll, h, g, a, lo, hi)
         assert rc == QP_OK
