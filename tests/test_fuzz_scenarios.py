@@ -22,6 +22,9 @@ except ModuleNotFoundError:  # Python < 3.11
 
 BASE = tomllib.loads(Path(bundled_scenarios()["paper-workspace"]).read_text())
 BASE["duration"] = 1.0  # two samples: every run that passes validation stays short
+# options the bundled file leaves at their defaults, so that mutations reach them too
+BASE["controller"].setdefault("rti", False)
+BASE["controller"].setdefault("max_iter", 50)
 
 
 def _toml_value(v) -> str:
