@@ -243,7 +243,7 @@ def run_benchmark(quick: bool = False, progress=None) -> dict:
 
 def format_table(b: dict) -> str:
     rows = [f"machine: {b['machine']}", "",
-            "per control sample [ms]     in the closed loop         | replayed side by side, same instances",
+            f"{'[ms a sample]':<14} {'in the closed loop':^33} | {'replayed side by side, same instances':^63}".rstrip(),
             f"{'configuration':<14} {'ours median':>11} {'p95':>7} {'max':>7} {'iters':>5} |"
             f" {'ours median':>11} {'IPOPT median':>12} {'p95':>8} {'max':>8} {'speedup':>8} {'same opt':>9}"]
     for key in ("paper", "paper_fuzzy", "extended"):
