@@ -343,8 +343,7 @@ class CondensedSqp:
             cg.generate(tmp + os.sep)
             sources = [Path(tmp, "nmpc_solver.c")]
             if self.small and CSQP_SOURCE.is_file() and self._dense_outputs():  # the loop in C too
-                Path(tmp, "csqp.c").write_bytes(CSQP_SOURCE.read_bytes())
-                sources.append(Path(tmp, "csqp.c"))
+                sources.append(CSQP_SOURCE)
             src = b"".join(f.read_bytes() for f in sources)
             flags = CFLAGS if len(src) <= LARGE_SOURCE else CFLAGS_LARGE
             key = hashlib.sha256(src + " ".join(flags).encode() + ca.__version__.encode()
