@@ -137,6 +137,7 @@ def simulate(scenario: Scenario, controller: Controller | None = None, *,
     fine = {k: [] for k in ("t_fine", "q_fine", "clearance_fine")}
     collision_steps = 0
     min_clear = np.inf
+    min_clear_t = None  # [s] when the minimum clearance occurs
     warnings = 0
     invalid_commands = 0
     failures = 0
@@ -196,8 +197,10 @@ def simulate(scenario: Scenario, controller: Controller | None = None, *,
             warnings += r["warnings"]
             clear = r["clearance"]
             collision_steps += int(np.sum(clear <= 0))
-            min_clear = min(min_clear, float(clear.min()))
-            rec["clearance"].append(float(clear.min()))
+            i_min = int(np.argmin(clear))
+            if clear[i_min] < min_clear:  # the first physics step at the run's minimum
+                min_clear, min_clear_t = float(clear[i_min]), float(r["t"][i_min])
+            rec["clearance"].append(float(clear[i_min]))
             fine["t_fine"].append(r["t"][::n_fine])
             fine["q_fine"].append(r["q"][::n_fine])
             fine["clearance_fine"].append(
@@ -216,12 +219,13 @@ def simulate(scenario: Scenario, controller: Controller | None = None, *,
     # the final state, which no hold has checked yet
     final_clear = plant.distances()
     if final_clear.size:
-        min_clear = min(min_clear, float(final_clear.min()))
+        if float(final_clear.min()) < min_clear:
+            min_clear, min_clear_t = float(final_clear.min()), plant.time
         collision_steps += int(np.sum(final_clear.min() <= 0))
 
     log = _pack(rec, fine, scenario, model)
-    metrics = _metrics(log, scenario, controller, status, collision_steps, min_clear, wall,
-                       warnings, invalid_commands, failures)
+    metrics = _metrics(log, scenario, controller, status, collision_steps, (min_clear, min_clear_t),
+                       wall, warnings, invalid_commands, failures)
     solver = float(np.sum(log["solve_time"]))
     metrics["wall_time_split_s"] = {"solver": solver, "controller_glue": max(t_controller - solver, 0.0),
                                     "mujoco": t_plant, "loop_glue": max(wall - t_controller - t_plant, 0.0)}
@@ -284,6 +288,7 @@ def _percentile(x, p):
 
 def _metrics(log, scenario, controller, status, collision_steps, min_clear, wall, warnings,
              invalid, failures) -> dict:
+    min_clear, min_clear_t = min_clear  # [m], and when [s] (its first physics step)
     err = np.linalg.norm(log["ee_fine"] - log["ref_fine"], axis=1)
     away = log["clearance_fine"] > FUZZY_BOUNDARY
     st = log["solve_time"] * 1e3
@@ -298,6 +303,7 @@ def _metrics(log, scenario, controller, status, collision_steps, min_clear, wall
         "rms_tracking_error_away_m": float(np.sqrt(np.mean(err[away] ** 2))) if away.any() else float("nan"),
         "rms_tracking_error_near_m": float(np.sqrt(np.mean(err[~away] ** 2))) if (~away).any() else float("nan"),
         "min_clearance_m": float(min_clear) if np.isfinite(min_clear) else None,
+        "min_clearance_time_s": min_clear_t if np.isfinite(min_clear) else None,
         "collisions": int(collision_steps),
         "solve_time_ms": {"median": _percentile(st, 50), "p95": _percentile(st, 95),
                           "max": float(st.max()) if len(st) else float("nan")},
