@@ -301,6 +301,7 @@ class NmpcSettings(Table):
     time_budget: Positive | None = F(None, "a number > 0 [s] per solve")
     rti: Bool = F(False, "true or false")
     speed_weight: NonNegative = F(0.0, "a number >= 0 [s^2/rad^2]")
+    obstacle_slots: Integer(ge=1, le=64) = F(4, "an integer from 1 to 64 (obstacle slots of the compiled NLP)")
 
 
 class FixedController(NmpcSettings):

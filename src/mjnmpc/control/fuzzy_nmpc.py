@@ -18,6 +18,7 @@ import numpy as np
 
 from mjnmpc.control.fuzzy import DEFUZZIFIERS, IMPLICATIONS, paper_fuzzy_system
 from mjnmpc.control.nmpc import NmpcConfig, NmpcController, NmpcSolution
+from mjnmpc.control.slots import pair_distances
 from mjnmpc.errors import ConfigError, unknown_key
 from mjnmpc.types import Measurement
 
@@ -95,16 +96,15 @@ class FuzzyNmpcController(NmpcController):
 
     def _solve(self, m: Measurement) -> tuple[NmpcSolution, np.ndarray, np.ndarray]:
         x0, refs, centres, radii = self._problem_data(m)
-        pb = self.problem
         u = self._warm_start()
-        p = pb.parameters(x0, refs, centres, radii, 10.0, 0.0)
-        _, clear, _ = pb.predict(u, p)
+        idx = self._slot_choice(x0, centres, radii)
+        p = self._fill(x0, refs, centres, radii, 10.0, 0.0, idx)
+        _, clear, _ = self.problem.predict(u, p)
         now = self._clearance_now(m)
         q_w, r_w = self.weights_for(now, clear)
         total_time, total_iter, sol = 0.0, 0, None
         for _ in range(self.fuzzy_iterations):
-            p = pb.parameters(x0, refs, centres, radii, q_w, r_w)
-            sol = pb.solve(p, u)
+            sol, p = self._solve_params(x0, refs, centres, radii, q_w, r_w, u)
             total_time += sol.solve_time
             total_iter += sol.iterations
             if not sol.found:
@@ -122,7 +122,9 @@ class FuzzyNmpcController(NmpcController):
         return replace(sol, solve_time=total_time, iterations=total_iter), q_w, r_w
 
     def _clearance_now(self, m: Measurement) -> float:
-        if not self.task.obstacles:
+        """The measured D_o(k): every obstacle, not only those in the slots."""
+        if not self._obs.n:
             return np.inf
-        return float(min(self._model.clearance_np(m.q, ob.centre_at(m.t), ob.radius)
-                         for ob in self.task.obstacles))
+        segs = self._model.capsule_points(m.q)[None]
+        return float(pair_distances(segs, self._model.capsule_radii,
+                                    self._obs.centres_at([m.t]), self._obs.radii).min())

@@ -9,18 +9,26 @@ number of obstacles); everything that changes between samples is a parameter. Th
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+import warnings
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from mjnmpc.control.backends import make_backend
 from mjnmpc.control.base import Controller, Task
-from mjnmpc.control.problem import SOLVERS, NmpcConfig, NmpcNlp, eq11_stage
+from mjnmpc.control.problem import MAX_SLOTS, SOLVERS, NmpcConfig, NmpcNlp, eq11_stage
+from mjnmpc.control.slots import DUMMY_CENTRE, ObstacleArrays, band_for, pair_distances, select
 from mjnmpc.robot import RobotModel
 from mjnmpc.types import ControlInfo, Measurement
 
 __all__ = ["NmpcConfig", "NmpcProblem", "NmpcSolution", "NmpcController", "SOLVERS",
-           "eq11_stage"]
+           "eq11_stage", "SlotWarning"]
+
+SLOT_ROUNDS = 3  # re-solves a sample when the solution brings an omitted obstacle into the band
+
+
+class SlotWarning(UserWarning):
+    """More obstacles can matter than the NLP has slots: it is recompiled with more."""
 
 
 @dataclass
@@ -140,24 +148,113 @@ class NmpcController(Controller):
         model = task.planner_model()
         if self._model is None or self._model.key != model.key:
             self._model = model
-        key = (self._model.key, self.config, len(task.obstacles))
-        if self.problem is None or getattr(self, "_key", None) != key:
-            self.problem = NmpcProblem(self._model, self.config, len(task.obstacles))
-            self._key = key
+        self._obs = ObstacleArrays(task.obstacles)
+        n_caps = len(self._model.capsule_radii)
+        self._band = band_for(self.config.Do_sharpness, n_caps * self._obs.n)
+        # every run starts with the configured slots, so its result does not depend on history
+        self._use_slots(self.config.obstacle_slots if self._obs.n else 0)
         self._u_prev = np.zeros((self.config.Nc, self._model.nq))
+        self._plan_states = None
         self._plan_age = 0
         self.failures = 0
+        self.slot_resolves = 0
+        self._t = 0.0
+        self.last_slots = None  # the obstacles (task indices) in the slots of the last solve
         self.last_info = ControlInfo()
 
+    def _use_slots(self, k: int) -> None:
+        """Build (or reuse) the problem with ``k`` obstacle slots."""
+        key = (self._model.key, self.config, k)
+        if self.problem is None or getattr(self, "_key", None) != key:
+            self.problem = NmpcProblem(self._model, self.config, k)
+            self._key = key
+
     def _problem_data(self, m: Measurement):
+        """x0, the references (Np, 3) and *all* obstacles' centres (Np, n, 3) and radii (n,)
+        at k+1..k+Np (None without obstacles)."""
         cfg = self.config
         ts = m.t + cfg.period * np.arange(1, cfg.Np + 1)
         refs = self.task.reference.position_at(ts)
-        obs = self.task.obstacles
-        centres = np.stack([ob.centre_at(ts) for ob in obs], axis=1) if obs else None
-        radii = np.array([ob.radius for ob in obs]) if obs else None
+        obs = self._obs
+        centres = obs.centres_at(ts) if obs.n else None
+        radii = obs.radii if obs.n else None
         x0 = np.concatenate([m.q, m.qd])
         return x0, refs, centres, radii
+
+    def _guess_states(self, x0) -> np.ndarray:
+        """Predicted states (Np+1, 2 nq) to choose the slots on: the last plan shifted by one
+        sample, or the present state held."""
+        if self._plan_states is None:
+            return np.tile(x0, (self.config.Np + 1, 1))
+        s = self._plan_states
+        return np.vstack([x0[None], s[2:], s[-1:]])
+
+    def _needed(self, states, centres, radii) -> np.ndarray:
+        """The obstacles that can matter on ``states`` (`mjnmpc.control.slots.select`)."""
+        segs = self._model.capsule_points(states[1:, :self._model.nq])
+        return select(pair_distances(segs, self._model.capsule_radii, centres, radii), self._band)
+
+    def _fill(self, x0, refs, centres, radii, Q, R, idx) -> np.ndarray:
+        """The parameter vector with obstacles ``idx`` in the slots (unused: 1 km away)."""
+        pb = self.problem
+        if centres is None:
+            return pb.parameters(x0, refs, None, None, Q, R)
+        k = pb.n_obstacles
+        c = np.full((self.config.Np, k, 3), DUMMY_CENTRE)
+        r = np.ones(k)
+        c[:, :len(idx)] = centres[:, idx]
+        r[:len(idx)] = radii[idx]
+        return pb.parameters(x0, refs, c, r, Q, R)
+
+    def _slot_choice(self, x0, centres, radii, states=None) -> np.ndarray | None:
+        """Obstacles for the slots, growing the slots if more can matter (None: no obstacles)."""
+        if centres is None:
+            return None
+        n = self._obs.n
+        if n <= self.problem.n_obstacles:  # all fit, in scene order
+            return np.arange(n)
+        need = self._needed(self._guess_states(x0) if states is None else states, centres, radii)
+        self._ensure_slots(len(need))
+        return need
+
+    def _ensure_slots(self, n_needed: int) -> None:
+        k = self.problem.n_obstacles
+        if n_needed <= k:
+            return
+        new = min(max(2 * k, 1 << (n_needed - 1).bit_length()), MAX_SLOTS)
+        if n_needed > new:
+            raise RuntimeError(f"controller.obstacle_slots: {n_needed} obstacles can matter, "
+                               f"more than the maximum {MAX_SLOTS} slots")
+        warnings.warn(f"controller.obstacle_slots: {n_needed} obstacles can matter at "
+                      f"t = {self._t:.2f} s, more than {k} slots: recompiling with {new}",
+                      SlotWarning, stacklevel=2)
+        self._use_slots(new)
+
+    def _solve_params(self, x0, refs, centres, radii, Q, R, u_init):
+        """Solve with the slots filled, and again while the solution brings an omitted
+        obstacle into the band (the bound of `mjnmpc.control.slots`). Returns (solution, p);
+        the solution's time and iterations are the sum over its solves."""
+        idx = self._slot_choice(x0, centres, radii)
+        p = self._fill(x0, refs, centres, radii, Q, R, idx)
+        sol = self.problem.solve(p, u_init)
+        self.last_slots = idx
+        if idx is None or self._obs.n <= self.problem.n_obstacles:
+            return sol, p
+        total, iters = sol.solve_time, sol.iterations
+        for _ in range(SLOT_ROUNDS):
+            need = self._needed(sol.states, centres, radii)
+            if np.isin(need, idx).all():
+                break
+            self.slot_resolves += 1
+            self._ensure_slots(len(need))
+            k = self.problem.n_obstacles
+            keep = idx[~np.isin(idx, need)][: k - len(need)]  # the rest stay while slots allow
+            idx = np.concatenate([need, keep])
+            p = self._fill(x0, refs, centres, radii, Q, R, idx)
+            sol = self.problem.solve(p, sol.u if sol.found else u_init)
+            self.last_slots = idx
+            total, iters = total + sol.solve_time, iters + sol.iterations
+        return replace(sol, solve_time=total, iterations=iters), p
 
     def _warm_start(self) -> np.ndarray:
         u = self._u_prev
@@ -166,19 +263,22 @@ class NmpcController(Controller):
     def _solve(self, m: Measurement) -> tuple[NmpcSolution, np.ndarray, np.ndarray]:
         x0, refs, centres, radii = self._problem_data(m)
         q_w, r_w = np.full(self.config.Np, self.config.Q), np.full(self.config.Np, self.config.R)
-        p = self.problem.parameters(x0, refs, centres, radii, q_w, r_w)
-        return self.problem.solve(p, self._warm_start()), q_w, r_w
+        sol, _ = self._solve_params(x0, refs, centres, radii, q_w, r_w, self._warm_start())
+        return sol, q_w, r_w
 
     def compute(self, m: Measurement) -> np.ndarray:
+        self._t = m.t
         sol, q_w, r_w = self._solve(m)
         if sol.found:
             v = sol.u[0]
             self._u_prev = sol.u
+            self._plan_states = sol.states
             self._plan_age = 0
             fallback = False
         else:
             self.failures += 1
             fallback = True
+            self._plan_states = None
             if self._plan_age + 1 < len(self._u_prev):
                 self._plan_age += 1
                 v = self._u_prev[self._plan_age]
@@ -190,7 +290,8 @@ class NmpcController(Controller):
                                      status=sol.status, success=sol.found, fallback=fallback,
                                      Q=q_w, R=r_w,
                                      extras={"predicted_clearance": sol.clearance,
-                                             "cost": sol.cost})
+                                             "cost": sol.cost, "slots": self.last_slots,
+                                             "states": sol.states})
         return v
 
     def safe_hold(self, m: Measurement) -> np.ndarray:

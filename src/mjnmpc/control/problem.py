@@ -22,8 +22,9 @@ from mjnmpc.model.distance import capsule_sphere_distance, soft_min
 from mjnmpc.model.predictors import PREDICTORS
 from mjnmpc.robot import RobotModel
 
-__all__ = ["NmpcConfig", "NmpcNlp", "eq11_stage", "speed_stage", "SOLVERS"]
+__all__ = ["NmpcConfig", "NmpcNlp", "eq11_stage", "speed_stage", "SOLVERS", "MAX_SLOTS"]
 
+MAX_SLOTS = 64  # obstacle slots: the generated code grows with them (NmpcConfig.obstacle_slots)
 SOLVERS = ("sqp", "exact-sqp", "ipopt")  # the backends, chosen by name (mjnmpc.control.backends)
 
 
@@ -94,6 +95,12 @@ class NmpcConfig:
             iterate is applied if it satisfies the constraints (violation <= tol) instead of
             counting as a failure. The plan is then not converged; the next sample's iterations
             continue from it (the warm start).
+        obstacle_slots: Obstacle slots k of the compiled NLP (not in the paper): the shape is
+            compiled once per robot, horizon and k, and each sample fills the slots with the
+            obstacles that can matter over the horizon (`mjnmpc.control.slots`: D_o within
+            1 µm of the all-obstacle value); unused slots hold a sphere 1 km away. When more
+            qualify, the controller says so and recompiles with twice as many. At most 64: the
+            generated code grows with k (three capsule pairs per slot and stage).
     """
 
     period: float = 0.5
@@ -116,6 +123,7 @@ class NmpcConfig:
     time_budget: float | None = None
     rti: bool = False
     speed_weight: float = 0.0
+    obstacle_slots: int = 4
 
     def __post_init__(self) -> None:
         def num(name, lo=None, strict=True, integer=False):
@@ -142,6 +150,10 @@ class NmpcConfig:
         num("max_iter", 0, integer=True)
         num("tol", 0)
         num("speed_weight", 0, strict=False)
+        num("obstacle_slots", 0, integer=True)
+        if self.obstacle_slots > MAX_SLOTS:
+            raise ConfigError("controller.obstacle_slots", self.obstacle_slots,
+                              f"an integer from 1 to {MAX_SLOTS}")
         if self.Nc > self.Np:
             raise ConfigError("controller.Nc", self.Nc, f"an integer <= Np = {self.Np}")
         for name in ("Dp_range", "Do_range"):

@@ -1,0 +1,84 @@
+"""Obstacle slots: the NLP is compiled once per problem shape with a fixed number of obstacle
+slots, and each sample fills them with the obstacles that can matter over the horizon.
+
+Why this is exact enough. Eq. (11)'s obstacle term depends on the pair distances only through
+D_o, a soft minimum over the link-obstacle pairs (`mjnmpc.model.distance.soft_min`,
+-log(sum exp(-k d)) / k with k = ``Do_sharpness``). Let d_min(j) be the smallest pair distance
+at prediction step j over *all* obstacles. If every pair left out at step j is at least
+``band`` farther than d_min(j), leaving the m omitted pairs out changes D_o(j) by at most
+
+    log(1 + m exp(-k band)) / k  <=  m exp(-k band) / k          [m],
+
+so ``band = log(m_max / (k tol)) / k`` keeps that change below ``tol`` (`SLOT_TOLERANCE`, 1 µm)
+for up to m_max omitted pairs: with the paper's k = 100 1/m and a thousand obstacles of three
+capsules, band = 0.17 m. Hard constraints cannot change either: an omitted pair is farther
+than the nearest one, which is in a slot and bounded. The obstacles are chosen on a predicted
+trajectory (the previous plan, shifted) and checked again on the solution's; if an omitted
+obstacle comes within the band on the solution, it is added and the NLP solved again, so the
+solution that is applied always satisfies the bound (moving obstacles are evaluated at each
+prediction step's own time). When more obstacles qualify than there are slots, the controller
+says so in one line and recompiles with more slots; it never drops one.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Sequence
+
+import numpy as np
+
+__all__ = ["ObstacleArrays", "SLOT_TOLERANCE", "band_for", "pair_distances", "select",
+           "DUMMY_CENTRE"]
+
+SLOT_TOLERANCE = 1e-6  # [m] bound on the change of every D_o(k+j) from the omitted obstacles
+DUMMY_CENTRE = 1e3  # [m] an unused slot: a sphere 1 km away, exp(-k d) = 0 in double precision
+
+
+def band_for(sharpness: float, n_pairs: int, tol: float = SLOT_TOLERANCE) -> float:
+    """The distance band [m] that bounds the soft minimum's change by ``tol`` for ``n_pairs``
+    omitted pairs (module docstring)."""
+    return max(math.log(max(n_pairs, 1) / (sharpness * tol)), 0.0) / sharpness
+
+
+class ObstacleArrays:
+    """The spheres of a task as arrays, for vectorised centres and distances.
+
+    Args:
+        obstacles: `mjnmpc.obstacles.SphereObstacle`s (constant velocity).
+    """
+
+    def __init__(self, obstacles: Sequence) -> None:
+        self.n = len(obstacles)
+        self.centres = np.array([o.centre for o in obstacles], dtype=float).reshape(-1, 3)
+        self.velocities = np.array([o.velocity for o in obstacles], dtype=float).reshape(-1, 3)
+        self.radii = np.array([o.radius for o in obstacles], dtype=float)
+        self.moving = bool(np.any(self.velocities != 0))
+
+    def centres_at(self, ts) -> np.ndarray:
+        """Centres (len(ts), n, 3) [m] at times ``ts`` [s]."""
+        ts = np.asarray(ts, dtype=float)
+        if not self.moving:
+            return np.broadcast_to(self.centres, (len(ts), self.n, 3))
+        return self.centres[None] + ts[:, None, None] * self.velocities[None]
+
+
+def pair_distances(segments, capsule_radii, centres, radii) -> np.ndarray:
+    """Signed capsule-sphere distances [m]: ``segments`` (S, K, 2, 3) capsule axes at S steps,
+    ``centres`` (S, n, 3) sphere centres at the same steps -> (S, K, n)."""
+    a = segments[:, :, None, 0, :]  # (S, K, 1, 3)
+    ab = segments[:, :, None, 1, :] - a
+    p = centres[:, None, :, :]  # (S, 1, n, 3)
+    den = np.sum(ab * ab, axis=-1)  # (S, K, 1); 0 for a degenerate capsule (a sphere)
+    t = np.sum((p - a) * ab, axis=-1) / np.where(den > 0, den, 1.0)
+    t = np.clip(t, 0.0, 1.0)
+    d = np.linalg.norm(p - (a + t[..., None] * ab), axis=-1)
+    return d - np.asarray(capsule_radii)[None, :, None] - np.asarray(radii)[None, None, :]
+
+
+def select(dist: np.ndarray, band: float) -> np.ndarray:
+    """Indices of the obstacles that can matter, nearest first: those with a pair within
+    ``band`` of the step's smallest pair distance at some step. ``dist`` is (S, K, n)."""
+    per_obs = dist.min(axis=1)  # (S, n)
+    near = per_obs - per_obs.min(axis=1, keepdims=True)  # (S, n), >= 0
+    need = np.flatnonzero((near < band).any(axis=0))
+    return need[np.argsort(per_obs.min(axis=0)[need], kind="stable")]

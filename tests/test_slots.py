@@ -1,0 +1,142 @@
+"""Obstacle slots (`mjnmpc.control.slots`): the bound on what they leave out, and the closed loop
+with k slots against every obstacle compiled in."""
+
+import warnings
+
+import numpy as np
+import pytest
+
+from mjnmpc.control.nmpc import NmpcController, SlotWarning
+from mjnmpc.control.slots import SLOT_TOLERANCE, ObstacleArrays, band_for, pair_distances, select
+from mjnmpc.model import ArmModel
+from mjnmpc.obstacles import SphereObstacle
+from mjnmpc.api import load_scenario
+from mjnmpc.sim import simulate
+
+
+def _soft_min(d, k):
+    lo = d.min()
+    return lo - np.log(np.sum(np.exp(-k * (d - lo)))) / k
+
+
+def test_pair_distances_match_the_models_clearance():
+    """The vectorised distances equal the model's own capsule-sphere clearance, pair by pair."""
+    am = ArmModel()
+    rng = np.random.default_rng(0)
+    q = rng.uniform(-1.5, 1.5, (3, 4))
+    obs = [SphereObstacle(tuple(rng.uniform(-0.6, 0.6, 3)), float(rng.uniform(0.02, 0.1)))
+           for _ in range(5)]
+    arr = ObstacleArrays(obs)
+    d = pair_distances(am.capsule_points(q), am.capsule_radii, arr.centres_at(np.zeros(3)),
+                       arr.radii)
+    for s in range(3):
+        for i, ob in enumerate(obs):
+            assert d[s, :, i].min() == pytest.approx(am.clearance_np(q[s], ob.centre, ob.radius),
+                                                     abs=1e-12)
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_omitted_obstacles_change_the_soft_minimum_by_less_than_the_tolerance(seed):
+    """D_o over the selected obstacles is within SLOT_TOLERANCE of D_o over all of them, at
+    every step, on scenes of hundreds of spheres around random postures."""
+    am = ArmModel()
+    rng = np.random.default_rng(seed)
+    k = 100.0
+    q = rng.uniform(-1.5, 1.5, (5, 4))
+    n = 300
+    obs = ObstacleArrays([SphereObstacle(tuple(rng.uniform(-0.8, 0.8, 3)),
+                                         float(rng.uniform(0.01, 0.05))) for _ in range(n)])
+    d = pair_distances(am.capsule_points(q), am.capsule_radii, obs.centres_at(np.zeros(5)),
+                       obs.radii)
+    band = band_for(k, 3 * n)
+    idx = select(d, band)
+    assert len(idx) < n  # it does leave some out
+    for s in range(5):
+        full = _soft_min(d[s].ravel(), k)
+        part = _soft_min(d[s][:, idx].ravel(), k)
+        assert abs(full - part) <= SLOT_TOLERANCE
+        assert d[s][:, idx].min() == d[s].min()  # the nearest pair is always kept
+
+
+def _far_spheres(n, rng):
+    """Spheres behind the base, out of the arm's way (x < -0.3 m)."""
+    return [{"centre": [float(rng.uniform(-1.2, -0.45)), float(rng.uniform(-0.8, 0.8)),
+                        float(rng.uniform(0.0, 0.8))], "radius": 0.04} for _ in range(n)]
+
+
+def _with(scenario_name, extra, sets=()):
+    sc = load_scenario(scenario_name)
+    raw = dict(sc.raw)
+    raw["obstacles"] = list(raw.get("obstacles", [])) + extra
+    return load_scenario(raw, list(sets))
+
+
+def test_k_slots_equal_all_obstacles_compiled_in():
+    """On paper-workspace plus far spheres (at most 4 matter), 4 slots give the path of all
+    obstacles compiled into the NLP."""
+    rng = np.random.default_rng(1)
+    extra = _far_spheres(6, rng)
+    sets = ["duration=12", "controller.codegen=false"]  # the same NLP, no compile
+    few = simulate(_with("paper-workspace", extra, sets + ["controller.obstacle_slots=4"]))
+    every = simulate(_with("paper-workspace", extra, sets + ["controller.obstacle_slots=8"]))
+    assert few.status == every.status == "completed"
+    assert np.max(np.abs(few.log["ee_fine"] - every.log["ee_fine"])) < 1e-9
+    assert few.metrics["min_clearance_m"] == pytest.approx(every.metrics["min_clearance_m"],
+                                                           abs=1e-9)
+
+
+def test_a_moving_obstacle_is_never_omitted():
+    """A sphere crossing the workspace among many static far ones enters the slots whenever it
+    comes within the band on the applied plan, and no omitted obstacle is ever within it."""
+    rng = np.random.default_rng(2)
+    extra = _far_spheres(12, rng)
+    # starts far behind the arm and drives through the links' sweep at 5 cm/s
+    extra.append({"centre": [-0.6, 0.0, 0.3], "radius": 0.05, "velocity": [0.06, 0.0, 0.0]})
+    sc = _with("paper-on-path", extra, ["duration=20", "controller.obstacle_slots=2"])
+    ctrl = NmpcController(dict(sc.controller), config=sc.nmpc_config)
+    seen, moving = [], len(sc.planner_obstacles) - 1
+
+    original = ctrl.compute
+
+    def compute(m):
+        v = original(m)
+        info = ctrl.last_info
+        if info.success:
+            need = ctrl._needed(info.extras["states"], *ctrl._problem_data(m)[2:])
+            assert set(need) <= set(ctrl.last_slots)
+            seen.append(moving in ctrl.last_slots)
+        return v
+
+    ctrl.compute = compute
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", SlotWarning)
+        r = simulate(sc, ctrl)
+    assert r.status == "completed" and len(seen) > 30
+    assert any(seen) and not all(seen)  # it entered the slots on its way, and was left out before
+
+
+def test_more_obstacles_than_slots_recompile_with_a_warning():
+    """When more obstacles can matter than slots, the controller says so and grows the slots."""
+    extra = [{"centre": [0.41 + 0.03 * i, 0.08, 0.29], "radius": 0.02} for i in range(3)]
+    sc = _with("paper-workspace", extra, ["duration=2", "controller.obstacle_slots=1",
+                                               "controller.codegen=false"])
+    ctrl = NmpcController(dict(sc.controller), config=sc.nmpc_config)
+    with pytest.warns(SlotWarning, match="obstacle_slots"):
+        simulate(sc, ctrl)
+    assert ctrl.problem.n_obstacles > 1
+
+
+def test_a_new_scene_reuses_the_compiled_problem():
+    """Scenes with different numbers of obstacles and the same robot and horizon share the
+    compiled NLP: the controller keeps its problem, and the library file is the same."""
+    rng = np.random.default_rng(3)
+    a = _with("paper-workspace", _far_spheres(3, rng), ["duration=1"])
+    b = _with("paper-workspace", _far_spheres(40, rng), ["duration=1"])
+    ctrl = NmpcController(dict(a.controller), config=a.nmpc_config)
+    simulate(a, ctrl)
+    first, lib = ctrl.problem, getattr(ctrl.problem.solver, "library", None)
+    simulate(b, ctrl)
+    assert ctrl.problem is first
+    other = NmpcController(dict(b.controller), config=b.nmpc_config)
+    simulate(b, other)
+    assert getattr(other.problem.solver, "library", None) == lib
