@@ -177,3 +177,33 @@ def test_python_loop_without_compiled_code(am):
     """Without generated C (CasADi's VM) the solver falls back to the Python loop."""
     pb = NmpcProblem(am, NmpcConfig(codegen=False), 2)
     assert pb.solver.loop == "python" and not pb.solver.compiled
+
+
+def test_c_loop_beyond_small_reaches_the_python_loops_optimum(am):
+    """Nc = 4 (16 variables > SMALL): the stage layout (per-stage projected Hessians condensed in
+    csqp.c, the step-Jacobian sensitivities) runs in C too, and from the same starts it reaches
+    the Python loop's (DAQP's) optimum: same success, costs equal to the stopping tolerance."""
+    from mjnmpc.control.backends.condensed import C_LOOP_MAXN, SMALL
+
+    cfg = NmpcConfig(Nc=4)
+    pb = NmpcProblem(am, cfg, 2)
+    assert SMALL < pb.solver.n <= C_LOOP_MAXN and not pb.solver.small
+    if not pb.solver.compiled:
+        pytest.skip("no C compiler")
+    assert pb.solver.loop == "c"
+    assert pb.solver._c_sqp._dll.mjnmpc_maxn() == pb.solver.n  # work arrays sized for this n
+    rng = np.random.default_rng(5)
+    solved = 0
+    for x0, refs, oc in _instances(am, rng, 4, near=True) + _instances(am, rng, 2):
+        p = pb.parameters(x0, refs, oc, [0.04, 0.05], 10.0, 0.8)
+        u0 = rng.uniform(-3, 3, (4, 4))
+        pb.solver.loop = "c"
+        a = pb.solve(p, u0)
+        pb.solver.loop = "python"
+        b = pb.solve(p, u0)
+        assert a.found == b.found, (a.status, b.status)
+        if a.found:
+            solved += 1
+            assert abs(a.cost - b.cost) <= 2e-6 * (1.0 + abs(b.cost))
+    pb.solver.loop = "c"
+    assert solved >= 5

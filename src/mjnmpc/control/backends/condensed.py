@@ -24,14 +24,16 @@ compiler and cached by the hash of its source (``$MJNMPC_CACHE``, else
 ``$XDG_CACHE_HOME/mjnmpc``, else ``~/.cache/mjnmpc``). Without a compiler the same functions
 run in CasADi's virtual machine (correct, slower) and `CondensedSqp.compiled` says so.
 
-For up to ``SMALL`` decision variables (the paper's Nc = 1 is 4, a 7-joint arm's 7) the loop
-itself runs in C too
-(`csqp.c`, compiled into the same library, ``CondensedSqp.loop == "c"``): the same iteration,
-with a dense Goldfarb-Idnani dual active-set QP solver and a Jacobi eigenvalue projection in
-place of DAQP and numpy. One foreign call per solve; measured on the paper's fuzzy instances it
+For up to ``C_LOOP_MAXN`` = 64 decision variables (the paper's Nc = 1 is 4, a 7-joint arm's
+Nc = 5 is 35, the paper arm's Nc = 16 is 64) the loop itself runs in C too (`csqp.c`, compiled
+into the same library, ``CondensedSqp.loop == "c"``): the same iteration, with a dense
+Goldfarb-Idnani dual active-set QP solver and a Jacobi eigenvalue projection in place of DAQP
+and numpy; beyond ``SMALL`` it also projects and condenses the stage Hessians (the Python
+loop's numpy step). One foreign call per solve; measured on the paper's fuzzy instances it
 halves the time per solve (0.13 against 0.24 ms), the interpreter between iterations having been
-half of it. The Python loop stays as the reference (``c_loop=False``) and for larger problems,
-whose QPs profit from DAQP's warm-started active set.
+half of it; on paper-workspace's closed-loop instances at Np = Nc = 5 (20 variables) 0.58
+against 1.36 ms. The Python loop stays as the reference (``c_loop=False``) and for larger
+problems, whose QPs profit from DAQP's warm-started active set.
 """
 
 from __future__ import annotations
@@ -52,7 +54,7 @@ import numpy as np
 from mjnmpc.control.backends.base import SqpResult, clip_eigenvalues
 from mjnmpc.control.problem import NmpcNlp, eq11_stage, speed_stage
 
-__all__ = ["CondensedSqp", "cache_dir", "CFLAGS", "SMALL"]
+__all__ = ["CondensedSqp", "cache_dir", "CFLAGS", "SMALL", "C_LOOP_MAXN"]
 
 # -O3 -march=native: 15 us per evaluation at the paper's shape vs 22 us with -O1, for +0.7 s of
 # compile time. The cache key includes the CPU model, so a cache is never shared across CPUs.
@@ -63,10 +65,18 @@ CFLAGS = ("-O3", "-march=native", "-shared", "-fPIC")
 CFLAGS_LARGE = ("-O1", "-shared", "-fPIC")
 LARGE_SOURCE = 800_000  # [bytes]
 DAQP_NONCONVEX = -5  # DAQP's exit flag for a Hessian that is not positive definite
-# Up to this many decision variables the Hessian is condensed in the generated C (n x n output)
-# and the whole SQP loop runs in csqp.c, whose fixed-size work arrays it sizes (passed to the
-# compiler as -DMJNMPC_MAXN, the one definition); larger problems keep the Python loop.
+# Up to this many decision variables the step's sensitivities are propagated as directions
+# (``fwd``) and the exact Hessian is condensed in the generated C (n x n output, with its LDL
+# Newton step); beyond it the step's Jacobians are formed (``ab``) and the stage Hessians are
+# output for a per-stage projection. The paper's Nc = 1 (4 variables) is far below it, so its
+# generated code is that of before.
 SMALL = 12
+# Up to this many decision variables the whole SQP loop runs in C (csqp.c): Nc nq <= 64 covers
+# the 7-joint arm at Nc = 5 (35) and the paper arm at Nc = Np = 16. csqp.c's work arrays are on
+# the stack, sized at compile time (-DMJNMPC_MAXN, `_c_maxn`): SMALL up to SMALL variables (the
+# paper's shape: the same build as before, to the bit), else the problem's own n -- at most
+# about 6 n^2 doubles, 197 kB at n = 64. Larger problems keep the Python loop with DAQP.
+C_LOOP_MAXN = 64
 # Above this many instructions the step's forward sensitivities are built from a called ODE
 # derivative instead of one expansion (`_rk4_fwd_called`). The paper's arm (10 951) stays
 # expanded, so its generated code and results are those of before.
@@ -159,11 +169,16 @@ def _load_c_sqp(lib: Path):
     dll = ctypes.CDLL(str(lib))
     fn = dll.mjnmpc_sqp
     ptr = ctypes.c_void_p
-    fn.argtypes = [ctypes.c_int, ctypes.c_int, ptr, ptr, ptr, ptr, ctypes.c_double,
-                   ctypes.c_int, ptr]
+    i = ctypes.c_int
+    fn.argtypes = [i, i, i, i, i, ptr, ptr, ptr, ptr, ctypes.c_double, i, ptr]
     fn.restype = ctypes.c_int
     fn._dll = dll  # keep the library loaded
     return fn
+
+
+def _c_maxn(n: int) -> int:
+    """csqp.c's work-array size for n decision variables (see C_LOOP_MAXN)."""
+    return SMALL if n <= SMALL else n
 
 
 def _compiler() -> str | None:
@@ -180,7 +195,7 @@ class CondensedSqp:
         compile: Generate and compile C (cached); False runs the CasADi VM.
         rti: Real-time iteration: at the iteration limit, a feasible iterate (violation
             <= tol) counts as a success (status ``RTI_ITERATION_LIMIT``).
-        c_loop: For up to ``SMALL`` decision variables, run the whole SQP loop in C
+        c_loop: For up to ``C_LOOP_MAXN`` decision variables, run the whole SQP loop in C
             (`csqp.c`, compiled into the same library); False keeps the loop in Python (the
             reference implementation; the tests compare the two).
         max_iter, tol: Iteration limit; stop when the constraint violation is below ``tol``
@@ -359,10 +374,13 @@ class CondensedSqp:
             hreg = hess + lev * ca.DM.eye(nd)
             hout = [hreg, *_newton_step(nd, g.numel())(hreg, grad, qp_lo, qp_hi, jg.T)]
         else:
-            hout = [ca.vertcat(*sqs), ca.horzcat(*hqs)]
+            # dense outputs: numpy and csqp.c read them as dense arrays (the step-Jacobian
+            # recursion leaves J's later columns structurally zero for the early stages)
+            hout = [ca.vertcat(*sqs), ca.densify(ca.horzcat(*hqs))]
             if self._speed_hessian:
-                hout.append(hspeed)
-        ev = ca.Function("nmpc_eval", [U, P], [f, grad, violation(g), jg.T, qp_lo, qp_hi, *hout])
+                hout.append(ca.densify(hspeed))
+        jgt = jg.T if self.small else ca.densify(jg.T)
+        ev = ca.Function("nmpc_eval", [U, P], [f, grad, violation(g), jgt, qp_lo, qp_hi, *hout])
 
         # without: f, g (line search) and the trajectory (prediction, clearance)
         x, f, g2, xs, clear = x0, 0, [], [x0], []
@@ -396,11 +414,11 @@ class CondensedSqp:
                 cg.add(fn)
             cg.generate(tmp + os.sep)
             sources = [Path(tmp, "nmpc_solver.c")]
-            if self.small and CSQP_SOURCE.is_file() and self._dense_outputs():  # the loop in C too
-                sources.append(CSQP_SOURCE)
+            if self.n <= C_LOOP_MAXN and CSQP_SOURCE.is_file() and self._dense_outputs():
+                sources.append(CSQP_SOURCE)  # the loop in C too
             src = b"".join(f.read_bytes() for f in sources)
             flags = (*(CFLAGS if len(src) <= LARGE_SOURCE else CFLAGS_LARGE),
-                     f"-DMJNMPC_MAXN={SMALL}")
+                     f"-DMJNMPC_MAXN={_c_maxn(self.n)}")
             key = hashlib.sha256(src + " ".join(flags).encode() + ca.__version__.encode()
                                  + _cpu_model().encode()).hexdigest()[:20]
             lib = cache_dir() / f"nmpc_{key}.so"
@@ -588,8 +606,11 @@ class CondensedSqp:
         c = self._c_args
         c["u"][:] = np.asarray(x0, dtype=float).ravel()
         c["p"][:] = np.asarray(p, dtype=float).ravel()
-        code = self._c_sqp(self.n, self.m, c["p_ptr"], c["u_ptr"], c["lo_ptr"], c["hi_ptr"],
-                           self.tol, self.max_iter, c["info_ptr"])
+        # the eval outputs' layout: small (nq = 0) or per stage (nq joints, Np stages)
+        nq, ns = (0, 0) if self.small else (self.nq, self.config.Np)
+        code = self._c_sqp(self.n, self.m, nq, ns, int(self._speed_hessian and not self.small),
+                           c["p_ptr"], c["u_ptr"], c["lo_ptr"], c["hi_ptr"], self.tol,
+                           self.max_iter, c["info_ptr"])
         f, iters = float(c["info"][0]), int(c["info"][1])
         if code == 2 and self.rti and c["info"][3] <= self.tol:
             return SqpResult(c["u"].copy(), True, iters, RTI_STATUS, f)

@@ -1,17 +1,22 @@
-/* The SQP loop of mjnmpc.control.backends.condensed.CondensedSqp, in C, for small problems.
+/* The SQP loop of mjnmpc.control.backends.condensed.CondensedSqp, in C, for up to
+ * condensed.py's C_LOOP_MAXN (64) decision variables.
  *
  * Compiled into the same shared library as the CasADi-generated nmpc_eval / nmpc_fg (see
  * condensed.py), so one call from Python runs a whole solve: no interpreter between the
  * iterations. It is the Python loop of CondensedSqp.solve, step for step:
  *
  *   - nmpc_eval gives f, its gradient, the l1 violation, the constraint Jacobian, the QP's
- *     shifted bounds, the condensed exact Hessian H and its LDL Newton step (pivot test,
- *     predicted decrease, bound excess);
- *   - H positive definite and its Newton step within every bound: that step is the QP's
- *     solution. Otherwise H is projected (eigenvalues raised to 1e-9 of the largest, cyclic
- *     Jacobi) if it is not positive definite, and the QP is solved by a dense dual active-set
- *     method (Goldfarb & Idnani 1983, with the active set's QR recomputed at each change:
- *     n <= 12, so that costs nothing);
+ *     shifted bounds and, up to condensed.py's SMALL (12) variables (the "small" layout), the
+ *     condensed exact Hessian H and its LDL Newton step (pivot test, predicted decrease, bound
+ *     excess); beyond (the "stage" layout) the condensed sensitivities S_q,j and the exact
+ *     stage Hessians d2 l_j/dq_j2, projected onto the PSD cone per nq x nq block and condensed
+ *     here (condense_stages: CondensedSqp._hessian's large branch, step for step);
+ *   - small layout: H positive definite and its Newton step within every bound: that step is
+ *     the QP's solution. Otherwise H is projected (eigenvalues raised to 1e-9 of the largest,
+ *     cyclic Jacobi) if it is not positive definite, and the QP is solved by a dense dual
+ *     active-set method (Goldfarb & Idnani 1983, with the active set's QR recomputed at each
+ *     change). It starts from the unconstrained minimum, so in the stage layout a Newton step
+ *     within every bound is its first and last iterate;
  *   - l1-merit backtracking line search, the full step tried with nmpc_eval, shorter ones
  *     with the cheap nmpc_fg.
  *
@@ -44,9 +49,15 @@ enum {
 
 enum { QP_OK = 0, QP_NONCONVEX = 1, QP_INFEASIBLE = 2, QP_MAX_ITER = 3 };
 
-/* The size limit is condensed.py's SMALL, passed by the build as -DMJNMPC_MAXN (one definition). */
+/* The work arrays' size, passed by the build as -DMJNMPC_MAXN: condensed.py's SMALL (12) for
+ * up to SMALL variables, else the problem's own n (<= C_LOOP_MAXN = 64). The arrays are on the
+ * stack, about 6 MAXN^2 doubles at the deepest call: 7 kB at 12, 197 kB at 64 (a thread's
+ * stack is 8 MB on Linux, 512 kB for macOS's secondary threads). Each library is built for
+ * one problem shape, so MAXN costs no more than that shape needs; and a library of the
+ * paper's shape is compiled from the same arrays as before, to the same bits (gcc's
+ * vectorisation of the in-order sums, hence the rounding, depends on the array sizes). */
 #ifndef MJNMPC_MAXN
-#error "compile with -DMJNMPC_MAXN=<SMALL of mjnmpc/control/backends/condensed.py>"
+#error "compile with -DMJNMPC_MAXN=<the work arrays' size, see mjnmpc/control/backends/condensed.py>"
 #endif
 #define MAXN MJNMPC_MAXN
 #define QP_PRIMAL_TOL 1e-9 /* a constraint counts as violated past this (scaled by |c_k|) */
@@ -144,7 +155,7 @@ static int qp_solve(const Qp* qp, double* x, double* fval, double* lam) {
   const int n = qp->n, nc = qp->n + qp->m;
   double L[MAXN * MAXN], B[MAXN * MAXN], Q[MAXN * MAXN], R[MAXN * MAXN];
   double w[MAXN], v[MAXN], z[MAXN], r[MAXN], u_act[MAXN], tmp[MAXN], np_[MAXN];
-  int act[MAXN], q = 0, i, j, k, it, max_it = 10 * (nc + n) + 50;
+  int act[MAXN], q = 0, n_qr = 0, i, j, k, it, max_it = 10 * (nc + n) + 50;
   /* Cholesky H = L L' */
   for (j = 0; j < n; ++j) {
     double d = qp->h[j * n + j];
@@ -211,8 +222,10 @@ static int qp_solve(const Qp* qp, double* x, double* fval, double* lam) {
     for (;;) {
       double t1 = INFINITY, t2 = INFINITY, t, vv = 0.0, ww = 0.0;
       int l = -1;
-      /* QR of B = [L^-1 n_j], j in the active set (modified Gram-Schmidt, twice) */
-      for (j = 0; j < q; ++j) {
+      /* QR of B = [L^-1 n_j], j in the active set (modified Gram-Schmidt, twice). Column j's
+       * factors depend on B's columns 0..j only, so the first n_qr, unchanged since they were
+       * computed, are kept: the same arithmetic as a full recomputation, O(n q) an addition. */
+      for (j = n_qr; j < q; ++j) {
         for (i = 0; i < n; ++i) Q[i * MAXN + j] = B[i * MAXN + j];
         for (k = 0; k < j; ++k) R[k * MAXN + j] = 0.0;
         for (int pass = 0; pass < 2; ++pass)
@@ -230,6 +243,7 @@ static int qp_solve(const Qp* qp, double* x, double* fval, double* lam) {
           for (i = 0; i < n; ++i) Q[i * MAXN + j] /= (s > 0 ? s : 1.0);
         }
       }
+      n_qr = q;
       /* r = R^-1 Q'w, v = w - Q Q'w, z = L^-T v */
       for (j = 0; j < q; ++j) {
         double s = 0.0;
@@ -272,6 +286,7 @@ static int qp_solve(const Qp* qp, double* x, double* fval, double* lam) {
         u_act[q] = up;
         for (i = 0; i < n; ++i) B[i * MAXN + q] = w[i];
         ++q;
+        n_qr = q - 1;
         break;
       }
       /* partial step: drop l and try p again */
@@ -281,6 +296,7 @@ static int qp_solve(const Qp* qp, double* x, double* fval, double* lam) {
         for (i = 0; i < n; ++i) B[i * MAXN + j] = B[i * MAXN + j + 1];
       }
       --q;
+      n_qr = l;
       if (++it >= max_it) return QP_MAX_ITER;
     }
   }
@@ -313,6 +329,49 @@ int mjnmpc_project(int n, double* h, double floor_rel) {
   return 0;
 }
 
+/* The stage layout's QP Hessian (CondensedSqp._hessian for n > SMALL): each stage Hessian
+ * (block j of hq, nq x nq, symmetric) projected onto the PSD cone (eigenvalues below 0 raised
+ * to 0), then H = sum_j S_j' Hc_j S_j over the leading nonzero columns of S_j (rows j nq ..
+ * j nq + nq - 1 of the column-major (nq ns) x n array s; causality leaves the rest zero), plus
+ * the speed penalty's exact n x n Hessian if any, plus the Levenberg term
+ * 1e-9 max(tr H / n, 1e-12) + 1e-12 on the diagonal. */
+static void condense_stages(int n, int nq, int ns, const double* s, const double* hq,
+                            const double* hspeed, double* h) {
+  const size_t rows = (size_t)nq * ns;
+  double hc[MAXN * MAXN], t[MAXN * MAXN], tr = 0.0, lev;
+  int i, j, a, b, c, c2, ncol;
+  for (i = 0; i < n * n; ++i) h[i] = 0.0;
+  for (j = 0; j < ns; ++j) {
+    const double* sj = s + (size_t)j * nq; /* S_j[a][c] = sj[c rows + a] */
+    memcpy(hc, hq + (size_t)j * nq * nq, sizeof(double) * nq * nq);
+    project_psd(nq, hc, 0.0);
+    for (ncol = n; ncol > 0; --ncol) {
+      for (a = 0; a < nq; ++a)
+        if (sj[(size_t)(ncol - 1) * rows + a] != 0.0) break;
+      if (a < nq) break;
+    }
+    for (a = 0; a < nq; ++a) /* t = Hc_j S_j */
+      for (c = 0; c < ncol; ++c) {
+        double x = 0.0;
+        for (b = 0; b < nq; ++b) x += hc[a * nq + b] * sj[(size_t)c * rows + b];
+        t[a * n + c] = x;
+      }
+    for (c = 0; c < ncol; ++c) /* h += S_j' t */
+      for (c2 = 0; c2 < ncol; ++c2) {
+        double x = 0.0;
+        for (a = 0; a < nq; ++a) x += sj[(size_t)c * rows + a] * t[a * n + c2];
+        h[c * n + c2] += x;
+      }
+  }
+  if (hspeed)
+    for (i = 0; i < n * n; ++i) h[i] += hspeed[i];
+  for (i = 0; i < n; ++i) tr += h[i * n + i];
+  lev = 1e-9 * (tr / n > 1e-12 ? tr / n : 1e-12) + 1e-12;
+  for (i = 0; i < n; ++i) h[i * n + i] += lev;
+}
+
+int mjnmpc_maxn(void) { return MAXN; }
+
 /* ---------------------------------------------------------------------------------------- */
 typedef struct {
   const double* arg[64];
@@ -324,10 +383,13 @@ typedef struct {
 static double clip(double x, double lo, double hi) { return x < lo ? lo : (x > hi ? hi : x); }
 
 /* One solve. u: in, the initial guess; out, the solution. info: [f, iterations, QP solves,
- * violation at u]. Returns an SQP_* status. */
-int mjnmpc_sqp(int n, int m, const double* p, double* u, const double* lbx, const double* ubx,
-               double tol, int max_iter, double* info) {
-  const int nc = n + m;
+ * violation at u]. Returns an SQP_* status. nmpc_eval's outputs: nq = 0, the small layout (f,
+ * grad, viol, J^T, qp_lo, qp_hi, H, d, pivot, predicted, excess); nq > 0, the stage layout
+ * for ns stages of nq joints (f, grad, viol, J^T, qp_lo, qp_hi, S_q stacked (nq ns) x n,
+ * the stage Hessians nq x (nq ns), and if speed the speed penalty's Hessian n x n). */
+int mjnmpc_sqp(int n, int m, int nq, int ns, int speed, const double* p, double* u,
+               const double* lbx, const double* ubx, double tol, int max_iter, double* info) {
+  const int nc = n + m, stage = nq > 0, n_out = stage ? 8 + (speed != 0) : N_EVAL_OUT;
   casadi_int e_arg, e_res, e_iw, e_w, f_arg, f_res, f_iw, f_w;
   size_t sz_out, nd;
   double *mem, *out[2], *ut, *d, *hw, *lam, *x;
@@ -335,14 +397,19 @@ int mjnmpc_sqp(int n, int m, const double* p, double* u, const double* lbx, cons
   int cur = 0, it, status = SQP_MAX_ITER, n_qp = 0, i;
   Call ce, cf;
   size_t off[N_EVAL_OUT + 1];
-  if (n < 1 || n > MAXN || m < 0) return SQP_BAD_SIZE;
+  if (n < 1 || n > MAXN || m < 0 || nq < 0 || nq > MAXN || (stage && ns < 1)) return SQP_BAD_SIZE;
   nmpc_eval_work(&e_arg, &e_res, &e_iw, &e_w);
   nmpc_fg_work(&f_arg, &f_res, &f_iw, &f_w);
-  if (e_arg > 64 || e_res > 64 || f_arg > 64 || f_res > 64) return SQP_BAD_SIZE;
-  /* eval outputs: f, grad, viol, J^T, qp_lo, qp_hi, H, d, pivot, predicted, excess */
+  if (e_arg > 64 || e_res > 64 || f_arg > 64 || f_res > 64 || e_res < n_out) return SQP_BAD_SIZE;
   {
     size_t s[N_EVAL_OUT] = {1, (size_t)n, 1, (size_t)n * m, (size_t)nc, (size_t)nc,
                             (size_t)n * n, (size_t)n, 1, 1, 1};
+    if (stage) { /* S_q, the stage Hessians, the speed Hessian; nothing after */
+      s[6] = (size_t)nq * ns * n;
+      s[7] = (size_t)nq * nq * ns;
+      s[8] = speed ? (size_t)n * n : 0;
+      s[9] = s[10] = 0;
+    }
     off[0] = 0;
     for (i = 0; i < N_EVAL_OUT; ++i) off[i + 1] = off[i] + s[i];
     sz_out = off[N_EVAL_OUT];
@@ -376,7 +443,7 @@ int mjnmpc_sqp(int n, int m, const double* p, double* u, const double* lbx, cons
   do {                                                             \
     int o_;                                                        \
     ce.arg[0] = (xp);                                              \
-    for (o_ = 0; o_ < N_EVAL_OUT; ++o_) ce.res[o_] = out[set] + off[o_]; \
+    for (o_ = 0; o_ < n_out; ++o_) ce.res[o_] = out[set] + off[o_];      \
     nmpc_eval(ce.arg, ce.res, ce.iw, ce.w, 0);                     \
   } while (0)
 #define O(set, k) (out[set] + off[k])
@@ -392,15 +459,19 @@ int mjnmpc_sqp(int n, int m, const double* p, double* u, const double* lbx, cons
       status = SQP_NONFINITE;
       goto done;
     }
-    if (O(cur, 8)[0] > 1e-12 && O(cur, 10)[0] <= 1e-12) {
+    if (!stage && O(cur, 8)[0] > 1e-12 && O(cur, 10)[0] <= 1e-12) {
       /* H positive definite and its Newton step within every bound: the QP's solution */
       memcpy(d, O(cur, 7), sizeof(double) * n);
       fval = -O(cur, 9)[0];
     } else {
       Qp qp;
       int rc;
-      memcpy(hw, O(cur, 6), sizeof(double) * n * n);
-      if (!(O(cur, 8)[0] > 1e-12)) project_psd(n, hw, 1e-9);
+      if (stage) {
+        condense_stages(n, nq, ns, O(cur, 6), O(cur, 7), speed ? O(cur, 8) : 0, hw);
+      } else {
+        memcpy(hw, O(cur, 6), sizeof(double) * n * n);
+        if (!(O(cur, 8)[0] > 1e-12)) project_psd(n, hw, 1e-9);
+      }
       qp.n = n;
       qp.m = m;
       qp.h = hw;
