@@ -65,6 +65,35 @@ def test_lom_takes_the_larger_value_on_ties():
     assert float(out["Q"]) == 10.0 and float(out["R"]) == pytest.approx(1.25)
 
 
+def _weak_system(defuzzification="lom"):
+    """Two Gaussian input terms whose tails are all that fires mid-universe (below 1e-38 for x in [4, 6])."""
+    x = FuzzyVariable("x", (0.0, 10.0), {"lo": MembershipFunction("gauss", (0.0, 0.3)),
+                                          "hi": MembershipFunction("gauss", (10.0, 0.3))})
+    y = FuzzyVariable("y", (0.0, 10.0), {"small": MembershipFunction("tri", (0.0, 1.0, 2.0)),
+                                          "big": MembershipFunction("tri", (8.0, 9.0, 10.0)),
+                                          "any": MembershipFunction("trap", (0, 0, 10, 10))},
+                      default=5.0)  # "any" only covers the universe (no rule uses it)
+    rules = [Rule({"x": "lo"}, {"y": "small"}), Rule({"x": "hi"}, {"y": "big"})]
+    return FuzzySystem([x], [y], rules, defuzzification=defuzzification)
+
+
+@pytest.mark.parametrize("defuzz", ["lom", "som", "mom"])
+def test_maxima_ties_are_relative_to_the_aggregates_height(defuzz):
+    """However weakly the strongest rule fires (1e-39 to 1e-58 here), the maximum-based
+    defuzzifiers return its consequent's peak -- not the universe's top (lom) or bottom (som),
+    as an absolute 1e-12 tolerance did once every point was within 1e-12 of a tiny maximum."""
+    fs = _weak_system(defuzz)
+    xs = np.concatenate([np.linspace(4.0, 4.9, 12), np.linspace(5.1, 6.0, 12)])
+    w = fs.strengths(x=xs)
+    assert w.max(axis=0).max() < 1e-12 and w.max(axis=0).min() > 0  # weakly firing, not silent
+    y = fs.evaluate(x=xs)["y"]
+    expected = np.where(xs < 5.0, 1.0, 9.0)  # the stronger rule's peak
+    np.testing.assert_allclose(y, expected, atol=0.011)  # the output grid's spacing is 0.01
+    # and the answer is the one of the same rules firing strongly (x near the terms' peaks)
+    strong = fs.evaluate(x=np.array([0.5, 9.5]))["y"]
+    np.testing.assert_allclose(strong, [1.0, 9.0], atol=0.011)
+
+
 def test_centroid_is_configurable_and_smoother():
     """Centroid defuzzification gives values strictly between the peaks near a crossover."""
     fs = paper_fuzzy_system(defuzzification="centroid", implication="min")

@@ -4,8 +4,9 @@ Operators are configurable (Table IV is AND = min, implication = prod, aggregati
 defuzzification = lom). Outputs are computed on a sampled output universe.
 
 lom ("largest of maximum") here is the largest value of the output universe at which the
-aggregated membership reaches its maximum (within 1e-12): where two consequents tie, the larger
-value wins. If no rule fires (all strengths 0), each output takes its ``default`` value; the
+aggregated membership reaches its maximum (within ``TIE_RTOL`` of that maximum, relative: a tie
+is judged against the aggregate's height, so rules firing at 1e-13 tie as rules firing at 0.5
+do): where two consequents tie, the larger value wins. som and mom use the same ties. If no rule fires (all strengths 0), each output takes its ``default`` value; the
 paper's input terms cover their universes, so that cannot happen there. Inputs outside their
 universe are clipped to it (a penetrating arm, D_o < 0, is treated as D_o = 0).
 """
@@ -27,6 +28,7 @@ IMPLICATIONS = ("prod", "min")
 AGGREGATIONS = ("max", "sum")
 DEFUZZIFIERS = ("lom", "som", "mom", "centroid")
 MF_KINDS = {"tri": 3, "trap": 4, "gauss": 2}
+TIE_RTOL = 1e-12  # lom/som/mom: points within this share of the aggregate's height are maxima
 
 
 @dataclass(frozen=True)
@@ -203,7 +205,9 @@ class FuzzySystem:
             with np.errstate(invalid="ignore", divide="ignore"):
                 val = (agg * grid).sum(axis=1) / agg.sum(axis=1)
         else:
-            at_max = agg >= (top[:, None] - 1e-12)
+            # relative to the height: an absolute tolerance makes every point a maximum when the
+            # strongest rule fires below it (then lom returned the top of the universe)
+            at_max = agg >= top[:, None] * (1.0 - TIE_RTOL)
             idx_last = grid.size - 1 - np.argmax(at_max[:, ::-1], axis=1)
             idx_first = np.argmax(at_max, axis=1)
             if self.defuzzification == "lom":
