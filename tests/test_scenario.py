@@ -142,7 +142,7 @@ def _parse(data, **kw):
      "path.rectangle.plane: got 'yzx'; expected one of 'yz', 'xz', 'xy'; did you mean 'yz'?"),
     (["controller.Npp=5"], "controller: got 'Npp'; expected one of ['Do_range', 'Do_sharpness', "
      "'Dp_range', 'Dp_smoothing', 'Nc', 'Np', 'Q', 'R', 'codegen', 'kind', 'max_iter', "
-     "'max_joint_speed_deg', 'min_clearance', 'period', 'predictor', 'rti', 'solver', "
+     "'max_joint_speed_deg', 'min_clearance', 'obstacle_slots', 'period', 'predictor', 'rti', 'solver', "
      "'speed_weight', 'substeps', 'time_budget', 'tol']; did you mean 'Np'?"),
     (['robot="arm8dof"'], "robot: got 'arm8dof'; expected a bundled robot ('arm4dof', "
      "'arm7dof') or a table {mjcf, site}; did you mean 'arm7dof'?"),

@@ -80,6 +80,7 @@ def test_k_slots_equal_all_obstacles_compiled_in():
     few = simulate(_with("paper-workspace", extra, sets + ["controller.obstacle_slots=4"]))
     every = simulate(_with("paper-workspace", extra, sets + ["controller.obstacle_slots=8"]))
     assert few.status == every.status == "completed"
+    assert few.metrics["invalid_commands"] == every.metrics["invalid_commands"] == 0
     assert np.max(np.abs(few.log["ee_fine"] - every.log["ee_fine"])) < 1e-9
     assert few.metrics["min_clearance_m"] == pytest.approx(every.metrics["min_clearance_m"],
                                                            abs=1e-9)
@@ -111,7 +112,7 @@ def test_a_moving_obstacle_is_never_omitted():
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", SlotWarning)
         r = simulate(sc, ctrl)
-    assert r.status == "completed" and len(seen) > 30
+    assert r.status == "completed" and len(seen) > 30 and r.metrics["invalid_commands"] == 0
     assert any(seen) and not all(seen)  # it entered the slots on its way, and was left out before
 
 
@@ -140,3 +141,30 @@ def test_a_new_scene_reuses_the_compiled_problem():
     other = NmpcController(dict(b.controller), config=b.nmpc_config)
     simulate(b, other)
     assert getattr(other.problem.solver, "library", None) == lib
+
+
+def test_a_start_inside_the_clearance_margin_moves_out_instead_of_failing():
+    """Feasibility restoration: with the arm starting 15 mm from a sphere and a 30 mm hard
+    clearance, the run completes without solver failures and never comes closer than it
+    started (today's behaviour without it: an infeasible QP at every sample)."""
+    sc = load_scenario("free", ["duration=8", "controller.min_clearance=0.03"])
+    am = ArmModel()
+    seg = am.capsule_points(sc.initial_joints)[1]  # the forearm's axis
+    mid = 0.5 * (seg[0] + seg[1])
+    normal = np.cross(seg[1] - seg[0], [0.0, 0.0, 1.0])
+    normal /= np.linalg.norm(normal)
+    r = 0.04
+    centre = mid + normal * (am.capsule_radii[1] + r + 0.015)
+    raw = dict(sc.raw)
+    raw["obstacles"] = [{"centre": [float(x) for x in centre], "radius": r}]
+    sc = load_scenario(raw, ["duration=8", "controller.min_clearance=0.03",
+                             "controller.codegen=false"])  # the same NLP, no compile
+    ctrl = NmpcController(dict(sc.controller), config=sc.nmpc_config)
+    run = simulate(sc, ctrl)
+    assert ctrl.restorations > 0  # the floor was lowered
+    start = am.clearance_np(sc.initial_joints, centre, r)
+    assert start == pytest.approx(0.015, abs=1e-6)
+    assert run.status == "completed"
+    assert run.metrics["solver_failures"] == 0 and run.metrics["invalid_commands"] == 0
+    assert run.metrics["min_clearance_m"] >= start - 1e-4
+    assert run.log["clearance"][-1] > 0.03 - 1e-3  # out of the margin by the end

@@ -98,11 +98,22 @@ class _Interrupt(Exception):
     pass
 
 
+class RunInterrupted(MjnmpcError):
+    """Ctrl-C or SIGTERM before the first sample: there is no log to keep."""
+
+
+HOLD_CHUNK = 20_000  # physics steps per call into MuJoCo: Ctrl-C is seen between calls
+
+
 def simulate(scenario: Scenario, controller: Controller | None = None, *,
              progress=None, max_failure_rate: float = 0.5) -> RunResult:
-    """Run ``scenario`` in closed loop. Ctrl-C or SIGTERM end the run early with the log so far
-    (status ``interrupted``); a solver failure rate above ``max_failure_rate`` after 10 samples
-    ends it with status ``failed``.
+    """Run ``scenario`` in closed loop. Ctrl-C or SIGTERM end the run early with the log of the
+    samples completed so far (status ``interrupted``; before the first sample they raise
+    `RunInterrupted`); a solver failure rate above ``max_failure_rate`` after 10 samples, or a
+    MuJoCo warning (an unstable or reset simulation), ends it with status ``failed``.
+
+    The log's per-sample arrays are preallocated and a sample's row is written only when its
+    hold is complete, so an interrupted log is consistent: every array covers the same samples.
 
     Args:
         scenario: The validated scenario.
@@ -110,6 +121,23 @@ def simulate(scenario: Scenario, controller: Controller | None = None, *,
         progress: Optional callable ``(t, duration)`` called after every sample.
         max_failure_rate: Share of failed solves that ends the run.
     """
+    def on_term(signum, frame):
+        raise _Interrupt()
+
+    try:
+        old = signal.signal(signal.SIGTERM, on_term)
+    except ValueError:  # not in the main thread
+        old = None
+    try:
+        return _simulate(scenario, controller, progress, max_failure_rate)
+    except (KeyboardInterrupt, _Interrupt):  # during start-up (a cold compile)
+        raise RunInterrupted("interrupted before the first sample: nothing to write") from None
+    finally:
+        if old is not None:
+            signal.signal(signal.SIGTERM, old)
+
+
+def _simulate(scenario, controller, progress, max_failure_rate) -> RunResult:
     settings = {k: v for k, v in scenario.controller.items() if k != "kind"}
     if controller is None:
         controller = make_controller(scenario.controller["kind"], settings,
@@ -132,38 +160,41 @@ def simulate(scenario: Scenario, controller: Controller | None = None, *,
     nq = scenario.robot.nq
     lo, hi = scenario.robot.ctrl_min, scenario.robot.ctrl_max
 
-    rec = {k: [] for k in ("t", "q", "qd", "voltages", "ee", "ref", "clearance", "solve_time",
-                           "iterations", "success", "fallback", "Q", "R")}
-    fine = {k: [] for k in ("t_fine", "q_fine", "clearance_fine")}
+    # preallocated log: row k is written when sample k's hold is complete
+    rec = {"t": np.arange(n_samples) * period, "q": np.empty((n_samples, nq)),
+           "qd": np.empty((n_samples, nq)), "voltages": np.empty((n_samples, nq)),
+           "ee": np.empty((n_samples, 3)), "clearance": np.empty(n_samples),
+           "solve_time": np.empty(n_samples), "iterations": np.empty(n_samples, dtype=int),
+           "success": np.empty(n_samples, dtype=bool), "fallback": np.empty(n_samples, dtype=bool),
+           "Q": [], "R": []}
+    n_per = -(-n_hold // n_fine)  # fine rows per sample (every n_fine-th physics step)
+    fine = {"t_fine": np.empty(n_samples * n_per), "q_fine": np.empty((n_samples * n_per, nq)),
+            "clearance_fine": np.empty(n_samples * n_per)}
+    fine_at = np.arange(0, n_hold, n_fine)
     collision_steps = 0
     min_clear = np.inf
     min_clear_t = None  # [s] when the minimum clearance occurs
     warnings = 0
     invalid_commands = 0
     failures = 0
+    done = 0  # samples completed
     status = "completed"
     t_controller = t_plant = 0.0
     wall0 = time.perf_counter()
-    def on_term(signum, frame):
-        raise _Interrupt()
-
-    old = None
-    try:
-        old = signal.signal(signal.SIGTERM, on_term)
-    except ValueError:  # not in the main thread
-        old = None
     try:
         for k in range(n_samples):
             # Sample times are k T exactly (MuJoCo's time accumulates rounding over steps).
-            m = replace(plant.measure(), t=k * period)
+            m = replace(plant.measure(), t=rec["t"][k])
             before = getattr(controller, "last_info", None)
             tc = time.perf_counter()
+            crashed = False
             try:
                 v = np.asarray(controller.compute(m), dtype=float).ravel()
             except (KeyboardInterrupt, _Interrupt):
                 raise
             except Exception:  # a user controller may fail: contain it, count it, hold zero
                 v = np.full(nq, np.nan)
+                crashed = True
             dt_compute = time.perf_counter() - tc
             t_controller += dt_compute
             info = getattr(controller, "last_info", None)
@@ -173,63 +204,76 @@ def simulate(scenario: Scenario, controller: Controller | None = None, *,
             if np.any(v > hi) or np.any(v < lo):
                 invalid_commands += 1
                 v = np.clip(v, lo, hi)
-            ok = bool(getattr(info, "success", True)) and not bool(getattr(info, "fallback", False))
-            failures += 0 if ok else 1
-            rec["t"].append(m.t)
-            rec["q"].append(m.q)
-            rec["qd"].append(m.qd)
-            rec["voltages"].append(v)
-            rec["ee"].append(m.ee)
-            rec["ref"].append(scenario.reference.position_at(m.t))
+            fallback = bool(getattr(info, "fallback", False))
+            ok = not crashed and bool(getattr(info, "success", True)) and not fallback
+            tp = time.perf_counter()
+            r = _hold(plant, v, n_hold)
+            t_plant += time.perf_counter() - tp
+            # the sample is complete: write its row
+            rec["q"][k] = m.q
+            rec["qd"][k] = m.qd
+            rec["voltages"][k] = v
+            rec["ee"][k] = m.ee
             # a controller that reports no new solve time (a plug-in) is timed around compute()
             fresh = info is not None and info is not before and hasattr(info, "solve_time")
-            rec["solve_time"].append(float(info.solve_time) if fresh else dt_compute)
-            rec["iterations"].append(int(getattr(info, "iterations", 0)))
-            rec["success"].append(ok)
-            rec["fallback"].append(bool(getattr(info, "fallback", False)))
-            qw = np.atleast_1d(np.asarray(getattr(info, "Q", [np.nan]), dtype=float))
-            rw = np.atleast_1d(np.asarray(getattr(info, "R", [np.nan]), dtype=float))
-            rec["Q"].append(qw)
-            rec["R"].append(rw)
-            tp = time.perf_counter()
-            r = plant.hold(v, n_hold)
-            t_plant += time.perf_counter() - tp
+            rec["solve_time"][k] = float(info.solve_time) if fresh else dt_compute
+            rec["iterations"][k] = int(getattr(info, "iterations", 0))
+            rec["success"][k] = ok
+            rec["fallback"][k] = fallback
+            rec["Q"].append(np.atleast_1d(np.asarray(getattr(info, "Q", [np.nan]), dtype=float)))
+            rec["R"].append(np.atleast_1d(np.asarray(getattr(info, "R", [np.nan]), dtype=float)))
+            failures += 0 if ok else 1
             warnings += r["warnings"]
             clear = r["clearance"]
             collision_steps += int(np.sum(clear <= 0))
             i_min = int(np.argmin(clear))
             if clear[i_min] < min_clear:  # the first physics step at the run's minimum
                 min_clear, min_clear_t = float(clear[i_min]), float(r["t"][i_min])
-            rec["clearance"].append(float(clear[i_min]))
-            fine["t_fine"].append(r["t"][::n_fine])
-            fine["q_fine"].append(r["q"][::n_fine])
-            fine["clearance_fine"].append(
-                np.minimum.reduceat(clear, np.arange(0, len(clear), n_fine)))
+            rec["clearance"][k] = clear[i_min]
+            rows = slice(k * n_per, (k + 1) * n_per)
+            fine["t_fine"][rows] = r["t"][fine_at]
+            fine["q_fine"][rows] = r["q"][fine_at]
+            fine["clearance_fine"][rows] = np.minimum.reduceat(clear, fine_at)
+            done = k + 1
             if progress is not None:
                 progress(plant.time, scenario.duration)
+            if r["warnings"]:  # MuJoCo reset an unstable simulation, or ran out of room
+                status = "failed"
+                break
             if k >= 10 and failures / (k + 1) > max_failure_rate:
                 status = "failed"
                 break
     except (KeyboardInterrupt, _Interrupt):
         status = "interrupted"
-    finally:
-        if old is not None:
-            signal.signal(signal.SIGTERM, old)
+        # the sample in progress is dropped: its hold may not have finished
     wall = time.perf_counter() - wall0
-    # the final state, which no hold has checked yet
-    final_clear = plant.distances()
-    if final_clear.size:
-        if float(final_clear.min()) < min_clear:
-            min_clear, min_clear_t = float(final_clear.min()), plant.time
-        collision_steps += int(np.sum(final_clear.min() <= 0))
+    if status != "interrupted":  # (an interrupted hold may have stopped anywhere)
+        # the final state, which no hold has checked yet
+        final_clear = plant.distances()
+        if final_clear.size:
+            if float(final_clear.min()) < min_clear:
+                min_clear, min_clear_t = float(final_clear.min()), plant.time
+            collision_steps += int(np.sum(final_clear.min() <= 0))
 
-    log = _pack(rec, fine, scenario, model)
+    log = _pack(rec, fine, done, n_per, scenario, model)
     metrics = _metrics(log, scenario, controller, status, collision_steps, (min_clear, min_clear_t),
                        wall, warnings, invalid_commands, failures)
     solver = float(np.sum(log["solve_time"]))
     metrics["wall_time_split_s"] = {"solver": solver, "controller_glue": max(t_controller - solver, 0.0),
                                     "mujoco": t_plant, "loop_glue": max(wall - t_controller - t_plant, 0.0)}
     return RunResult(log=log, metrics=metrics, status=status, plant_mjb=plant.to_mjb())
+
+
+def _hold(plant: Plant, v, n_steps: int) -> dict:
+    """`Plant.hold` in pieces of at most `HOLD_CHUNK` steps (a signal is handled between them)."""
+    if n_steps <= HOLD_CHUNK:
+        return plant.hold(v, n_steps)
+    parts = []
+    for start in range(0, n_steps, HOLD_CHUNK):
+        parts.append(plant.hold(v, min(HOLD_CHUNK, n_steps - start)))
+    out = {key: np.concatenate([p[key] for p in parts]) for key in ("t", "q", "qd", "clearance")}
+    out["warnings"] = sum(p["warnings"] for p in parts)
+    return out
 
 
 def _stack(xs, width=None, dtype=float):
@@ -244,18 +288,18 @@ def _stack(xs, width=None, dtype=float):
     return np.asarray(xs, dtype=dtype)
 
 
-def _pack(rec, fine, scenario: Scenario, model) -> dict:
+def _pack(rec, fine, done: int, n_per: int, scenario: Scenario, model) -> dict:
+    """The log of the ``done`` completed samples (every array covers the same samples)."""
     nq = scenario.robot.nq
-    log = {
-        "t": _stack(rec["t"]), "q": _stack(rec["q"], nq), "qd": _stack(rec["qd"], nq),
-        "voltages": _stack(rec["voltages"], nq), "ee": _stack(rec["ee"], 3),
-        "ref": _stack(rec["ref"], 3), "clearance": _stack(rec["clearance"]),
-        "solve_time": _stack(rec["solve_time"]), "iterations": _stack(rec["iterations"], dtype=int),
-        "success": _stack(rec["success"], dtype=bool), "fallback": _stack(rec["fallback"], dtype=bool),
-        "Q": _stack(rec["Q"], "ragged"), "R": _stack(rec["R"], "ragged"),
-    }
-    tf = np.concatenate(fine["t_fine"]) if fine["t_fine"] else np.zeros(0)
-    qf = np.concatenate(fine["q_fine"]) if fine["q_fine"] else np.zeros((0, nq))
+    log = {key: rec[key][:done].copy() for key in ("t", "q", "qd", "voltages", "ee", "clearance",
+                                                    "solve_time", "iterations", "success",
+                                                    "fallback")}
+    log["ref"] = (scenario.reference.position_at(log["t"]).reshape(-1, 3) if done
+                  else np.zeros((0, 3)))
+    log["Q"] = _stack(rec["Q"][:done], "ragged") if done else np.zeros((0, 0))
+    log["R"] = _stack(rec["R"][:done], "ragged") if done else np.zeros((0, 0))
+    tf = fine["t_fine"][:done * n_per].copy()
+    qf = fine["q_fine"][:done * n_per].copy()
     log["t_fine"] = tf
     log["q_fine"] = qf
     # the planner model's tool point (the paper arm's Eq. 1; the MJCF twin's site)
@@ -267,8 +311,7 @@ def _pack(rec, fine, scenario: Scenario, model) -> dict:
     log["joint_names"] = np.array(scenario.robot.joint_names)
     log["robot"] = np.array(scenario.robot.name)
     log["ref_fine"] = scenario.reference.position_at(tf) if len(tf) else np.zeros((0, 3))
-    log["clearance_fine"] = (np.concatenate(fine["clearance_fine"]) if fine["clearance_fine"]
-                             else np.zeros(0))
+    log["clearance_fine"] = fine["clearance_fine"][:done * n_per].copy()
     obs = scenario.obstacles
     log["obstacle_centres"] = np.array([o.centre for o in obs]).reshape(-1, 3)
     log["obstacle_velocities"] = np.array([o.velocity for o in obs]).reshape(-1, 3)

@@ -87,9 +87,10 @@ class NmpcProblem:
         s = self.shape
         self._lbx, self._ubx, self._lbg, self._ubg = s.lbx, s.ubx, s.lbg, s.ubg
 
-    def parameters(self, x0, refs, obstacle_centres, obstacle_radii, Q, R) -> np.ndarray:
+    def parameters(self, x0, refs, obstacle_centres, obstacle_radii, Q, R,
+                   floor=None) -> np.ndarray:
         """Pack the parameter vector (see `NmpcNlp.parameters`)."""
-        return self.shape.parameters(x0, refs, obstacle_centres, obstacle_radii, Q, R)
+        return self.shape.parameters(x0, refs, obstacle_centres, obstacle_radii, Q, R, floor)
 
     def predict(self, u, p) -> tuple[np.ndarray, np.ndarray, float]:
         """Predicted states (Np+1, 2 nq), clearances (Np,) and cost for moves ``u`` (Nc, nq)."""
@@ -158,6 +159,7 @@ class NmpcController(Controller):
         self._plan_age = 0
         self.failures = 0
         self.slot_resolves = 0
+        self.restorations = 0  # solves with the clearance floor lowered (_solve_params)
         self._t = 0.0
         self.last_slots = None  # the obstacles (task indices) in the slots of the last solve
         self.last_info = ControlInfo()
@@ -194,8 +196,9 @@ class NmpcController(Controller):
         segs = self._model.capsule_points(states[1:, :self._model.nq])
         return select(pair_distances(segs, self._model.capsule_radii, centres, radii), self._band)
 
-    def _fill(self, x0, refs, centres, radii, Q, R, idx) -> np.ndarray:
-        """The parameter vector with obstacles ``idx`` in the slots (unused: 1 km away)."""
+    def _fill(self, x0, refs, centres, radii, Q, R, idx, floor=None) -> np.ndarray:
+        """The parameter vector with obstacles ``idx`` in the slots (unused: 1 km away) and
+        the clearance ``floor`` (default ``min_clearance``)."""
         pb = self.problem
         if centres is None:
             return pb.parameters(x0, refs, None, None, Q, R)
@@ -204,7 +207,7 @@ class NmpcController(Controller):
         r = np.ones(k)
         c[:, :len(idx)] = centres[:, idx]
         r[:len(idx)] = radii[idx]
-        return pb.parameters(x0, refs, c, r, Q, R)
+        return pb.parameters(x0, refs, c, r, Q, R, floor)
 
     def _slot_choice(self, x0, centres, radii, states=None) -> np.ndarray | None:
         """Obstacles for the slots, growing the slots if more can matter (None: no obstacles)."""
@@ -233,10 +236,28 @@ class NmpcController(Controller):
     def _solve_params(self, x0, refs, centres, radii, Q, R, u_init):
         """Solve with the slots filled, and again while the solution brings an omitted
         obstacle into the band (the bound of `mjnmpc.control.slots`). Returns (solution, p);
-        the solution's time and iterations are the sum over its solves."""
+        the solution's time and iterations are the sum over its solves.
+
+        Feasibility restoration of the hard clearance (``min_clearance``): when the solve
+        fails, the NLP is solved again with the floor of each prediction step lowered to the
+        clearance the warm start predicts there, if that is smaller -- the warm start is then
+        feasible for the clearance rows, and the solution never plans closer to an obstacle
+        than it: a start inside the margin, or a disturbance that pushes the arm into it,
+        moves the arm out instead of failing the run."""
         idx = self._slot_choice(x0, centres, radii)
+        floor = None
         p = self._fill(x0, refs, centres, radii, Q, R, idx)
         sol = self.problem.solve(p, u_init)
+        if not sol.found and self.problem.shape.with_clearance:
+            _, warm, _ = self.problem.predict(u_init, p)
+            floor = np.minimum(self.config.min_clearance, warm)
+            if np.any(floor < self.config.min_clearance):
+                p = self._fill(x0, refs, centres, radii, Q, R, idx, floor)
+                again = self.problem.solve(p, u_init)
+                self.restorations += 1
+                sol = replace(again, solve_time=sol.solve_time + again.solve_time,
+                              iterations=sol.iterations + again.iterations,
+                              extras={**again.extras, "restored": True})
         self.last_slots = idx
         if idx is None or self._obs.n <= self.problem.n_obstacles:
             return sol, p
@@ -250,7 +271,7 @@ class NmpcController(Controller):
             k = self.problem.n_obstacles
             keep = idx[~np.isin(idx, need)][: k - len(need)]  # the rest stay while slots allow
             idx = np.concatenate([need, keep])
-            p = self._fill(x0, refs, centres, radii, Q, R, idx)
+            p = self._fill(x0, refs, centres, radii, Q, R, idx, floor)
             sol = self.problem.solve(p, sol.u if sol.found else u_init)
             self.last_slots = idx
             total, iters = total + sol.solve_time, iters + sol.iterations

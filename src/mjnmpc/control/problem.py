@@ -220,13 +220,16 @@ class NmpcNlp:
         self.nx = 2 * nq
         self.n = nq * cfg.Nc  # decision variables
         wmax = self.joint_speed_bounds()
+        # the optional hard clearance: d_i(k+j) - floor_j >= 0, with the floor a parameter
+        # (min_clearance, lowered by the controller's feasibility restoration)
+        self.with_clearance = cfg.min_clearance is not None and n_obs > 0
         lbg, ubg = [], []
         for _ in range(cfg.Np):
             lbg += list(-wmax)  # Eq. (14)
             ubg += list(wmax)
-            if cfg.min_clearance is not None and n_obs:
+            if self.with_clearance:
                 n_caps = len(model.capsule_radii)
-                lbg += [cfg.min_clearance] * (n_caps * n_obs)
+                lbg += [0.0] * (n_caps * n_obs)
                 ubg += [ca.inf] * (n_caps * n_obs)
         self.lbg = np.array(lbg, dtype=float)
         self.ubg = np.array(ubg, dtype=float)
@@ -236,6 +239,8 @@ class NmpcNlp:
         no = max(n_obs, 1)
         self.sizes = dict(x0=self.nx, ref=3 * cfg.Np, obs_c=3 * no * cfg.Np, obs_r=no, Q=cfg.Np,
                           R=cfg.Np)
+        if self.with_clearance:
+            self.sizes["floor"] = cfg.Np  # [m] the clearance floor per prediction step
         self.n_p = sum(self.sizes.values())
 
     def joint_speed_bounds(self) -> np.ndarray:
@@ -248,7 +253,8 @@ class NmpcNlp:
         hinge = np.asarray(getattr(self.model, "hinge", np.ones(self.nq, bool)), dtype=bool)
         return np.where(hinge, w, np.inf)
 
-    def parameters(self, x0, refs, obstacle_centres, obstacle_radii, Q, R) -> np.ndarray:
+    def parameters(self, x0, refs, obstacle_centres, obstacle_radii, Q, R,
+                   floor=None) -> np.ndarray:
         """Pack the parameter vector.
 
         Args:
@@ -257,6 +263,8 @@ class NmpcNlp:
             obstacle_centres: (Np, n_obs, 3) obstacle centres at k+1..k+Np [m].
             obstacle_radii: (n_obs,) radii [m].
             Q, R: scalars or (Np,) weights per prediction step.
+            floor: With ``min_clearance``: the clearance floor, a scalar or (Np,) [m]
+                (default ``min_clearance``); ignored without it.
         """
         Np, n = self.config.Np, self.n_obstacles
         refs = np.asarray(refs, dtype=float).reshape(Np, 3)
@@ -268,8 +276,11 @@ class NmpcNlp:
             orad = np.ones(1)
         q = np.broadcast_to(np.asarray(Q, dtype=float), (Np,))
         r = np.broadcast_to(np.asarray(R, dtype=float), (Np,))
-        return np.concatenate([np.asarray(x0, dtype=float).ravel(), refs.ravel(), oc.ravel(),
-                               orad, q, r])
+        parts = [np.asarray(x0, dtype=float).ravel(), refs.ravel(), oc.ravel(), orad, q, r]
+        if self.with_clearance:
+            parts.append(np.broadcast_to(np.asarray(
+                self.config.min_clearance if floor is None else floor, dtype=float), (Np,)))
+        return np.concatenate(parts)
 
     def flat(self):
         """The NLP as one SX expression (dynamics inlined), for ``exact-sqp`` and ``ipopt``:
@@ -284,6 +295,7 @@ class NmpcNlp:
         obs_r = ca.SX.sym("obs_r", max(n_obs, 1))
         w_q = ca.SX.sym("Q", Np)
         w_r = ca.SX.sym("R", Np)
+        floor = ca.SX.sym("floor", Np if self.with_clearance else 0)
         step = am.step_fn(cfg.predictor, cfg.period, cfg.substeps)
         cost = 0
         g, states, clearances = [], [x0], []
@@ -301,9 +313,9 @@ class NmpcNlp:
             g.append(x[nq:])  # Eq. (14)
             if n_obs:
                 clearances.append(ca.mmin(ca.vertcat(*ds)))
-                if cfg.min_clearance is not None:  # same order as the bounds
-                    g.append(ca.vertcat(*ds))
-        p = ca.vertcat(x0, ca.vec(ref), ca.vec(obs_c), obs_r, w_q, w_r)
+                if self.with_clearance:  # same order as the bounds
+                    g.append(ca.vertcat(*ds) - floor[j])
+        p = ca.vertcat(x0, ca.vec(ref), ca.vec(obs_c), obs_r, w_q, w_r, floor)
         nlp = {"x": ca.vec(u), "p": p, "f": cost, "g": ca.vertcat(*g)}
         predict = ca.Function(
             "predict", [ca.vec(u), p],

@@ -208,6 +208,7 @@ class CondensedSqp:
         self._bounds_x = (nlp.lbx, nlp.ubx)
         self._bounds_g = (nlp.lbg, nlp.ubg)
         self.n_obs = nlp.n_obstacles
+        self.n_p, self.with_clearance = nlp.n_p, nlp.with_clearance
         self.nq, self.nx = nlp.nq, nlp.nx
         self.max_iter = int(max_iter)
         self.tol = float(tol)
@@ -302,7 +303,7 @@ class CondensedSqp:
         step_plain = model.step_fn(cfg.predictor, cfg.period, cfg.substeps)
         no = max(n_obs, 1)
         nq, nx = self.nq, self.nx
-        n_p = nx + 3 * Np + 3 * no * Np + no + 2 * Np
+        n_p = self.n_p  # the layout of NmpcNlp.parameters
         U = ca.MX.sym("u", nd)
         P = ca.MX.sym("p", n_p)
         x0 = P[:nx]
@@ -313,6 +314,7 @@ class CondensedSqp:
         obs_r = P[o:o + no]
         o += no
         w_q, w_r = P[o:o + Np], P[o + Np:o + 2 * Np]
+        floor = P[o + 2 * Np:o + 3 * Np] if self.with_clearance else None  # clearance floor
 
         def stage_at(j, q, fn=stage):
             return fn(q, ref[:, j], obs_c[:, j * no:(j + 1) * no], obs_r, w_q[j], w_r[j])
@@ -322,7 +324,7 @@ class CondensedSqp:
         f, grad, g, jg, sqs, hqs = 0, ca.MX.zeros(nd, 1), [], [], [], []
         hess = ca.MX.zeros(nd, nd)
         hspeed = ca.MX.zeros(nd, nd)
-        with_clear = cfg.min_clearance is not None and n_obs > 0
+        with_clear = self.with_clearance
         for j in range(Np):
             c = min(j, Nc - 1)
             uj = U[nq * c:nq * c + nq]
@@ -352,7 +354,7 @@ class CondensedSqp:
             g.append(x[nq:])  # Eq. (14)
             jg.append(S[nq:, :])
             if with_clear:
-                g.append(dj)
+                g.append(dj - floor[j])
                 jg.append(jdj @ sq)
         g, jg = ca.vertcat(*g), ca.vertcat(*jg)
         lbg, ubg = (ca.DM(b) for b in self._bounds_g)
