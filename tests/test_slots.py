@@ -73,7 +73,8 @@ def _with(scenario_name, extra, sets=()):
 
 def test_k_slots_equal_all_obstacles_compiled_in():
     """On paper-workspace plus far spheres (at most 4 matter), 4 slots give the path of all
-    obstacles compiled into the NLP."""
+    obstacles compiled into the NLP to 0.1 mm, the README's resolution (D_o is kept within
+    SLOT_TOLERANCE = 0.1 mm; measured: 30 um over the 12 s)."""
     rng = np.random.default_rng(1)
     extra = _far_spheres(6, rng)
     sets = ["duration=12", "controller.codegen=false"]  # the same NLP, no compile
@@ -81,9 +82,9 @@ def test_k_slots_equal_all_obstacles_compiled_in():
     every = simulate(_with("paper-workspace", extra, sets + ["controller.obstacle_slots=8"]))
     assert few.status == every.status == "completed"
     assert few.metrics["invalid_commands"] == every.metrics["invalid_commands"] == 0
-    assert np.max(np.abs(few.log["ee_fine"] - every.log["ee_fine"])) < 1e-9
+    assert np.max(np.abs(few.log["ee_fine"] - every.log["ee_fine"])) < 1e-4
     assert few.metrics["min_clearance_m"] == pytest.approx(every.metrics["min_clearance_m"],
-                                                           abs=1e-9)
+                                                           abs=1e-4)
 
 
 def test_a_moving_obstacle_is_never_omitted():

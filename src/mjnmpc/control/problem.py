@@ -98,7 +98,9 @@ class NmpcConfig:
         obstacle_slots: Obstacle slots k of the compiled NLP (not in the paper): the shape is
             compiled once per robot, horizon and k, and each sample fills the slots with the
             obstacles that can matter over the horizon (`mjnmpc.control.slots`: D_o within
-            1 µm of the all-obstacle value); unused slots hold a sphere 1 km away. When more
+            0.1 mm of the all-obstacle value); unused slots hold a sphere 1 km away. Default 8:
+            256 spheres behind the arm need 6 (``mjnmpc bench``, scale), and 8 slots cost the
+            paper's two-sphere scenes ~30 % more solve time than 2. When more
             qualify, the controller says so and recompiles with twice as many. At most 64: the
             generated code grows with k (three capsule pairs per slot and stage).
     """
@@ -123,7 +125,7 @@ class NmpcConfig:
     time_budget: float | None = None
     rti: bool = False
     speed_weight: float = 0.0
-    obstacle_slots: int = 4
+    obstacle_slots: int = 8
 
     def __post_init__(self) -> None:
         def num(name, lo=None, strict=True, integer=False):

@@ -9,9 +9,11 @@ at prediction step j over *all* obstacles. If every pair left out at step j is a
 
     log(1 + m exp(-k band)) / k  <=  m exp(-k band) / k          [m],
 
-so ``band = log(m_max / (k tol)) / k`` keeps that change below ``tol`` (`SLOT_TOLERANCE`, 1 µm)
-for up to m_max omitted pairs: with the paper's k = 100 1/m and a thousand obstacles of three
-capsules, band = 0.17 m. Hard constraints cannot change either: an omitted pair is farther
+so ``band = log(m_max / (k tol)) / k`` keeps that change below ``tol`` (`SLOT_TOLERANCE`,
+0.1 mm) for up to m_max omitted pairs: with the paper's k = 100 1/m and a thousand obstacles of
+three capsules, band = 0.13 m. The tolerance is small against the soft minimum's own bias,
+log(pairs) / k (6.6 cm for 256 spheres and three capsules): compiling every obstacle in moves
+D_o by far more than the slots' omissions do. Hard constraints cannot change either: an omitted pair is farther
 than the nearest one, which is in a slot and bounded. The obstacles are chosen on a predicted
 trajectory (the previous plan, shifted) and checked again on the solution's; if an omitted
 obstacle comes within the band on the solution, it is added and the NLP solved again, so the
@@ -30,7 +32,7 @@ import numpy as np
 __all__ = ["ObstacleArrays", "SLOT_TOLERANCE", "band_for", "pair_distances", "select",
            "DUMMY_CENTRE"]
 
-SLOT_TOLERANCE = 1e-6  # [m] bound on the change of every D_o(k+j) from the omitted obstacles
+SLOT_TOLERANCE = 1e-4  # [m] bound on the change of every D_o(k+j) from the omitted obstacles
 DUMMY_CENTRE = 1e3  # [m] an unused slot: a sphere 1 km away, exp(-k d) = 0 in double precision
 
 
