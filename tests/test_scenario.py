@@ -136,8 +136,8 @@ def _parse(data, **kw):
 
 
 @pytest.mark.parametrize("sets,message", [
-    (["controller.Np=0"], "controller.Np: got 0; expected an integer >= 1 (prediction horizon)"),
-    (["obstacles.1.radius=-0.1"], "obstacles[1].radius: got -0.1; expected a number > 0 [m]"),
+    (["controller.Np=0"], "controller.Np: got 0; expected an integer in [1, 50] (prediction horizon)"),
+    (["obstacles.1.radius=-0.1"], "obstacles[1].radius: got -0.1; expected a number in (0, 100] [m]"),
     (['path.rectangle.plane="yzx"'],
      "path.rectangle.plane: got 'yzx'; expected one of 'yz', 'xz', 'xy'; did you mean 'yz'?"),
     (["controller.Npp=5"], "controller: got 'Npp'; expected one of ['Do_range', 'Do_sharpness', "
@@ -147,18 +147,18 @@ def _parse(data, **kw):
     (['robot="arm8dof"'], "robot: got 'arm8dof'; expected a bundled robot ('arm4dof', "
      "'arm7dof') or a table {mjcf, site}; did you mean 'arm7dof'?"),
     (["plant.dry_friction=5"],
-     "plant.dry_friction: got 5; expected a list of numbers >= 0, one per joint: D_d [N m]"),
+     "plant.dry_friction: got 5; expected a list of numbers in [0, 1000], one per joint: D_d [N m]"),
     (["plant.dry_friction=[1, 2]"],
      "plant.dry_friction: got [1.0, 2.0]; expected a list of 4 numbers >= 0, one per joint [N m]"),
     (["plant.viscous_friction=[0, -1, 0, 0]"], "plant.viscous_friction: got [0, -1, 0, 0]; "
-     "expected a list of numbers >= 0, one per joint: D_v [N m s/rad]"),
-    (["controller.Np=5.5"], "controller.Np: got 5.5; expected an integer >= 1 (prediction horizon)"),
-    (["controller.Np=true"], "controller.Np: got True; expected an integer >= 1 (prediction horizon)"),
+     "expected a list of numbers in [0, 1000], one per joint: D_v [N m s/rad]"),
+    (["controller.Np=5.5"], "controller.Np: got 5.5; expected an integer in [1, 50] (prediction horizon)"),
+    (["controller.Np=true"], "controller.Np: got True; expected an integer in [1, 50] (prediction horizon)"),
     (["obstacles.0.centre=[0.4, true, 0.3]"], "obstacles[0].centre: got [0.4, True, 0.3]; "
-     "expected [x, y, z] [m]"),
-    (["duration=inf"], "duration: got inf; expected a finite number > 0 [s]"),
+     "expected [x, y, z] [m], each in [-100, 100]"),
+    (["duration=inf"], "duration: got inf; expected a finite number in (0, 3600] [s]"),
     (['controller.kind="fuzzy"', "controller.fuzzy_iterations=0"],
-     "controller.fuzzy_iterations: got 0; expected an integer >= 1"),
+     "controller.fuzzy_iterations: got 0; expected an integer in [1, 20]"),
     (["controller.kind=3"], "controller.kind: got 3; expected 'fixed', 'fuzzy', an entry point "
      "or 'package.module:Class'"),
     (["path.closed=1"], "path.closed: got 1; expected true or false (the end joins the start)"),
@@ -218,9 +218,11 @@ def test_nmpc_config_is_built_once(base, monkeypatch):
 def test_plugin_controller_table_stays_open(base):
     """A plug-in's [controller] table takes any keys (the plug-in reads them); its period is
     still checked, and no value in it may be NaN."""
-    d = apply_overrides(base, ['controller={kind="my.pkg:Ctl", gain=3, table={a=[1, 2]}, Np=2.5}'])
+    # any importable class will do: the parser looks it up (a wrong kind fails at once)
+    d = apply_overrides(base, ['controller={kind="mjnmpc.control.base:Controller", gain=3, '
+                               'table={a=[1, 2]}, Np=2.5}'])
     sc = _parse(d)
-    assert sc.controller == {"kind": "my.pkg:Ctl", "gain": 3, "table": {"a": [1, 2]}, "Np": 2.5}
+    assert sc.controller == {"kind": "mjnmpc.control.base:Controller", "gain": 3, "table": {"a": [1, 2]}, "Np": 2.5}
     assert sc.nmpc_config is None and sc.period == 0.5
     with pytest.raises(ConfigError, match=r"^controller\.period: got 0\.0007; expected a whole multiple"):
         parse_scenario(apply_overrides(d, ["controller.period=0.0007"]))
@@ -278,14 +280,14 @@ def test_circle_spline_and_csv_paths(free, tmp_path):
      "path.closed: got False; expected true or left out (a circle is closed)"),
     ({"circle": {"centre": [0.7, 0, 0], "radius": 0.1, "plane": "xz", "normal": [0, 1, 0]}},
      "path.circle: got ['centre', 'normal', 'plane', 'radius']; expected one of 'plane' or 'normal', not both"),
-    ({"circle": {"centre": [0.7, 0, 0], "radius": 0}}, "path.circle.radius: got 0; expected a number > 0 [m]"),
+    ({"circle": {"centre": [0.7, 0, 0], "radius": 0}}, "path.circle.radius: got 0; expected a number in (0, 100] [m]"),
     ({"circle": {"centre": [0.7, 0, 0], "radius": 0.1, "normal": [0, 0, 0]}},
      "path.circle.normal: got [0.0, 0.0, 0.0]; expected a non-zero vector [nx, ny, nz]"),
     ({"circle": {"centre": [0.7, 0, 0], "radius": 0.1, "plain": "yz"}},
      "path.circle: got 'plain'; expected one of ['centre', 'normal', 'plane', 'radius']; did you mean 'plane'?"),
     ({"spline": [[0.7, 0, 0], [1.3, 0, 0]]}, "path.spline[1]: got [1.3, 0.0, 0.0]; expected a "
      "point closer than the arm's reach 1.2 m to the shoulder (origin)"),
-    ({"spline": [[0.7, 0, 0], [0.7, 0.1]]}, "path.spline[1]: got [0.7, 0.1]; expected a point [x, y, z] [m]"),
+    ({"spline": [[0.7, 0, 0], [0.7, 0.1]]}, "path.spline[1]: got [0.7, 0.1]; expected a point [x, y, z] [m], |x|, |y|, |z| <= 100"),
     ({"csv": "far.csv"}, "path.csv line 3: got [0.3, 0.0, -1.05]; expected a point above the "
      "floor z = -1.0 m (the base)"),
     ({"csv": 3}, "path.csv: got 3; expected a CSV file of t, x, y, z rows [s, m] (relative to the scenario file)"),
@@ -327,7 +329,7 @@ def test_warns_when_the_path_outruns_or_outaccelerates_the_motors(free):
     """A speed above the motors' no-load estimate, and a curvature x speed^2 above their
     full-voltage estimate, each warn in one line."""
     free["path"] = {"circle": {"centre": [0.7, 0, 0], "radius": 0.15}, "speed": 5.0}
-    free["duration"] = 0.1
+    free["duration"] = 0.5  # one period (a shorter run warns of that too)
     notes = _warnings_of(free)
     assert any(m.startswith("path: asks for a tool speed of 5 m/s, more than the motors give")
                for m in notes)

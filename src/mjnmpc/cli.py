@@ -123,13 +123,37 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:
-    """A warning as one line on stderr (Python's default format takes two)."""
+def _warning_line(message, category) -> str:
+    """A warning as one line (Python's default format takes two)."""
     from mjnmpc.scenario import ScenarioWarning
 
     what = "" if issubclass(category, ScenarioWarning) else f"{category.__name__}: "
-    text = " ".join(str(message).split())
-    (file or sys.stderr).write(f"mjnmpc: warning: {what}{text}\n")
+    return f"mjnmpc: warning: {what}{' '.join(str(message).split())}\n"
+
+
+class _HeldWarnings:
+    """Warnings are held back until the command starts its work (``args.ready()``), then shown
+    as they come: bad input must leave exactly one line, the error, so a warning issued while
+    the input was still being checked (a path too fast, then a bad ``--out``) is dropped with
+    the error instead of preceding it. A command that succeeds shows what is still held."""
+
+    def __init__(self, stream=None) -> None:
+        self.held: list[str] = []
+        self.live = False
+        self.stream = stream
+
+    def show(self, message, category, filename, lineno, file=None, line=None) -> None:
+        text = _warning_line(message, category)
+        if self.live:
+            (file or self.stream or sys.stderr).write(text)
+        else:
+            self.held.append(text)
+
+    def release(self) -> None:
+        self.live = True
+        for text in self.held:
+            (self.stream or sys.stderr).write(text)
+        self.held.clear()
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -138,14 +162,19 @@ def main(argv: list[str] | None = None) -> int:
     if not getattr(args, "command", None):
         parser.print_help()
         return 2
+    held = _HeldWarnings()
+    args.ready = held.release  # a command calls it once its input is checked
     try:
         with warnings.catch_warnings():
-            warnings.showwarning = _show_warning
-            return int(args.func(args) or 0)
+            warnings.showwarning = held.show
+            rc = int(args.func(args) or 0)
+            held.release()
+            return rc
     except MjnmpcError as exc:
         if args.debug:
             raise
-        sys.stderr.write(f"mjnmpc: error: {exc}\n")
+        # one line whatever the message holds (a solver's or MuJoCo's text spans several)
+        sys.stderr.write(f"mjnmpc: error: {' '.join(str(exc).split())}\n")
         return 2
     except KeyboardInterrupt:
         sys.stderr.write("mjnmpc: interrupted\n")

@@ -64,29 +64,45 @@ def _frames_progress(stream, prefix: str = ""):
     return show
 
 
-def _prepare_out(out: Path, overwrite: bool) -> None:
-    if out.exists() and not out.is_dir():
-        raise ConfigError("--out", str(out), "a directory path (a file of that name exists)")
-    if out.is_dir() and any(out.iterdir()):
-        if not overwrite:
-            raise ConfigError("--out", str(out), "a new or empty directory, or pass --overwrite")
+CONTROLLER_KINDS = "fixed, fuzzy, an entry point of mjnmpc.controllers or package.module:Class"
+
+
+def _default_out(scenario) -> Path:
+    """``runs/NAME-KIND``, which must stay inside ``runs/`` (the schema keeps separators out of a
+    name; a plug-in kind's own characters are replaced here)."""
+    kind = "".join(c if c.isalnum() or c in "-_." else "_" for c in scenario.controller["kind"])
+    out = Path("runs") / f"{scenario.name}-{kind}"
+    if Path("runs").resolve() not in out.resolve().parents:
+        raise ConfigError("name", scenario.name, "a name that keeps the default output inside "
+                          "runs/ (or pass --out)")
+    return out
 
 
 def _cmd_run(args) -> int:
+    from mjnmpc.output import estimate_log_bytes, prepare_out_dir, remove_stale
     from mjnmpc.scenario import load_scenario
     from mjnmpc.sim import simulate, write_outputs
 
     overrides = list(args.set or [])
-    if args.controller:
+    if args.controller is not None:
+        if not args.controller.strip():
+            raise ConfigError("--controller", args.controller, CONTROLLER_KINDS)
         overrides.append(f"controller.kind={json.dumps(args.controller)}")
     scenario = load_scenario(args.scenario, overrides)
-    out = Path(args.out or Path("runs") / f"{scenario.name}-{scenario.controller['kind'].replace(':', '_')}")
-    _prepare_out(out, args.overwrite)
+    out = Path(args.out) if args.out is not None else _default_out(scenario)
+    # before simulating: the directory takes files (a probe file) and has room for the log
+    prepare_out_dir(out, args.overwrite, need_bytes=estimate_log_bytes(scenario))
+    video = None
     if args.video is not None:  # fail before simulating, not after
+        from mjnmpc.output import check_writable
         from mjnmpc.render import camera_names, check_options, choose_backend, parse_camera
 
         check_options(speed=args.speed, width=args.width, height=args.height, fps=args.fps,
                       video=args.video or None)
+        video = Path(args.video) if args.video else out / "video.mp4"
+        if args.video and video.exists() and not args.overwrite:  # as render does
+            raise ConfigError("--video", str(video), "a new file, or pass --overwrite")
+        check_writable(video.parent, "--video")
         if args.camera is not None:  # the scene's cameras: compile the plant's model (ms)
             from mjnmpc.plant import build_model
 
@@ -96,6 +112,7 @@ def _cmd_run(args) -> int:
         choose_backend()
     elif args.camera is not None:
         raise ConfigError("--camera", args.camera, "only with --video")
+    getattr(args, "ready", lambda: None)()  # input checked: the scenario's warnings, then the run
     print(f"{scenario.name}: {scenario.description}".rstrip(": "))
     if scenario.start_clearance is not None:
         c = scenario.start_clearance
@@ -105,6 +122,7 @@ def _cmd_run(args) -> int:
     if sys.stderr.isatty():
         sys.stderr.write("\n")
     log_path, metrics_path = write_outputs(result, out)
+    written = [log_path, metrics_path, out / "plant.mjb.gz"]
     m = result.metrics
     st = m["solve_time_ms"]
     print(f"  status {m['status']}, {m['samples']} samples, {m['sim_time_s']:.1f} s simulated "
@@ -117,21 +135,25 @@ def _cmd_run(args) -> int:
     print(f"  solver          median {st['median']:.2f} ms, p95 {st['p95']:.2f} ms, "
           f"max {st['max']:.2f} ms, failures {m['solver_failures']}")
     print(f"  wrote {log_path} and {metrics_path}")
-    if args.video is not None:
+    if video is not None:
         from mjnmpc.render import render_log
 
-        video = Path(args.video) if args.video else out / "video.mp4"
         render_log(out, video, speed=args.speed, width=args.width, height=args.height, fps=args.fps,
                    progress=_frames_progress(sys.stderr), camera=args.camera)
+        written.append(video)
         print(f"  wrote {video}")
     if args.plots:
         from mjnmpc.plot import plot_log
 
         figs = plot_log(out)
+        written.extend(figs)
         for p in figs:
             print(f"  wrote {p}")
         for name, why in getattr(figs, "skipped", {}).items():
             print(f"  skipped {name}: {why}")
+    if args.overwrite:  # an earlier run's figures or video must not sit beside this log
+        for p in remove_stale(out, written):
+            print(f"  removed {p} (from an earlier run)")
     if result.status == "interrupted":
         print("  interrupted: log and metrics hold the run up to the interruption")
         return 130
@@ -209,6 +231,10 @@ def _cmd_render(args) -> int:
               parse_camera(args.camera, camera_names(plant_model(args.log_dir, log))))
     if video.exists() and not args.overwrite:
         raise ConfigError("--out", str(video), "a new file, or pass --overwrite")
+    from mjnmpc.output import check_writable
+
+    check_writable(video.parent, "--out")  # before rendering: a read-only or full disk
+    getattr(args, "ready", lambda: None)()
     t0 = time.perf_counter()
     render_log(args.log_dir, video, speed=args.speed, width=args.width, height=args.height,
                fps=args.fps, progress=_frames_progress(sys.stderr), camera=camera)

@@ -3,7 +3,24 @@
 from __future__ import annotations
 
 import difflib
+import reprlib
 from typing import Iterable
+
+# A value quoted in an error line: long lists and strings are elided (a 10 000-point path would
+# otherwise fill the terminal) and numpy arrays are shown as lists, on one line.
+_REPR = reprlib.Repr()
+_REPR.maxlist = _REPR.maxtuple = _REPR.maxdict = 8
+_REPR.maxstring = _REPR.maxother = 160
+_REPR.maxlevel = 4
+
+
+def one_line(value: object) -> str:
+    """``repr(value)`` on one line: numpy arrays as lists, long containers elided, every run of
+    whitespace (a newline in a string's repr is already escaped) collapsed to one space."""
+    tolist = getattr(value, "tolist", None)
+    if callable(tolist) and type(value).__module__ == "numpy":
+        value = tolist()
+    return " ".join(_REPR.repr(value).split())
 
 
 class MjnmpcError(Exception):
@@ -20,7 +37,17 @@ class ConfigError(MjnmpcError, ValueError):
         self.field = field
         self.value = value
         self.allowed = allowed
-        super().__init__(f"{field}: got {value!r}; expected {allowed}")
+        super().__init__(f"{field}: got {one_line(value)}; expected {' '.join(str(allowed).split())}")
+
+
+class UnknownKeyError(ConfigError):
+    """A key that the schema does not know (a typo): the spec of a sweep, not one of its draws,
+    is wrong when a sweep's override meets it (`mjnmpc.sweep` checks for it up front)."""
+
+
+class OutputError(ConfigError):
+    """An output location that cannot take the run's files: not a directory, read-only, full.
+    The message says which files, if any, were written completely and kept."""
 
 
 class SolverError(MjnmpcError, RuntimeError):
@@ -42,4 +69,4 @@ def unknown_key(field: str, key: str, valid: Iterable[str]) -> ConfigError:
     valid = sorted(valid)
     close = difflib.get_close_matches(key, valid, n=1)
     hint = f"; did you mean {close[0]!r}?" if close else ""
-    return ConfigError(field, key, f"one of {valid}{hint}")
+    return UnknownKeyError(field, key, f"one of {valid}{hint}")

@@ -25,7 +25,7 @@ from typing import NamedTuple
 from mjnmpc._mujoco import mujoco
 import numpy as np
 
-from mjnmpc.errors import ConfigError, RenderError
+from mjnmpc.errors import ConfigError, OutputError, RenderError
 from mjnmpc.files import atomic_write
 from mjnmpc.params import FUZZY_BOUNDARY as BOUNDARY  # [m] Section V
 
@@ -485,5 +485,16 @@ def render_log(log_dir: str | Path, video: str | Path | None = None, *, speed: f
                 if progress is not None:
                     progress(i + 1, len(times))
 
-    atomic_write(video, write, suffix=".mp4")
+    try:
+        atomic_write(video, write, suffix=".mp4")
+    except OSError as exc:  # a full or read-only disk: the temp file is gone, an old video kept
+        raise OutputError("video", str(video), f"a location that takes the video ({exc.strerror "
+                          f"or type(exc).__name__}; nothing of it was kept)") from None
+    except RuntimeError as exc:  # ffmpeg stopped: say so in one line when the disk is full
+        import shutil
+
+        if shutil.disk_usage(video.parent).free < (1 << 20):
+            raise OutputError("video", str(video), "a location that takes the video (the disk "
+                              "is full; nothing of it was kept)") from None
+        raise
     return video

@@ -130,12 +130,16 @@ def parse_scenario(data: dict, default_name: str = "scenario",
     doc = validate_scenario(data)
     robot = _parse_robot(doc.robot, doc.plant, base_dir)
     reference = _parse_path(doc.path, robot, base_dir)
-    obstacles, shapes = _parse_obstacles(doc.obstacles, robot, base_dir)
+    obstacles, shapes = _parse_obstacles(doc.obstacles, robot, base_dir, doc.duration)
     q0, start_clearance = _initial_joints(doc.initial_joints, robot, reference,
                                           obstacles + [s for sh in shapes for s in sh.planner_spheres()])
     ctrl, nmpc_config = _parse_controller(doc.controller, doc.plant.timestep)
     eq14 = None if nmpc_config is None else nmpc_config.max_joint_speed_deg
-    notes = tuple(path_warnings(robot, reference, q0, doc.duration, max_joint_speed_deg=eq14))
+    notes = path_warnings(robot, reference, q0, doc.duration, max_joint_speed_deg=eq14)
+    if doc.controller.period > doc.duration * (1 + 1e-12):  # a smoke test may mean it: warn
+        notes.append(f"controller.period: {doc.controller.period:g} s is longer than duration "
+                     f"{doc.duration:g} s: the run computes a single command")
+    notes = tuple(notes)
     for note in notes:
         warnings.warn(note, ScenarioWarning, stacklevel=2)
     return Scenario(name=doc.name if doc.name is not None else default_name,
@@ -237,27 +241,66 @@ def _parse_path(pt, robot: RobotDescription, base_dir: Path | None) -> Reference
         names = [f"path.csv line {n}" for n in reference.lines]
     for name, p in zip(names, points):
         robot.check_point(p, name)
+    from mjnmpc.schema import MAX_SPEED
+
+    # path.speed has this bound in the schema; segment times and a CSV file's times imply a
+    # speed of their own, bounded the same (a 1 mm segment in 1 us asks for 1000 m/s)
+    if kind not in ("circle", "spline") and reference.max_speed > MAX_SPEED * (1 + 1e-9):
+        field_ = "path.csv" if kind == "csv" else "path.segment_times" if seg else "path.speed"
+        raise ConfigError(field_, pt.csv if kind == "csv" else list(seg) if seg else speed,
+                          f"times giving a tool speed of at most {MAX_SPEED:g} m/s (they ask for "
+                          f"{reference.max_speed:.3g} m/s)")
     return reference
 
 
-def _parse_obstacles(entries, robot: RobotDescription, base_dir: Path | None):
+def _parse_obstacles(entries, robot: RobotDescription, base_dir: Path | None,
+                     duration: float = 0.0):
+    """Spheres and shapes, each clear of the base and not wholly under the floor; a moving
+    sphere stays clear of the base over the whole run (``duration`` [s])."""
     from mjnmpc.schema import Shape
 
     obstacles, shapes = [], []
+    floor = robot.floor_z
     for i, ob in enumerate(entries):
         where = f"obstacles[{i}]"
         if isinstance(ob, Shape):
             from mjnmpc.shapes import parse_shape
 
             shape = parse_shape(ob.model_dump(exclude_unset=True), where, base_dir)
+            if floor is not None and float(np.max(shape.vertices[:, 2])) <= floor:
+                raise ConfigError(f"{where}.pos", list(shape.pos),
+                                  f"a shape reaching above the floor z = {floor:g} m (it is "
+                                  "wholly below it)")
             for sph in shape.planner_spheres():
                 robot.check_clear_of_base(sph.centre, sph.radius, where)
             shapes.append(shape)
             continue
         sphere = SphereObstacle(tuple(ob.centre), ob.radius, tuple(ob.velocity), name=where)
+        if floor is not None and sphere.centre[2] + sphere.radius <= floor:
+            raise ConfigError(f"{where}.centre", list(sphere.centre),
+                              f"a sphere reaching above the floor z = {floor:g} m (it is wholly "
+                              "below it)")
         robot.check_clear_of_base(sphere.centre, sphere.radius, f"{where}.centre")
+        if sphere.moving and duration > 0:
+            _check_motion_clear_of_base(robot, sphere, duration, where)
         obstacles.append(sphere)
     return obstacles, shapes
+
+
+def _check_motion_clear_of_base(robot: RobotDescription, sphere: SphereObstacle,
+                                duration: float, where: str) -> None:
+    """A moving sphere must not drive through the base column during the run: its centre,
+    sampled at most a quarter radius apart (a sphere cannot cross the column between two such
+    samples unseen), stays clear of it."""
+    travel = float(np.linalg.norm(sphere.velocity)) * duration
+    n = int(min(max(math.ceil(travel / (0.25 * sphere.radius)), 1), 100_000)) + 1
+    for t in np.linspace(0.0, duration, n):
+        try:
+            robot.check_clear_of_base(sphere.centre_at(t), sphere.radius, where)
+        except ConfigError:
+            raise ConfigError(f"{where}.velocity", list(sphere.velocity),
+                              f"a motion clear of the base (the sphere reaches it at t = {t:.3g} s "
+                              f"of duration {duration:g} s)") from None
 
 
 def _initial_joints(q0, robot: RobotDescription, reference: Reference, planner_spheres):
@@ -288,7 +331,8 @@ def _initial_joints(q0, robot: RobotDescription, reference: Reference, planner_s
 
 def _parse_controller(model, timestep: float):
     """The ``[controller]`` dict the controllers get (the keys the file gave, integers as
-    integers, ``kind`` always), and for fixed and fuzzy NMPC their `NmpcConfig`, built once."""
+    integers, ``kind`` always), and for fixed and fuzzy NMPC their `NmpcConfig`, built once.
+    A plug-in's class is looked up here, so that a wrong ``kind`` fails before anything runs."""
     ctrl = model.model_dump(exclude_unset=True)
     kind = ctrl.setdefault("kind", "fixed")
     period = model.period
@@ -297,11 +341,37 @@ def _parse_controller(model, timestep: float):
         raise ConfigError("controller.period", period,
                           f"a whole multiple of plant.timestep = {timestep} s")
     if kind not in ("fixed", "fuzzy"):
+        controller_class(kind)
         return ctrl, None
     from mjnmpc.control.fuzzy_nmpc import FUZZY_KEYS
     from mjnmpc.control.problem import NmpcConfig
 
     return ctrl, NmpcConfig.from_settings({k: v for k, v in ctrl.items() if k not in FUZZY_KEYS})
+
+
+def controller_class(kind: str):
+    """The class of a plug-in controller ``kind`` (an entry point of ``mjnmpc.controllers`` or
+    ``package.module:Class``, also found in the working directory), without building it: the
+    lookup `mjnmpc.sim.make_controller` does, done at parse time so that a wrong kind is a
+    one-line error before the run starts."""
+    from importlib.metadata import entry_points
+
+    if ":" in kind:
+        from mjnmpc.sim import _import_from_cwd_too
+
+        mod, _, name = kind.partition(":")
+        try:
+            cls = getattr(_import_from_cwd_too(mod), name)
+        except (ImportError, AttributeError, ValueError) as exc:
+            raise ConfigError("controller.kind", kind, f"an importable module:Class ({exc})") from None
+        except Exception as exc:  # the user's module itself fails to import
+            raise ConfigError("controller.kind", kind, "a module that imports without error "
+                              f"({type(exc).__name__}: {exc})") from None
+        return cls
+    eps = {ep.name: ep for ep in entry_points(group="mjnmpc.controllers")}
+    if kind not in eps:
+        raise ConfigError("controller.kind", kind, f"one of {sorted(eps)} or 'package.module:Class'")
+    return eps[kind].load()
 
 
 # -- what the motors can give ------------------------------------------------------------------
@@ -436,20 +506,26 @@ def apply_overrides(data: dict, overrides: list[str]) -> dict:
         if not parts:
             raise ConfigError("--set", item, "section.key=value")
         node = data
-        for p in parts[:-1]:
-            if p.isdigit() and isinstance(node, list):
-                idx = int(p)
-                if idx >= len(node):
-                    raise ConfigError("--set", item, f"an index < {len(node)} for {key}")
-                node = node[idx]
+        for depth, p in enumerate(parts):
+            last = depth == len(parts) - 1
+            if isinstance(node, list):  # an array: the part is an index into it
+                where = ".".join(parts[:depth]) or "the scenario"
+                if not (p.isascii() and p.isdigit()) or int(p) >= len(node):
+                    allowed = (f"an index in [0, {len(node) - 1}] of {where}" if node
+                               else f"no index: {where} is an empty array (set the whole array)")
+                    raise ConfigError("--set", item, allowed)
+                if last:
+                    node[int(p)] = _parse_value(text.strip())
+                else:
+                    node = node[int(p)]
                 continue
-            nxt = node.setdefault(p, {})
-            if not isinstance(nxt, (dict, list)):
-                raise ConfigError("--set", item, f"a key below a table ({p} is a value)")
-            node = nxt
-        if not isinstance(node, dict):
-            raise ConfigError("--set", item, "a key of a table")
-        node[parts[-1]] = _parse_value(text.strip())
+            if not isinstance(node, dict):
+                raise ConfigError("--set", item, f"a key below a table "
+                                  f"({'.'.join(parts[:depth])} is a value)")
+            if last:
+                node[p] = _parse_value(text.strip())
+            else:
+                node = node.setdefault(p, {})
     return data
 
 

@@ -48,9 +48,48 @@ from mjnmpc.control.problem import SOLVERS
 from mjnmpc.errors import ConfigError, unknown_key
 from mjnmpc.model.predictors import PREDICTORS
 from mjnmpc.robot import DEFAULT_SITE, bundled_robots
+from mjnmpc.shapes import MAX_EXTENT as SHAPE_EXTENT
 
 __all__ = ["ScenarioFile", "SweepFile", "validate_scenario", "validate_sweep",
            "scenario_json_schema", "sweep_json_schema", "PATH_KINDS", "ROBOT_NAMES"]
+
+
+# -- upper bounds of the size-like fields, each with its reason ---------------------------------
+# A value past one of these is refused before anything runs: without them a typo (1e6 for 1e-6)
+# builds a solver for minutes, allocates gigabytes or overflows a float, and only then fails.
+MAX_DURATION = 3600.0  # [s] an hour: 3.6e6 physics steps at 1 ms and a fine log of 360 000 rows
+#                        (10 ms) of ~35 MB; a longer study is a sweep of shorter runs
+MAX_PERIOD = 10.0  # [s] T: the paper's is 0.5 s; one hold is period / timestep physics steps with
+#                    no new command (10 000 at 1 ms), and a longer one steers nothing
+MAX_HORIZON = 50  # Np: the condensed QP is (Np nu)^2 and its generated C grows with Np; the paper
+#                   uses 5, the bundled scenarios at most 10 (Np = 1e6 was still building after 1 min)
+MAX_SUBSTEPS = 16  # RK4 steps per period: the predictor's expression grows linearly with them;
+#                    4 already agree with MuJoCo to 3.6e-7 rad (README, validate)
+MAX_ITERATIONS = 1000  # SQP iterations per solve (the default 50 rarely runs out)
+MAX_FUZZY_ITERATIONS = 20  # fuzzy passes per sample (the default 4 converges; each is a solve)
+MIN_TIMESTEP, MAX_TIMESTEP = 1e-5, 0.01  # [s] below: duration / timestep steps for nothing; above:
+#                                          MuJoCo's explicit integration of the servos is unstable
+MAX_COORD = 100.0  # [m] any point, centre or position: no work cell of an arm is 100 m across,
+#                    and squares of such coordinates stay far from float overflow
+MAX_SPEED = 10.0  # [m/s] path.speed and each obstacle velocity component: about 3x the paper
+#                   arm's whole tool capacity (3.5 m/s, README); nothing faster can be followed
+MAX_POINTS = 10_000  # waypoints, spline points, segment_times: 10 000 segments of a path
+MAX_OBSTACLES = 64  # each adds capsule pairs to every prediction step of the NLP
+MAX_JOINTS = 64  # list fields with one entry per joint: more than any arm here (4 and 7)
+MAX_JOINT_VALUE = 4 * math.pi  # [rad or m] initial_joints: two turns; 1e10 rad makes MuJoCo reset
+#                                the unstable state (float precision) while the run "completes"
+MIN_MASS_SCALE, MAX_MASS_SCALE = 0.01, 100.0  # a mismatch study is x0.8..x1.2; x100 is another arm
+MAX_FRICTION = 1e3  # [N m s/rad, N m] D_v and D_d: far above the servos' torque (Table III: a
+#                     few N m at the joint), still finite for MuJoCo's damping
+MAX_RANGE = 10.0  # [m] Dp_range / Do_range maximum: Eq. (11) normalises by exp(max), which
+#                   overflows a double at 709; no distance in an arm's work cell is 10 m
+MAX_SMOOTHING = 1.0  # [m] Dp_smoothing: a path's own size
+MAX_SHARPNESS = 1e4  # [1/m] Do_sharpness k of the soft minimum exp(-k d): 0.1 mm resolution
+MAX_NAME = 100  # characters of a name (it becomes a directory name: runs/NAME-KIND)
+MAX_TEXT = 2000  # characters of a description
+MAX_PATH_TEXT = 4096  # characters of a file path (Linux's PATH_MAX)
+MAX_RUNS = 100_000  # runs of a sweep: draws x grid points x settings (the draws' own bound)
+MAX_LIST = 1000  # grid values, settings, overrides, random fields of a sweep
 
 
 # -- value types --------------------------------------------------------------------------------
@@ -74,14 +113,28 @@ Bool = Annotated[bool, Strict()]
 Str = Annotated[str, Strict()]
 Positive = Annotated[Number, Field(gt=0)]
 NonNegative = Annotated[Number, Field(ge=0)]
+Coord = Annotated[Number, Field(ge=-MAX_COORD, le=MAX_COORD)]
+# Text without NUL (no file name or terminal takes one): a description, a controller kind
+Text = Annotated[Str, Field(max_length=MAX_TEXT, pattern=r"^[^\x00]*$")]
+# A file path: non-empty, no NUL, at most PATH_MAX
+FileName = Annotated[Str, Field(min_length=1, max_length=MAX_PATH_TEXT, pattern=r"^[^\x00]+$")]
+# A name: printable, no path separator, not starting with a dot (it names runs/NAME-KIND, which
+# must stay inside runs/: '../../x' or '/abs' would escape it)
+Name = Annotated[Str, Field(min_length=1, max_length=MAX_NAME,
+                            pattern=r"^[^\x00-\x1f\x7f/\\.][^\x00-\x1f\x7f/\\]*$")]
+_NAME = f"a string of 1 to {MAX_NAME} printable characters, no '/' or '\\', not starting with '.'"
 
 
-def _vec(n: int, item=Number):
+def _vec(n: int, item=Coord):
     return Annotated[list[item], Field(min_length=n, max_length=n)]
 
 
+def _list(item, *, max_length: int, min_length: int = 0):
+    return Annotated[list[item], Field(min_length=min_length, max_length=max_length)]
+
+
 Vec3 = _vec(3)
-Point = Annotated[Vec3, Field(description="a point [x, y, z] [m]")]
+Point = Annotated[Vec3, Field(description=f"a point [x, y, z] [m], |x|, |y|, |z| <= {MAX_COORD:g}")]
 ROBOT_NAMES = tuple(bundled_robots())
 RobotName = Literal[ROBOT_NAMES]  # type: ignore[valid-type]
 Plane = Literal["yz", "xz", "xy"]
@@ -127,10 +180,11 @@ class RobotTable(Table):
     """``[robot]``: a bundled robot by name, or an MJCF arm."""
 
     name: RobotName | None = F(None, f"one of {_ROBOTS}")
-    mjcf: Annotated[Str, Field(min_length=1)] | None = F(
+    mjcf: FileName | None = F(
         None, "a path to an MJCF file (relative to the scenario file)")
-    site: Annotated[Str, Field(min_length=1)] = F(DEFAULT_SITE, "a site name of the MJCF (the tool)")
-    max_joint_speed: list[Positive] | None = F(
+    site: Annotated[Str, Field(min_length=1, max_length=MAX_NAME, pattern=r"^[^\x00]+$")] = F(
+        DEFAULT_SITE, "a site name of the MJCF (the tool)")
+    max_joint_speed: _list(Positive, max_length=MAX_JOINTS) | None = F(
         None, "a list of numbers > 0, one per joint: Eq. (14)'s bounds [rad/s or m/s]")
 
     @model_validator(mode="after")
@@ -154,13 +208,18 @@ RobotField = Annotated[
 class PlantTable(Table):
     """``[plant]``: the simulated plant's options."""
 
-    timestep: Positive = F(1e-3, "a number > 0 [s]")
-    viscous_friction: list[NonNegative] | None = F(
-        None, "a list of numbers >= 0, one per joint: D_v [N m s/rad]")
-    dry_friction: list[NonNegative] | None = F(
-        None, "a list of numbers >= 0, one per joint: D_d [N m]")
-    mass_scale: Positive = F(1.0, "a number > 0 (link masses and inertias times this)")
-    mjcf: Annotated[Str, Field(min_length=1)] | None = F(
+    timestep: Annotated[Number, Field(ge=MIN_TIMESTEP, le=MAX_TIMESTEP)] = F(
+        1e-3, f"a number in [{MIN_TIMESTEP:g}, {MAX_TIMESTEP:g}] [s]")
+    viscous_friction: _list(Annotated[NonNegative, Field(le=MAX_FRICTION)],
+                            max_length=MAX_JOINTS) | None = F(
+        None, f"a list of numbers in [0, {MAX_FRICTION:g}], one per joint: D_v [N m s/rad]")
+    dry_friction: _list(Annotated[NonNegative, Field(le=MAX_FRICTION)],
+                        max_length=MAX_JOINTS) | None = F(
+        None, f"a list of numbers in [0, {MAX_FRICTION:g}], one per joint: D_d [N m]")
+    mass_scale: Annotated[Number, Field(ge=MIN_MASS_SCALE, le=MAX_MASS_SCALE)] = F(
+        1.0, f"a number in [{MIN_MASS_SCALE:g}, {MAX_MASS_SCALE:g}] (link masses and inertias "
+             "times this)")
+    mjcf: FileName | None = F(
         None, "a path to a user scene holding the paper arm (relative to the scenario file)")
 
 
@@ -169,7 +228,8 @@ class Rectangle(Table):
     """``path.rectangle``: an axis-aligned rectangle, corners counter-clockwise."""
 
     centre: Vec3 = F(..., "[x, y, z] [m]")
-    size: _vec(2, Positive) = F(..., "[width, height], two numbers > 0 [m]")
+    size: _vec(2, Annotated[Positive, Field(le=MAX_COORD)]) = F(
+        ..., f"[width, height], two numbers in (0, {MAX_COORD:g}] [m]")
     plane: Plane = F("yz", "one of 'yz', 'xz', 'xy'")
 
 
@@ -177,7 +237,7 @@ class Circle(Table):
     """``path.circle``: a circle in an axis plane, or in the plane with a given normal."""
 
     centre: Vec3 = F(..., "[x, y, z] [m]")
-    radius: Positive = F(..., "a number > 0 [m]")
+    radius: Annotated[Positive, Field(le=MAX_COORD)] = F(..., f"a number in (0, {MAX_COORD:g}] [m]")
     plane: Plane | None = F(None, "one of 'yz', 'xz', 'xy' (default 'yz'), or give normal")
     normal: Vec3 | None = F(None, "[nx, ny, nz], non-zero: the circle's axis")
 
@@ -191,18 +251,20 @@ class Circle(Table):
 class PathTable(Table):
     """``[path]``: exactly one of waypoints, rectangle, circle, spline, csv."""
 
-    waypoints: Annotated[list[Point], Field(min_length=2)] | None = F(
-        None, "a list of >= 2 points [x, y, z] [m]: a polyline")
+    waypoints: _list(Point, min_length=2, max_length=MAX_POINTS) | None = F(
+        None, f"a list of 2 to {MAX_POINTS} points [x, y, z] [m]: a polyline")
     rectangle: Rectangle | None = F(None, "a table {centre, size, plane}")
     circle: Circle | None = F(None, "a table {centre, radius, plane | normal}")
-    spline: Annotated[list[Point], Field(min_length=2)] | None = F(
-        None, "a list of >= 2 points [x, y, z] [m]: a smooth curve through them")
-    csv: Annotated[Str, Field(min_length=1)] | None = F(
+    spline: _list(Point, min_length=2, max_length=MAX_POINTS) | None = F(
+        None, f"a list of 2 to {MAX_POINTS} points [x, y, z] [m]: a smooth curve through them")
+    csv: FileName | None = F(
         None, "a CSV file of t, x, y, z rows [s, m] (relative to the scenario file)")
     closed: Bool = F(False, "true or false (the end joins the start)")
-    speed: Positive | None = F(None, "a number > 0 [m/s]")
-    segment_times: Annotated[list[Positive], Field(min_length=1)] | None = F(
-        None, "a list of numbers > 0, one per segment [s]")
+    speed: Annotated[Positive, Field(le=MAX_SPEED)] | None = F(
+        None, f"a number in (0, {MAX_SPEED:g}] [m/s]")
+    segment_times: _list(Annotated[Positive, Field(le=MAX_DURATION)], min_length=1,
+                         max_length=MAX_POINTS) | None = F(
+        None, f"a list of numbers in (0, {MAX_DURATION:g}], one per segment [s]")
 
     @model_validator(mode="after")
     def _one_kind(self):
@@ -234,20 +296,24 @@ class PathTable(Table):
 class Sphere(Table):
     """``[[obstacles]]`` sphere, optionally moving."""
 
-    centre: Vec3 = F(..., "[x, y, z] [m]")
-    radius: Positive = F(..., "a number > 0 [m]")
-    velocity: Vec3 = F([0.0, 0.0, 0.0], "[vx, vy, vz] [m/s]")
+    centre: Vec3 = F(..., f"[x, y, z] [m], each in [-{MAX_COORD:g}, {MAX_COORD:g}]")
+    radius: Annotated[Positive, Field(le=MAX_COORD)] = F(..., f"a number in (0, {MAX_COORD:g}] [m]")
+    velocity: _vec(3, Annotated[Number, Field(ge=-MAX_SPEED, le=MAX_SPEED)]) = F(
+        [0.0, 0.0, 0.0], f"[vx, vy, vz] [m/s], each in [-{MAX_SPEED:g}, {MAX_SPEED:g}]")
 
 
 class Shape(Table):
     """``[[obstacles]]`` box or mesh (static)."""
 
-    box: _vec(3, Positive) | None = F(None, "half sizes [hx, hy, hz], numbers > 0 [m]")
-    mesh: Annotated[Str, Field(min_length=1)] | None = F(
+    box: _vec(3, Annotated[Positive, Field(le=SHAPE_EXTENT / 2)]) | None = F(
+        None, f"half sizes [hx, hy, hz], numbers in (0, {SHAPE_EXTENT / 2:g}] [m] (a shape spans "
+              f"at most {SHAPE_EXTENT:g} m)")
+    mesh: FileName | None = F(
         None, "an STL, OBJ or PLY file (relative to the scenario file)")
     pos: Vec3 = F([0.0, 0.0, 0.0], "[x, y, z] [m]")
     quat: _vec(4) = F([1.0, 0.0, 0.0, 0.0], "[w, x, y, z], non-zero")
-    scale: Positive | _vec(3, Positive) = F(1.0, "a number > 0 or [sx, sy, sz] > 0")
+    scale: Annotated[Positive, Field(le=1e3)] | _vec(3, Annotated[Positive, Field(le=1e3)]) = F(
+        1.0, "a number in (0, 1000] or [sx, sy, sz] in (0, 1000]")
     max_spheres: Integer(ge=1, le=64) = F(
         8, "an integer in [1, 64]: the planner's sphere cover")
 
@@ -273,35 +339,41 @@ Obstacle = Annotated[
 
 
 # -- scenario: controller -------------------------------------------------------------------------
-Range = Annotated[_vec(2, NonNegative), Field(description="[min, max], 0 <= min < max [m]")]
+Range = Annotated[_vec(2, Annotated[NonNegative, Field(le=MAX_RANGE)]),
+                  Field(description=f"[min, max], 0 <= min < max <= {MAX_RANGE:g} [m]")]
 
 
 class NmpcSettings(Table):
     """The `mjnmpc.control.NmpcConfig` fields (a test keeps the two in step)."""
 
-    period: Positive = F(0.5, "a number > 0 [s], a whole multiple of plant.timestep")
-    Np: Integer(ge=1) = F(5, "an integer >= 1 (prediction horizon)")
-    Nc: Integer(ge=1) = F(1, "an integer >= 1 and <= Np (control horizon)")
+    period: Annotated[Positive, Field(le=MAX_PERIOD)] = F(
+        0.5, f"a number in (0, {MAX_PERIOD:g}] [s], a whole multiple of plant.timestep")
+    Np: Integer(ge=1, le=MAX_HORIZON) = F(5, f"an integer in [1, {MAX_HORIZON}] (prediction horizon)")
+    Nc: Integer(ge=1, le=MAX_HORIZON) = F(1, "an integer >= 1 and <= Np (control horizon)")
     Q: NonNegative = F(10.0, "a number >= 0 (tracking weight)")
     R: NonNegative = F(0.8, "a number >= 0 (obstacle weight)")
-    Dp_range: Range = F([0.0, 2.4], "[min, max], 0 <= min < max [m]")
-    Do_range: Range = F([0.0, 1.2], "[min, max], 0 <= min < max [m]")
+    Dp_range: Range = F([0.0, 2.4], f"[min, max], 0 <= min < max <= {MAX_RANGE:g} [m]")
+    Do_range: Range = F([0.0, 1.2], f"[min, max], 0 <= min < max <= {MAX_RANGE:g} [m]")
     max_joint_speed_deg: Positive = F(400.0, "a number > 0 [deg/s] (Eq. 14)")
     predictor: Literal[PREDICTORS] = F(  # type: ignore[valid-type]
         "rk4", f"one of {', '.join(repr(p) for p in PREDICTORS)}")
-    substeps: Integer(ge=1) = F(1, "an integer >= 1 (RK4 steps per period)")
-    Dp_smoothing: Positive = F(2e-3, "a number > 0 [m]")
-    Do_sharpness: Positive = F(100.0, "a number > 0 [1/m]")
+    substeps: Integer(ge=1, le=MAX_SUBSTEPS) = F(
+        1, f"an integer in [1, {MAX_SUBSTEPS}] (RK4 steps per period)")
+    Dp_smoothing: Annotated[Positive, Field(le=MAX_SMOOTHING)] = F(
+        2e-3, f"a number in (0, {MAX_SMOOTHING:g}] [m]")
+    Do_sharpness: Annotated[Positive, Field(le=MAX_SHARPNESS)] = F(
+        100.0, f"a number in (0, {MAX_SHARPNESS:g}] [1/m]")
     min_clearance: NonNegative | None = F(None, "a number >= 0 [m]")
     solver: Literal[SOLVERS] = F(  # type: ignore[valid-type]
         "sqp", f"one of {', '.join(repr(s) for s in SOLVERS)}")
     codegen: Bool = F(True, "true or false")
-    max_iter: Integer(ge=1) = F(50, "an integer >= 1")
+    max_iter: Integer(ge=1, le=MAX_ITERATIONS) = F(50, f"an integer in [1, {MAX_ITERATIONS}]")
     tol: Positive = F(1e-6, "a number > 0")
-    time_budget: Positive | None = F(None, "a number > 0 [s] per solve")
+    time_budget: Annotated[Positive, Field(le=MAX_PERIOD)] | None = F(
+        None, f"a number in (0, {MAX_PERIOD:g}] [s] per solve")
     rti: Bool = F(False, "true or false")
     speed_weight: NonNegative = F(0.0, "a number >= 0 [s^2/rad^2]")
-    obstacle_slots: Integer(ge=1, le=64) = F(4, "an integer from 1 to 64 (obstacle slots of the compiled NLP)")
+    obstacle_slots: Integer(ge=1, le=64) = F(8, "an integer from 1 to 64 (obstacle slots of the compiled NLP)")
 
 
 class FixedController(NmpcSettings):
@@ -319,7 +391,8 @@ class FuzzyController(NmpcSettings):
         "lom", f"one of {', '.join(repr(d) for d in DEFUZZIFIERS)}")
     implication: Literal[IMPLICATIONS] = F(  # type: ignore[valid-type]
         "prod", f"one of {', '.join(repr(i) for i in IMPLICATIONS)}")
-    fuzzy_iterations: Integer(ge=1) = F(4, "an integer >= 1")
+    fuzzy_iterations: Integer(ge=1, le=MAX_FUZZY_ITERATIONS) = F(
+        4, f"an integer in [1, {MAX_FUZZY_ITERATIONS}]")
     fuzzy_update: Literal[FUZZY_UPDATES] = F(  # type: ignore[valid-type]
         "fixed-point", f"one of {', '.join(repr(u) for u in FUZZY_UPDATES)}")
 
@@ -341,9 +414,11 @@ class PluginController(BaseModel):
 
     model_config = ConfigDict(extra="allow")
 
-    kind: Str = Field(..., description="an entry point of mjnmpc.controllers or "
-                      "'package.module:Class'", json_schema_extra={"not": {"enum": ["fixed", "fuzzy"]}})
-    period: Positive = F(0.5, "a number > 0 [s], a whole multiple of plant.timestep")
+    kind: Annotated[Str, Field(min_length=1, max_length=MAX_NAME, pattern=r"^[^\x00]+$")] = Field(
+        ..., description="an entry point of mjnmpc.controllers or 'package.module:Class'",
+        json_schema_extra={"not": {"enum": ["fixed", "fuzzy"]}})
+    period: Annotated[Positive, Field(le=MAX_PERIOD)] = F(
+        0.5, f"a number in (0, {MAX_PERIOD:g}] [s], a whole multiple of plant.timestep")
 
     @model_validator(mode="after")
     def _finite(self):
@@ -374,14 +449,17 @@ class ScenarioFile(Table):
 
     model_config = ConfigDict(extra="forbid", title="mjnmpc scenario")
 
-    name: Str | None = F(None, "a string")
-    description: Str = F("", "a string")
-    duration: Positive = F(..., "a number > 0 [s]")
-    initial_joints: list[Number] | None = F(
-        None, "a list of numbers, one per joint [rad or m]")
+    name: Name | None = F(None, _NAME)
+    description: Text = F("", f"a string of at most {MAX_TEXT} characters, no NUL")
+    duration: Annotated[Positive, Field(le=MAX_DURATION)] = F(
+        ..., f"a number in (0, {MAX_DURATION:g}] [s]")
+    initial_joints: _list(Annotated[Number, Field(ge=-MAX_JOINT_VALUE, le=MAX_JOINT_VALUE)],
+                          max_length=MAX_JOINTS) | None = F(
+        None, f"a list of numbers in [-4 pi, 4 pi], one per joint [rad or m]")
     robot: RobotField = F("arm4dof", f"a bundled robot ({_ROBOTS}) or a table {{mjcf, site}}")
     path: PathTable = F(..., "a table with one of waypoints, rectangle, circle, spline, csv")
-    obstacles: list[Obstacle] = F([], "an array of tables [[obstacles]]")
+    obstacles: _list(Obstacle, max_length=MAX_OBSTACLES) = F(
+        [], f"an array of at most {MAX_OBSTACLES} tables [[obstacles]]")
     controller: ControllerField = Field(default_factory=FixedController,
                                         description="a table (kind, period, Np, ...)")
     plant: PlantTable = Field(default_factory=PlantTable,
@@ -389,7 +467,7 @@ class ScenarioFile(Table):
 
 
 # -- sweep spec -----------------------------------------------------------------------------------
-NumberOrList = Union[Number, list[Number]]
+NumberOrList = Union[Number, Annotated[list[Number], Field(max_length=MAX_JOINTS)]]
 _DISTS = "{ uniform = [lo, hi] }, { choice = [...] } or { normal = [mean, sd] }"
 
 
@@ -418,7 +496,8 @@ class Normal(Table):
 
 
 class Choice(Table):
-    choice: Annotated[list[Any], Field(min_length=1)] = F(..., "a non-empty list of values")
+    choice: _list(Any, min_length=1, max_length=MAX_LIST) = F(
+        ..., f"a list of 1 to {MAX_LIST} values")
 
 
 def _dist_tag(v):
@@ -432,15 +511,19 @@ Distribution = Annotated[
           Annotated[Choice, Tag("choice")]],
     Discriminator(_dist_tag, custom_error_type="config", custom_error_message="distribution",
                   custom_error_context={"expected": _DISTS})]
-Values = Annotated[list[Any], Field(min_length=1, description="a non-empty list of values")]
-Override = Annotated[Str, Field(pattern=r"^\s*[^=\s][^=]*=", description="'section.key=value'")]
+Values = Annotated[list[Any], Field(min_length=1, max_length=MAX_LIST,
+                                    description=f"a list of 1 to {MAX_LIST} values")]
+Override = Annotated[Str, Field(pattern=r"^\s*[^=\s][^=]*=", max_length=MAX_TEXT,
+                                description="'section.key=value'")]
+Overrides = _list(Override, max_length=MAX_LIST)
 
 
 class Setting(Table):
     """``[[settings]]``: a labelled set of overrides."""
 
-    label: Annotated[Str, Field(min_length=1)] = F(..., "a non-empty string")
-    set: list[Override] = F([], "a list of 'section.key=value' strings (TOML values)")
+    label: Annotated[Str, Field(min_length=1, max_length=MAX_NAME, pattern=r"^[^\x00-\x1f]+$")] = F(
+        ..., f"a string of 1 to {MAX_NAME} printable characters")
+    set: Overrides = F([], "a list of 'section.key=value' strings (TOML values)")
 
 
 class SweepFile(Table):
@@ -448,15 +531,17 @@ class SweepFile(Table):
 
     model_config = ConfigDict(extra="forbid", title="mjnmpc sweep")
 
-    name: Str = F("sweep", "a string")
-    description: Str = F("", "a string")
-    base: Str = F(..., "a bundled scenario name or a .toml path (relative to this file)")
+    name: Name = F("sweep", _NAME)
+    description: Text = F("", f"a string of at most {MAX_TEXT} characters, no NUL")
+    base: FileName = F(..., "a bundled scenario name or a .toml path (relative to this file)")
     seed: Integer(ge=0) = F(0, "an integer >= 0")
     draws: Integer(ge=0, le=100_000) = F(0, "an integer in [0, 100000]")
-    set: list[Override] = F([], "a list of 'section.key=value' strings, for every run")
-    random: dict[str, Distribution] = F({}, f"a table of field = {_DISTS}")
-    grid: dict[str, Values] = F({}, "a table of field = [values...]")
-    settings: Annotated[list[Setting], Field(min_length=1)] = Field(
+    set: Overrides = F([], "a list of 'section.key=value' strings, for every run")
+    random: Annotated[dict[str, Distribution], Field(max_length=MAX_LIST)] = F(
+        {}, f"a table of field = {_DISTS}")
+    grid: Annotated[dict[str, Values], Field(max_length=MAX_LIST)] = F(
+        {}, "a table of field = [values...]")
+    settings: _list(Setting, min_length=1, max_length=MAX_LIST) = Field(
         default_factory=lambda: [Setting(label="base")],
         description="an array of tables {label, set} (default: one, 'base', with no overrides)")
     keep_logs: Bool = F(False, "true or false: write each run's log.npz, metrics.json and "
@@ -471,6 +556,9 @@ class SweepFile(Table):
             if s.label in seen:
                 raise _fail(f"settings[{i}].label", s.label, "a label no other setting has")
             seen.add(s.label)
+        runs = max(self.draws, 1) * len(self.settings) * math.prod(len(v) for v in self.grid.values())
+        if runs > MAX_RUNS:
+            raise _fail(None, runs, f"at most {MAX_RUNS} runs (draws x grid points x settings)")
         return self
 
 
