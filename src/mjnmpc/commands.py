@@ -183,14 +183,15 @@ def compare(scenarios, extra=()) -> list[dict]:
 
 def format_compare(rows) -> str:
     head = (f"{'scenario':<16} {'setting':<12} {'rms mm':>8} {'max mm':>8} {'rms away':>9} "
-            f"{'rms near':>9} {'min clear mm':>12} {'collisions':>10} {'failures':>8}")
+            f"{'rms near':>9} {'min clear mm':>12} {'at t s':>7} {'collisions':>10} {'failures':>8}")
     out = [head, "-" * len(head)]
     for r in rows:
-        mc = r["min_clearance_m"]
+        mc, mt = r["min_clearance_m"], r.get("min_clearance_time_s")
         out.append(f"{r['scenario']:<16} {r['setting']:<12} {r['rms_tracking_error_m'] * 1e3:>8.1f} "
                    f"{r['max_tracking_error_m'] * 1e3:>8.1f} {r['rms_tracking_error_away_m'] * 1e3:>9.1f} "
                    f"{r['rms_tracking_error_near_m'] * 1e3:>9.1f} "
-                   f"{(mc if mc is not None else float('nan')) * 1e3:>12.1f} {r['collisions']:>10d} "
+                   f"{(mc if mc is not None else float('nan')) * 1e3:>12.1f} "
+                   f"{(mt if mt is not None else float('nan')):>7.1f} {r['collisions']:>10d} "
                    f"{r['solver_failures']:>8d}")
     return "\n".join(out)
 

@@ -55,7 +55,8 @@ TIMING_COLUMNS = ("wall_time_s", "realtime_factor", "solve_median_ms", "solve_p9
                   "solve_max_ms")
 METRIC_COLUMNS = ("status", "rms_tracking_error_m", "max_tracking_error_m",
                   "rms_tracking_error_away_m", "rms_tracking_error_near_m", "min_clearance_m",
-                  "collisions", "solver_failures", "invalid_commands", "samples", "sim_time_s")
+                  "min_clearance_time_s", "collisions", "solver_failures", "invalid_commands",
+                  "samples", "sim_time_s")
 
 
 class SweepSpec:
@@ -344,12 +345,15 @@ def _summarize(out, baseline):
              f"({len({int(r['draw']) for r in rows}) - len(valid)} invalid: e.g. the start penetrates "
              "the obstacle)", "",
              f"{'setting':<14} {'RMS median':>10} {'IQR':>15} {'RMS away':>9} {'collide':>8} "
-             f"{'clear med':>9} {'clear min':>9}   [mm; collide = runs with any contact]"]
+             f"{'clear med':>9} {'clear min':>9} {'at t':>6}   [mm, s; collide = runs with any contact; "
+             "at t: when the worst run's minimum occurs]"]
     for s in settings:
         rms = np.array([_f(by[s][d]["rms_tracking_error_m"]) for d in valid]) * 1e3
         away = np.array([_f(by[s][d]["rms_tracking_error_away_m"]) for d in valid]) * 1e3
         col = np.array([_f(by[s][d]["collisions"]) for d in valid])
         clr = np.array([_f(by[s][d]["min_clearance_m"]) for d in valid]) * 1e3
+        clr_t = np.array([_f(by[s][d].get("min_clearance_time_s")) for d in valid])
+        worst = int(np.nanargmin(clr)) if np.isfinite(clr).any() else None
         q1, q3 = (np.nanpercentile(rms, [25, 75]) if len(rms) else (math.nan, math.nan))
         stats[s] = {"rms_median_mm": float(np.nanmedian(rms)) if len(rms) else math.nan,
                     "rms_iqr_mm": [float(q1), float(q3)],
@@ -357,11 +361,14 @@ def _summarize(out, baseline):
                     "runs_with_collision": int(np.sum(col > 0)),
                     "clearance_median_mm": float(np.nanmedian(clr)) if len(clr) else math.nan,
                     "clearance_min_mm": float(np.nanmin(clr)) if len(clr) else math.nan,
+                    "clearance_min_time_s": float(clr_t[worst]) if worst is not None else math.nan,
+                    "clearance_time_median_s": float(np.nanmedian(clr_t)) if np.isfinite(clr_t).any() else math.nan,
                     "n": len(valid)}
         st = stats[s]
         lines.append(f"{s:<14} {st['rms_median_mm']:>10.1f} {f'[{q1:.1f}, {q3:.1f}]':>15} "
                      f"{st['rms_away_median_mm']:>9.1f} {st['runs_with_collision']:>4d}/{len(valid):<3d} "
-                     f"{st['clearance_median_mm']:>9.1f} {st['clearance_min_mm']:>9.1f}")
+                     f"{st['clearance_median_mm']:>9.1f} {st['clearance_min_mm']:>9.1f} "
+                     f"{st['clearance_min_time_s']:>6.1f}")
     if baseline is not None and baseline not in settings:
         raise unknown_key("--baseline", baseline, settings)
     base = baseline or next((s for s in settings if "fuzzy" in s.lower()), settings[0])
