@@ -188,9 +188,13 @@ def _parse_robot(raw, plant, base_dir: Path | None) -> RobotDescription:
                 arm = replace(arm, **{key: tuple(v)})
             except ConfigError as exc:
                 raise ConfigError(f"plant.{key}", v, exc.allowed) from None
+        if plant.motor_inertia_scale != 1.0:  # a property of the arm: the planner knows it too
+            arm = replace(arm, motor=replace(arm.motor, J_m=tuple(
+                j * plant.motor_inertia_scale for j in arm.motor.J_m)))
         mjcf_path = None if plant.mjcf is None else str(_resolve(plant.mjcf, base_dir))
         if mjcf_path is not None:  # a user scene carries its own masses and friction
             for key, bad in (("mass_scale", plant.mass_scale != 1.0),
+                             ("motor_inertia_scale", plant.motor_inertia_scale != 1.0),
                              ("viscous_friction", vf is not None), ("dry_friction", df is not None)):
                 if bad:
                     raise ConfigError(f"plant.{key}", getattr(plant, key), "left out with "
@@ -205,6 +209,9 @@ def _parse_robot(raw, plant, base_dir: Path | None) -> RobotDescription:
     if plant.mjcf is not None:
         raise ConfigError("plant.mjcf", plant.mjcf, "not set with an MJCF robot (its scene is "
                           "robot.mjcf)")
+    if plant.motor_inertia_scale != 1.0:
+        raise ConfigError("plant.motor_inertia_scale", plant.motor_inertia_scale,
+                          "1 with an MJCF robot (its armature is in the file)")
     return mjcf_robot(path, table.site, max_joint_speed=table.max_joint_speed,
                       viscous_friction=vf, dry_friction=df, mass_scale=plant.mass_scale)
 

@@ -219,6 +219,9 @@ class PlantTable(Table):
     mass_scale: Annotated[Number, Field(ge=MIN_MASS_SCALE, le=MAX_MASS_SCALE)] = F(
         1.0, f"a number in [{MIN_MASS_SCALE:g}, {MAX_MASS_SCALE:g}] (link masses and inertias "
              "times this)")
+    motor_inertia_scale: Annotated[Number, Field(ge=1e-3, le=100.0)] = F(
+        1.0, "a number in [0.001, 100] (the paper arm's rotor inertia J_m times this, in the "
+             "plant and the planner: the motors' time constant, 3.3 s at 1)")
     mjcf: FileName | None = F(
         None, "a path to a user scene holding the paper arm (relative to the scenario file)")
 
