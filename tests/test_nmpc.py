@@ -257,3 +257,29 @@ def test_control_has_no_import_cycle():
         if m.startswith("mjnmpc.control.backends"):
             assert not any(d in ("mjnmpc.control.nmpc", "mjnmpc.control.fuzzy_nmpc") for d in graph[m])
         assert not reaches(m, m), f"import cycle through {m}"
+
+
+def test_a_reused_problem_gives_the_results_of_a_new_one():
+    """The per-thread problem memo (`shared_problem`): a second run of a shape reuses the first
+    run's problem and reproduces its log exactly; another thread gets its own problem."""
+    import threading
+
+    from mjnmpc.control import nmpc
+    from mjnmpc.scenario import load_scenario
+    from mjnmpc.sim import simulate
+
+    nmpc._PROBLEMS.clear()
+    sc = load_scenario("paper-on-path", ["duration=5"])
+    first = simulate(sc)
+    assert len(nmpc._PROBLEMS) == 1
+    (pb,) = nmpc._PROBLEMS.values()
+    second = simulate(sc)
+    assert len(nmpc._PROBLEMS) == 1 and next(iter(nmpc._PROBLEMS.values())) is pb
+    for key in ("q", "qd", "voltages", "q_fine", "clearance_fine"):
+        assert np.array_equal(first.log[key], second.log[key])
+    other = []
+    t = threading.Thread(target=lambda: other.append(
+        nmpc.shared_problem(pb.model, pb.config, pb.n_obstacles)))
+    t.start()
+    t.join()
+    assert other[0] is not pb

@@ -8,8 +8,10 @@ number of obstacles); everything that changes between samples is a parameter. Th
 
 from __future__ import annotations
 
+import threading
 import time
 import warnings
+from collections import OrderedDict
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -25,6 +27,26 @@ __all__ = ["NmpcConfig", "NmpcProblem", "NmpcSolution", "NmpcController", "SOLVE
            "eq11_stage", "SlotWarning"]
 
 SLOT_ROUNDS = 3  # re-solves a sample when the solution brings an omitted obstacle into the band
+_PROBLEMS: OrderedDict = OrderedDict()  # (thread, model, config, slots) -> NmpcProblem
+_PROBLEMS_MAX = 8
+
+
+def shared_problem(model: RobotModel, config: NmpcConfig, slots: int) -> "NmpcProblem":
+    """The `NmpcProblem` for this shape, built once per thread and kept for the next run (a
+    sweep's runs, a compare's rows): building costs ~0.3 s even from the compile cache (CasADi
+    writes the C source to find the cached library). Solves keep no state between calls, so a
+    reused problem gives the results of a new one; the solver's buffers are not thread-safe,
+    hence one per thread. At most `_PROBLEMS_MAX` are kept (least recently used first out)."""
+    key = (threading.get_ident(), model.key, config, int(slots))
+    pb = _PROBLEMS.get(key)
+    if pb is None:
+        pb = NmpcProblem(model, config, slots)
+        _PROBLEMS[key] = pb
+        while len(_PROBLEMS) > _PROBLEMS_MAX:
+            _PROBLEMS.popitem(last=False)
+    else:
+        _PROBLEMS.move_to_end(key)
+    return pb
 
 
 class SlotWarning(UserWarning):
@@ -168,7 +190,7 @@ class NmpcController(Controller):
         """Build (or reuse) the problem with ``k`` obstacle slots."""
         key = (self._model.key, self.config, k)
         if self.problem is None or getattr(self, "_key", None) != key:
-            self.problem = NmpcProblem(self._model, self.config, k)
+            self.problem = shared_problem(self._model, self.config, k)
             self._key = key
 
     def _problem_data(self, m: Measurement):
