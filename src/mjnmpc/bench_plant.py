@@ -1,0 +1,89 @@
+"""What a physics step of the plant costs as far obstacles are added (#15 item 2).
+
+`plant_step_cost` times `mjnmpc.plant.Plant.hold` on the paper arm with N spheres behind it,
+for the old plant (``cull=False``: every sphere a mocap body, 3 N ``mjSENS_GEOMDIST`` sensors)
+and the new one (spheres that cannot come within `mjnmpc.plant.EXACT_BELOW` of a link left out),
+side by side in one process, old and new interleaved, and returns medians. Pure measurement: it
+prints nothing and writes nothing.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from mjnmpc.obstacles import SphereObstacle
+from mjnmpc.plant import Plant
+
+__all__ = ["far_spheres", "plant_step_cost"]
+
+START = (-0.27829966, 0.92523900, -1.74167937, -0.21815811)  # paper-workspace's start posture
+VOLTAGES = (2.0, -1.5, 3.0, 1.0)  # [V] held: the arm moves (the path is the same old vs new)
+
+
+def far_spheres(n: int, seed: int = 0) -> list[SphereObstacle]:
+    """``n`` spheres of radius 5 cm behind the paper arm (x in [-5, -4] m, y in [-1, 1] m, z in
+    [0, 1] m): at least 2.7 m from any link in any posture, so the new plant leaves all out."""
+    rng = np.random.default_rng(seed)
+    lo, hi = np.array([-5.0, -1.0, 0.0]), np.array([-4.0, 1.0, 1.0])
+    return [SphereObstacle(tuple(float(x) for x in rng.uniform(lo, hi)), 0.05, name=f"far{i}")
+            for i in range(n)]
+
+
+def _time_hold(plant: Plant, n_steps: int) -> float:
+    plant.reset(START)
+    t = time.perf_counter()
+    plant.hold(VOLTAGES, n_steps)
+    return (time.perf_counter() - t) / n_steps * 1e6
+
+
+def plant_step_cost(ns=(1, 2, 8, 64, 256), *, n_steps: int = 2000, repeats: int = 7,
+                    timestep: float = 1e-3) -> dict:
+    """µs per physics step of `Plant.hold`, old (all pairs) vs new, for N far spheres.
+
+    Args:
+        ns: The sphere counts.
+        n_steps: Physics steps per timed `Plant.hold` (one `mujoco.rollout` call).
+        repeats: Timed holds per plant; old and new alternate; the medians are reported.
+        timestep: Physics timestep [s] (RK4).
+
+    Returns:
+        ``{"timestep_s", "n_steps", "repeats", "placement", "no_obstacles": {"us_per_step",
+        "runs"}, "N<n>": {"old": {"us_per_step", "runs", "sensors"}, "new": {...},
+        "kept_spheres", "far_bound_m", "same_path", "no_obstacles_us_per_step",
+        "ratio_new_to_no_obstacles"}}``; times in µs per physics step (medians; ``runs`` all
+        of them; the plant without obstacles is timed in the same rotation, per N).
+        ``same_path``: old and new trajectories bit-identical over 200 steps.
+    """
+    empty = Plant(timestep=timestep)
+    _time_hold(empty, n_steps)  # warm up
+    base: list[float] = []
+    out: dict = {"timestep_s": timestep, "n_steps": n_steps, "repeats": repeats,
+                 "placement": " ".join(far_spheres.__doc__.split(":")[0].split())}
+    for n in ns:
+        spheres = far_spheres(n)
+        old = Plant(obstacles=spheres, timestep=timestep, cull=False)
+        new = Plant(obstacles=spheres, timestep=timestep)
+        old.reset(START)
+        new.reset(START)
+        same = bool(np.array_equal(old.hold(VOLTAGES, 200)["q"], new.hold(VOLTAGES, 200)["q"]))
+        runs: dict[str, list[float]] = {"old": [], "new": [], "none": []}
+        for _ in range(repeats):
+            for name, plant in (("old", old), ("new", new), ("none", empty)):
+                runs[name].append(_time_hold(plant, n_steps))
+        base += runs["none"]
+        row = {name: {"us_per_step": float(np.median(runs[name])), "runs": runs[name],
+                      "sensors": int(p.n_distances)} for name, p in (("old", old), ("new", new))}
+        row.update(kept_spheres=len(new.kept[0]), far_bound_m=float(new.far_bound),
+                   same_path=same, no_obstacles_us_per_step=float(np.median(runs["none"])),
+                   ratio_new_to_no_obstacles=row["new"]["us_per_step"] / float(np.median(runs["none"])))
+        out[f"N{n}"] = row
+    out["no_obstacles"] = {"us_per_step": float(np.median(base)), "runs": base}
+    return out
+
+
+if __name__ == "__main__":  # pragma: no cover - a manual check: python -m mjnmpc.bench_plant
+    import json
+
+    print(json.dumps(plant_step_cost(), indent=1, default=float))
