@@ -8,7 +8,7 @@ import sys
 import warnings
 from pathlib import Path
 
-from mjnmpc.errors import MjnmpcError
+from mjnmpc.errors import MjnmpcError, RunInterrupted
 
 __all__ = ["main"]
 
@@ -156,6 +156,21 @@ class _HeldWarnings:
         self.held.clear()
 
 
+def _term_as_interrupt() -> None:
+    """SIGTERM ends a command as Ctrl-C does (one line, exit 130, what is complete is kept),
+    in every phase: Python's default would kill the process without a word. The run loop
+    installs its own handler for its duration (`mjnmpc.sim.simulate`)."""
+    import signal
+
+    def on_term(signum, frame):
+        raise KeyboardInterrupt
+
+    try:
+        signal.signal(signal.SIGTERM, on_term)
+    except ValueError:  # not the main thread (main() called from a thread)
+        pass
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -164,12 +179,16 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     held = _HeldWarnings()
     args.ready = held.release  # a command calls it once its input is checked
+    _term_as_interrupt()
     try:
         with warnings.catch_warnings():
             warnings.showwarning = held.show
             rc = int(args.func(args) or 0)
             held.release()
             return rc
+    except RunInterrupted as exc:  # Ctrl-C or SIGTERM during start-up (a cold compile)
+        sys.stderr.write(f"mjnmpc: {exc}\n")
+        return 130
     except MjnmpcError as exc:
         if args.debug:
             raise

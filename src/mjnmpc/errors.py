@@ -58,6 +58,11 @@ class RenderError(MjnmpcError, RuntimeError):
     """Offscreen rendering is unavailable or failed."""
 
 
+class RunInterrupted(MjnmpcError):
+    """Ctrl-C or SIGTERM before a run's first sample (during start-up, a cold compile): there is
+    no log to keep, and nothing is written."""
+
+
 def first_line(exc: Exception) -> str:
     """The first line of an exception's text (MuJoCo's and CasADi's errors span several)."""
     text = str(exc).strip()

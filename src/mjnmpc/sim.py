@@ -16,15 +16,15 @@ from pathlib import Path
 import numpy as np
 
 from mjnmpc.control.base import Controller, Task
-from mjnmpc.errors import ConfigError, MjnmpcError
+from mjnmpc.errors import ConfigError, MjnmpcError, RunInterrupted
 from mjnmpc.files import atomic_write
 from mjnmpc.model import robot_model
 from mjnmpc.params import FUZZY_BOUNDARY  # [m] Section V
 from mjnmpc.plant import Plant
 from mjnmpc.scenario import Scenario
 
-__all__ = ["RunResult", "simulate", "make_controller", "write_outputs", "FINE_PERIOD",
-           "FUZZY_BOUNDARY"]
+__all__ = ["RunResult", "RunInterrupted", "simulate", "make_controller", "write_outputs",
+           "FINE_PERIOD", "FUZZY_BOUNDARY"]
 
 FINE_PERIOD = 0.01  # [s] resolution of the fine log (tracking error between samples)
 
@@ -96,10 +96,6 @@ def make_controller(kind: str, settings: dict, *, config=None) -> Controller:
 
 class _Interrupt(Exception):
     pass
-
-
-class RunInterrupted(MjnmpcError):
-    """Ctrl-C or SIGTERM before the first sample: there is no log to keep."""
 
 
 HOLD_CHUNK = 20_000  # physics steps per call into MuJoCo: Ctrl-C is seen between calls

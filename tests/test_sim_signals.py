@@ -1,0 +1,60 @@
+"""Signals around a run (`mjnmpc.sim.simulate`, `mjnmpc.cli`): one line, exit 130, and a log
+that is complete and consistent or absent."""
+
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+pytestmark = pytest.mark.skipif(sys.platform == "win32", reason="POSIX signals")
+
+
+def _start(tmp_path, *args, cache=None):
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    if cache is not None:
+        env["MJNMPC_CACHE"] = str(cache)
+    code = "import sys; from mjnmpc.cli import main; sys.exit(main(sys.argv[1:]))"
+    return subprocess.Popen([sys.executable, "-c", code, "run", *args], env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            cwd=tmp_path)
+
+
+def test_sigterm_during_the_cold_compile_is_one_line_and_writes_no_log(tmp_path):
+    """SIGTERM while the solver compiles (an empty cache): exit 130, one line, no log."""
+    out = tmp_path / "out"
+    p = _start(tmp_path, "paper-on-path", "--out", str(out), cache=tmp_path / "cache")
+    p.stdout.readline()  # the banner: the scenario is loaded, start-up (the compile) begins
+    time.sleep(0.5)
+    p.send_signal(signal.SIGTERM)
+    stdout, stderr = p.communicate(timeout=60)
+    assert p.returncode == 130
+    lines = [x for x in (stdout + stderr).splitlines() if x.strip()]
+    assert len(lines) == 1 and "interrupted" in lines[0]
+    assert not (out / "log.npz").exists() and not (out / "metrics.json").exists()
+
+
+def test_sigint_mid_run_keeps_a_consistent_log(tmp_path):
+    """Ctrl-C during the loop: every per-sample array covers the same samples, the fine arrays
+    cover whole samples, and metrics.samples agrees."""
+    import json
+
+    out = tmp_path / "out"
+    p = _start(tmp_path, "paper-workspace", "--out", str(out), "--set", "plant.timestep=0.0001")
+    p.stdout.readline()
+    time.sleep(4.0)  # past start-up (a warm cache), inside the loop at a 0.1 ms step
+    p.send_signal(signal.SIGINT)
+    p.communicate(timeout=120)
+    assert p.returncode == 130
+    log = np.load(out / "log.npz")
+    metrics = json.loads((out / "metrics.json").read_text())
+    n = len(log["t"])
+    assert 0 < n < 112 and metrics["samples"] == n and metrics["status"] == "interrupted"
+    for key in ("q", "qd", "voltages", "ee", "ref", "clearance", "solve_time", "iterations",
+                "success", "fallback", "Q", "R", "capsules"):
+        assert len(log[key]) == n, key
+    per = len(log["t_fine"]) / n
+    assert per == 50 and len(log["q_fine"]) == len(log["clearance_fine"]) == len(log["t_fine"])
