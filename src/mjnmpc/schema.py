@@ -74,7 +74,8 @@ MAX_COORD = 100.0  # [m] any point, centre or position: no work cell of an arm i
 MAX_SPEED = 10.0  # [m/s] path.speed and each obstacle velocity component: about 3x the paper
 #                   arm's whole tool capacity (3.5 m/s, README); nothing faster can be followed
 MAX_POINTS = 10_000  # waypoints, spline points, segment_times: 10 000 segments of a path
-MAX_OBSTACLES = 64  # each adds capsule pairs to every prediction step of the NLP
+MAX_OBSTACLES = 1024  # the NLP's cost is its slots' (controller.obstacle_slots), not the scene's;
+# each sphere adds a mocap body and a distance sensor per capsule to the plant (and a row to the log)
 MAX_JOINTS = 64  # list fields with one entry per joint: more than any arm here (4 and 7)
 MAX_JOINT_VALUE = 4 * math.pi  # [rad or m] initial_joints: two turns; 1e10 rad makes MuJoCo reset
 #                                the unstable state (float precision) while the run "completes"
