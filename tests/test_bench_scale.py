@@ -17,7 +17,7 @@ def test_the_far_spheres_fit_the_default_slots_and_leave_the_tracking_alone():
 
 
 def test_far_spheres_are_a_fixed_draw_behind_the_base():
-    """The draw is reproducible and every sphere is behind the shoulder (x < -0.4 m)."""
+    """The draw is reproducible and every sphere is behind the shoulder (x < -2.9 m)."""
     a, b = far_spheres(50), far_spheres(50)
     assert a == b
-    assert np.all(np.array([s["centre"][0] for s in a]) < -0.4)
+    assert np.all(np.array([s["centre"][0] for s in a]) < -2.9)

@@ -1,7 +1,8 @@
 """``mjnmpc bench`` ``scale`` section: the cost of a scene's size (#15).
 
 The scene: the ``free`` scenario's path (fixed R = 0.8, the paper's Np = 5, Nc = 1, T = 0.5 s)
-with N spheres behind the arm, where they never matter (the tracking is the same in every row).
+with N spheres 3-5 m behind the arm, where they never matter (the tracking is the same in every
+row to 0.1 mm).
 Each N runs in fresh processes: ``cold`` with an empty compile cache, ``warm`` with the cache a
 *different* scene (N = 1) left, so it measures whether a new scene reuses the compiled problem.
 A process builds the scenario, the plant and the controller (``build_s``: the problem's
@@ -27,9 +28,12 @@ SCALE_N = (1, 2, 8, 64, 256)
 
 
 def far_spheres(n: int, seed: int = 0) -> list[dict]:
-    """``n`` spheres of radius 3 cm behind the arm (x in [-1.5, -0.45] m), a fixed draw."""
+    """``n`` spheres of radius 3 cm behind the arm, 3 to 5 m from the base (x in [-5, -3] m),
+    a fixed draw: beyond every link's reach by more than the plant's `EXACT_BELOW`, so they
+    provably never matter (the plant leaves them out; the planner keeps those within its band
+    of the nearest in its slots)."""
     rng = np.random.default_rng(seed)
-    lo, hi = np.array([-1.5, -0.9, -0.3]), np.array([-0.45, 0.9, 0.9])
+    lo, hi = np.array([-5.0, -1.8, -0.3]), np.array([-3.0, 1.8, 0.9])
     return [{"centre": [float(x) for x in rng.uniform(lo, hi)], "radius": 0.03} for _ in range(n)]
 
 
