@@ -22,7 +22,7 @@ import time
 
 import numpy as np
 
-__all__ = ["scale_section", "far_spheres", "SCALE_N"]
+__all__ = ["scale_section", "far_spheres", "plot_scale", "SCALE_N"]
 
 SCALE_N = (1, 2, 8, 64, 256)
 
@@ -114,3 +114,38 @@ def scale_section(quick: bool = False, say=lambda msg: None) -> dict:
             "build_cold": row["build_s"]["cold"] / lo["build_s"]["cold"],
             "realtime_factor": row["realtime_factor"] / lo["realtime_factor"]}
     return out
+
+
+def plot_scale(scale: dict, path) -> None:
+    """The README's figure of the scale section: against N (log x), the solve median and max,
+    the cold and warm builds, the closed loop's real-time factor and the peak RSS."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    ns = sorted(int(k[1:]) for k in scale if k.startswith("N") and k[1:].isdigit())
+    row = [scale[f"N{n}"] for n in ns]
+    fig, axes = plt.subplots(1, 4, figsize=(13, 3.3))
+    panels = (("solve [ms]", (("median", [r["solve_ms"]["median"] for r in row], "o-"),
+                              ("max", [r["solve_ms"]["max"] for r in row], "s--"))),
+              ("build [s]", (("cold (empty cache)", [r["build_s"]["cold"] for r in row], "o-"),
+                             ("warm (another scene's cache)", [r["build_s"]["warm"] for r in row],
+                              "s--"))),
+              ("closed loop [x real time]", (("", [r["realtime_factor"] for r in row], "o-"),)),
+              ("peak RSS [MB]", (("", [r["rss_mb"] for r in row], "o-"),)))
+    for ax, (title, lines) in zip(axes, panels):
+        for label, ys, style in lines:
+            ax.plot(ns, ys, style, label=label or None)
+        ax.set_xscale("log", base=2)
+        ax.set_xticks(ns, [str(n) for n in ns])
+        ax.set_xlabel("spheres in the scene N")
+        ax.set_title(title, fontsize=10)
+        ax.set_ylim(bottom=0)
+        ax.grid(True, alpha=0.3)
+        if any(label for label, _, _ in lines):
+            ax.legend(fontsize=8)
+    fig.suptitle(f"{scale.get('scenario', '')}: cost against the scene's size", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
