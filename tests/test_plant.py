@@ -153,3 +153,13 @@ def test_no_bundled_scenario_leaves_anything_out():
         assert bound == np.inf
         checked += 1
     assert checked >= 5
+
+
+def test_validate_timestep_row():
+    """`mjnmpc validate`'s timestep row (a short run here: 1 s): the default step's tool path is
+    within 0.1 mm of the 10x finer step's, and the row states the clearance check's resolution."""
+    from mjnmpc.validate import TIMESTEP_TOL, timestep_row
+
+    row = timestep_row(1.0)
+    assert row.tolerance == TIMESTEP_TOL == 1e-4 and row.passed, row
+    assert row.samples >= 100 and "links move <=" in row.note

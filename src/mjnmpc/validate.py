@@ -30,6 +30,15 @@ __all__ = ["ValidationRow", "cross_validate", "format_report"]
 # shows as ~1e-4.
 PREDICTION_TOL = 1e-6
 
+# The plant's timestep (#15 item 3): the closed-loop tool path at the default step against a 10x
+# finer one, over the first TIMESTEP_RUN_S of paper-workspace. Representative: the largest
+# difference over the whole 56 s run is the one reached in its first 5 s (at t = 2.7 s for 1 ms
+# vs 0.1 ms, 3.5 s for 10 ms vs 1 ms: 2.9e-12 m and 5.7e-12 m, measured at 6db8d25), and so is
+# the links' fastest motion (t = 4.5 s). Costs ~1.5 s at 1 ms, ~0.2 s at 10 ms. Tolerance: the
+# README's figures to 0.1 mm.
+TIMESTEP_TOL = 1e-4  # [m]
+TIMESTEP_RUN_S = 5.0  # [s]
+
 
 @dataclass(frozen=True)
 class ValidationRow:
@@ -76,11 +85,14 @@ def _row(name, a, b, tol, *, relative, unit, note=""):
 
 
 def cross_validate(arm: ArmParams = PAPER_ARM, *, samples: int = 100, seed: int = 0,
-                   period: float = 0.5, substeps: int = 4, robot=None) -> list[ValidationRow]:
+                   period: float = 0.5, substeps: int = 4, robot=None,
+                   timestep_run: float = TIMESTEP_RUN_S) -> list[ValidationRow]:
     """Run every comparison; returns the report rows.
 
     Args:
         arm: The paper arm's parameters (used when ``robot`` is None).
+        timestep_run: Length of the paper-workspace closed loop of the timestep row [s] (0: no
+            such row). Paper arm only.
         robot: A `mjnmpc.robot.RobotDescription` of an MJCF arm: its derived twin is checked
             against MuJoCo with the same rows and tolerances (the paper arm's own rows -- no-load
             speed, appendix -- are specific to it).
@@ -107,7 +119,42 @@ def cross_validate(arm: ArmParams = PAPER_ARM, *, samples: int = 100, seed: int 
                               lambda n: rng.uniform(-math.pi, math.pi, (n, 4))))
     rows.extend(_twin_rows(am, model, qs, qds, vs))
     rows.extend(_appendix_rows(am, qs, qds))
+    if timestep_run > 0 and arm == PAPER_ARM:
+        rows.append(timestep_row(timestep_run))
     return rows
+
+
+def timestep_row(duration: float = TIMESTEP_RUN_S, scenario: str = "paper-workspace",
+                 factor: int = 10) -> ValidationRow:
+    """The closed loop of ``scenario`` (its first ``duration`` s) at the default plant timestep
+    and at one ``factor`` times finer: the max distance between the two tool paths (the fine
+    logs, every 10 ms), against `TIMESTEP_TOL`. The note gives the clearance check's
+    resolution at that step: the most any capsule's axis end point moves in one physics step
+    at the run's speeds (the mean over each fine-log interval, the max over the run); the
+    clearance between two steps can dip below the sampled one by at most half of it plus the
+    capsule radius times the joint rotation in that step (also given)."""
+    from mjnmpc.api import load_scenario, run  # the closed loop (CasADi): only for this row
+
+    base = load_scenario(scenario, {"duration": duration})
+    dt = float(base.timestep)
+    fine = load_scenario(scenario, {"duration": duration, "plant.timestep": dt / factor})
+    a, b = run(base), run(fine)
+    ee_a, ee_b = np.asarray(a.log.ee_fine), np.asarray(b.log.ee_fine)
+    n = min(len(ee_a), len(ee_b))
+    err = np.linalg.norm(ee_a[:n] - ee_b[:n], axis=1)
+    q = np.asarray(a.log.q_fine)
+    pts = np.array([base.robot.capsule_points(qq) for qq in q])  # (n, K, 2, 3)
+    per_fine = max(1, round(0.01 / dt))  # physics steps per fine-log interval (sim.FINE_PERIOD)
+    travel = float(np.linalg.norm(np.diff(pts, axis=0), axis=-1).max()) / per_fine
+    turn = float(np.abs(np.diff(q, axis=0)).sum(axis=1).max()) / per_fine  # [rad] per step
+    radius = float(np.max(base.robot.capsule_radii))
+    scale = float(np.linalg.norm(ee_b[:n], axis=1).max())
+    return ValidationRow(
+        f"plant timestep {dt * 1e3:g} ms vs {dt * 1e3 / factor:g} ms: tool path",
+        n, float(err.max()), float(err.max() / scale), TIMESTEP_TOL, False, "m",
+        note=f"closed loop, first {duration:g} s of {scenario}; clearance check resolution: "
+             f"links move <= {travel * 1e6:.3g} um and turn <= {turn * 1e3:.3g} mrad "
+             f"(x {radius * 1e3:.3g} mm = {turn * radius * 1e6:.2g} um) per step")
 
 
 def _sampler(pm, q_half, speed, ctrl):
