@@ -14,29 +14,34 @@ it is below `EXACT_BELOW`; above, it is min(exact value over the kept pairs, low
 the left-out ones), never more than the truth and never below `EXACT_BELOW`. With nothing left
 out (every bundled scenario) the model is the old one, so runs are identical.
 
-Measured alternatives (``mjnmpc.bench_plant``, µs per physics step, paper arm, RK4 at 1 ms,
-N spheres 4-5 m behind the arm; 2-core machine shared with other jobs, medians):
+Measured alternatives (`mjnmpc.bench_plant.alternatives_step_cost`: bare rollouts, RK4 at 1 ms,
+paper arm, N spheres 4-5 m behind it, 2000 steps, median of 5 interleaved; µs per physics step
+on a 2-core machine shared with other jobs (load ~3 per core), so read the ratios)::
 
-============================================  ======  ======  ======
-variant                                        N = 8   N = 64  N = 256
-============================================  ======  ======  ======
-all pairs (3 N GEOMDIST, N mocap bodies)        30      82-107  300-456
-no sensors at all (broad phase alone)           29      78      236-248
-contacts, margin = gap = 0.5 m, 3 CONTACT
-sensors (mindist), mocap spheres                49     127     830
-spheres in one static body, 3 GEOMDIST
-sensors (body ref)                              33      45-80   106-160
-same + margin/gap contacts, 3 CONTACT sensors   55      74     129-137
-far spheres left out (this module)              30-34   27-37    28-32
-============================================  ======  ======  ======
+    variant                                             N = 1    N = 8   N = 64   N = 256
+    all pairs (old: mocap spheres, 3 N GEOMDIST)           58       64      239       937
+    the same without sensors (collision alone)             57       66      182       719
+    margin = gap = 0.5 m contacts + 3 CONTACT sensors
+      (reduce mindist, data "found dist"), mocap          53       69      294      2824
+    spheres as geoms of one static body, 3 GEOMDIST
+      sensors with the body as reference                  54       64      105       269
+    that body with margin contacts + 3 CONTACT sensors     53       56       85       208
+    far spheres left out (this module)                     49       56       57        54
 
 MuJoCo's own broad phase does not make far obstacles free here: RK4 runs collision detection
-in all four stages, every mocap body is a body in the sweep-and-prune (with a 0.5 m margin
-the clustered spheres overlap and the pair count grows as N^2), every geom is posed by
+in all four stages, every mocap body is a body in the sweep-and-prune (with a margin the
+clustered spheres' boxes overlap and the candidate pairs grow as N^2), every geom is posed by
 kinematics, and ``mjSTATE_FULLPHYSICS`` (what `mujoco.rollout` returns) carries 7 numbers per
-mocap body per step. Contacts inside the margin are also found by the narrow phase four times
-per step (GEOMDIST sensors run once, at the step's first stage). Leaving out what provably
-cannot come near is the only variant whose cost is flat in N.
+mocap body per step. Contacts inside the margin also run the narrow phase in all four stages
+(GEOMDIST sensors run once, at the step's first stage), and a CONTACT sensor cannot exclude
+the floor without grouping the obstacles in one body (which moving, mocap, spheres cannot
+join). Leaving out what provably cannot come near is the only variant whose cost is flat in N.
+(MuJoCo sources, checked against 4.0.1's behaviour: ``mj_RungeKutta`` calls
+``mj_forwardSkip(m, d, mjSTAGE_NONE, 1)`` per stage -- collision yes, sensors no --
+engine_forward.c; the GEOMDIST sensor calls ``mj_geomDistance`` for every geom pair of its
+objects with ``cutoff`` as the margin, no bounding test, engine_sensor.c; CONTACT sensor
+``intprm = [dataspec bits, reduce, num]``, xml_native_reader.cc; a contact is active only below
+``margin - gap``, XML reference, geom/@gap.)
 
 No CasADi here; controllers never see `mujoco.MjData`, only `Measurement`.
 """
