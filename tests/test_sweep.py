@@ -189,7 +189,7 @@ def test_summary_refuses_an_unknown_baseline(tmp_path):
      "{ choice = [...] } or { normal = [mean, sd] }"),
     (('set = ["duration=2.0"]', 'set = ["duration"]'), "set[0]: got 'duration'; expected 'section.key=value'"),
     (('"controller.Np" = [4, 5]', '"controller.Np" = []'),
-     'grid."controller.Np": got []; expected a non-empty list of values'),
+     'grid."controller.Np": got []; expected a list of 1 to 1000 values'),
     (('label = "fuzzy"', 'label = "fuzzy"\nkeep = true'),
      "settings[1]: got 'keep'; expected one of ['label', 'set']"),
     (('base = "paper-on-path"', 'base = "paper-on-path"\nkeep_logs = "yes"'),

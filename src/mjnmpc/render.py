@@ -112,17 +112,35 @@ def plant_model(log_dir: str | Path, log: dict) -> mujoco.MjModel:
             data = gzip.decompress(mjb.read_bytes())
         except (OSError, EOFError) as exc:
             raise ConfigError("LOG_DIR", str(mjb), f"a readable plant.mjb.gz ({exc})") from None
+        # MuJoCo's binary model starts with int32 ID 54321 and, fourth, its version header: a
+        # file without the ID is damaged, not from another version (the fallback below is for
+        # a real other version only)
+        head = np.frombuffer(data[:16], dtype="<i4") if len(data) >= 16 else np.zeros(0)
+        if len(head) < 4 or head[0] != 54321:
+            raise ConfigError("LOG_DIR", str(mjb), "a plant.mjb.gz holding a MuJoCo binary model "
+                              "(it is damaged: no model header)")
+        same_version = int(head[3]) == int(getattr(mujoco, "mjVERSION_HEADER", head[3]))
         with tempfile.TemporaryDirectory() as tmp:
             path = Path(tmp, "plant.mjb")
             path.write_bytes(data)
+            said: list[str] = []  # MuJoCo's own warnings about the file: into the error line,
+            previous = mujoco.get_mju_user_warning()  # not printed over the terminal
+            mujoco.set_mju_user_warning(lambda msg: said.append(str(msg).strip()))
             try:
                 return mujoco.MjModel.from_binary_path(str(path))
-            except Exception:  # another MuJoCo version's binary format: rebuild below
+            except Exception as exc:  # another MuJoCo version's binary format: rebuild below
+                exc = said[0] if said else exc
+                if same_version:  # this MuJoCo's own format, unreadable: damaged
+                    why = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
+                    raise ConfigError("LOG_DIR", str(mjb), "an undamaged plant.mjb.gz (MuJoCo "
+                                      f"cannot read it: {why})") from None
                 import warnings
 
                 warnings.warn(f"{mjb} could not be read (another MuJoCo version?): replaying the "
                               "run's robot with the log's spheres instead", RuntimeWarning,
                               stacklevel=2)
+            finally:
+                mujoco.set_mju_user_warning(previous)
     from mjnmpc.obstacles import SphereObstacle
     from mjnmpc.plant import build_model
     from mjnmpc.robot import bundled_robots, mjcf_robot, paper_robot
@@ -488,8 +506,9 @@ def render_log(log_dir: str | Path, video: str | Path | None = None, *, speed: f
     try:
         atomic_write(video, write, suffix=".mp4")
     except OSError as exc:  # a full or read-only disk: the temp file is gone, an old video kept
-        raise OutputError("video", str(video), f"a location that takes the video ({exc.strerror "
-                          f"or type(exc).__name__}; nothing of it was kept)") from None
+        why = exc.strerror or type(exc).__name__
+        raise OutputError("video", str(video), f"a location that takes the video ({why}; "
+                          "nothing of it was kept)") from None
     except RuntimeError as exc:  # ffmpeg stopped: say so in one line when the disk is full
         import shutil
 

@@ -40,6 +40,12 @@ SHAPE_KEYS = {"mesh", "box", "pos", "quat", "scale", "max_spheres"}
 COVER_VERSION = 1  # bump when the cover algorithm changes (invalidates the cache)
 MESH_SUFFIXES = (".stl", ".obj", ".ply")
 MAX_EXTENT = 5.0  # [m] larger than any work cell of this arm: probably millimetres
+MAX_MESH_BYTES = 64 << 20  # [bytes] a mesh file: a binary STL of 1.3 M triangles; trimesh reads
+#                            it into ~10x that (640 MB), the most a scenario may cost to load
+MAX_MESH_FACES = 1_000_000  # triangles of a mesh (an OBJ or PLY packs more per byte than STL)
+MAX_COVER_TRIANGLES = 4096  # surface triangles the cover handles one by one; past this they are
+#                             grouped (below), so its memory, candidates x groups, stays bounded
+#                             whatever the mesh's triangle count (an 82k-triangle STL needed 2.7 GiB)
 
 
 @dataclass(frozen=True)
@@ -147,23 +153,31 @@ def sphere_cover(vertices, faces, max_spheres: int) -> SphereCover:
     normals = np.asarray(hull.face_normals)
     offsets = np.einsum("ij,ij->i", normals, hull.vertices[hull.faces[:, 0]])
     # small surface triangles: a sphere holding a triangle's three vertices holds the triangle
-    v, f = remesh.subdivide_to_size(hull.vertices, hull.faces, max_edge=extent / 10, max_iter=20)
-    tri = v[f]  # (T, 3, 3)
+    if len(hull.faces) <= MAX_COVER_TRIANGLES:
+        v, f = remesh.subdivide_to_size(hull.vertices, hull.faces, max_edge=extent / 10,
+                                        max_iter=20)
+        groups = v[f]  # (T, 3, 3): each triangle is a group of its three vertices
+    else:  # a fine hull is already small triangles: group them by the cell of a 16^3 grid
+        groups = _vertex_groups(hull.vertices[hull.faces], hull.bounds, 16)
     # candidate centres: a grid inside the hull, with their depth (distance to the boundary)
     lo, hi = hull.bounds
     axes = [np.linspace(lo[i], hi[i], 11)[1:-1] for i in range(3)]
     grid = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3)
     grid = np.vstack([grid, hull.centroid, hull.vertices.mean(axis=0)])
-    depth = np.min(offsets[None, :] - grid @ normals.T, axis=1)
+    # in chunks of grid points: a hull of 82k faces would make this one 480 MB array
+    step = max(1, (1 << 20) // max(len(normals), 1))
+    depth = np.concatenate([np.min(offsets[None, :] - grid[a:a + step] @ normals.T, axis=1)
+                            for a in range(0, len(grid), step)])
     inside = depth > 1e-9 * extent
     cand, depth = grid[inside], depth[inside]
-    # reach[c, t]: the radius candidate c needs to hold triangle t
-    reach = np.linalg.norm(tri[None, :, :, :] - cand[:, None, None, :], axis=3).max(axis=2)
+    # reach[c, t]: the radius candidate c needs to hold group t (a sphere holding a group's
+    # vertices holds its triangles: each lies in the convex hull of its own three vertices)
+    reach = _reach(groups, cand)
     need = reach - depth[:, None]  # the slack candidate c has if it must hold t
 
     def greedy(slack):
         covers = need <= slack
-        left = np.ones(tri.shape[0], dtype=bool)
+        left = np.ones(reach.shape[1], dtype=bool)
         chosen = []
         while left.any():
             gain = (covers & left).sum(axis=1)
@@ -198,6 +212,79 @@ def sphere_cover(vertices, faces, max_spheres: int) -> SphereCover:
         radii.append(r)
         slack = max(slack, r - float(depth[c]))
     return SphereCover(np.array(centres), np.array(radii), slack)
+
+
+def _vertex_groups(tri: np.ndarray, bounds, cells: int) -> list[np.ndarray]:
+    """Triangles (T, 3, 3) grouped by the grid cell of their centroid: a list of each group's
+    vertices (m_g, 3). At most cells^3 groups, however many triangles."""
+    lo, hi = np.asarray(bounds[0], float), np.asarray(bounds[1], float)
+    span = np.where(hi - lo > 0, hi - lo, 1.0)
+    cell = np.clip(((tri.mean(axis=1) - lo) / span * cells).astype(int), 0, cells - 1)
+    ids = (cell[:, 0] * cells + cell[:, 1]) * cells + cell[:, 2]
+    order = np.argsort(ids, kind="stable")
+    ids, tri = ids[order], tri[order]
+    starts = np.flatnonzero(np.r_[True, ids[1:] != ids[:-1]])
+    # each group's distinct vertices (a vertex is shared by about six triangles)
+    return [np.unique(tri[a:b].reshape(-1, 3), axis=0)
+            for a, b in zip(starts, np.r_[starts[1:], len(ids)])]
+
+
+def _reach(groups, cand: np.ndarray) -> np.ndarray:
+    """(C, G): the largest distance from candidate c to a vertex of group g [m], in chunks of
+    candidates so that the temporaries stay near 30 MB."""
+    if isinstance(groups, np.ndarray):  # (T, 3, 3) triangles
+        flat, owner, n = groups.reshape(-1, 3), np.repeat(np.arange(len(groups)), 3), len(groups)
+    else:
+        flat = np.concatenate(groups)
+        owner = np.repeat(np.arange(len(groups)), [len(g) for g in groups])
+        n = len(groups)
+    starts = np.flatnonzero(np.r_[True, owner[1:] != owner[:-1]])
+    out = np.empty((len(cand), n))
+    step = max(1, (1 << 20) // max(len(flat), 1))
+    for a in range(0, len(cand), step):
+        d = np.linalg.norm(flat[None, :, :] - cand[a:a + step, None, :], axis=2)
+        out[a:a + step] = np.maximum.reduceat(d, starts, axis=1)
+    return out
+
+
+def _read_mesh(p: Path, where: str):
+    """The mesh file as trimesh reads it, unprocessed (so that NaN or inf vertices are seen
+    before trimesh's processing drops their faces), or a one-line `ConfigError`."""
+    import io
+
+    import trimesh
+
+    size = p.stat().st_size
+    if size > MAX_MESH_BYTES:
+        raise ConfigError(f"{where}.mesh", str(p), f"a mesh file of at most {MAX_MESH_BYTES >> 20} "
+                          f"MB (it has {size / 2**20:.0f} MB)")
+    data = p.read_bytes()
+    kind = p.suffix.lower()[1:]
+    binary_stl = kind == "stl" and len(data) >= 84 and \
+        84 + 50 * int.from_bytes(data[80:84], "little") == len(data)
+    if kind == "obj" or (kind == "stl" and not binary_stl):
+        # text formats: a name or comment in another encoding must not matter (trimesh then
+        # needs charset_normalizer, and says so instead of reading the numbers)
+        data = data.decode("latin-1").encode("ascii", "replace")
+    try:
+        mesh = trimesh.load(io.BytesIO(data), file_type=kind, force="mesh", process=False)
+    except Exception as exc:
+        first = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
+        if isinstance(exc, ImportError):  # trimesh guessing an encoding: the file is no mesh
+            first = "it is not one"
+        raise ConfigError(f"{where}.mesh", str(p), f"a valid {kind.upper()} mesh file "
+                          f"({first})") from None
+    if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
+        raise ConfigError(f"{where}.mesh", str(p), "a mesh with at least one triangle")
+    if len(mesh.faces) > MAX_MESH_FACES:
+        raise ConfigError(f"{where}.mesh", str(p), f"a mesh of at most {MAX_MESH_FACES} triangles "
+                          f"(it has {len(mesh.faces)})")
+    if not np.all(np.isfinite(mesh.vertices)):
+        raise ConfigError(f"{where}.mesh", str(p), "finite vertex coordinates (it has NaN or inf)")
+    faces = np.asarray(mesh.faces)
+    if faces.min() < 0 or faces.max() >= len(mesh.vertices):
+        raise ConfigError(f"{where}.mesh", str(p), "faces that index its vertices")
+    return data, trimesh.Trimesh(mesh.vertices, faces, process=True)
 
 
 def _num(field_, value, *, lo=0.0):
@@ -250,16 +337,9 @@ def parse_shape(entry: dict, where: str, base_dir: Path | None) -> ShapeObstacle
             raise ConfigError(f"{where}.mesh", path, f"a file ending in one of {list(MESH_SUFFIXES)}")
         if not p.is_file():
             raise ConfigError(f"{where}.mesh", str(p), "an existing STL, OBJ or PLY file")
-        data = p.read_bytes()
-        try:
-            mesh = trimesh.load(p, force="mesh", process=True)
-        except Exception as exc:
-            first = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
-            raise ConfigError(f"{where}.mesh", str(p), f"a mesh file trimesh can read ({first})") from None
-        if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
+        data, mesh = _read_mesh(p, where)
+        if len(mesh.faces) == 0:
             raise ConfigError(f"{where}.mesh", str(p), "a mesh with at least one triangle")
-        if not np.all(np.isfinite(mesh.vertices)):
-            raise ConfigError(f"{where}.mesh", str(p), "finite vertex coordinates")
         areas = mesh.area_faces
         bad = int(np.sum(areas <= 1e-12 * max(float(areas.max()), 1e-30)))
         if bad:
@@ -273,6 +353,9 @@ def parse_shape(entry: dict, where: str, base_dir: Path | None) -> ShapeObstacle
     v = np.asarray(mesh.vertices, dtype=float) * scale_in_mesh
     extent = float(np.max(v.max(axis=0) - v.min(axis=0)))
     if extent > MAX_EXTENT:
+        if kind == "box":
+            raise ConfigError(f"{where}.box", list(entry["box"]), f"a box spanning at most "
+                              f"{MAX_EXTENT:g} m with its scale (it spans {extent:.3g} m)")
         raise ConfigError(f"{where}.scale", entry.get("scale", 1.0),
                           f"a scale giving metres (the shape spans {extent:.3g} m; a mesh in "
                           f"millimetres needs scale = 0.001)")

@@ -35,21 +35,33 @@ by default, ``Client(address).get_executor()`` of Dask's distributed scheduler w
 from __future__ import annotations
 
 import csv
+import hashlib
 import itertools
 import json
 import math
 import os
 import sys
+import threading
 import time
 from concurrent.futures import as_completed
 from pathlib import Path
 
 import numpy as np
 
-from mjnmpc.errors import ConfigError, MjnmpcError, unknown_key
+from mjnmpc.errors import ConfigError, MjnmpcError, UnknownKeyError, unknown_key
 from mjnmpc.files import atomic_write
 
-__all__ = ["SweepSpec", "load_sweep", "expand", "run_sweep", "summarize", "TIMING_COLUMNS"]
+__all__ = ["SweepSpec", "load_sweep", "expand", "check_sweep", "run_sweep", "summarize",
+           "TIMING_COLUMNS"]
+
+# A run with one of these statuses did not finish for reasons of its own (a worker killed, the
+# sweep interrupted): a resumed sweep runs it again. Every other status is a result.
+RETRY_STATUSES = ("crashed", "interrupted")
+# A run whose worker died (a BrokenProcessPool) is tried this many times in all, on a rebuilt
+# pool; a run that kills its worker every time is then recorded as crashed.
+MAX_ATTEMPTS = 3
+REQUIRED_COLUMNS = ("id", "draw", "setting", "status", "rms_tracking_error_m",
+                    "rms_tracking_error_away_m", "collisions", "min_clearance_m")
 
 TIMING_COLUMNS = ("wall_time_s", "realtime_factor", "solve_median_ms", "solve_p95_ms",
                   "solve_max_ms")
@@ -163,6 +175,103 @@ def expand(spec: SweepSpec) -> list[dict]:
     return runs
 
 
+def _resolved(base: str):
+    """The base scenario's data and path, read once (`run_keys`)."""
+    from mjnmpc.scenario import _read
+
+    return _read(base)
+
+
+def run_key(data: dict, path: Path, overrides: list[str]) -> str:
+    """The identity of a run: a hash of its full resolved scenario (the base's data with the
+    run's overrides applied, and the base file). A resumed sweep reuses a result only when its
+    key is the same, so an edited spec (another ``set``, seed or grid) reruns what it changes."""
+    from mjnmpc.scenario import apply_overrides
+
+    try:
+        resolved = apply_overrides(data, overrides)
+    except MjnmpcError as exc:  # recorded as invalid by the run itself
+        resolved = {"error": str(exc), "overrides": list(overrides)}
+    text = json.dumps({"base": str(path), "scenario": resolved}, sort_keys=True, default=repr)
+    return hashlib.sha256(text.encode()).hexdigest()[:24]
+
+
+def check_sweep(spec: SweepSpec, runs: list[dict] | None = None) -> None:
+    """Refuse, before any run, a spec that cannot work (every run would be invalid): a base that
+    is not a valid scenario, overrides in ``set`` or a setting's ``set`` that make it invalid,
+    and grid or random fields the scenario does not have (a misspelled key). A draw's own values
+    may still make single runs invalid (a start posture inside a drawn obstacle): those are
+    results, recorded per run."""
+    import warnings
+
+    from mjnmpc.scenario import load_scenario
+
+    runs = expand(spec) if runs is None else runs
+
+    def load(overrides):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            load_scenario(spec.base, overrides)
+
+    try:
+        load([])
+    except MjnmpcError as exc:
+        raise ConfigError("base", spec.base, f"a valid scenario ({exc})") from None
+    try:
+        load(spec.common)
+    except MjnmpcError as exc:
+        raise ConfigError("set", spec.common, f"overrides giving a valid scenario ({exc})") from None
+    firsts = {}
+    for r in runs:
+        firsts.setdefault(r["setting"], r)
+    for i, setting in enumerate(spec.settings):
+        try:
+            load(list(spec.common) + list(setting.get("set", [])))
+        except MjnmpcError as exc:
+            raise ConfigError(f"settings[{i}].set", setting.get("set", []),
+                              f"overrides giving a valid scenario ({exc})") from None
+        first = firsts.get(setting["label"])
+        if first is None:
+            continue
+        try:
+            load(first["overrides"])
+        except ConfigError as exc:
+            if not isinstance(exc, UnknownKeyError) and exc.field != "--set":
+                continue  # this draw's values: a result of the sweep, not a spec error
+            # the grid or random field that brought the unknown key (the first that names it)
+            named = [(t, k) for t in ("grid", "random") for k in getattr(spec, t)
+                     if str(exc.value) in k.split(".") or str(exc.value) == k]
+            table, key = named[0] if named else ("grid/random", [*spec.grid, *spec.random])
+            raise ConfigError(f'{table}."{key}"' if named else table, key if not named else
+                              exc.value, f"a field of the scenario ({exc})") from None
+
+
+def _worker_init(parent: int) -> None:
+    """A worker dies with the sweep's process: on Linux the kernel kills it (PR_SET_PDEATHSIG)
+    when the parent dies, even by SIGKILL; everywhere a watchdog thread exits once the parent
+    is gone (the worker is re-parented). Otherwise killed sweeps leave workers, and their
+    resource tracker, running for good."""
+    import signal
+
+    if sys.platform.startswith("linux"):
+        try:
+            import ctypes
+
+            libc = ctypes.CDLL(None, use_errno=True)
+            libc.prctl(1, int(signal.SIGKILL), 0, 0, 0)  # PR_SET_PDEATHSIG = 1
+        except (OSError, AttributeError):  # pragma: no cover - no libc prctl
+            pass
+    if os.getppid() != parent:  # the parent died before the death signal was armed
+        os._exit(1)
+
+    def watch():
+        while os.getppid() == parent:
+            time.sleep(1.0)
+        os._exit(1)
+
+    threading.Thread(target=watch, daemon=True, name="mjnmpc-parent-watch").start()
+
+
 def run_one(base: str, run: dict, keep_log: bool = False) -> dict:
     """One run (in a worker): its parameters and metrics, or the error that stopped it, and
     the scenario's warnings (one line each). With ``keep_log`` the record also carries the
@@ -210,10 +319,27 @@ def _row(rec: dict) -> dict:
     return row
 
 
-def write_table(out: Path) -> Path:
-    """``OUT/results.csv`` from every finished run's JSON, sorted by run id."""
-    recs = [json.loads(p.read_text()) for p in sorted((out / "runs").glob("*.json"))]
-    rows = [_row(r) for r in recs]
+def _records(out: Path) -> dict[str, dict]:
+    """The run records in ``OUT/runs/``, by id (a damaged file is left out: rerun)."""
+    recs = {}
+    for p in sorted((Path(out) / "runs").glob("*.json")):
+        try:
+            rec = json.loads(p.read_text())
+        except (OSError, ValueError):
+            continue
+        if isinstance(rec, dict) and rec.get("id") == p.stem:
+            recs[p.stem] = rec
+    return recs
+
+
+def write_table(out: Path, runs: list[dict] | None = None) -> Path:
+    """``OUT/results.csv`` from the finished runs' JSON, sorted by run id: those of ``runs``
+    (with their current keys) when given, else every record."""
+    recs = _records(out)
+    if runs is not None:
+        recs = {r["id"]: recs[r["id"]] for r in runs
+                if r["id"] in recs and recs[r["id"]].get("key") == r.get("key")}
+    rows = [_row(r) for _, r in sorted(recs.items())]
     cols = []
     for r in rows:
         cols.extend(c for c in r if c not in cols)
@@ -242,8 +368,57 @@ def _executor(workers: int, scheduler: str | None):
     from concurrent.futures import ProcessPoolExecutor
     import multiprocessing as mp
 
-    ex = ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"))
+    ex = ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"),
+                             initializer=_worker_init, initargs=(os.getpid(),))
     return ex, lambda: ex.shutdown(wait=True, cancel_futures=True)
+
+
+def _kill_workers(executor) -> None:
+    """Stop a local pool's workers now (an interrupted sweep must not wait for their runs)."""
+    for proc in list((getattr(executor, "_processes", None) or {}).values()):
+        try:
+            proc.kill()
+        except (OSError, AttributeError):
+            pass
+    try:
+        executor.shutdown(wait=False, cancel_futures=True)
+    except Exception:  # pragma: no cover - a broken pool
+        pass
+
+
+class _Lock:
+    """An exclusive lock on ``OUT/.sweep.lock`` (flock: released by the kernel when the process
+    dies, so a killed sweep never leaves a stale lock). A second sweep on the same directory
+    would do every run twice: it is refused in one line instead."""
+
+    def __init__(self, out: Path) -> None:
+        self.path = out / ".sweep.lock"
+        self.fh = None
+
+    def __enter__(self):
+        try:
+            import fcntl
+        except ImportError:  # pragma: no cover - not POSIX: no lock
+            return self
+        self.fh = open(self.path, "a+")
+        try:
+            fcntl.flock(self.fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            self.fh.seek(0)
+            who = self.fh.read().strip() or "?"
+            self.fh.close()
+            self.fh = None
+            raise ConfigError("--out", str(self.path.parent), f"a directory no other sweep is "
+                              f"running in (pid {who} holds {self.path.name})") from None
+        self.fh.seek(0)
+        self.fh.truncate()
+        self.fh.write(str(os.getpid()))
+        self.fh.flush()
+        return self
+
+    def __exit__(self, *exc):
+        if self.fh is not None:
+            self.fh.close()  # closing the file releases the lock
 
 
 def run_sweep(spec: SweepSpec, out: str | Path, *, workers: int | None = None,
@@ -255,67 +430,146 @@ def run_sweep(spec: SweepSpec, out: str | Path, *, workers: int | None = None,
     and ``plant.mjb.gz`` to ``out/runs/RUN_ID/``, so that ``mjnmpc plot`` and ``mjnmpc render``
     work on it; runs finished by an earlier invocation are not rerun for it."""
     out = Path(out)
-    (out / "runs").mkdir(parents=True, exist_ok=True)
     runs = expand(spec)
+    try:
+        data, path = _resolved(spec.base)
+    except MjnmpcError as exc:
+        raise ConfigError("base", spec.base, f"a bundled scenario or a readable .toml file "
+                          f"({exc})") from None
+    for r in runs:
+        r["key"] = run_key(data, path, r["overrides"])
+    check_sweep(spec, runs)  # a spec that cannot work fails here, in one line, before any run
+    from mjnmpc.output import check_writable
+
+    check_writable(out / "runs", "--out")
+    with _Lock(out):
+        return _run_locked(spec, out, runs, workers=workers, scheduler=scheduler,
+                           executor=executor, progress=progress, keep_logs=keep_logs)
+
+
+def _run_locked(spec, out, runs, *, workers, scheduler, executor, progress, keep_logs) -> dict:
+    # the manifest names the sweep: another sweep's directory is refused; this sweep's runs are
+    # matched by their keys, so an edited spec (draws, seed, set, grid) reruns what changed
     manifest = {"name": spec.name, "base": spec.base, "runs": len(runs), "seed": spec.seed}
     mpath = out / "sweep.json"
     if mpath.is_file():
-        old = json.loads(mpath.read_text())
-        if {k: old.get(k) for k in manifest} != manifest:
-            raise ConfigError("--out", str(out), f"a new directory or one of this same sweep ({old.get('name')!r} is there)")
+        try:
+            old = json.loads(mpath.read_text())
+        except (OSError, ValueError):
+            old = {}
+        if not isinstance(old, dict) or old.get("name") != spec.name:
+            name = old.get("name") if isinstance(old, dict) else None
+            raise ConfigError("--out", str(out), f"a new directory or one of this same sweep "
+                              f"({name!r} is there)")
     atomic_write(mpath, lambda tmp: Path(tmp).write_text(json.dumps(manifest, indent=2)))
-    done = {p.stem for p in (out / "runs").glob("*.json")}
+    recs = _records(out)
+    done = {r["id"] for r in runs if r["id"] in recs and recs[r["id"]].get("key") == r["key"]
+            and recs[r["id"]].get("metrics", {}).get("status") not in RETRY_STATUSES}
     todo = [r for r in runs if r["id"] not in done]
     say = progress or (lambda msg: None)
     say(f"{spec.name}: {len(runs)} runs, {len(done)} already done, {len(todo)} to run")
     t0 = time.perf_counter()
     counts = {"completed": 0, "failed": 0, "invalid": 0, "crashed": 0, "interrupted": 0}
-    close = None
-    if executor is None:
-        executor, close = _executor(workers or max(os.cpu_count() or 1, 1), scheduler)
     keep = spec.keep_logs if keep_logs is None else keep_logs
-    try:
-        futures = {executor.submit(run_one, spec.base, r, keep): r for r in todo}
-        for k, fut in enumerate(as_completed(futures), 1):
-            r = futures[fut]
-            try:
-                rec = fut.result()
-            except Exception as exc:  # the worker itself died
-                rec = {"id": r["id"], "draw": r["draw"], "setting": r["setting"], "params": r["params"],
-                       "metrics": {"status": "crashed"}, "error": f"{type(exc).__name__}: {exc}"}
-            result = rec.pop("result", None)
-            if result is not None:  # written here, not in the worker: a Dask worker's disk
-                from mjnmpc.sim import write_outputs  # may not be ours
+    own = executor is None  # a pool of our own can be rebuilt when a worker dies
+    close = None
+    attempts = {r["id"]: 0 for r in todo}
+    finished = 0
 
-                run_dir = out / "runs" / rec["id"]
-                run_dir.mkdir(parents=True, exist_ok=True)
-                write_outputs(result, run_dir)
-                rec["log_dir"] = str(run_dir.relative_to(out))
-            atomic_write(out / "runs" / f"{rec['id']}.json",
-                         lambda tmp, rec=rec: Path(tmp).write_text(json.dumps(rec, indent=1)))
-            st = rec["metrics"].get("status", "?")
-            counts[st] = counts.get(st, 0) + 1
-            el = time.perf_counter() - t0
-            eta = el / k * (len(todo) - k)
-            m = rec["metrics"]
-            what = (f"rms {1e3 * m['rms_tracking_error_m']:.1f} mm, collisions {m['collisions']}"
-                    if "rms_tracking_error_m" in m else rec["error"][:70])
-            say(f"[{k}/{len(todo)}] {rec['id']} {rec['setting']}: {st}, {what}  ({el:.0f} s, eta {eta:.0f} s)")
+    def record(rec, r):
+        nonlocal finished
+        rec["key"] = r["key"]
+        result = rec.pop("result", None)
+        if result is not None:  # written here, not in the worker: a Dask worker's disk
+            from mjnmpc.output import write_outputs  # may not be ours
+
+            run_dir = out / "runs" / rec["id"]
+            run_dir.mkdir(parents=True, exist_ok=True)
+            write_outputs(result, run_dir)
+            rec["log_dir"] = str(run_dir.relative_to(out))
+        atomic_write(out / "runs" / f"{rec['id']}.json",
+                     lambda tmp, rec=rec: Path(tmp).write_text(json.dumps(rec, indent=1)))
+        finished += 1
+        st = rec["metrics"].get("status", "?")
+        counts[st] = counts.get(st, 0) + 1
+        el = time.perf_counter() - t0
+        eta = el / finished * (len(todo) - finished)
+        m = rec["metrics"]
+        what = (f"rms {1e3 * m['rms_tracking_error_m']:.1f} mm, collisions {m['collisions']}"
+                if isinstance(m.get("rms_tracking_error_m"), (int, float)) else rec["error"][:70])
+        say(f"[{finished}/{len(todo)}] {rec['id']} {rec['setting']}: {st}, {what}  "
+            f"({el:.0f} s, eta {eta:.0f} s)")
+
+    def crashed(r, exc):
+        return {"id": r["id"], "draw": r["draw"], "setting": r["setting"], "params": r["params"],
+                "metrics": {"status": "crashed"}, "error": f"{type(exc).__name__}: {exc}"}
+
+    from concurrent.futures.process import BrokenProcessPool
+
+    pending = list(todo)
+    try:
+        while pending:
+            if executor is None:
+                executor, close = _executor(workers or max(os.cpu_count() or 1, 1), scheduler)
+            futures = {executor.submit(run_one, spec.base, r, keep): r for r in pending}
+            pending = []
+            for fut in as_completed(futures):
+                r = futures[fut]
+                try:
+                    rec = fut.result()
+                except BrokenProcessPool as exc:  # a worker died: this run is retried
+                    attempts[r["id"]] += 1
+                    if own and attempts[r["id"]] < MAX_ATTEMPTS:
+                        pending.append(r)
+                    else:
+                        record(crashed(r, exc), r)
+                    continue
+                except Exception as exc:  # the task itself could not run (a Dask worker lost)
+                    record(crashed(r, exc), r)
+                    continue
+                record(rec, r)
+            if pending:  # rebuild the pool the dead worker broke, and go on
+                if close is not None:
+                    _kill_workers(executor)
+                executor, close = None, None
+                say(f"a worker died: {len(pending)} runs go to a new pool")
+    except BaseException:  # Ctrl-C, SIGTERM: stop the workers now; a rerun resumes
+        if own and executor is not None:
+            _kill_workers(executor)
+            close = None
+        raise
     finally:
         if close is not None:
             close()
-    table = write_table(out)
+    table = write_table(out, runs)
     wall = time.perf_counter() - t0
     return {"runs": len(runs), "ran": len(todo), "skipped": len(done), "wall_s": wall,
             "counts": counts, "table": str(table)}
 
 
 def _read_table(out: Path) -> list[dict]:
+    """The rows of ``OUT/results.csv``, checked: a CSV that ``mjnmpc sweep`` did not write (other
+    columns, a draw that is no integer) is one line, not a traceback."""
     path = Path(out) / "results.csv"
     if not path.is_file():
         raise ConfigError("SWEEP_DIR", str(out), "a sweep output directory with results.csv")
-    with open(path, newline="") as fh:
-        return list(csv.DictReader(fh))
+    try:
+        with open(path, newline="") as fh:
+            reader = csv.DictReader(fh)
+            rows = list(reader)
+            cols = reader.fieldnames or []
+    except (OSError, UnicodeDecodeError, csv.Error) as exc:
+        raise ConfigError("SWEEP_DIR", str(path), f"a readable results.csv ({exc})") from None
+    missing = [c for c in REQUIRED_COLUMNS if c not in cols]
+    if missing:
+        raise ConfigError("SWEEP_DIR", str(path), f"a results.csv written by mjnmpc sweep (no "
+                          f"column {missing[0]!r})")
+    for i, r in enumerate(rows):
+        d = r.get("draw")
+        if not isinstance(d, str) or not d.strip().isdigit() or None in r:
+            raise ConfigError("SWEEP_DIR", str(path), f"a results.csv written by mjnmpc sweep "
+                              f"(row {i + 2}: draw {d!r} is not an integer)")
+    return rows
 
 
 def _f(x) -> float:
@@ -378,8 +632,8 @@ def _summarize(out, baseline):
             continue
         a = np.array([_f(by[base][d]["rms_tracking_error_m"]) for d in valid])
         b = np.array([_f(by[s][d]["rms_tracking_error_m"]) for d in valid])
-        ca = np.array([_f(by[base][d]["collisions"]) > 0 for d in valid])
-        cb = np.array([_f(by[s][d]["collisions"]) > 0 for d in valid])
+        ca = np.array([_f(by[base][d]["collisions"]) > 0 for d in valid], dtype=bool)
+        cb = np.array([_f(by[s][d]["collisions"]) > 0 for d in valid], dtype=bool)
         better = float(np.mean(a < b)) if len(a) else math.nan
         both_clear = ~ca & ~cb
         better_clear = float(np.mean(a[both_clear] < b[both_clear])) if both_clear.any() else math.nan
@@ -402,12 +656,20 @@ def plot_summary(out: str | Path) -> Path:
     settings = list(dict.fromkeys(r["setting"] for r in rows))
     ok = [r for r in rows if r["status"] in ("completed", "failed")]
     fig, ax = plt.subplots(1, 2, figsize=(10, 4))
-    data = [[_f(r["rms_tracking_error_m"]) * 1e3 for r in ok if r["setting"] == s] for s in settings]
+
+    def finite(values):  # a box of no values (an all-invalid setting) is drawn empty
+        v = np.array(values, dtype=float)
+        return v[np.isfinite(v)]
+
+    data = [finite([_f(r["rms_tracking_error_m"]) * 1e3 for r in ok if r["setting"] == s])
+            for s in settings]
     ax[0].boxplot(data)
     ax[0].set_xticks(range(1, len(settings) + 1), settings)
     ax[0].set_ylabel("RMS tracking error [mm]")
-    ax[0].set_yscale("log")
-    clr = [[_f(r["min_clearance_m"]) * 1e3 for r in ok if r["setting"] == s] for s in settings]
+    if any(len(d) and np.all(d > 0) for d in data):  # a log scale needs positive values
+        ax[0].set_yscale("log")
+    clr = [finite([_f(r["min_clearance_m"]) * 1e3 for r in ok if r["setting"] == s])
+           for s in settings]
     ax[1].boxplot(clr)
     ax[1].set_xticks(range(1, len(settings) + 1), settings)
     ax[1].axhline(0, color="r", lw=0.8)
