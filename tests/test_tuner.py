@@ -1,0 +1,86 @@
+"""The predictive tuner (#17, mjnmpc.control.predictive_fuzzy): properties of its weights and
+boundary, its registration as a plug-in kind, and a short closed loop."""
+
+import numpy as np
+import pytest
+
+from mjnmpc.control.predictive_fuzzy import (TUNER_DEFAULTS, PredictiveFuzzyNmpcController,
+                                             predictive_fuzzy_system)
+from mjnmpc.errors import ConfigError
+from mjnmpc.params import PAPER_ARM
+
+KIND = "mjnmpc.control.predictive_fuzzy:PredictiveFuzzyNmpcController"
+
+
+class _Task:  # what reset() reads of a task: the planner arm's motors
+    arm = PAPER_ARM
+
+
+def _tuner(**kw):
+    c = PredictiveFuzzyNmpcController({"period": 0.5, "Np": 5, "Nc": 1, **kw})
+    c.tau_m = 0.0
+    mot = PAPER_ARM.motor  # Table III, as reset() computes it
+    km = np.asarray(mot.K_E) * np.asarray(mot.K_T) / np.asarray(mot.R_a)
+    c.tau_m = float(np.max(np.asarray(mot.J_m) / (np.asarray(mot.B_m) + km)))
+    return c
+
+
+def test_the_paper_motors_time_constant_sets_the_stopping_distance():
+    c = _tuner()
+    assert c.tau_m == pytest.approx(3.324, abs=1e-3)
+    base = TUNER_DEFAULTS["boundary_base"]
+    assert c.boundary(0.0) == base and c.boundary(+0.02) == base  # opening: no margin
+    assert c.boundary(-0.025) == pytest.approx(base + 0.025 * c.tau_m)  # 2.5 cm/s: +8.3 cm
+
+
+def test_far_is_exactly_r_zero_and_q_ten_on_every_step():
+    c = _tuner()
+    for d, rate in ((1.0, 0.0), (0.5, -0.02), (TUNER_DEFAULTS["boundary_base"], 0.0), (np.inf, 0.0)):
+        q, r = c._weights(d, rate)
+        assert q.shape == r.shape == (5,) and np.all(q == 10.0) and np.all(r == 0.0), (d, rate)
+
+
+def test_r_grows_as_the_predicted_clearance_closes_and_stays_below_near_r():
+    c = _tuner(near_R=1.3)
+    ds = np.linspace(0.0, 0.16, 81)  # the boundary at -1 cm/s: 0.1 + 0.033 m
+    r = np.array([c._weights(d, -0.01)[1][0] for d in ds])
+    assert np.all(np.diff(r) <= 1e-12) and r[0] > 0 and r[-1] == 0.0  # monotone in closeness
+    assert np.all(r <= 1.3) and np.all(r >= 0)
+    # opening at the same clearance asks for less than closing
+    assert c._weights(0.03, +0.02)[1][0] < c._weights(0.03, -0.02)[1][0]
+
+
+def test_weights_come_from_the_predicted_horizon_minimum():
+    c = _tuner()
+    c._d_prev = None
+    far = np.full(5, 0.6)
+    near_late = far.copy()
+    near_late[-1] = 0.03  # only the last prediction step is near: every step gets the weight
+    assert np.all(c.weights_for(0.6, far)[1] == 0.0)
+    r = c.weights_for(0.6, near_late)[1]
+    assert np.all(r == r[0]) and r[0] > 0
+
+
+def test_the_safety_layer_is_on_by_default_and_settings_are_checked():
+    assert _tuner().config.min_clearance == TUNER_DEFAULTS["min_clearance"]
+    assert _tuner(min_clearance=0.02).config.min_clearance == 0.02
+    with pytest.raises(ConfigError):
+        _tuner(near_R=-1.0)
+    with pytest.raises(ConfigError):
+        _tuner(boundary_base=0.01)  # not beyond inner
+
+
+def test_the_rule_base_covers_its_universes():
+    fs = predictive_fuzzy_system(0.8)
+    out = fs.evaluate(c=np.linspace(0, 1, 11), rate=np.zeros(11))["R"]
+    assert np.all(np.isfinite(out)) and np.all((out >= 0) & (out <= 0.8))
+
+
+def test_a_short_closed_loop_runs_as_a_plug_in_kind():
+    from mjnmpc.scenario import load_scenario
+    from mjnmpc.sim import simulate
+
+    sc = load_scenario("paper-on-path", [f'controller.kind="{KIND}"', "duration=6.0"])
+    r = simulate(sc)
+    assert r.metrics["status"] == "completed" and r.metrics["solver_failures"] == 0
+    assert r.metrics["collisions"] == 0
