@@ -31,13 +31,17 @@ __all__ = ["ValidationRow", "cross_validate", "format_report"]
 PREDICTION_TOL = 1e-6
 
 # The plant's timestep (#15 item 3): the closed-loop tool path at the default step against a 10x
-# finer one, over the first TIMESTEP_RUN_S of paper-workspace. Representative: the largest
-# difference over the whole 56 s run is the one reached in its first 5 s (at t = 2.7 s for 1 ms
-# vs 0.1 ms, 3.5 s for 10 ms vs 1 ms: 2.9e-12 m and 5.7e-12 m, measured at 6db8d25), and so is
-# the links' fastest motion (t = 4.5 s). Costs ~1.5 s at 1 ms, ~0.2 s at 10 ms. Tolerance: the
-# README's figures to 0.1 mm.
+# finer one, over the first TIMESTEP_RUN_S of paper-on-path (collision-free: min clearance 172 mm
+# at da2dc0b), tolerance 0.1 mm (the README's figures). The first 5 s cost ~1.5 s at 1 ms
+# (50 000 fine steps), ~0.2 s at 10 ms. They are free motion: the error there is 1.8e-14 m
+# (1 ms vs 0.1 ms) and 3.1e-13 m (10 ms vs 1 ms); over the whole 56 s run it peaks on the approach
+# to the sphere (t = 35 s) at 9.5e-10 m and 3.1e-10 m: a short run's verdict is the whole run's
+# for collision-free motion (``timestep_row(None)`` runs it all). A run that touches an obstacle
+# is another matter: contact makes the path depend on the step at every step tried
+# (paper-workspace at da2dc0b grazes a sphere for 17 ms: 1 ms vs 0.1 ms differ by 0.21 mm).
 TIMESTEP_TOL = 1e-4  # [m]
 TIMESTEP_RUN_S = 5.0  # [s]
+TIMESTEP_SCENARIO = "paper-on-path"
 
 
 @dataclass(frozen=True)
@@ -86,13 +90,13 @@ def _row(name, a, b, tol, *, relative, unit, note=""):
 
 def cross_validate(arm: ArmParams = PAPER_ARM, *, samples: int = 100, seed: int = 0,
                    period: float = 0.5, substeps: int = 4, robot=None,
-                   timestep_run: float = TIMESTEP_RUN_S) -> list[ValidationRow]:
+                   timestep_run: float | None = TIMESTEP_RUN_S) -> list[ValidationRow]:
     """Run every comparison; returns the report rows.
 
     Args:
         arm: The paper arm's parameters (used when ``robot`` is None).
-        timestep_run: Length of the paper-workspace closed loop of the timestep row [s] (0: no
-            such row). Paper arm only.
+        timestep_run: Length of the paper-on-path closed loop of the timestep row [s] (0: no
+            such row; None: the whole run). Paper arm only.
         robot: A `mjnmpc.robot.RobotDescription` of an MJCF arm: its derived twin is checked
             against MuJoCo with the same rows and tolerances (the paper arm's own rows -- no-load
             speed, appendix -- are specific to it).
@@ -119,23 +123,26 @@ def cross_validate(arm: ArmParams = PAPER_ARM, *, samples: int = 100, seed: int 
                               lambda n: rng.uniform(-math.pi, math.pi, (n, 4))))
     rows.extend(_twin_rows(am, model, qs, qds, vs))
     rows.extend(_appendix_rows(am, qs, qds))
-    if timestep_run > 0 and arm == PAPER_ARM:
+    if (timestep_run is None or timestep_run > 0) and arm == PAPER_ARM:
         rows.append(timestep_row(timestep_run))
     return rows
 
 
-def timestep_row(duration: float = TIMESTEP_RUN_S, scenario: str = "paper-workspace",
-                 factor: int = 10) -> ValidationRow:
-    """The closed loop of ``scenario`` (its first ``duration`` s) at the default plant timestep
+def timestep_row(duration: float | None = TIMESTEP_RUN_S, scenario: str = TIMESTEP_SCENARIO,
+                 factor: int = 10, timestep: float | None = None) -> ValidationRow:
+    """The closed loop of ``scenario`` (its first ``duration`` s; None: all) at the default plant timestep
     and at one ``factor`` times finer: the max distance between the two tool paths (the fine
     logs, every 10 ms), against `TIMESTEP_TOL`. The note gives the clearance check's
     resolution at that step: the most any capsule's axis end point moves in one physics step
     at the run's speeds (the mean over each fine-log interval, the max over the run); the
     clearance between two steps can dip below the sampled one by at most half of it plus the
-    capsule radius times the joint rotation in that step (also given)."""
+    capsule radius times the joint rotation in that step (also given). ``timestep``: another
+    step than the scenario's default [s] (to see what a new default would give)."""
     from mjnmpc.api import load_scenario, run  # the closed loop (CasADi): only for this row
 
-    base = load_scenario(scenario, {"duration": duration})
+    over = {} if duration is None else {"duration": duration}
+    base = load_scenario(scenario, over if timestep is None else {**over, "plant.timestep": timestep})
+    duration = float(base.duration)
     dt = float(base.timestep)
     fine = load_scenario(scenario, {"duration": duration, "plant.timestep": dt / factor})
     a, b = run(base), run(fine)
