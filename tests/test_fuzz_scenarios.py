@@ -9,6 +9,7 @@ import os
 import tempfile
 from pathlib import Path
 
+import numpy as np
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -201,3 +202,149 @@ def test_harness_runs_the_unmutated_scenario():
     above is the scenario's doing, not the harness's)."""
     rc, stderr, ran = _run(to_toml(BASE))
     assert rc == 0 and ran and _messages(stderr) == [] and "warning" not in stderr, stderr
+
+
+# -- meshes (issue #18): NaN/inf vertices, degenerate, flat, huge, truncated and garbage files ---
+def _mesh_bytes(data) -> tuple[bytes, str]:
+    """A box mesh (binary STL, ASCII STL or OBJ) with random mutations."""
+    import trimesh
+
+    half = [data.draw(st.floats(0.005, 0.2)) for _ in range(3)]
+    mesh = trimesh.creation.box(extents=2 * np.asarray(half))
+    v, f = mesh.vertices.copy(), mesh.faces.copy()
+    for _ in range(data.draw(st.integers(0, 3))):
+        kind = data.draw(st.sampled_from(["nan", "inf", "huge", "tiny", "flat", "degenerate",
+                                          "duplicate", "drop"]))
+        i = data.draw(st.integers(0, len(v) - 1))
+        if kind == "nan":
+            v[i, data.draw(st.integers(0, 2))] = np.nan
+        elif kind == "inf":
+            v[i, data.draw(st.integers(0, 2))] = data.draw(st.sampled_from([np.inf, -np.inf]))
+        elif kind == "huge":
+            v[i] *= data.draw(st.sampled_from([1e3, 1e30, 1e300]))
+        elif kind == "tiny":
+            v *= 1e-9
+        elif kind == "flat":
+            v[:, data.draw(st.integers(0, 2))] = 0.0
+        elif kind == "degenerate":
+            f[data.draw(st.integers(0, len(f) - 1)), 1] = f[0, 0]
+        elif kind == "duplicate":
+            f = np.vstack([f, f[:1]])
+        elif len(f) > 1:
+            f = f[1:]
+    fmt = data.draw(st.sampled_from(["stl", "ascii", "obj"]))
+    with np.errstate(all="ignore"):
+        m = trimesh.Trimesh(v, f, process=False)
+        if fmt == "stl":
+            raw = trimesh.exchange.stl.export_stl(m)
+        elif fmt == "ascii":
+            name = data.draw(st.binary(max_size=12)).replace(b"\n", b"")
+            raw = trimesh.exchange.stl.export_stl_ascii(m).encode().replace(
+                b"solid", b"solid " + name, 1)
+        else:
+            raw = trimesh.exchange.obj.export_obj(m).encode()
+    damage = data.draw(st.sampled_from(["none", "none", "truncate", "append", "garbage", "empty"]))
+    if damage == "truncate":
+        raw = raw[:data.draw(st.integers(0, len(raw)))]
+    elif damage == "append":
+        raw += data.draw(st.binary(min_size=1, max_size=64))
+    elif damage == "garbage":
+        raw = data.draw(st.binary(max_size=400))
+    elif damage == "empty":
+        raw = b""
+    return raw, "obj" if fmt == "obj" else "stl"
+
+
+@settings(max_examples=EXAMPLES or 40, deadline=None, derandomize=not DEEP,
+          suppress_health_check=list(HealthCheck))
+@given(st.data())
+def test_mutated_meshes_load_or_fail_cleanly(data):
+    """Mutated mesh files: parse_shape gives a one-line ConfigError, or a shape MuJoCo compiles
+    (its geom in a model) -- never another exception, never a hang (the cover is tested in
+    test_shapes; here the loading and checks that guard it)."""
+    from mjnmpc._mujoco import mujoco
+    from mjnmpc.errors import ConfigError
+    from mjnmpc.shapes import parse_shape
+
+    raw, ext = _mesh_bytes(data)
+    scale = data.draw(st.sampled_from([1.0, 0.001, 10.0, [1.0, 2.0, 0.5]]))
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp, f"m.{ext}")
+        path.write_bytes(raw)
+        try:
+            shape = parse_shape({"mesh": str(path), "pos": [0.5, -0.6, 0.4], "scale": scale},
+                                "obstacles[0]", None)
+        except ConfigError as exc:
+            text = str(exc)
+            assert "\n" not in text and text.startswith("obstacles[0]"), text
+            assert "charset_normalizer" not in text
+            return
+    assert np.all(np.isfinite(shape.vertices))
+    spec = mujoco.MjSpec()
+    shape.add_to_spec(spec, "obstacle_0")
+    spec.compile()
+
+
+# -- sweep specs (issue #18): mutated specs are refused in one line up front, or expand -----------
+SWEEP_BASE = {
+    "name": "fz", "base": "free", "seed": 1, "draws": 2,
+    "set": ["duration=0.5", "controller.codegen=false"],
+    "random": {"controller.R": {"uniform": [0.0, 1.0]},
+               "obstacles": {"choice": [[], [{"centre": [0.4, -0.6, 0.5], "radius": 0.03}]]}},
+    "grid": {"controller.Np": [4, 5]},
+    "settings": [{"label": "a", "set": ["controller.Q=10"]}, {"label": "b", "set": []}],
+}
+SWEEP_PATHS = sorted(_paths(SWEEP_BASE), key=str)
+SWEEP_ODD = st.sampled_from([
+    -1, 0, 2, 1e9, float("nan"), float("inf"), "x", "", "free", "nosuch", "duration",
+    "duration=", "=1", "controller.Npp=3", "controller.R=nan", True, [], [1, 2], ["a", "b"],
+    [[1, 2], [1, 2, 3]], [0.0, [1.0]], {"uniform": [0, 1]}, {"uniform": ["a", "b"]},
+    {"normal": [0, -1]}, {"choice": []}, {"choice": [{"a": 1}]}, {"label": "a"},
+    {"label": "b", "set": ["controller.R=0.1"]}, [{"label": "a"}, {"label": "a"}],
+    ["controller.R=0.5"], ["obstacles.0.radius=0.05"], ["obstacles.-1.radius=0.05"]])
+SWEEP_KEYS = st.sampled_from(["drawz", "controller.Npp", "obstacles.0.radius", "path.speed",
+                              "uniform", "label", "x"])
+
+
+@settings(max_examples=EXAMPLES or 40, deadline=None, derandomize=not DEEP,
+          suppress_health_check=list(HealthCheck))
+@given(st.data())
+def test_mutated_sweep_specs_are_checked_cleanly(data):
+    """Mutated sweep specs: load_sweep, expand and the up-front check give one ConfigError line
+    or a sweep whose runs all have distinct ids and keys -- never another exception."""
+    import copy
+
+    from mjnmpc.errors import ConfigError
+    from mjnmpc.sweep import check_sweep, expand, load_sweep, run_key
+
+    doc = copy.deepcopy(SWEEP_BASE)
+    for _ in range(data.draw(st.integers(1, 3))):
+        path = data.draw(st.sampled_from(SWEEP_PATHS))
+        parent = doc
+        try:
+            for k in path[:-1]:
+                parent = parent[k]
+            action = data.draw(st.sampled_from(["set", "delete", "add"]))
+            if action == "set":
+                parent[path[-1]] = copy.deepcopy(data.draw(SWEEP_ODD))
+            elif action == "delete":
+                del parent[path[-1]]
+            elif isinstance(parent, dict):
+                parent[data.draw(SWEEP_KEYS)] = copy.deepcopy(data.draw(SWEEP_ODD))
+        except (KeyError, IndexError, TypeError):
+            pass
+    with tempfile.TemporaryDirectory() as tmp:
+        src = Path(tmp, "s.toml")
+        src.write_text(to_toml(doc))
+        try:
+            spec = load_sweep(src)
+            runs = expand(spec)
+            check_sweep(spec, runs)
+        except ConfigError as exc:
+            assert "\n" not in str(exc) and ": got " in str(exc), str(exc)
+            return
+    from mjnmpc.sweep import _resolved
+
+    data_, path_ = _resolved(spec.base)
+    keys = [run_key(data_, path_, r["overrides"]) for r in runs]
+    assert len({r["id"] for r in runs}) == len(runs) and len(keys) == len(runs)

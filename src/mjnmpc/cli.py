@@ -172,7 +172,11 @@ def _term_as_interrupt() -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
+    try:
+        parser = build_parser()
+    except KeyboardInterrupt:  # Ctrl-C while the commands' modules are imported (start-up)
+        sys.stderr.write("mjnmpc: interrupted\n")
+        return 130
     args = parser.parse_args(argv)
     if not getattr(args, "command", None):
         parser.print_help()

@@ -262,17 +262,9 @@ def _cmd_sweep(args) -> int:
     if args.workers is not None and args.workers < 1:
         raise ConfigError("--workers", args.workers, "an integer >= 1")
     out = Path(args.out or Path("runs") / "sweeps" / spec.name)
-    import signal
-
-    def term(signum, frame):  # SIGTERM as Ctrl-C: the workers are stopped, a rerun resumes
-        raise KeyboardInterrupt
-
-    old = signal.signal(signal.SIGTERM, term)
-    try:
-        s = run_sweep(spec, out, workers=args.workers, scheduler=args.scheduler,
-                      progress=main_progress(), keep_logs=True if args.keep_logs else None)
-    finally:
-        signal.signal(signal.SIGTERM, old)
+    # SIGTERM arrives as Ctrl-C (mjnmpc.cli): run_sweep stops the workers, a rerun resumes
+    s = run_sweep(spec, out, workers=args.workers, scheduler=args.scheduler,
+                  progress=main_progress(), keep_logs=True if args.keep_logs else None)
     counts = ", ".join(f"{v} {k}" for k, v in s["counts"].items() if v)
     print(f"{spec.name}: {s['runs']} runs ({s['skipped']} done before, {s['ran']} now: "
           f"{counts or 'nothing to do'}) in {s['wall_s']:.0f} s; table {s['table']}")

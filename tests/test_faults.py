@@ -1,0 +1,386 @@
+"""The fault suite of issue #18 (``pytest -m faults``): read-only and full output locations,
+SIGINT and SIGTERM at start-up, mid-run and mid-write, a double SIGINT, SIGKILL of a sweep's
+parent and of one of its workers. After each fault the files left are complete and consistent
+(array lengths agree, metrics match the log) or absent, and a rerun of a sweep finishes with
+results identical to an uninterrupted one (timing columns aside).
+
+Real filesystems where the machine allows it (a tmpfs mounted read-only, a tmpfs of a few MB:
+root on Linux); otherwise a simulated EROFS / ENOSPC, said in the test's skip reason."""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from mjnmpc.cli import main
+
+pytestmark = pytest.mark.faults
+
+FAST = ["--set", "controller.codegen=false"]
+CLI = [sys.executable, "-u", "-m", "mjnmpc.cli"]
+
+
+def _cli(argv) -> int:
+    try:
+        return main(list(argv))
+    except SystemExit as exc:
+        return int(exc.code or 0)
+
+
+def _errors(capsys) -> list[str]:
+    cap = capsys.readouterr()
+    assert "Traceback" not in cap.err
+    return [ln for ln in (cap.out + cap.err).splitlines() if ln.startswith("mjnmpc: error")]
+
+
+# -- what a run leaves -----------------------------------------------------------------------------
+def assert_consistent_or_absent(out: Path) -> str:
+    """The files in ``out`` are those of one whole run, or of none: each loads completely, the
+    per-sample arrays share one length, the fine arrays another that covers the same samples,
+    and metrics.json agrees with the log. Returns the status (or 'absent')."""
+    names = {p.name for p in out.iterdir()} if out.is_dir() else set()
+    assert not [n for n in names if n.endswith(".tmp") or n.startswith(".")], names
+    if "metrics.json" not in names:  # written last: without it, the run left nothing usable
+        assert "log.npz" not in names or _log_consistent(out / "log.npz") is not None
+        return "absent"
+    m = json.loads((out / "metrics.json").read_text())
+    assert {"log.npz", "metrics.json"} <= names
+    n = _log_consistent(out / "log.npz")
+    assert m["samples"] == n, (m["samples"], n)
+    return m["status"]
+
+
+def _log_consistent(path: Path) -> int:
+    with np.load(path) as log:
+        n = len(log["t"])
+        for k in ("q", "qd", "voltages", "ee", "ref", "clearance", "solve_time", "iterations",
+                  "success", "fallback"):
+            assert len(log[k]) == n, (k, len(log[k]), n)
+        nf = len(log["t_fine"])
+        for k in ("q_fine", "ee_fine", "ref_fine", "clearance_fine"):
+            assert len(log[k]) == nf, (k, len(log[k]), nf)
+        if n:  # the fine log covers exactly the whole samples
+            period = float(log["period"])
+            assert nf == round(n * period / 0.01), (nf, n, period)
+    return n
+
+
+# -- read-only and full output locations -----------------------------------------------------------
+def _mount(tmp_path: Path, name: str, options: str) -> Path:
+    """A tmpfs at tmp_path/name mounted with ``options``, or skip (not root, no mount)."""
+    d = tmp_path / name
+    d.mkdir()
+    if os.geteuid() != 0:
+        pytest.skip("mounting a tmpfs needs root: the simulated-error tests cover this case")
+    p = subprocess.run(["mount", "-t", "tmpfs", "-o", options, "tmpfs", str(d)],
+                       capture_output=True, text=True)
+    if p.returncode != 0:
+        pytest.skip(f"cannot mount a tmpfs here ({p.stderr.strip()})")
+    return d
+
+
+@pytest.fixture()
+def mounts(tmp_path):
+    made = []
+
+    def mount(name, options):
+        d = _mount(tmp_path, name, options)
+        made.append(d)
+        return d
+
+    yield mount
+    for d in made:
+        subprocess.run(["umount", "-l", str(d)], capture_output=True)
+
+
+def test_read_only_output_fails_before_running(mounts, capsys):
+    """run --out, run --video and render --out on a read-only filesystem: one line each, before
+    anything is simulated or rendered (no banner)."""
+    ro = mounts("ro", "ro,size=1m")
+    for argv in (["run", "free", "--set", "duration=0.5", *FAST, "--out", str(ro / "o")],):
+        assert _cli(argv) == 2
+        cap = capsys.readouterr()
+        lines = [ln for ln in (cap.out + cap.err).splitlines() if ln.strip()]
+        assert len(lines) == 1 and lines[0].startswith("mjnmpc: error: --out"), lines
+        assert "Read-only file system" in lines[0]
+
+
+def test_read_only_video_and_render(mounts, tmp_path, capsys):
+    """--video into a read-only location fails before the run; render --out there too."""
+    ro = mounts("ro", "ro,size=1m")
+    out = tmp_path / "run"
+    assert _cli(["run", "free", "--set", "duration=0.5", *FAST, "--out", str(out),
+                 "--video", str(ro / "v.mp4")]) == 2
+    lines = _errors(capsys)
+    assert len(lines) == 1 and lines[0].startswith("mjnmpc: error: --video")
+    assert not out.exists() or not (out / "log.npz").exists()  # nothing ran
+    assert _cli(["run", "free", "--set", "duration=0.5", *FAST, "--out", str(out)]) == 0
+    capsys.readouterr()
+    assert _cli(["render", str(out), "--out", str(ro / "v.mp4")]) == 2
+    lines = _errors(capsys)
+    assert len(lines) == 1 and lines[0].startswith("mjnmpc: error: --out")
+
+
+def test_full_disk_fails_before_running(mounts, capsys):
+    """A disk without room for the run's log (a 1 MB tmpfs): one line, before simulating."""
+    full = mounts("full", "size=1m")
+    assert _cli(["run", "free", "--set", "duration=0.5", *FAST, "--out", str(full / "o")]) == 2
+    cap = capsys.readouterr()
+    lines = [ln for ln in (cap.out + cap.err).splitlines() if ln.strip()]
+    assert len(lines) == 1 and "MB free" in lines[0], lines
+
+
+def test_disk_filling_up_while_writing_keeps_complete_files(mounts, capsys, monkeypatch):
+    """A disk that fills up during the write (the space check passed, then another process took
+    the room): one line naming what was kept, each kept file complete, no temp file."""
+    import mjnmpc.output as output
+
+    disk = mounts("small", "size=4m")
+    monkeypatch.setattr(output, "HEADROOM", 0)  # let the run start on the small disk
+    real = output.atomic_write
+
+    def fill_then_write(path, write, **kw):  # the disk is full by the time the log is written
+        if Path(path).name == "log.npz":
+            with open(disk / "filler", "wb") as fh:
+                try:
+                    while True:
+                        fh.write(b"\0" * 65536)
+                except OSError:
+                    pass
+        return real(path, write, **kw)
+
+    monkeypatch.setattr(output, "atomic_write", fill_then_write)
+    out = disk / "o"
+    assert _cli(["run", "free", "--set", "duration=2.0", *FAST, "--out", str(out)]) == 2
+    lines = _errors(capsys)
+    assert len(lines) == 1 and "No space left on device" in lines[0], lines
+    assert "kept: nothing" in lines[0]
+    assert assert_consistent_or_absent(out) == "absent"
+
+
+def test_full_disk_while_rendering_is_one_line(mounts, tmp_path, capsys, monkeypatch):
+    """render --out on a disk that fills up while the video is encoded: one line, no partial
+    video left."""
+    out = tmp_path / "run"
+    assert _cli(["run", "free", "--set", "duration=1.0", *FAST, "--out", str(out)]) == 0
+    disk = mounts("v", "size=64k")
+    capsys.readouterr()
+    rc = _cli(["render", str(out), "--out", str(disk / "v.mp4"), "--width", "320",
+               "--height", "240"])
+    if rc == 0:
+        pytest.skip("the video fitted in 64 kB")
+    lines = _errors(capsys)
+    assert rc == 2 and len(lines) == 1, lines
+    assert not (disk / "v.mp4").exists() and not list(disk.glob(".*"))
+
+
+# -- signals -------------------------------------------------------------------------------------
+def _start(args, out):
+    return subprocess.Popen([*CLI, *args, "--out", str(out)], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+
+
+def _finish(p, timeout=120):
+    out, err = p.communicate(timeout=timeout)
+    return p.returncode, out, err
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_signal_at_start_up(tmp_path, sig):
+    """SIGINT or SIGTERM during start-up (imports, parsing, the compile): exit 130 with one
+    line, no traceback, and no files (nothing was simulated)."""
+    out = tmp_path / "o"
+    p = _start(["run", "paper-fuzzy", "--set", "duration=600.0"], out)
+    time.sleep(1.0)  # inside the imports or the scenario's checks
+    p.send_signal(sig)
+    rc, stdout, err = _finish(p)
+    assert rc == 130, (rc, err)
+    assert "Traceback" not in err and len(err.strip().splitlines()) == 1, err
+    assert assert_consistent_or_absent(out) in ("absent", "interrupted")
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_signal_mid_run_leaves_a_consistent_log(tmp_path, sig):
+    """SIGINT or SIGTERM in the loop: exit 130, a log whose arrays all cover the same whole
+    samples and metrics that match it, status interrupted."""
+    out = tmp_path / "o"
+    p = _start(["run", "paper-workspace", "--set", "duration=600.0", *FAST], out)
+    assert p.stdout.readline().startswith("paper-workspace")  # the banner: the loop starts
+    time.sleep(1.5)
+    p.send_signal(sig)
+    rc, _, err = _finish(p)
+    assert rc == 130, err
+    assert assert_consistent_or_absent(out) == "interrupted"
+
+
+@pytest.mark.xfail(strict=True, reason="sim.py signal handling: lead (a second SIGINT while "
+                   "simulate() packs the log raises RunInterrupted: nothing is written)")
+def test_double_sigint_still_writes_the_files(tmp_path):
+    """A second Ctrl-C within ~20 ms of the first (it lands while the files are written): the
+    files are still complete and consistent."""
+    out = tmp_path / "o"
+    p = _start(["run", "paper-workspace", "--set", "duration=600.0", *FAST], out)
+    assert p.stdout.readline().startswith("paper-workspace")
+    time.sleep(1.5)
+    p.send_signal(signal.SIGINT)
+    time.sleep(0.02)
+    p.send_signal(signal.SIGINT)
+    rc, _, err = _finish(p)
+    assert rc == 130 and "Traceback" not in err, err
+    assert assert_consistent_or_absent(out) == "interrupted"
+
+
+def test_sigint_mid_write_completes_the_files(tmp_path, capsys, monkeypatch):
+    """Ctrl-C while log.npz is being written (sent from inside the write): the write, and the
+    files after it, complete first; then the command ends as interrupted (130)."""
+    import mjnmpc.output as output
+
+    real = output.np.savez
+
+    def savez_interrupted(fh, **arrays):
+        os.kill(os.getpid(), signal.SIGINT)  # arrives in the middle of the write
+        time.sleep(0.05)
+        real(fh, **arrays)
+
+    monkeypatch.setattr(output.np, "savez", savez_interrupted)
+    out = tmp_path / "o"
+    assert _cli(["run", "free", "--set", "duration=1.0", *FAST, "--out", str(out)]) == 130
+    assert assert_consistent_or_absent(out) == "completed"
+
+
+# -- sweeps: SIGKILL of the parent and of one worker ----------------------------------------------
+SPEC = """
+name = "faults"
+base = "free"
+set = ["duration=40.0", "controller.codegen=false"]
+[grid]
+"controller.R" = [0.0, 0.2, 0.4, 0.6, 0.8, 1.0]
+"""
+TIMING = {"wall_time_s", "realtime_factor", "solve_median_ms", "solve_p95_ms", "solve_max_ms"}
+
+
+def _table(out: Path) -> list[dict]:
+    with open(out / "results.csv", newline="") as fh:
+        return [{k: v for k, v in r.items() if k not in TIMING} for r in csv.DictReader(fh)]
+
+
+class _InProcess:
+    def submit(self, fn, *args):
+        from concurrent.futures import Future
+
+        fut = Future()
+        fut.set_result(fn(*args))
+        return fut
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory):
+    """The uninterrupted sweep, in this process: the table the faulted ones must reproduce."""
+    from mjnmpc.sweep import load_sweep, run_sweep
+
+    d = tmp_path_factory.mktemp("ref")
+    (d / "faults.toml").write_text(SPEC)
+    run_sweep(load_sweep(d / "faults.toml"), d / "out", executor=_InProcess())
+    return d / "faults.toml", _table(d / "out")
+
+
+def _children(pid: int) -> list[int]:
+    """Processes whose parent is ``pid`` (from /proc)."""
+    kids = []
+    for d in Path("/proc").iterdir():
+        if d.name.isdigit():
+            try:
+                fields = (d / "stat").read_text().rsplit(")", 1)[1].split()
+            except OSError:
+                continue
+            if int(fields[1]) == pid:
+                kids.append(int(d.name))
+    return kids
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state != "Z"
+
+
+def _wait(cond, timeout: float) -> bool:
+    end = time.time() + timeout
+    while time.time() < end:
+        if cond():
+            return True
+        time.sleep(0.05)
+    return cond()
+
+
+@pytest.mark.skipif(not Path("/proc").is_dir(), reason="needs /proc to find the workers")
+def test_sigkill_of_the_sweep_parent_kills_its_workers_and_resumes(reference, tmp_path):
+    """SIGKILL the sweep's main process mid-sweep: its workers and the resource tracker are gone
+    within seconds (they used to run on for ten minutes); a rerun finishes with the table of an
+    uninterrupted sweep."""
+    from mjnmpc.sweep import load_sweep, run_sweep
+
+    spec_path, table = reference
+    out = tmp_path / "out"
+    p = subprocess.Popen([*CLI, "sweep", str(spec_path), "--out", str(out), "--workers", "2"],
+                         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    assert _wait(lambda: len(list((out / "runs").glob("*.json"))) >= 1, 180)
+    kids = _children(p.pid)
+    assert kids
+    p.kill()
+    p.wait()
+    assert _wait(lambda: not any(_alive(k) for k in kids), 15), [k for k in kids if _alive(k)]
+    assert not list((out / "runs").glob("*.tmp"))
+    run_sweep(load_sweep(spec_path), out, executor=_InProcess())
+    assert _table(out) == table
+
+
+@pytest.mark.skipif(not Path("/proc").is_dir(), reason="needs /proc to find the workers")
+def test_sigkill_of_one_worker_is_retried(reference, tmp_path):
+    """SIGKILL one worker mid-sweep: the broken pool is rebuilt and the lost runs retried; the
+    sweep ends with no crashed run and the uninterrupted table (it used to mark every pending
+    run crashed, and a rerun said nothing to do)."""
+    spec_path, table = reference
+    out = tmp_path / "out"
+    p = subprocess.Popen([*CLI, "sweep", str(spec_path), "--out", str(out), "--workers", "2"],
+                         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    assert _wait(lambda: len(list((out / "runs").glob("*.json"))) >= 1, 180)
+    workers = [k for k in _children(p.pid)
+               if "spawn_main" in Path(f"/proc/{k}/cmdline").read_bytes().decode(errors="replace")
+               and "resource_tracker" not in Path(f"/proc/{k}/cmdline").read_bytes().decode(errors="replace")]
+    assert workers
+    os.kill(workers[0], signal.SIGKILL)
+    _, err = p.communicate(timeout=300)
+    assert p.returncode == 0, err
+    assert "a worker died" in err
+    rows = _table(out)
+    assert all(r["status"] == "completed" for r in rows), [r["status"] for r in rows]
+    assert rows == table
+
+
+def test_rerun_after_a_crashed_record_retries_it(reference, tmp_path):
+    """A result recorded as crashed (a worker lost on another machine) is run again on resume,
+    to the uninterrupted result."""
+    from mjnmpc.sweep import load_sweep, run_sweep
+
+    spec_path, table = reference
+    out = tmp_path / "out"
+    run_sweep(load_sweep(spec_path), out, executor=_InProcess())
+    f = out / "runs" / "d0000-g02-s0.json"
+    rec = json.loads(f.read_text())
+    rec["metrics"], rec["error"] = {"status": "crashed"}, "BrokenProcessPool: ..."
+    f.write_text(json.dumps(rec))
+    s = run_sweep(load_sweep(spec_path), out, executor=_InProcess())
+    assert s["ran"] == 1 and _table(out) == table
+
