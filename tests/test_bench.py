@@ -25,3 +25,21 @@ def test_bench_quick_json_has_every_key():
     assert set(b["closed_loop"]["share"]) == {"solver", "controller_glue", "mujoco", "loop_glue"}
     assert b["build_s"]["cold"] > b["build_s"]["warm"] > 0 and b["build_s"]["warm_cache_hit"]
     assert "fps" in b["render"]
+
+
+def test_bench_horizon_cell_has_every_key(tmp_path):
+    """The horizon section (#15) on its smallest cell, quick: ours, IPOPT and fatrop replayed on
+    the same recorded instances; the keys the README and issue name, and its figure."""
+    from mjnmpc.bench import _horizon_section, horizon_cells, plot_horizon
+
+    cells = horizon_cells()
+    assert len(cells) == 11 and (5, 5) in cells and (40, 40) in cells  # Nc = 5 = Np once
+    h = _horizon_section(True, cells=[(5, 1)], duration=4.0)
+    c = h["Np=5,Nc=1"]
+    for key in ("solve_ms", "ipopt_ms", "fatrop_ms"):
+        assert c[key]["median"] > 0
+    assert c["speedup"] > 0 and c["speedup_vs_fatrop"] > 0
+    assert 3 <= c["replayed"] <= c["samples"] and c["failures"] == 0
+    assert c["same_optimum_ipopt"]["instances"] > 0
+    plot_horizon(h, tmp_path / "horizon.png")
+    assert (tmp_path / "horizon.png").stat().st_size > 0

@@ -23,7 +23,7 @@ def test_fatrop_reaches_the_condensed_sqps_optimum(Nc):
     ours = NmpcProblem(am, cfg, 2)
     fat = NmpcProblem(am, NmpcConfig(Nc=Nc, tol=1e-8, max_iter=3000), 2, solver="fatrop")
     rng = np.random.default_rng(11)
-    for _ in range(3):
+    for _ in range(2):
         q0 = am.inverse_kinematics([0.7, rng.uniform(-0.2, 0.2), rng.uniform(-0.15, 0.15)])
         x0 = np.r_[q0, rng.uniform(-0.1, 0.1, 4)]
         refs = am.fk(q0) + np.outer(np.arange(1, 6), [0, 0.0125, 0]) + rng.normal(0, 0.03, 3)

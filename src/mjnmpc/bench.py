@@ -149,6 +149,188 @@ def _solver_section(results, records, ipopt_every: int):
     return out
 
 
+HORIZON_NP = (5, 10, 20, 40)  # the horizon section's prediction horizons (#15)
+HORIZON_BASE = "paper-workspace"  # the paper's other settings: T = 0.5 s, Q = 10, R = 0.8
+
+
+def horizon_cells() -> list[tuple[int, int]]:
+    """(Np, Nc) for Np in HORIZON_NP and Nc in {1, 5, Np}, duplicates (Nc = 5 = Np) once."""
+    return [(n_p, n_c) for n_p in HORIZON_NP for n_c in sorted({1, 5, n_p})]
+
+
+class _Baseline:
+    """A baseline backend on the recorded problem's own NLP shape (``pb.shape``), solved like
+    `NmpcProblem.solve` does (the warm start clipped to the bounds, the backend's solve timed,
+    the cost from the shared predictor) without its controller-side extras."""
+
+    def __init__(self, pb, backend) -> None:
+        self.pb, self.backend = pb, backend
+        self.lo, self.hi = pb.shape.lbx, pb.shape.ubx
+
+    def solve(self, p, u0):
+        from types import SimpleNamespace
+
+        u0 = np.clip(np.asarray(u0, dtype=float).ravel(), self.lo, self.hi)
+        t0 = time.perf_counter()
+        r = self.backend.solve(u0, p)
+        dt = time.perf_counter() - t0
+        cost = float(self.pb.predict(r.x.reshape(self.pb.config.Nc, -1), p)[2])
+        return SimpleNamespace(found=r.success, cost=cost, solve_time=dt, status=r.status)
+
+
+def _baselines(pb, config, cap_s: float):
+    """IPOPT (`IpoptBackend`: CasADi's defaults but ``max_iter`` and ``tol``, here with a wall-time
+    cap per solve, ``ipopt.max_wall_time``: at Np = Nc = 40 one solve takes 1.5-6 min; a capped
+    solve counts with the cap as its time, a lower bound, so the speedup is one too) and fatrop,
+    built for ``config`` on the recorded problem's shape."""
+    import casadi as ca
+
+    from mjnmpc.control.backends import make_backend
+    from mjnmpc.control.backends.ipopt import IpoptBackend
+    from mjnmpc.control.problem import NmpcNlp
+
+    class Capped(IpoptBackend):
+        def _build(self, nlp) -> None:  # IpoptBackend._build's options, plus the cap
+            self._bounds = dict(lbx=nlp.lbx, ubx=nlp.ubx, lbg=nlp.lbg, ubg=nlp.ubg)
+            opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
+                    "ipopt.max_iter": nlp.config.max_iter, "ipopt.tol": nlp.config.tol,
+                    "ipopt.max_wall_time": float(cap_s)}
+            self.solver = ca.nlpsol("nmpc_ipopt", "ipopt", self.nlp, opts)
+
+    nlp = NmpcNlp(pb.model, config, pb.shape.n_obstacles)
+    t0 = time.perf_counter()
+    ipopt = _Baseline(pb, Capped(nlp))
+    t1 = time.perf_counter()
+    fatrop = _Baseline(pb, make_backend("fatrop", nlp))
+    return ipopt, fatrop, {"ipopt": t1 - t0, "fatrop": time.perf_counter() - t1}
+
+
+def _horizon_cell(n_p: int, n_c: int, quick: bool, duration: float | None = None) -> dict:
+    """One horizon cell: a closed loop of HORIZON_BASE at (Np, Nc) records its NLPs; then ours,
+    IPOPT and fatrop (both at tol 1e-8, max_iter 3000) solve the same instances from the same
+    warm starts, in interleaved blocks (ours, IPOPT, fatrop on each block). Where a baseline is
+    slow only a subset is replayed: the middle sample first, then evenly spaced ones, as many
+    as the slower baseline's time on the first fits in a budget (``replayed``); IPOPT is capped
+    at ``ipopt_cap_s`` a solve (``ipopt_capped`` counts the solves that hit it)."""
+    from dataclasses import replace
+
+    # a short closed loop at the long horizons (IPOPT's flat NLP takes seconds a solve there)
+    if duration is None:
+        duration = 10.0 if quick else (56.0 if n_p <= 10 else 20.0)
+    res, recs = _closed_loop([HORIZON_BASE], [f"controller.Np={n_p}", f"controller.Nc={n_c}",
+                                              f"duration={duration!r}"])
+    rec = recs[0]
+    by_sample: dict[int, list] = {}
+    for item in rec:
+        by_sample.setdefault(item[0], []).append(item[1:])
+    samples = [by_sample[k] for k in sorted(by_sample)]
+    pb = samples[0][0][0]
+    base = replace(pb.config, tol=1e-8, max_iter=3000)  # the baselines' own default tolerance
+    cap = 10.0 if quick else 30.0  # [s] IPOPT's wall time a solve
+    budget = 2.0 if quick else 20.0  # [s] per baseline and cell
+    ipopt, fatrop, build_s = _baselines(pb, base, cap)
+    times = {"ours": [], "ipopt": [], "fatrop": []}
+    gaps = {"ipopt": [], "fatrop": []}
+    capped = [0]
+
+    def replay(block):
+        sols = {}
+        for name, solver in (("ours", None), ("ipopt", ipopt), ("fatrop", fatrop)):
+            sols[name] = []
+            for solves in block:
+                t, cs = 0.0, []
+                for pbi, p, u0, _ in solves:
+                    r = (pbi if solver is None else solver).solve(p, u0)
+                    t += r.solve_time
+                    cs.append((r.found, r.cost))
+                    capped[0] += name == "ipopt" and "WallTime" in r.status
+                times[name].append(1e3 * t)
+                sols[name].append(cs)
+        for name in ("ipopt", "fatrop"):
+            for mine, theirs in zip(sols["ours"], sols[name]):
+                for (fo, co), (ft, ct) in zip(mine, theirs):
+                    if fo and ft:
+                        gaps[name].append((co - ct) / max(abs(ct), 1e-12))
+
+    mid = len(samples) // 2
+    replay([samples[mid]])  # the first block: one sample, which sizes the subset
+    probe = 1e-3 * max(times["ipopt"][0], times["fatrop"][0])
+    n_rep = int(min(len(samples), max(1, budget // max(probe, 1e-9))))
+    rest = [i for i in np.unique(np.linspace(0, len(samples) - 1, n_rep).round().astype(int))
+            if i != mid][:n_rep - 1]
+    for b in range(0, len(rest), REPLAY_BLOCK):
+        replay([samples[i] for i in rest[b:b + REPLAY_BLOCK]])
+    med = {k: float(np.median(v)) for k, v in times.items()}
+    loop_ms = np.asarray(res[0].log["solve_time"]) * 1e3
+    out = {"Np": n_p, "Nc": n_c, "n": int(getattr(pb.solver, "n", 0)),
+           "loop": getattr(pb.solver, "loop", None),
+           "samples": len(samples), "replayed": len(times["ours"]), "closed_loop_s": duration,
+           "solve_ms": _stats(times["ours"]), "ipopt_ms": _stats(times["ipopt"]),
+           "fatrop_ms": _stats(times["fatrop"]),
+           "closed_loop_solve_ms": _stats(loop_ms),
+           "speedup": med["ipopt"] / med["ours"], "speedup_vs_fatrop": med["fatrop"] / med["ours"],
+           "ipopt_cap_s": cap, "ipopt_capped": int(capped[0]),
+           "speedup_is_lower_bound": bool(capped[0]),
+           "build_s": build_s,
+           "rms_tracking_error_mm": 1e3 * res[0].metrics["rms_tracking_error_m"],
+           "failures": int(res[0].metrics["solver_failures"])}
+    for name in ("ipopt", "fatrop"):
+        g = np.asarray(gaps[name])
+        out[f"same_optimum_{name}"] = {
+            "instances": int(g.size),
+            "share_within_1e-5": float(np.mean(np.abs(g) <= 1e-5)) if g.size else float("nan"),
+            "median_rel_cost_gap": float(np.median(g)) if g.size else float("nan")}
+    return out
+
+
+def _horizon_section(quick: bool, say=lambda msg: None, cells=None,
+                     duration: float | None = None) -> dict:
+    """``horizon["Np=<a>,Nc=<b>"]`` for every cell of `horizon_cells` (or ``cells``; see
+    `_horizon_cell`)."""
+    out = {}
+    if cells is None:  # --quick: the short horizons only (Np = 40's IPOPT build alone is ~1 min)
+        cells = [c for c in horizon_cells() if not quick or c[0] <= 10]
+    for n_p, n_c in cells:
+        say(f"horizon Np={n_p}, Nc={n_c}")
+        t0 = time.perf_counter()
+        cell = _horizon_cell(n_p, n_c, quick, duration)
+        cell["wall_s"] = time.perf_counter() - t0
+        out[f"Np={n_p},Nc={n_c}"] = cell
+    return out
+
+
+def plot_horizon(horizon: dict, path) -> None:
+    """Solve median vs Np, one panel per Nc (1, 5, Np), three solvers, log y: the README's
+    figure of the horizon section."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 3, figsize=(11, 3.6), sharey=True)
+    for ax, (label, pick) in zip(axes, (("Nc = 1", lambda a: 1), ("Nc = 5", lambda a: min(5, a)),
+                                        ("Nc = Np", lambda a: a))):
+        nps = [a for a in HORIZON_NP if f"Np={a},Nc={pick(a)}" in horizon]
+        for key, name, style in (("solve_ms", "ours (condensed SQP)", "o-"),
+                                 ("ipopt_ms", "CasADi + IPOPT", "s--"),
+                                 ("fatrop_ms", "CasADi + fatrop", "^:")):
+            ax.plot(nps, [horizon[f"Np={a},Nc={pick(a)}"][key]["median"] for a in nps], style,
+                    label=name)
+        ax.set_yscale("log")
+        ax.set_xscale("log", base=2)
+        ax.set_xticks(list(HORIZON_NP), [str(a) for a in HORIZON_NP])
+        ax.set_xlabel("prediction horizon Np")
+        ax.set_title(label)
+        ax.grid(True, which="both", alpha=0.3)
+    axes[0].set_ylabel("solve time, median [ms]")
+    axes[0].legend(fontsize=8)
+    fig.suptitle("paper-workspace, T = 0.5 s: the same NLP instances replayed side by side",
+                 fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
 _BUILD = """
 import json, time, sys
 t0 = time.perf_counter()
@@ -232,6 +414,14 @@ def run_benchmark(quick: bool = False, progress=None) -> dict:
     res, recs = _closed_loop(ARM7, ["duration=10.0"] if quick else [])
     out["arm7"] = _solver_section(res, recs, 4 if quick else 1)
 
+    say("horizon: Np x Nc, ours vs IPOPT vs fatrop on the same instances")
+    out["horizon"] = _horizon_section(quick, say)
+
+    say("scale: N spheres behind the arm (fresh processes, cold and warm builds)")
+    from mjnmpc.bench_scale import scale_section
+
+    out["scale"] = scale_section(quick, say)
+
     say("solver build time (fresh processes, empty then warm cache)")
     out["build_s"] = _build_times({})
     out["build_s"]["extended"] = _build_times({"period": 0.1, "Np": 20, "Nc": 20})
@@ -276,4 +466,26 @@ def format_table(b: dict) -> str:
              f"{b['memory']['peak_child_rss_mb']:.0f} MB)",
              "same opt: share of the replayed instances where our optimum's cost is within 1e-5 "
              "(relative) of IPOPT's; the rest are other local optima of a non-convex NLP"]
+    if "horizon" in b:
+        rows += ["", f"{'horizon [ms]':<16} {'n':>4} {'loop':>6} {'ours':>9} {'IPOPT':>9} {'fatrop':>9}"
+                 f" {'vs IPOPT':>9} {'vs fatrop':>9} {'replayed':>9}"]
+        for key, c in b["horizon"].items():
+            rows.append(f"{key:<16} {c['n']:>4} {c['loop']:>6} {c['solve_ms']['median']:>9.3f} "
+                        f"{c['ipopt_ms']['median']:>9.1f} {c['fatrop_ms']['median']:>9.1f} "
+                        f"{c['speedup']:>8.0f}x {c['speedup_vs_fatrop']:>8.0f}x "
+                        f"{c['replayed']:>4}/{c['samples']}")
+    if "scale" in b:
+        sc = b["scale"]
+        rows += ["", f"scale: {sc['scenario']}, {sc['duration_s']:.0f} s",
+                 f"{'N':>5} {'slots':>5} {'build cold':>10} {'warm':>6} {'solve med':>9} {'max':>6} "
+                 f"{'real time':>9} {'RSS MB':>7} | vs N=2: {'solve':>5} {'build':>5} {'RT':>5}"]
+        for key, c in sc.items():
+            if not key.startswith("N"):
+                continue
+            v = c["vs_N2"]
+            rows.append(f"{key[1:]:>5} {c['slots']:>5} {c['build_s']['cold']:>9.2f}s "
+                        f"{c['build_s']['warm']:>5.2f}s {c['solve_ms']['median']:>8.3f}ms "
+                        f"{c['solve_ms']['max']:>5.2f} {c['realtime_factor']:>8.0f}x "
+                        f"{c['rss_mb']:>7.0f} |        {v['solve_median']:>5.2f} "
+                        f"{v['build_cold']:>5.2f} {v['realtime_factor']:>5.2f}")
     return "\n".join(rows)
