@@ -325,21 +325,24 @@ def _wait(cond, timeout: float) -> bool:
 
 
 @pytest.mark.skipif(not Path("/proc").is_dir(), reason="needs /proc to find the workers")
-def test_sigkill_of_the_sweep_parent_kills_its_workers_and_resumes(reference, tmp_path):
-    """SIGKILL the sweep's main process mid-sweep: its workers and the resource tracker are gone
-    within seconds (they used to run on for ten minutes); a rerun finishes with the table of an
-    uninterrupted sweep."""
+@pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGTERM])
+def test_killing_the_sweep_parent_kills_its_workers_and_resumes(reference, tmp_path, sig):
+    """SIGKILL or SIGTERM the sweep's main process mid-sweep: its workers and the resource
+    tracker are gone within seconds (they used to run on for ten minutes); a rerun finishes
+    with the table of an uninterrupted sweep."""
     from mjnmpc.sweep import load_sweep, run_sweep
 
     spec_path, table = reference
     out = tmp_path / "out"
     p = subprocess.Popen([*CLI, "sweep", str(spec_path), "--out", str(out), "--workers", "2"],
-                         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+                         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     assert _wait(lambda: len(list((out / "runs").glob("*.json"))) >= 1, 180)
     kids = _children(p.pid)
     assert kids
-    p.kill()
-    p.wait()
+    p.send_signal(sig)
+    _, err = p.communicate(timeout=60)
+    if sig == signal.SIGTERM:  # as Ctrl-C: one line, exit 130
+        assert p.returncode == 130 and err.strip().splitlines()[-1] == "mjnmpc: interrupted", err
     assert _wait(lambda: not any(_alive(k) for k in kids), 15), [k for k in kids if _alive(k)]
     assert not list((out / "runs").glob("*.tmp"))
     run_sweep(load_sweep(spec_path), out, executor=_InProcess())

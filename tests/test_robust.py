@@ -96,6 +96,20 @@ def test_overrides_into_arrays_are_one_line(capsys, tmp_path, sets, field):
     one_line_error(capsys, argv, field)
 
 
+@pytest.mark.parametrize("sets,field", [
+    (["plant.dry_friction=1.0"], "plant.dry_friction"),
+    (["plant.dry_friction=[1, 2]"], "plant.dry_friction"),  # was reported as arm.*
+    (["plant.viscous_friction=[1, 2]"], "plant.viscous_friction"),
+    (["plant.viscous_friction=[-1, 0, 0, 0, 0, 0, 0]"], "plant.viscous_friction"),
+])
+def test_friction_errors_name_the_plant_field(capsys, tmp_path, sets, field):
+    """Friction errors of an MJCF arm name plant.*, the field the user wrote."""
+    argv = ["run", "arm7-workcell", "--out", str(tmp_path / "o"), *FAST]
+    for s in sets:
+        argv += ["--set", s]
+    one_line_error(capsys, argv, field)
+
+
 def test_segment_times_imply_a_bounded_speed(capsys, tmp_path):
     """Segment times that ask for more than the path speed bound are refused like path.speed."""
     path = 'path={waypoints=[[0.7, -0.1, 0.0], [0.7, 0.1, 0.0]], segment_times=[1e-4]}'

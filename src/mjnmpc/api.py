@@ -318,13 +318,14 @@ class Run:
         Returns:
             ``out_dir``, also kept as `out_dir` for `plot` and `render`.
         """
+        from mjnmpc.output import prepare_out_dir
         from mjnmpc.sim import write_outputs
 
         out = Path(out_dir)
-        if out.exists() and not out.is_dir():
-            raise ConfigError("out_dir", str(out), "a directory path (a file of that name exists)")
         if out.is_dir() and any(out.iterdir()) and not overwrite:
             raise ConfigError("out_dir", str(out), "a new or empty directory, or overwrite=True")
+        # a directory (not below a file), writable (a probe file), as `mjnmpc run --out` checks
+        prepare_out_dir(out, True, field="out_dir")
         write_outputs(self.result, out)
         self.out_dir = out
         return out
