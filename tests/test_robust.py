@@ -176,6 +176,25 @@ def test_plant_scene_with_other_joints_is_one_line(capsys, tmp_path, extra):
                    "plant.mjcf")
 
 
+def test_plant_scene_resolves_against_the_scenario_file(tmp_path, monkeypatch):
+    """plant.mjcf is relative to the scenario file, as meshes are (it used to resolve against
+    the working directory)."""
+    from mjnmpc.scenario import load_scenario
+
+    models = Path(__file__).resolve().parents[1] / "models"
+    (tmp_path / "case").mkdir()
+    for name in ("arm4dof.xml", "scene.xml"):
+        shutil.copy(models / name, tmp_path / "case" / name)
+    (tmp_path / "case" / "s.toml").write_text(
+        'duration = 0.5\ninitial_joints = [-0.278, 0.925, -1.742, -0.218]\n[path]\n'
+        'rectangle = { centre = [0.7, 0.0, 0.0], size = [0.4, 0.3], plane = "yz" }\n'
+        'closed = true\n[plant]\nmjcf = "scene.xml"\n')
+    (tmp_path / "elsewhere").mkdir()
+    monkeypatch.chdir(tmp_path / "elsewhere")
+    sc = load_scenario("../case/s.toml")
+    assert Path(sc.robot.mjcf).resolve() == (tmp_path / "case" / "scene.xml").resolve()
+
+
 # -- meshes -------------------------------------------------------------------------------------------
 def _mesh_files(d: Path) -> dict:
     import trimesh
