@@ -328,6 +328,7 @@ class Plant:
     def reset(self, q0=None, qd0=None) -> None:
         """Reset to joint angles ``q0`` [rad] (default: the home keyframe) at rest, t = 0."""
         m, d = self.model, self.data
+        self._warnings_seen = 0  # mj_resetData clears MuJoCo's warning counters
         if m.nkey:
             mujoco.mj_resetDataKeyframe(m, d, 0)
         else:
@@ -397,4 +398,12 @@ class Plant:
         if self.far_bound < np.inf:
             np.minimum(clearance, self.far_bound, out=clearance)
         return {"t": before[:, 0], "q": before[:, 1:1 + nq], "qd": before[:, 1 + nq:1 + nq + nv],
-                "clearance": clearance, "warnings": int(sum(w.number for w in d.warning))}
+                "clearance": clearance, "warnings": self._new_warnings()}
+
+    def _new_warnings(self) -> int:
+        """MuJoCo warnings (instability resets, full contact buffers, ...) since the last call.
+        Indexed, not iterated: iterating the list builds every entry anew (~80 us a call)."""
+        w = self.data.warning
+        total = sum(int(w[i].number) for i in range(len(w)))
+        new, self._warnings_seen = total - self._warnings_seen, total
+        return new
