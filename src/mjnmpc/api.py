@@ -253,7 +253,7 @@ class Metrics(Fields):
     ``status``, ``rms_tracking_error_m``, ``max_tracking_error_m``, ``rms_tracking_error_away_m``
     and ``_near_m`` (while every link is farther / closer than 0.2 m from every obstacle) [m],
     ``min_clearance_m`` [m] (None without obstacles) and ``min_clearance_time_s`` (the first physics step at it [s]), ``collisions`` (physics steps with signed
-    distance <= 0), ``solve_time_ms`` (``median``, ``p95``, ``max``) [ms], ``solver_failures``,
+    distance <= 0) and ``contact_time_s`` (their time [s]), ``solve_time_ms`` (``median``, ``p95``, ``max``) [ms], ``solver_failures``,
     ``invalid_commands``, ``samples``, ``mujoco_warnings``, ``sim_time_s`` [s], ``wall_time_s``
     [s], ``realtime_factor``, ``wall_time_split_s`` (``solver``, ``controller_glue``,
     ``mujoco``, ``loop_glue``) [s].

@@ -344,6 +344,8 @@ def _metrics(log, scenario, controller, status, collision_steps, min_clear, wall
         "min_clearance_m": float(min_clear) if np.isfinite(min_clear) else None,
         "min_clearance_time_s": min_clear_t if np.isfinite(min_clear) else None,
         "collisions": int(collision_steps),
+        # the same as a time (collisions counts physics steps, so it scales with the step)
+        "contact_time_s": int(collision_steps) * float(scenario.timestep),
         "solve_time_ms": {"median": _percentile(st, 50), "p95": _percentile(st, 95),
                           "max": float(st.max()) if len(st) else float("nan")},
         "solver_failures": int(failures),
