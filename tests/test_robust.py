@@ -533,3 +533,33 @@ def test_sweep_reruns_crashed_runs_and_edited_specs(tmp_path):
     with open(out / "results.csv", newline="") as fh:
         rows = list(csv.DictReader(fh))
     assert [r["param:controller.R"] for r in rows] == ["0.0", "0.8"]
+
+
+# -- size-like options and files ------------------------------------------------------------------
+@pytest.mark.parametrize("argv,field", [
+    (["validate", "--samples", "1000000000"], "--samples"),
+    (["sweep", "robustness", "--workers", "100000"], "--workers"),
+    (["run", "free", *FAST, "--video", "--speed", "1e-9"], "--speed"),  # 1e13 frames: a hang
+])
+def test_size_like_options_have_bounds(capsys, tmp_path, argv, field):
+    """Options that size the work have upper bounds: one line, before anything runs."""
+    one_line_error(capsys, [*argv, "--out", str(tmp_path / "o")] if argv[0] != "validate"
+                   else argv, field)
+
+
+def test_render_speed_bound(capsys, tmp_path, run_dir):
+    """render --speed 1e-9 asked for 1e13 frames: one line before the first frame."""
+    one_line_error(capsys, ["render", str(run_dir), "--out", str(tmp_path / "v.mp4"),
+                            "--speed", "1e-9"], "--speed")
+
+
+def test_oversized_scenario_and_csv_files(capsys, tmp_path, monkeypatch):
+    """A scenario file or a CSV trajectory past its size bound: one line naming it."""
+    import mjnmpc.reference as reference
+    import mjnmpc.scenario as scenario
+
+    monkeypatch.setattr(scenario, "MAX_FILE_BYTES", 10)
+    one_line_error(capsys, ["run", "free", *FAST, "--out", str(tmp_path / "o")], "scenario")
+    monkeypatch.undo()
+    monkeypatch.setattr(reference, "MAX_CSV_ROWS", 5)
+    one_line_error(capsys, ["run", "trajectory", *FAST, "--out", str(tmp_path / "o")], "path.csv")

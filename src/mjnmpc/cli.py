@@ -22,8 +22,9 @@ class _Parser(argparse.ArgumentParser):
 def _cmd_validate(args) -> int:
     from mjnmpc.validate import cross_validate, format_report
 
-    if args.samples < 1:
-        raise _usage("--samples", args.samples, "an integer >= 1")
+    if not 1 <= args.samples <= 100_000:  # each sample is several MuJoCo and CasADi
+        # evaluations per row: 100 000 take minutes, 1e9 would never end
+        raise _usage("--samples", args.samples, "an integer in [1, 100000]")
     robot = None
     if args.robot:
         from mjnmpc.robot import robot_named

@@ -15,6 +15,8 @@ __all__ = ["register"]
 
 
 PROGRESS_STEP = 10  # [%] off a terminal (a log file, a pipe, CI): one line per this much
+MAX_WORKERS = 256  # local worker processes: each imports MuJoCo and CasADi (~300 MB); more than
+#                    this is a typo, not a machine (a cluster is --scheduler)
 
 
 def _is_tty(stream) -> bool:
@@ -99,6 +101,9 @@ def _cmd_run(args) -> int:
 
         check_options(speed=args.speed, width=args.width, height=args.height, fps=args.fps,
                       video=args.video or None)
+        from mjnmpc.render import check_frames
+
+        check_frames(scenario.duration, args.speed, args.fps)
         video = Path(args.video) if args.video else out / "video.mp4"
         if args.video and video.exists() and not args.overwrite:  # as render does
             raise ConfigError("--video", str(video), "a new file, or pass --overwrite")
@@ -259,8 +264,8 @@ def _cmd_sweep(args) -> int:
     from mjnmpc.sweep import load_sweep, main_progress, run_sweep
 
     spec = load_sweep(args.spec)
-    if args.workers is not None and args.workers < 1:
-        raise ConfigError("--workers", args.workers, "an integer >= 1")
+    if args.workers is not None and not 1 <= args.workers <= MAX_WORKERS:
+        raise ConfigError("--workers", args.workers, f"an integer in [1, {MAX_WORKERS}]")
     out = Path(args.out or Path("runs") / "sweeps" / spec.name)
     # SIGTERM arrives as Ctrl-C (mjnmpc.cli): run_sweep stops the workers, a rerun resumes
     s = run_sweep(spec, out, workers=args.workers, scheduler=args.scheduler,

@@ -429,6 +429,13 @@ class TrajectoryReference(Reference):
         return self.position_at(np.linspace(0.0, self.period, N_DRAW + 1))
 
 
+# A CSV trajectory's bounds: an hour (the longest run) sampled at 1 ms is 3.6 M rows; the file
+# a few tens of bytes per row. Past them the file is no trajectory of a run (and would be read
+# into memory whole).
+MAX_CSV_ROWS = 4_000_000
+MAX_CSV_BYTES = 256 << 20
+
+
 def read_trajectory_csv(path: str | Path, field_: str = "path.csv") -> TrajectoryReference:
     """A `TrajectoryReference` from a CSV file of rows ``t, x, y, z`` [s, m].
 
@@ -438,6 +445,8 @@ def read_trajectory_csv(path: str | Path, field_: str = "path.csv") -> Trajector
     path = Path(path)
     if not path.is_file():
         raise ConfigError(field_, str(path), "an existing CSV file (relative to the scenario file)")
+    if path.stat().st_size > MAX_CSV_BYTES:
+        raise ConfigError(field_, str(path), f"a CSV file of at most {MAX_CSV_BYTES >> 20} MB")
     try:
         text = path.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as exc:
@@ -470,6 +479,8 @@ def read_trajectory_csv(path: str | Path, field_: str = "path.csv") -> Trajector
                               f"a time t > {rows[-1][0]!r} s (the row before; strictly increasing)")
         rows.append(row)
         lines.append(lineno)
+        if len(rows) > MAX_CSV_ROWS:
+            raise ConfigError(field_, str(path), f"at most {MAX_CSV_ROWS} rows t, x, y, z")
     if len(rows) < 2:
         raise ConfigError(field_, str(path), "at least 2 rows t, x, y, z")
     a = np.asarray(rows, dtype=float)

@@ -435,6 +435,19 @@ class Replay:
         return img
 
 
+MAX_FRAMES = 1_000_000  # frames of a video: 9 h at 30 fps, about 1.5 h of drawing at ~5 ms a
+#                        frame; a --speed of 1e-9 asked for 1e13 frames (a hang)
+
+
+def check_frames(sim_time: float, speed: float, fps: int, field: str = "--speed") -> int:
+    """The number of frames of a video of ``sim_time`` [s]; `ConfigError` past MAX_FRAMES."""
+    n = sim_time / speed * fps
+    if not n <= MAX_FRAMES:
+        raise ConfigError(field, speed, f"a speed giving at most {MAX_FRAMES} frames (it gives "
+                          f"{n:.3g} for {sim_time:g} s at {fps} fps)")
+    return max(1, int(round(n)))
+
+
 def frame_times(sim_time: float, speed: float, fps: int) -> np.ndarray:
     """Simulated times of the video's frames: ``round(sim_time / speed * fps)`` frames, one every
     ``speed / fps`` seconds, so the video lasts sim_time / speed within one frame."""
@@ -487,6 +500,7 @@ def render_log(log_dir: str | Path, video: str | Path | None = None, *, speed: f
     camera = camera if isinstance(camera, (CameraSpec, type(None))) else \
         parse_camera(camera, camera_names(model))  # before any frame is drawn
     sim_time = float(log["t_fine"][-1] + (log["t_fine"][1] - log["t_fine"][0] if len(log["t_fine"]) > 1 else 0.0))
+    check_frames(sim_time, speed, fps)
     times = frame_times(sim_time, speed, fps)
 
     import imageio_ffmpeg

@@ -47,6 +47,8 @@ __all__ = ["Scenario", "ScenarioWarning", "ToolCapacity", "load_scenario", "bund
            "parse_scenario", "apply_overrides", "path_warnings", "tool_capacity"]
 
 DEFAULT_SPEED = 0.03  # [m/s] path.speed when neither it nor segment_times is given
+MAX_FILE_BYTES = 16 << 20  # [bytes] a scenario file: 10 000 waypoints take ~0.5 MB; a larger
+#                            file is no scenario, and would be parsed whole into memory
 
 
 class ScenarioWarning(UserWarning):
@@ -108,6 +110,9 @@ def _read(source: str | Path) -> tuple[dict, Path]:
             raise ConfigError("scenario", str(source),
                               f"a bundled name ({', '.join(sorted(bundled))}) or an existing .toml file")
     try:
+        if path.stat().st_size > MAX_FILE_BYTES:
+            raise ConfigError("scenario", str(path), f"a TOML file of at most "
+                              f"{MAX_FILE_BYTES >> 20} MB")
         text = path.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as exc:
         raise ConfigError("scenario", str(path), f"a readable UTF-8 TOML file ({exc})") from None

@@ -123,6 +123,10 @@ def load_sweep(path: str | Path | SweepSpec) -> SweepSpec:
     p = bundled.get(str(path), Path(path))
     if not p.is_file():
         raise ConfigError("SPEC", str(path), f"a sweep .toml file or one of {sorted(bundled)}")
+    from mjnmpc.scenario import MAX_FILE_BYTES
+
+    if p.stat().st_size > MAX_FILE_BYTES:
+        raise ConfigError("SPEC", str(p), f"a TOML file of at most {MAX_FILE_BYTES >> 20} MB")
     try:
         data = tomllib.loads(p.read_text(encoding="utf-8"))
     except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
