@@ -447,8 +447,15 @@ def run_sweep(spec: SweepSpec, out: str | Path, *, workers: int | None = None,
 
     check_writable(out / "runs", "--out")
     with _Lock(out):
-        return _run_locked(spec, out, runs, workers=workers, scheduler=scheduler,
-                           executor=executor, progress=progress, keep_logs=keep_logs)
+        try:
+            return _run_locked(spec, out, runs, workers=workers, scheduler=scheduler,
+                               executor=executor, progress=progress, keep_logs=keep_logs)
+        except OSError as exc:  # a full or failing disk: each record is atomic, a rerun resumes
+            from mjnmpc.errors import OutputError
+
+            raise OutputError("--out", str(out), f"a location that takes the sweep's files "
+                              f"({exc.strerror or type(exc).__name__}; the runs recorded so far "
+                              "are kept: rerun to resume)") from None
 
 
 def _run_locked(spec, out, runs, *, workers, scheduler, executor, progress, keep_logs) -> dict:
