@@ -451,7 +451,12 @@ def run_sweep(spec: SweepSpec, out: str | Path, *, workers: int | None = None,
             return _run_locked(spec, out, runs, workers=workers, scheduler=scheduler,
                                executor=executor, progress=progress, keep_logs=keep_logs)
         except OSError as exc:  # a full or failing disk: each record is atomic, a rerun resumes
+            import errno
+
             from mjnmpc.errors import OutputError
+
+            if exc.errno not in (errno.ENOSPC, errno.EDQUOT, errno.EROFS, errno.EIO, errno.EACCES):
+                raise
 
             raise OutputError("--out", str(out), f"a location that takes the sweep's files "
                               f"({exc.strerror or type(exc).__name__}; the runs recorded so far "
