@@ -1,4 +1,4 @@
-"""Tables and figures of #17 from sweep results (``OUT/results.csv`` of ``mjnmpc sweep``).
+"""Tables and figures of #17 from sweep results (``OUT/runs/*.json`` of ``mjnmpc sweep``).
 
 The sweeps list their placements as a grid (scripts/make_placements.py), so runs are paired by
 placement (the ``param:obstacles.0.centre`` column), not by draw as ``mjnmpc sweep-summary`` does.
@@ -16,7 +16,6 @@ Both print Markdown and write ``summary-17.json`` into each sweep folder.
 from __future__ import annotations
 
 import argparse
-import csv
 import json
 import math
 import sys
@@ -28,12 +27,14 @@ PAPER = "paper"  # the condition label of the paper's point in claim-map.toml
 
 
 def read(out: str | Path) -> dict[str, dict[str, dict]]:
-    """setting -> placement -> row."""
-    with open(Path(out) / "results.csv", newline="") as fh:
-        rows = list(csv.DictReader(fh))
+    """setting -> placement -> metrics, from the per-run files ``OUT/runs/*.json`` (so a sweep
+    stopped early counts the placements it finished for every setting)."""
     by: dict[str, dict[str, dict]] = {}
-    for r in rows:
-        by.setdefault(r["setting"], {})[r["param:obstacles.0.centre"]] = r
+    for f in sorted((Path(out) / "runs").glob("*.json")):
+        rec = json.loads(f.read_text())
+        m = dict(rec.get("metrics") or {})
+        m.setdefault("status", "error" if rec.get("error") else "")
+        by.setdefault(rec["setting"], {})[json.dumps(rec["params"].get("obstacles.0.centre"))] = m
     return by
 
 
