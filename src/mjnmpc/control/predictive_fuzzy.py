@@ -23,9 +23,13 @@ changes what it was found to get wrong on this arm (README, "Fixed vs fuzzy weig
    constraint set, with the lead's feasibility restoration in `NmpcController`). The fixed
    weights it is compared with get the same layer.
 
-``boundary_base`` and ``near_R`` were chosen on the training placements of
-``sweeps/tuner-train.toml`` (seed 2) and judged on ``sweeps/tuner-heldout.toml`` (seed 3); their
-defaults here are the chosen values.
+``boundary_base`` was chosen on the training placements of ``sweeps/tuner-train.toml`` (seed 2;
+0.1 m against 0.2 m, ``near_R`` = 0.8) and judged on ``sweeps/tuner-heldout.toml`` (seed 3); the
+defaults here are the chosen values. What the judgement found (README, #17): with the 1 cm
+safety layer this tuner never touches and beats fixed R = 0.8 in every held-out placement, but
+fixed R = 0 under the same layer -- the constraint alone doing the avoiding -- tracks better in
+the median and in most placements: Section V's promise is kept by the hard constraint, and an
+obstacle weight only costs tracking where the constraint already keeps the arm clear.
 
 Use: ``controller.kind = "mjnmpc.control.predictive_fuzzy:PredictiveFuzzyNmpcController"``.
 """
