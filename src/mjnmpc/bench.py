@@ -226,8 +226,8 @@ def _horizon_cell(n_p: int, n_c: int, quick: bool, duration: float | None = None
     samples = [by_sample[k] for k in sorted(by_sample)]
     pb = samples[0][0][0]
     base = replace(pb.config, tol=1e-8, max_iter=3000)  # the baselines' own default tolerance
-    cap = 10.0 if quick else 30.0  # [s] IPOPT's wall time a solve
-    budget = 2.0 if quick else 20.0  # [s] per baseline and cell
+    cap = 10.0 if quick else 20.0  # [s] IPOPT's wall time a solve
+    budget = 2.0 if quick else 8.0  # [s] per baseline and cell
     ipopt, fatrop, build_s = _baselines(pb, base, cap)
     times = {"ours": [], "ipopt": [], "fatrop": []}
     gaps = {"ipopt": [], "fatrop": []}
@@ -314,8 +314,13 @@ def plot_horizon(horizon: dict, path) -> None:
         for key, name, style in (("solve_ms", "ours (condensed SQP)", "o-"),
                                  ("ipopt_ms", "CasADi + IPOPT", "s--"),
                                  ("fatrop_ms", "CasADi + fatrop", "^:")):
-            ax.plot(nps, [horizon[f"Np={a},Nc={pick(a)}"][key]["median"] for a in nps], style,
-                    label=name)
+            ys = [horizon[f"Np={a},Nc={pick(a)}"][key]["median"] for a in nps]
+            ax.plot(nps, ys, style, label=name)
+            if key == "ipopt_ms":  # a capped IPOPT median is a lower bound
+                for a, y in zip(nps, ys):
+                    if horizon[f"Np={a},Nc={pick(a)}"].get("speedup_is_lower_bound"):
+                        ax.annotate("capped: ≥", (a, y), textcoords="offset points",
+                                    xytext=(-38, 4), fontsize=7)
         ax.set_yscale("log")
         ax.set_xscale("log", base=2)
         ax.set_xticks(list(HORIZON_NP), [str(a) for a in HORIZON_NP])
