@@ -75,7 +75,7 @@ SMALL = 12
 # the 7-joint arm at Nc = 5 (35) and the paper arm at Nc = Np = 16. csqp.c's work arrays are on
 # the stack, sized at compile time (-DMJNMPC_MAXN, `_c_maxn`): SMALL up to SMALL variables (the
 # paper's shape: the same build as before, to the bit), else the problem's own n -- at most
-# about 6 n^2 doubles, 197 kB at n = 64. Larger problems keep the Python loop with DAQP.
+# 139 kB of stack at n = 64 (gcc -fstack-usage). Larger problems keep the Python loop with DAQP.
 C_LOOP_MAXN = 64
 # Above this many instructions the step's forward sensitivities are built from a called ODE
 # derivative instead of one expansion (`_rk4_fwd_called`). The paper's arm (10 951) stays
