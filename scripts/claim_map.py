@@ -200,10 +200,12 @@ def _plot_frontier(out, path):
             c = "tab:green" if s.startswith("tuner") else "tab:orange" if "fuzzy" in s else "tab:blue"
             ax.scatter(x["contact_runs"], x["rms_median_mm"], marker=mk, color=c,
                        facecolors="none" if part == "train" else c)
-            ax.annotate(s, (x["contact_runs"], x["rms_median_mm"]), fontsize=7,
-                        xytext=(4, 2), textcoords="offset points")
+            ax.annotate(f"{s} ({'train' if part == 'train' else 'held-out'})",
+                        (x["contact_runs"], x["rms_median_mm"]), fontsize=7,
+                        xytext=(6, 9 if part == "train" else -9), textcoords="offset points")
     ax.set_xlabel("runs with a contact (of ~100)")
     ax.set_ylabel("median RMS tracking error [mm]")
+    ax.set_yscale("log")
     ax.set_title("RMS vs contacts: training (open) and held-out (filled) placements")
     ax.grid(alpha=0.3)
     fig.tight_layout()
