@@ -288,8 +288,9 @@ def _horizon_section(quick: bool, say=lambda msg: None, cells=None,
     """``horizon["Np=<a>,Nc=<b>"]`` for every cell of `horizon_cells` (or ``cells``; see
     `_horizon_cell`)."""
     out = {}
-    if cells is None:  # --quick: the short horizons only (Np = 40's IPOPT build alone is ~1 min)
-        cells = [c for c in horizon_cells() if not quick or c[0] <= 10]
+    if cells is None:  # --quick: Np = 5 only (Nc = 1: the small layout, Nc = 5: the stage one);
+        # Np <= 10 took 135 s of a 6.5 min --quick under load, Np = 40's IPOPT build ~1 min
+        cells = [c for c in horizon_cells() if not quick or c[0] <= 5]
     for n_p, n_c in cells:
         say(f"horizon Np={n_p}, Nc={n_c}")
         t0 = time.perf_counter()
