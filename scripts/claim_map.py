@@ -30,7 +30,8 @@ def read(out: str | Path) -> dict[str, dict[str, dict]]:
     """setting -> placement -> metrics, from the per-run files ``OUT/runs/*.json`` (so a sweep
     stopped early counts the placements it finished for every setting)."""
     by: dict[str, dict[str, dict]] = {}
-    for f in sorted((Path(out) / "runs").glob("*.json")):
+    # in the spec's order of settings (the run id ends in -s<index>)
+    for f in sorted((Path(out) / "runs").glob("*.json"), key=lambda f: (int(f.stem.rsplit("-s", 1)[1]), f.stem)):
         rec = json.loads(f.read_text())
         m = dict(rec.get("metrics") or {})
         m.setdefault("status", "error" if rec.get("error") else "")
@@ -134,7 +135,8 @@ def _plot_map(result, path):
     ax[1].legend(loc="lower right")
     for a in ax:
         a.grid(axis="x", alpha=0.3)
-    fig.suptitle(f"Where the paper's fuzzy tuner pays off: {n[0]} placements per cell, paired")
+    span = f"{min(n)}" if min(n) == max(n) else f"{min(n)}–{max(n)}"
+    fig.suptitle(f"Where the paper's fuzzy tuner pays off: {span} placements per cell, paired (claim-map)")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
