@@ -11,13 +11,14 @@ from mjnmpc.model import ArmModel
 pytestmark = pytest.mark.skipif(not available(), reason="CasADi without the fatrop plugin")
 
 
-@pytest.mark.parametrize("Nc", [1, 3])
+@pytest.mark.parametrize("Nc", [1, 4])
 def test_fatrop_reaches_the_condensed_sqps_optimum(Nc):
-    """Np = 5, two obstacles, paper weights; Nc = 1 and Nc = 3 (the held moves of Eq. 9 as the
+    """Np = 5, two obstacles, paper weights; Nc = 1 and Nc = 4 (the held moves of Eq. 9 as the
     carried last move). The NLP is non-convex: from a zero start the two can reach different
     local optima, so fatrop (tol 1e-8) starts from the SQP's solution (tol 1e-6) and must
     stay at it -- the same cost to 1e-6 (relative) -- i.e. the SQP's optimum is a KKT point of
-    fatrop's multiple-shooting NLP too, and fatrop's cost is the shared predictor's."""
+    fatrop's multiple-shooting NLP too, and fatrop's cost is the shared predictor's. (The two
+    shapes are those test_csqp compiles already: no compile of its own.)"""
     am = ArmModel()
     cfg = NmpcConfig(Nc=Nc)
     ours = NmpcProblem(am, cfg, 2)
