@@ -7,11 +7,16 @@ import sys
 
 
 def test_bench_quick_json_has_every_key():
-    p = subprocess.run([sys.executable, "-m", "mjnmpc.cli", "bench", "--quick", "--json"],
+    """The CLI end to end on the sections that share the replay code (paper, arm7), the build
+    times and the render: every key. paper_fuzzy and extended are the same code on other
+    settings; horizon and scale have tests of their own (below, tests/test_bench_scale.py)."""
+    p = subprocess.run([sys.executable, "-m", "mjnmpc.cli", "bench", "--quick", "--json",
+                        "--only", "paper,arm7,build,render"],
                        capture_output=True, text=True, timeout=900)
     assert p.returncode == 0, p.stderr[-2000:]
     b = json.loads(p.stdout)
-    for section in ("paper", "paper_fuzzy", "extended", "arm7"):
+    assert "horizon" not in b and "scale" not in b and "extended" not in b
+    for section in ("paper", "arm7"):
         s = b[section]
         for key in ("solve_ms", "ipopt_ms"):
             assert {"median", "p95", "max"} <= set(s[key]) and s[key]["median"] > 0
@@ -25,6 +30,14 @@ def test_bench_quick_json_has_every_key():
     assert set(b["closed_loop"]["share"]) == {"solver", "controller_glue", "mujoco", "loop_glue"}
     assert b["build_s"]["cold"] > b["build_s"]["warm"] > 0 and b["build_s"]["warm_cache_hit"]
     assert "fps" in b["render"]
+
+
+def test_bench_only_names_the_allowed_sections():
+    """An unknown section is one line naming the field and the allowed names."""
+    p = subprocess.run([sys.executable, "-m", "mjnmpc.cli", "bench", "--only", "paper,nope"],
+                       capture_output=True, text=True, timeout=120)
+    lines = (p.stdout + p.stderr).strip().splitlines()
+    assert p.returncode == 2 and len(lines) == 1 and "--only" in lines[0] and "scale" in lines[0]
 
 
 def test_bench_horizon_cell_has_every_key(tmp_path):

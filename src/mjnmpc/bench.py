@@ -25,7 +25,7 @@ import time
 
 import numpy as np
 
-__all__ = ["run_benchmark", "format_table"]
+__all__ = ["run_benchmark", "format_table", "SECTIONS"]
 
 PAPER = ("paper-workspace", "paper-on-path")
 EXTENDED_SETS = ["controller.period=0.1", "controller.Np=20", "controller.Nc=20"]
@@ -384,9 +384,19 @@ def _render_fps(duration: float) -> dict:
             "note": "end to end: replay, rasterise, read back, H.264 encode"}
 
 
-def run_benchmark(quick: bool = False, progress=None) -> dict:
-    """Every figure of the benchmark as one dict (see module doc)."""
+SECTIONS = ("paper", "paper_fuzzy", "extended", "arm7", "horizon", "scale", "build", "render")
+
+
+def run_benchmark(quick: bool = False, progress=None, only=None) -> dict:
+    """Every figure of the benchmark as one dict (see module doc); ``only``: a subset of
+    `SECTIONS` (``paper`` includes the closed-loop throughput, ``build`` the build times)."""
     say = progress or (lambda msg: None)
+    want = set(SECTIONS if only is None else only)
+    unknown = want - set(SECTIONS)
+    if unknown:
+        from mjnmpc.errors import ConfigError
+
+        raise ConfigError("--only", ",".join(sorted(unknown)), f"names from {list(SECTIONS)}")
     out: dict = {"machine": {"cpus": os.cpu_count(), "python": sys.version.split()[0]}}
     with contextlib.suppress(Exception):
         import platform
@@ -398,80 +408,96 @@ def run_benchmark(quick: bool = False, progress=None) -> dict:
     out["machine"]["casadi"], out["machine"]["mujoco"] = casadi.__version__, mujoco.__version__
     sets_short = ["duration=20.0"] if quick else []
 
-    say("paper configuration, fixed weights (Np=5, Nc=1, T=0.5 s)")
-    res, recs = _closed_loop(PAPER, sets_short)
-    out["paper"] = _solver_section(res, recs, 4 if quick else 1)
-    out["closed_loop"] = {"scenario": PAPER[0], "realtime_factor": res[0].metrics["realtime_factor"],
-                          "sim_time_s": res[0].metrics["sim_time_s"],
-                          "wall_time_s": res[0].metrics["wall_time_s"],
-                          "share": {k: v / res[0].metrics["wall_time_s"]
-                                    for k, v in res[0].metrics["wall_time_split_s"].items()}}
+    if "paper" in want:
+        say("paper configuration, fixed weights (Np=5, Nc=1, T=0.5 s)")
+        res, recs = _closed_loop(PAPER, sets_short)
+        out["paper"] = _solver_section(res, recs, 4 if quick else 1)
+        out["closed_loop"] = {"scenario": PAPER[0],
+                              "realtime_factor": res[0].metrics["realtime_factor"],
+                              "sim_time_s": res[0].metrics["sim_time_s"],
+                              "wall_time_s": res[0].metrics["wall_time_s"],
+                              "share": {k: v / res[0].metrics["wall_time_s"]
+                                        for k, v in res[0].metrics["wall_time_split_s"].items()}}
 
-    say("paper configuration, fuzzy weights")
-    res, recs = _closed_loop(PAPER, sets_short, controller="fuzzy")
-    out["paper_fuzzy"] = _solver_section(res, recs, 4 if quick else 1)
+    if "paper_fuzzy" in want:
+        say("paper configuration, fuzzy weights")
+        res, recs = _closed_loop(PAPER, sets_short, controller="fuzzy")
+        out["paper_fuzzy"] = _solver_section(res, recs, 4 if quick else 1)
 
-    say("extended configuration (Np=Nc=20, T=0.1 s, RK4 second-order model)")
-    res, recs = _closed_loop(PAPER[:1], EXTENDED_SETS + (["duration=10.0"] if quick else []))
-    out["extended"] = _solver_section(res, recs, 20 if quick else 5)
-    out["extended"]["ipopt_every_nth_sample"] = 20 if quick else 5
+    if "extended" in want:
+        say("extended configuration (Np=Nc=20, T=0.1 s, RK4 second-order model)")
+        res, recs = _closed_loop(PAPER[:1], EXTENDED_SETS + (["duration=10.0"] if quick else []))
+        out["extended"] = _solver_section(res, recs, 20 if quick else 5)
+        out["extended"]["ipopt_every_nth_sample"] = 20 if quick else 5
 
-    say("7-DOF arm (arm7-workcell: Np=5, Nc=1, T=0.5 s, the derived MJCF twin)")
-    res, recs = _closed_loop(ARM7, ["duration=10.0"] if quick else [])
-    out["arm7"] = _solver_section(res, recs, 4 if quick else 1)
+    if "arm7" in want:
+        say("7-DOF arm (arm7-workcell: Np=5, Nc=1, T=0.5 s, the derived MJCF twin)")
+        res, recs = _closed_loop(ARM7, ["duration=10.0"] if quick else [])
+        out["arm7"] = _solver_section(res, recs, 4 if quick else 1)
 
-    say("horizon: Np x Nc, ours vs IPOPT vs fatrop on the same instances")
-    out["horizon"] = _horizon_section(quick, say)
+    if "horizon" in want:
+        say("horizon: Np x Nc, ours vs IPOPT vs fatrop on the same instances")
+        out["horizon"] = _horizon_section(quick, say)
 
-    say("scale: N spheres behind the arm (fresh processes, cold and warm builds)")
-    from mjnmpc.bench_scale import scale_section
+    if "scale" in want:
+        say("scale: N spheres behind the arm (fresh processes, cold and warm builds)")
+        from mjnmpc.bench_scale import scale_section
 
-    out["scale"] = scale_section(quick, say)
+        out["scale"] = scale_section(quick, say)
 
-    say("solver build time (fresh processes, empty then warm cache)")
-    out["build_s"] = _build_times({})
-    out["build_s"]["extended"] = _build_times({"period": 0.1, "Np": 20, "Nc": 20})
+    if "build" in want:
+        say("solver build time (fresh processes, empty then warm cache)")
+        out["build_s"] = _build_times({})
+        out["build_s"]["extended"] = _build_times({"period": 0.1, "Np": 20, "Nc": 20})
 
-    say("render throughput")
-    out["render"] = _render_fps(4.0 if quick else 20.0)
+    if "render" in want:
+        say("render throughput")
+        out["render"] = _render_fps(4.0 if quick else 20.0)
     out["memory"] = {"peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
                      "peak_child_rss_mb": resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024}
     return out
 
 
 def format_table(b: dict) -> str:
-    rows = [f"machine: {b['machine']}", "",
-            f"{'[ms a sample]':<14} {'in the closed loop':^33} | {'replayed side by side, same instances':^63}".rstrip(),
-            f"{'configuration':<14} {'ours median':>11} {'p95':>7} {'max':>7} {'iters':>5} |"
-            f" {'ours median':>11} {'IPOPT median':>12} {'p95':>8} {'max':>8} {'speedup':>8} {'same opt':>9}"]
-    for key in ("paper", "paper_fuzzy", "extended", "arm7"):
+    rows = [f"machine: {b['machine']}", ""]
+    solver_keys = [k for k in ("paper", "paper_fuzzy", "extended", "arm7") if k in b]
+    if solver_keys:
+        rows += [f"{'[ms a sample]':<14} {'in the closed loop':^33} | {'replayed side by side, same instances':^63}".rstrip(),
+                 f"{'configuration':<14} {'ours median':>11} {'p95':>7} {'max':>7} {'iters':>5} |"
+                 f" {'ours median':>11} {'IPOPT median':>12} {'p95':>8} {'max':>8} {'speedup':>8} {'same opt':>9}"]
+    for key in solver_keys:
         s = b[key]
         o, i, r = s["solve_ms"], s["ipopt_ms"], s["replay_ms"]
         rows.append(f"{key:<14} {o['median']:>11.3f} {o['p95']:>7.2f} {o['max']:>7.2f} "
                     f"{s['iterations']['median']:>5.0f} | {r['median']:>11.3f} {i['median']:>12.2f} "
                     f"{i['p95']:>8.2f} {i['max']:>8.2f} {s['speedup']:>7.0f}x "
                     f"{100 * s['same_optimum']['share_within_1e-5']:>8.1f}%")
-    pf = b["paper_fuzzy"]["per_nlp_solve"]
-    rows.append(f"{'  fuzzy, per NLP solve':<22} ours median {pf['ours_ms']['median']:.3f} ms, IPOPT "
-                f"{pf['ipopt_ms']['median']:.2f} ms: {pf['speedup']:.0f}x ({pf['ours_ms']['n']} solves)")
-    rows.append("  IPOPT's replayed median over our closed-loop median (caches cold after MuJoCo): "
-                + ", ".join(f"{k} {b[k]['speedup_vs_closed_loop_times']:.0f}x"
-                            for k in ("paper", "paper_fuzzy", "extended", "arm7")))
-    cl = b["closed_loop"]
-    share = ", ".join(f"{k} {100 * v:.0f} %" for k, v in cl["share"].items())
-    bs = b["build_s"]
-    r = b["render"]
-    rows += ["",
-             f"closed loop {cl['scenario']}: {cl['realtime_factor']:.0f}x real time "
-             f"({cl['sim_time_s']:.0f} s in {cl['wall_time_s']:.2f} s; {share})",
-             f"solver build: cold {bs['cold']:.2f} s, warm {bs['warm']:.2f} s (paper); "
-             f"cold {bs['extended']['cold']:.2f} s, warm {bs['extended']['warm']:.2f} s (extended)",
-             "render: " + (f"{r['fps']:.0f} frames/s at 640x480 ({r['backend']}, {r['note']})"
-                           if r.get("fps") else f"skipped ({r.get('skipped')})"),
-             f"memory: peak RSS {b['memory']['peak_rss_mb']:.0f} MB (children "
-             f"{b['memory']['peak_child_rss_mb']:.0f} MB)",
-             "same opt: share of the replayed instances where our optimum's cost is within 1e-5 "
-             "(relative) of IPOPT's; the rest are other local optima of a non-convex NLP"]
+    if "paper_fuzzy" in b:
+        pf = b["paper_fuzzy"]["per_nlp_solve"]
+        rows.append(f"{'  fuzzy, per NLP solve':<22} ours median {pf['ours_ms']['median']:.3f} ms, IPOPT "
+                    f"{pf['ipopt_ms']['median']:.2f} ms: {pf['speedup']:.0f}x ({pf['ours_ms']['n']} solves)")
+    if solver_keys:
+        rows.append("  IPOPT's replayed median over our closed-loop median (caches cold after MuJoCo): "
+                    + ", ".join(f"{k} {b[k]['speedup_vs_closed_loop_times']:.0f}x" for k in solver_keys))
+    rows.append("")
+    if "closed_loop" in b:
+        cl = b["closed_loop"]
+        share = ", ".join(f"{k} {100 * v:.0f} %" for k, v in cl["share"].items())
+        rows.append(f"closed loop {cl['scenario']}: {cl['realtime_factor']:.0f}x real time "
+                    f"({cl['sim_time_s']:.0f} s in {cl['wall_time_s']:.2f} s; {share})")
+    if "build_s" in b:
+        bs = b["build_s"]
+        rows.append(f"solver build: cold {bs['cold']:.2f} s, warm {bs['warm']:.2f} s (paper); "
+                    f"cold {bs['extended']['cold']:.2f} s, warm {bs['extended']['warm']:.2f} s (extended)")
+    if "render" in b:
+        r = b["render"]
+        rows.append("render: " + (f"{r['fps']:.0f} frames/s at 640x480 ({r['backend']}, {r['note']})"
+                                  if r.get("fps") else f"skipped ({r.get('skipped')})"))
+    rows.append(f"memory: peak RSS {b['memory']['peak_rss_mb']:.0f} MB (children "
+                f"{b['memory']['peak_child_rss_mb']:.0f} MB)")
+    if solver_keys:
+        rows.append("same opt: share of the replayed instances where our optimum's cost is within 1e-5 "
+                    "(relative) of IPOPT's; the rest are other local optima of a non-convex NLP")
     if "horizon" in b:
         rows += ["", f"{'horizon [ms]':<16} {'n':>4} {'loop':>6} {'ours':>9} {'IPOPT':>9} {'fatrop':>9}"
                  f" {'vs IPOPT':>9} {'vs fatrop':>9} {'replayed':>9}"]

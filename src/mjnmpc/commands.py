@@ -255,7 +255,8 @@ def _cmd_bench(args) -> int:
         sys.stderr.write(f"bench: {msg}\n")
         sys.stderr.flush()
 
-    b = run_benchmark(quick=args.quick, progress=say)
+    only = None if args.only is None else [x.strip() for x in args.only.split(",") if x.strip()]
+    b = run_benchmark(quick=args.quick, progress=say, only=only)
     print(json.dumps(b, indent=2) if args.json else format_table(b))
     return 0
 
@@ -376,7 +377,10 @@ def register(sub) -> None:
     p = sub.add_parser("bench", help="solver speed vs IPOPT, closed-loop throughput, build time, "
                                      "render fps")
     p.add_argument("--json", action="store_true", help="print one JSON object")
-    p.add_argument("--quick", action="store_true", help="shorter runs (a smoke test, ~1 min)")
+    p.add_argument("--quick", action="store_true", help="shorter runs (a smoke test, < 2 min)")
+    p.add_argument("--only", metavar="SECTIONS", default=None,
+                   help="comma-separated sections: paper, paper_fuzzy, extended, arm7, horizon, "
+                        "scale, build, render (default: all)")
     p.set_defaults(func=_cmd_bench)
 
     p = sub.add_parser("sweep", help="run a scenario sweep on a process pool or a Dask cluster")
