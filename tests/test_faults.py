@@ -223,20 +223,23 @@ def test_signal_mid_run_leaves_a_consistent_log(tmp_path, sig):
 
 
 @pytest.mark.xfail(strict=True, reason="sim.py signal handling: lead (a second SIGINT while "
-                   "simulate() packs the log raises RunInterrupted: nothing is written)")
+                   "simulate() ends the loop and packs the log raises RunInterrupted: nothing "
+                   "is written)")
 def test_double_sigint_still_writes_the_files(tmp_path):
-    """A second Ctrl-C within ~20 ms of the first (it lands while the files are written): the
-    files are still complete and consistent."""
-    out = tmp_path / "o"
-    p = _start(["run", "paper-workspace", "--set", "duration=600.0", *FAST], out)
-    assert p.stdout.readline().startswith("paper-workspace")
-    time.sleep(1.5)
-    p.send_signal(signal.SIGINT)
-    time.sleep(0.02)
-    p.send_signal(signal.SIGINT)
-    rc, _, err = _finish(p)
-    assert rc == 130 and "Traceback" not in err, err
-    assert assert_consistent_or_absent(out) == "interrupted"
+    """A second Ctrl-C 0 to 40 ms after the first (while the loop ends, the log is packed, the
+    files are written): every time the files are complete and consistent. Several gaps, so
+    that one of them lands in each phase."""
+    for i, gap in enumerate((0.0, 0.005, 0.01, 0.02, 0.04)):
+        out = tmp_path / f"o{i}"
+        p = _start(["run", "paper-workspace", "--set", "duration=600.0", *FAST], out)
+        assert p.stdout.readline().startswith("paper-workspace")
+        time.sleep(1.0)
+        p.send_signal(signal.SIGINT)
+        time.sleep(gap)
+        p.send_signal(signal.SIGINT)
+        rc, _, err = _finish(p)
+        assert rc == 130 and "Traceback" not in err, (gap, err)
+        assert assert_consistent_or_absent(out) == "interrupted", gap
 
 
 def test_sigint_mid_write_completes_the_files(tmp_path, capsys, monkeypatch):
