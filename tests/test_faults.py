@@ -390,3 +390,14 @@ def test_rerun_after_a_crashed_record_retries_it(reference, tmp_path):
     s = run_sweep(load_sweep(spec_path), out, executor=_InProcess())
     assert s["ran"] == 1 and _table(out) == table
 
+
+
+def test_plot_to_a_read_only_location(mounts, tmp_path, capsys):
+    """plot --out on a read-only filesystem: one line, before any figure is drawn."""
+    ro = mounts("ro", "ro,size=1m")
+    out = tmp_path / "run"
+    assert _cli(["run", "free", "--set", "duration=0.5", *FAST, "--out", str(out)]) == 0
+    capsys.readouterr()
+    assert _cli(["plot", str(out), "--out", str(ro / "figs")]) == 2
+    lines = _errors(capsys)
+    assert len(lines) == 1 and lines[0].startswith("mjnmpc: error: --out"), lines

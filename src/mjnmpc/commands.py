@@ -213,8 +213,12 @@ def _cmd_compare(args) -> int:
 
 
 def _cmd_plot(args) -> int:
-    from mjnmpc.plot import plot_log
+    from mjnmpc.output import check_writable
+    from mjnmpc.plot import load_log, plot_log
 
+    load_log(args.log_dir)  # a wrong or damaged log first, then the output location
+    check_writable(Path(args.out or args.log_dir), "--out")
+    getattr(args, "ready", lambda: None)()
     figs = plot_log(args.log_dir, args.out)
     for p in figs:
         print(f"wrote {p}")

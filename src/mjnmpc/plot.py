@@ -704,8 +704,16 @@ def plot_log(log_dir: str | Path, out_dir: str | Path | None = None) -> Figures:
         p = out / name
         if tight:
             fig.tight_layout()
-        fig.savefig(p, dpi=110)
-        plt.close(fig)
+        try:
+            fig.savefig(p, dpi=110)
+        except OSError as exc:  # a full or read-only disk: the figures so far are kept
+            from mjnmpc.errors import OutputError
+
+            raise OutputError("--out", str(out), f"a location that takes the figures (writing "
+                              f"{name} failed: {exc.strerror or type(exc).__name__}; written: "
+                              f"{', '.join(f.name for f in figures) or 'nothing'})") from None
+        finally:
+            plt.close(fig)
         figures.append(p)
 
     solids = obstacle_solids(log_dir, log)
