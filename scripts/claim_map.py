@@ -126,9 +126,13 @@ def _plot_map(result, path):
     y = np.arange(len(conds))
     ax[0].barh(y, diff, color=["tab:green" if d < 0 else "tab:red" for d in diff])
     ax[0].axvline(0, color="k", lw=0.8)
+    ax[0].set_xscale("symlog", linthresh=1.0)  # -0.3 mm and +196 mm on one axis
+    for yi, d in zip(y, diff):
+        ax[0].annotate(f"{d:+.1f}", (d, yi), xytext=(4 if d >= 0 else -4, 0), textcoords="offset points",
+                       ha="left" if d >= 0 else "right", va="center", fontsize=8)
     ax[0].set_yticks(y, conds)
     ax[0].invert_yaxis()
-    ax[0].set_xlabel("median paired RMS difference, fuzzy − best fixed [mm]\n(< 0: the paper's tuner tracks better)")
+    ax[0].set_xlabel("median paired RMS difference, fuzzy − best fixed [mm, symlog]\n(< 0: the paper's tuner tracks better)")
     ax[1].barh(y - 0.2, fz, height=0.4, label="fuzzy (Table V)", color="tab:orange")
     ax[1].barh(y + 0.2, fx, height=0.4, label="best fixed R", color="tab:blue")
     ax[1].set_xlabel("runs with a contact [%]")
