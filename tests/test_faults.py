@@ -204,8 +204,12 @@ def test_signal_at_start_up(tmp_path, sig):
     p.send_signal(sig)
     rc, stdout, err = _finish(p)
     assert rc == 130, (rc, err)
-    assert "Traceback" not in err and len(err.strip().splitlines()) == 1, err
-    assert assert_consistent_or_absent(out) in ("absent", "interrupted")
+    assert "Traceback" not in err, err
+    state = assert_consistent_or_absent(out)
+    assert state in ("absent", "interrupted")
+    if state == "absent":  # it landed in start-up: the scenario's own warnings, then one line
+        lines = [x for x in err.strip().splitlines() if not x.startswith("mjnmpc: warning:")]
+        assert len(lines) == 1 and "interrupted" in lines[0], err
 
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
@@ -222,9 +226,6 @@ def test_signal_mid_run_leaves_a_consistent_log(tmp_path, sig):
     assert assert_consistent_or_absent(out) == "interrupted"
 
 
-@pytest.mark.xfail(strict=True, reason="sim.py signal handling: lead (a second SIGINT while "
-                   "simulate() ends the loop and packs the log raises RunInterrupted: nothing "
-                   "is written)")
 def test_double_sigint_still_writes_the_files(tmp_path):
     """A second Ctrl-C 0 to 40 ms after the first (while the loop ends, the log is packed, the
     files are written): every time the files are complete and consistent. Several gaps, so

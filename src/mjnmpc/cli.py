@@ -157,19 +157,28 @@ class _HeldWarnings:
         self.held.clear()
 
 
-def _term_as_interrupt() -> None:
-    """SIGTERM ends a command as Ctrl-C does (one line, exit 130, what is complete is kept),
-    in every phase: Python's default would kill the process without a word. The run loop
-    installs its own handler for its duration (`mjnmpc.sim.simulate`)."""
+def _term_as_interrupt() -> dict:
+    """Ctrl-C and SIGTERM end a command once: the first stops it (one line, exit 130, what is
+    complete is kept), later ones are ignored, so a second Ctrl-C cannot break the writing of
+    what the first one kept. SIGTERM behaves as Ctrl-C in every phase (Python's default would
+    kill the process without a word). The run loop installs its own SIGTERM handler for its
+    duration (`mjnmpc.sim.simulate`), with the same once-only rule."""
     import signal
 
-    def on_term(signum, frame):
-        raise KeyboardInterrupt
+    fired = []
 
+    def once(signum, frame):
+        if not fired:
+            fired.append(signum)
+            raise KeyboardInterrupt
+
+    old = {}
     try:
-        signal.signal(signal.SIGTERM, on_term)
+        for sig in (signal.SIGTERM, signal.SIGINT):
+            old[sig] = signal.signal(sig, once)
     except ValueError:  # not the main thread (main() called from a thread)
         pass
+    return old  # main() puts them back when the command ends (an in-process caller's)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -184,7 +193,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     held = _HeldWarnings()
     args.ready = held.release  # a command calls it once its input is checked
-    _term_as_interrupt()
+    previous = _term_as_interrupt()
     try:
         with warnings.catch_warnings():
             warnings.showwarning = held.show
@@ -208,6 +217,16 @@ def main(argv: list[str] | None = None) -> int:
 
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
+    finally:
+        # an in-process caller (argv given: a test, a program) gets its handlers back; the
+        # command-line process keeps the once-only rule until it exits, or a second Ctrl-C
+        # after main() returned would kill it by the signal, without a word
+        import signal
+
+        for sig, handler in previous.items():
+            # the command-line process ignores them from here: Python's finalization resets
+            # handlers it set, so a late Ctrl-C would kill it by the signal (exit -2, not 130)
+            signal.signal(sig, handler if argv is not None else signal.SIG_IGN)
 
 
 if __name__ == "__main__":

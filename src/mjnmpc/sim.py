@@ -117,8 +117,12 @@ def simulate(scenario: Scenario, controller: Controller | None = None, *,
         progress: Optional callable ``(t, duration)`` called after every sample.
         max_failure_rate: Share of failed solves that ends the run.
     """
-    def on_term(signum, frame):
-        raise _Interrupt()
+    fired = []
+
+    def on_term(signum, frame):  # once: a second signal must not break the log being packed
+        if not fired:
+            fired.append(signum)
+            raise _Interrupt()
 
     try:
         old = signal.signal(signal.SIGTERM, on_term)
