@@ -14,10 +14,16 @@ import numpy as np
 
 from mjnmpc.errors import ConfigError
 
-__all__ = ["ArmParams", "MotorParams", "PAPER_ARM", "N_JOINTS", "FUZZY_BOUNDARY"]
+__all__ = ["ArmParams", "MotorParams", "PAPER_ARM", "N_JOINTS", "FUZZY_BOUNDARY", "PLANT_TIMESTEP"]
 
 N_JOINTS = 4
 FUZZY_BOUNDARY = 0.2  # [m] Section V: the boundary region around obstacles (metrics, plots, video)
+# [s] MuJoCo's RK4 step, chosen by measurement (#15; `mjnmpc validate`'s timestep row): with the
+# paper's motors (mechanical time constant 3.3 s; 0.1 s at the smallest J_m the sweeps use, where
+# RK4 is stable up to ~0.28 s) collision-free closed loops agree with a 1 ms step to 1 nm, and run
+# ~6x faster. The clearance is checked once a step: every 0.4-1.8 mm of link travel at the
+# paper's speeds (0.04-0.18 mm at 1 ms); set plant.timestep = 0.001 where that matters.
+PLANT_TIMESTEP = 0.01
 
 
 def _vec(name: str, value: Sequence[float], *, positive: bool = False,

@@ -57,7 +57,7 @@ from mujoco import rollout
 
 from mjnmpc.errors import ConfigError, first_line
 from mjnmpc.obstacles import SphereObstacle
-from mjnmpc.params import PAPER_ARM, ArmParams
+from mjnmpc.params import PAPER_ARM, PLANT_TIMESTEP, ArmParams
 from mjnmpc.robot import RobotDescription, paper_robot
 from mjnmpc.types import Measurement
 
@@ -79,7 +79,7 @@ def _robot(robot, mjcf_path=None):
 
 
 def build_model(robot: RobotDescription | ArmParams = PAPER_ARM,
-                obstacles: Sequence[SphereObstacle] = (), *, timestep: float = 1e-3,
+                obstacles: Sequence[SphereObstacle] = (), *, timestep: float = PLANT_TIMESTEP,
                 mjcf_path: str | Path | None = None, extra_geoms=None,
                 shapes=()) -> mujoco.MjModel:
     """Compile the scene (see `build_spec`), with the robot's plant options applied."""
@@ -91,7 +91,7 @@ def build_model(robot: RobotDescription | ArmParams = PAPER_ARM,
 
 
 def build_spec(robot: RobotDescription | ArmParams = PAPER_ARM,
-               obstacles: Sequence[SphereObstacle] = (), *, timestep: float = 1e-3,
+               obstacles: Sequence[SphereObstacle] = (), *, timestep: float = PLANT_TIMESTEP,
                mjcf_path: str | Path | None = None, extra_geoms=None, shapes=(),
                keep: tuple[Sequence[int], Sequence[int]] | None = None) -> mujoco.MjSpec:
     """The robot's scene with ``obstacles`` as mocap spheres and one distance sensor per
@@ -244,7 +244,7 @@ class Plant:
     """
 
     def __init__(self, robot: RobotDescription | ArmParams = PAPER_ARM,
-                 obstacles: Sequence[SphereObstacle] = (), *, timestep: float = 1e-3,
+                 obstacles: Sequence[SphereObstacle] = (), *, timestep: float = PLANT_TIMESTEP,
                  mjcf_path: str | Path | None = None, extra_geoms=None, shapes=(),
                  cull: bool = True) -> None:
         if not (np.isfinite(timestep) and timestep > 0):

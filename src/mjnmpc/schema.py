@@ -47,6 +47,7 @@ from mjnmpc.control.fuzzy_nmpc import FUZZY_UPDATES
 from mjnmpc.control.problem import SOLVERS
 from mjnmpc.errors import ConfigError, unknown_key
 from mjnmpc.model.predictors import PREDICTORS
+from mjnmpc.params import PLANT_TIMESTEP
 from mjnmpc.robot import DEFAULT_SITE, bundled_robots
 from mjnmpc.shapes import MAX_EXTENT as SHAPE_EXTENT
 
@@ -210,7 +211,7 @@ class PlantTable(Table):
     """``[plant]``: the simulated plant's options."""
 
     timestep: Annotated[Number, Field(ge=MIN_TIMESTEP, le=MAX_TIMESTEP)] = F(
-        1e-3, f"a number in [{MIN_TIMESTEP:g}, {MAX_TIMESTEP:g}] [s]")
+        PLANT_TIMESTEP, f"a number in [{MIN_TIMESTEP:g}, {MAX_TIMESTEP:g}] [s]")
     viscous_friction: _list(Annotated[NonNegative, Field(le=MAX_FRICTION)],
                             max_length=MAX_JOINTS) | None = F(
         None, f"a list of numbers in [0, {MAX_FRICTION:g}], one per joint: D_v [N m s/rad]")
