@@ -125,7 +125,10 @@ def test_shapes_are_drawn_where_they_are(workcell):
         for s in solids.values():
             assert MplPath(s.outline(view)).contains_point(view.project(s.centre))
     box = solids["box"]
-    np.testing.assert_allclose(box.vertices.mean(0), [0.41, 0.08, 0.29], atol=1e-9)
+    from mjnmpc.scenario import load_scenario
+
+    pos = next(o["pos"] for o in load_scenario("workcell").raw["obstacles"] if "box" in o)
+    np.testing.assert_allclose(box.vertices.mean(0), pos, atol=1e-9)  # the scenario's box
     d = 0.035 * np.sqrt(2)  # half size 35 mm, 45 deg about z
     np.testing.assert_allclose(np.ptp(box.vertices, axis=0), [2 * d, 2 * d, 0.07], atol=1e-6)
 
