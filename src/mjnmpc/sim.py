@@ -228,7 +228,9 @@ def _simulate(scenario, controller, progress, max_failure_rate) -> RunResult:
             collision_steps += int(np.sum(clear <= 0))
             i_min = int(np.argmin(clear))
             if clear[i_min] < min_clear:  # the first physics step at the run's minimum
-                min_clear, min_clear_t = float(clear[i_min]), float(r["t"][i_min])
+                # on the sample clock (k T + i dt; MuJoCo's time accumulates rounding)
+                min_clear = float(clear[i_min])
+                min_clear_t = round(float(rec["t"][k]) + i_min * plant.timestep, 9)
             rec["clearance"][k] = clear[i_min]
             rows = slice(k * n_per, (k + 1) * n_per)
             fine["t_fine"][rows] = r["t"][fine_at]
