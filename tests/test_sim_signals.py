@@ -58,3 +58,26 @@ def test_sigint_mid_run_keeps_a_consistent_log(tmp_path):
         assert len(log[key]) == n, key
     per = len(log["t_fine"]) / n
     assert per == 50 and len(log["q_fine"]) == len(log["clearance_fine"]) == len(log["t_fine"])
+
+
+def test_a_mujoco_warning_fails_the_run(monkeypatch):
+    """A MuJoCo warning during a hold (an unstable simulation MuJoCo reset, a full contact
+    buffer) ends the run with status failed, its log consistent up to that sample."""
+    from mjnmpc.plant import Plant
+    from mjnmpc.scenario import load_scenario
+    from mjnmpc.sim import simulate
+
+    real = Plant.hold
+    calls = []
+
+    def hold(self, v, n):
+        r = real(self, v, n)
+        calls.append(1)
+        if len(calls) == 5:
+            r["warnings"] = 1  # as MuJoCo reports a reset of a diverging state
+        return r
+
+    monkeypatch.setattr(Plant, "hold", hold)
+    run = simulate(load_scenario("free", ["duration=10"]))
+    assert run.status == "failed" and run.metrics["mujoco_warnings"] == 1
+    assert run.metrics["samples"] == len(run.log["t"]) == len(run.log["clearance"]) == 5
