@@ -37,6 +37,20 @@ def far_spheres(n: int, seed: int = 0) -> list[dict]:
     return [{"centre": [float(x) for x in rng.uniform(lo, hi)], "radius": 0.03} for _ in range(n)]
 
 
+def _peak_rss_mb() -> float:
+    """This process's peak resident memory [MB]: VmHWM of /proc/self/status (Linux). Not
+    getrusage's ru_maxrss, which Linux carries over an exec from the parent (a benchmark
+    process of 4 GB made every worker read 4 GB)."""
+    try:
+        with open("/proc/self/status") as fh:
+            for line in fh:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1]) / 1024
+    except OSError:
+        pass
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+
+
 def _worker(n: int, duration: float) -> dict:
     """One scene in this process: build time, closed loop, peak RSS."""
     import warnings
@@ -68,7 +82,7 @@ def _worker(n: int, duration: float) -> dict:
     return {"build_s": build, "import_and_parse_s": t_import,
             "solve_ms": {"median": m["solve_time_ms"]["median"], "max": m["solve_time_ms"]["max"]},
             "realtime_factor": m["realtime_factor"],
-            "rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+            "rss_mb": _peak_rss_mb(),
             "slots": int(ctrl.problem.n_obstacles), "slot_resolves": int(ctrl.slot_resolves),
             "slot_warnings": sum("obstacle_slots" in str(w.message) for w in caught),
             "rms_tracking_error_m": m["rms_tracking_error_m"], "status": m["status"],

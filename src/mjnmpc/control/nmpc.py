@@ -238,6 +238,10 @@ class NmpcController(Controller):
         n = self._obs.n
         if n <= self.problem.n_obstacles:  # all fit, in scene order
             return np.arange(n)
+        if states is None and self.last_slots is not None:
+            # the set checked on the last plan: the solution is checked again (_solve_params),
+            # so one distance evaluation a sample suffices where the set holds
+            return self.last_slots
         need = self._needed(self._guess_states(x0) if states is None else states, centres, radii)
         self._ensure_slots(len(need))
         return need
