@@ -12,6 +12,7 @@ import pytest
 from mjnmpc import render
 from mjnmpc.cli import main
 from mjnmpc.errors import RenderError
+from mjnmpc.params import PLANT_TIMESTEP
 from mjnmpc.scenario import load_scenario
 from mjnmpc.sim import simulate, write_outputs
 
@@ -155,7 +156,7 @@ def test_replay_uses_the_saved_plant(run_dir, recwarn):
     assert not [w for w in recwarn if issubclass(w.category, RuntimeWarning)]
     names = {m.geom(i).name for i in range(m.ngeom)}
     assert {"obstacle_0", "obstacle_1", "hand_collision"} <= names
-    assert m.nsensor == 6 and m.opt.timestep == pytest.approx(1e-3)
+    assert m.nsensor == 6 and m.opt.timestep == pytest.approx(PLANT_TIMESTEP)  # the run's own
     assert isinstance(m, mujoco.MjModel)
 
 

@@ -8,6 +8,7 @@ import math
 
 import pytest
 
+from mjnmpc.params import PLANT_TIMESTEP
 from scenario_snapshot import BASELINE, parse_case, snapshot
 
 CASES = json.loads(BASELINE.read_text())
@@ -47,4 +48,9 @@ def test_parsed_fields_are_unchanged(name):
     controller table, the arm's parameters, the robot description) is what the hand-written
     parser produced from the same dictionary."""
     case = CASES[name]
-    _same(_parser_only(snapshot(parse_case(case["input"]))), _parser_only(case["parsed"]), name)
+    parsed = _parser_only(case["parsed"])
+    if "timestep" not in case["input"].get("plant", {}):
+        # the one deliberate change since: the default plant step, 1 ms -> 10 ms (#15)
+        assert parsed["timestep"] == 1e-3, name
+        parsed["timestep"] = PLANT_TIMESTEP
+    _same(_parser_only(snapshot(parse_case(case["input"]))), parsed, name)
