@@ -7,16 +7,17 @@ import sys
 
 
 def test_bench_quick_json_has_every_key():
-    """The CLI end to end on the sections that share the replay code (paper, arm7), the build
-    times and the render: every key. paper_fuzzy and extended are the same code on other
-    settings; horizon and scale have tests of their own (below, tests/test_bench_scale.py)."""
+    """The CLI end to end on the paper section (the replay code every solver section shares)
+    and the build times: every key. paper_fuzzy, extended and arm7 are the same code on other
+    settings; horizon, scale and the render have tests of their own (below,
+    tests/test_bench_scale.py, tests/test_render.py)."""
     p = subprocess.run([sys.executable, "-m", "mjnmpc.cli", "bench", "--quick", "--json",
-                        "--only", "paper,arm7,build,render"],
+                        "--only", "paper,build"],
                        capture_output=True, text=True, timeout=900)
     assert p.returncode == 0, p.stderr[-2000:]
     b = json.loads(p.stdout)
     assert "horizon" not in b and "scale" not in b and "extended" not in b
-    for section in ("paper", "arm7"):
+    for section in ("paper",):
         s = b[section]
         for key in ("solve_ms", "ipopt_ms"):
             assert {"median", "p95", "max"} <= set(s[key]) and s[key]["median"] > 0
@@ -29,7 +30,7 @@ def test_bench_quick_json_has_every_key():
     assert b["closed_loop"]["realtime_factor"] > 0
     assert set(b["closed_loop"]["share"]) == {"solver", "controller_glue", "mujoco", "loop_glue"}
     assert b["build_s"]["cold"] > b["build_s"]["warm"] > 0 and b["build_s"]["warm_cache_hit"]
-    assert "fps" in b["render"]
+    assert "render" not in b and "arm7" not in b
 
 
 def test_bench_only_names_the_allowed_sections():
