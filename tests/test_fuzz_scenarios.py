@@ -67,9 +67,12 @@ ODD = st.sampled_from([-1, 0, 3, -0.5, 0.0, 0.25, 0.5, 2.0, float("nan"), float(
 KEYS = st.sampled_from(["durration", "Np", "Q", "radius", "centre", "kind", "speed", "x"])
 
 
-def _mutate(doc, data, paths=PATHS):
+def _mutate(doc, data, paths=PATHS, values=None, keys=None):
+    """``doc`` with 1-3 of its ``paths`` set to odd ``values``, deleted, or given an odd key."""
     import copy
 
+    values = ODD if values is None else values
+    keys = KEYS if keys is None else keys
     doc = copy.deepcopy(doc)
     for _ in range(data.draw(st.integers(1, 3))):
         path = data.draw(st.sampled_from(paths))
@@ -79,11 +82,11 @@ def _mutate(doc, data, paths=PATHS):
                 parent = parent[k]
             action = data.draw(st.sampled_from(["set", "delete", "add"]))
             if action == "set":
-                parent[path[-1]] = copy.deepcopy(data.draw(ODD))
+                parent[path[-1]] = copy.deepcopy(data.draw(values))
             elif action == "delete":
                 del parent[path[-1]]
             elif isinstance(parent, dict):
-                parent[data.draw(KEYS)] = copy.deepcopy(data.draw(ODD))
+                parent[data.draw(keys)] = copy.deepcopy(data.draw(values))
         except (KeyError, IndexError, TypeError):
             pass  # an earlier mutation removed or retyped this path
     return doc
@@ -317,22 +320,7 @@ def test_mutated_sweep_specs_are_checked_cleanly(data):
     from mjnmpc.errors import ConfigError
     from mjnmpc.sweep import check_sweep, expand, load_sweep, run_key
 
-    doc = copy.deepcopy(SWEEP_BASE)
-    for _ in range(data.draw(st.integers(1, 3))):
-        path = data.draw(st.sampled_from(SWEEP_PATHS))
-        parent = doc
-        try:
-            for k in path[:-1]:
-                parent = parent[k]
-            action = data.draw(st.sampled_from(["set", "delete", "add"]))
-            if action == "set":
-                parent[path[-1]] = copy.deepcopy(data.draw(SWEEP_ODD))
-            elif action == "delete":
-                del parent[path[-1]]
-            elif isinstance(parent, dict):
-                parent[data.draw(SWEEP_KEYS)] = copy.deepcopy(data.draw(SWEEP_ODD))
-        except (KeyError, IndexError, TypeError):
-            pass
+    doc = _mutate(SWEEP_BASE, data, SWEEP_PATHS, SWEEP_ODD, SWEEP_KEYS)
     with tempfile.TemporaryDirectory() as tmp:
         src = Path(tmp, "s.toml")
         src.write_text(to_toml(doc))
