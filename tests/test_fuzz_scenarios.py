@@ -315,8 +315,6 @@ SWEEP_KEYS = st.sampled_from(["drawz", "controller.Npp", "obstacles.0.radius", "
 def test_mutated_sweep_specs_are_checked_cleanly(data):
     """Mutated sweep specs: load_sweep, expand and the up-front check give one ConfigError line
     or a sweep whose runs all have distinct ids and keys -- never another exception."""
-    import copy
-
     from mjnmpc.errors import ConfigError
     from mjnmpc.sweep import check_sweep, expand, load_sweep, run_key
 
