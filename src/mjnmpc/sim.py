@@ -6,18 +6,14 @@ Imports neither the renderer nor the plotter.
 
 from __future__ import annotations
 
-import gzip
-import json
 import signal
 import time
 from dataclasses import dataclass, replace
-from pathlib import Path
 
 import numpy as np
 
 from mjnmpc.control.base import Controller, Task
 from mjnmpc.errors import ConfigError, MjnmpcError, RunInterrupted
-from mjnmpc.files import atomic_write
 from mjnmpc.model import robot_model
 from mjnmpc.params import FUZZY_BOUNDARY  # [m] Section V
 from mjnmpc.plant import Plant
@@ -254,7 +250,7 @@ def _simulate(scenario, controller, progress, max_failure_rate) -> RunResult:
         final_clear = plant.distances()
         if final_clear.size:
             if float(final_clear.min()) < min_clear:
-                min_clear, min_clear_t = float(final_clear.min()), plant.time
+                min_clear, min_clear_t = float(final_clear.min()), round(done * period, 9)
             collision_steps += int(np.sum(final_clear.min() <= 0))
 
     log = _pack(rec, fine, done, n_per, scenario, model)
@@ -278,16 +274,12 @@ def _hold(plant: Plant, v, n_steps: int) -> dict:
     return out
 
 
-def _stack(xs, width=None, dtype=float):
-    if not xs:
-        return np.zeros((0,) if width is None else (0, width), dtype=dtype)
-    if width == "ragged":
-        n = max(len(x) for x in xs)
-        out = np.full((len(xs), n), np.nan)
-        for i, x in enumerate(xs):
-            out[i, :len(x)] = x
-        return out
-    return np.asarray(xs, dtype=dtype)
+def _ragged(xs) -> np.ndarray:
+    """Rows of different lengths (the weights per sample) as one array, NaN-padded."""
+    out = np.full((len(xs), max((len(x) for x in xs), default=0)), np.nan)
+    for i, x in enumerate(xs):
+        out[i, :len(x)] = x
+    return out
 
 
 def _pack(rec, fine, done: int, n_per: int, scenario: Scenario, model) -> dict:
@@ -298,8 +290,8 @@ def _pack(rec, fine, done: int, n_per: int, scenario: Scenario, model) -> dict:
                                                     "fallback")}
     log["ref"] = (scenario.reference.position_at(log["t"]).reshape(-1, 3) if done
                   else np.zeros((0, 3)))
-    log["Q"] = _stack(rec["Q"][:done], "ragged") if done else np.zeros((0, 0))
-    log["R"] = _stack(rec["R"][:done], "ragged") if done else np.zeros((0, 0))
+    log["Q"] = _ragged(rec["Q"][:done])
+    log["R"] = _ragged(rec["R"][:done])
     tf = fine["t_fine"][:done * n_per].copy()
     qf = fine["q_fine"][:done * n_per].copy()
     log["t_fine"] = tf
