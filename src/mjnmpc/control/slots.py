@@ -29,6 +29,8 @@ from typing import Sequence
 
 import numpy as np
 
+from mjnmpc.model.kinematics_np import point_segment_distance_np
+
 __all__ = ["ObstacleArrays", "SLOT_TOLERANCE", "band_for", "pair_distances", "select",
            "DUMMY_CENTRE"]
 
@@ -66,14 +68,11 @@ class ObstacleArrays:
 
 def pair_distances(segments, capsule_radii, centres, radii) -> np.ndarray:
     """Signed capsule-sphere distances [m]: ``segments`` (S, K, 2, 3) capsule axes at S steps,
-    ``centres`` (S, n, 3) sphere centres at the same steps -> (S, K, n)."""
-    a = segments[:, :, None, 0, :]  # (S, K, 1, 3)
-    ab = segments[:, :, None, 1, :] - a
-    p = centres[:, None, :, :]  # (S, 1, n, 3)
-    den = np.sum(ab * ab, axis=-1)  # (S, K, 1); 0 for a degenerate capsule (a sphere)
-    t = np.sum((p - a) * ab, axis=-1) / np.where(den > 0, den, 1.0)
-    t = np.clip(t, 0.0, 1.0)
-    d = np.linalg.norm(p - (a + t[..., None] * ab), axis=-1)
+    ``centres`` (S, n, 3) sphere centres at the same steps -> (S, K, n). The models' own
+    point-segment distance (`clearance_np`'s), broadcast over steps, capsules and spheres."""
+    segments = np.asarray(segments, dtype=float)
+    d = point_segment_distance_np(np.asarray(centres, dtype=float)[:, None, :, :],
+                                  segments[:, :, None, 0, :], segments[:, :, None, 1, :])
     return d - np.asarray(capsule_radii)[None, :, None] - np.asarray(radii)[None, None, :]
 
 
