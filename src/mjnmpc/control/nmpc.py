@@ -187,11 +187,8 @@ class NmpcController(Controller):
         self.last_info = ControlInfo()
 
     def _use_slots(self, k: int) -> None:
-        """Build (or reuse) the problem with ``k`` obstacle slots."""
-        key = (self._model.key, self.config, k)
-        if self.problem is None or getattr(self, "_key", None) != key:
-            self.problem = shared_problem(self._model, self.config, k)
-            self._key = key
+        """The problem with ``k`` obstacle slots (built once per shape: `shared_problem`)."""
+        self.problem = shared_problem(self._model, self.config, k)
 
     def _problem_data(self, m: Measurement):
         """x0, the references (Np, 3) and *all* obstacles' centres (Np, n, 3) and radii (n,)
@@ -231,18 +228,18 @@ class NmpcController(Controller):
         r[:len(idx)] = radii[idx]
         return pb.parameters(x0, refs, c, r, Q, R, floor)
 
-    def _slot_choice(self, x0, centres, radii, states=None) -> np.ndarray | None:
+    def _slot_choice(self, x0, centres, radii) -> np.ndarray | None:
         """Obstacles for the slots, growing the slots if more can matter (None: no obstacles)."""
         if centres is None:
             return None
         n = self._obs.n
         if n <= self.problem.n_obstacles:  # all fit, in scene order
             return np.arange(n)
-        if states is None and self.last_slots is not None:
+        if self.last_slots is not None:
             # the set checked on the last plan: the solution is checked again (_solve_params),
             # so one distance evaluation a sample suffices where the set holds
             return self.last_slots
-        need = self._needed(self._guess_states(x0) if states is None else states, centres, radii)
+        need = self._needed(self._guess_states(x0), centres, radii)
         self._ensure_slots(len(need))
         return need
 
