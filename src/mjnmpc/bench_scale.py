@@ -57,7 +57,6 @@ def _worker(n: int, duration: float) -> dict:
 
     t0 = time.perf_counter()
     from mjnmpc.api import load_scenario
-    from mjnmpc.control.base import Task
     from mjnmpc.control.nmpc import NmpcController
     from mjnmpc.sim import simulate
 
@@ -68,18 +67,12 @@ def _worker(n: int, duration: float) -> dict:
     sc = load_scenario(raw, [f"duration={duration}"])
     t_import = time.perf_counter() - t0
     ctrl = NmpcController(dict(sc.controller), config=sc.nmpc_config)
-    tb = time.perf_counter()
-    from mjnmpc.model import robot_model
-
-    ctrl.reset(Task(arm=sc.planner_arm, reference=sc.reference, obstacles=sc.planner_obstacles,
-                    settings=dict(sc.controller), model=robot_model(sc.planner_robot),
-                    robot=sc.planner_robot))
-    build = time.perf_counter() - tb
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         run = simulate(sc, ctrl)
     m = run.metrics
-    return {"build_s": build, "import_and_parse_s": t_import,
+    # the problem's construction, compile (cold) or cache load (warm) included: NmpcProblem's own
+    return {"build_s": ctrl.problem.build_time, "import_and_parse_s": t_import,
             "solve_ms": {"median": m["solve_time_ms"]["median"], "max": m["solve_time_ms"]["max"]},
             "realtime_factor": m["realtime_factor"],
             "rss_mb": _peak_rss_mb(),
