@@ -22,7 +22,8 @@ from mjnmpc.model.distance import capsule_sphere_distance, soft_min
 from mjnmpc.model.predictors import PREDICTORS
 from mjnmpc.robot import RobotModel
 
-__all__ = ["NmpcConfig", "NmpcNlp", "eq11_stage", "speed_stage", "SOLVERS", "MAX_SLOTS"]
+__all__ = ["NmpcConfig", "NmpcNlp", "eq11_stage", "speed_stage", "split_parameters", "SOLVERS",
+           "MAX_SLOTS"]
 
 MAX_SLOTS = 64  # obstacle slots: the generated code grows with them (NmpcConfig.obstacle_slots)
 SOLVERS = ("sqp", "exact-sqp", "ipopt")  # the backends, chosen by name (mjnmpc.control.backends)
@@ -202,6 +203,15 @@ def speed_stage(cfg: "NmpcConfig", qd):
     if not cfg.speed_weight:
         return None
     return cfg.speed_weight / cfg.Np * ca.dot(qd, qd)
+
+
+def split_parameters(p, sizes: dict) -> dict:
+    """The pieces of a parameter vector ``p`` (numpy, SX or MX), by `NmpcNlp.sizes`, flat."""
+    out, o = {}, 0
+    for key, n in sizes.items():
+        out[key] = p[o:o + n]
+        o += n
+    return out
 
 
 class NmpcNlp:

@@ -52,7 +52,7 @@ import casadi as ca
 import numpy as np
 
 from mjnmpc.control.backends.base import SqpResult, clip_eigenvalues
-from mjnmpc.control.problem import NmpcNlp, eq11_stage, speed_stage
+from mjnmpc.control.problem import NmpcNlp, eq11_stage, speed_stage, split_parameters
 
 __all__ = ["CondensedSqp", "cache_dir", "CFLAGS", "SMALL", "C_LOOP_MAXN"]
 
@@ -208,7 +208,7 @@ class CondensedSqp:
         self._bounds_x = (nlp.lbx, nlp.ubx)
         self._bounds_g = (nlp.lbg, nlp.ubg)
         self.n_obs = nlp.n_obstacles
-        self.n_p, self.with_clearance = nlp.n_p, nlp.with_clearance
+        self.n_p, self.with_clearance, self._sizes = nlp.n_p, nlp.with_clearance, nlp.sizes
         self.nq, self.nx = nlp.nq, nlp.nx
         self.max_iter = int(max_iter)
         self.tol = float(tol)
@@ -306,15 +306,12 @@ class CondensedSqp:
         n_p = self.n_p  # the layout of NmpcNlp.parameters
         U = ca.MX.sym("u", nd)
         P = ca.MX.sym("p", n_p)
-        x0 = P[:nx]
-        ref = ca.reshape(P[nx:nx + 3 * Np], 3, Np)
-        o = nx + 3 * Np
-        obs_c = ca.reshape(P[o:o + 3 * no * Np], 3, no * Np)
-        o += 3 * no * Np
-        obs_r = P[o:o + no]
-        o += no
-        w_q, w_r = P[o:o + Np], P[o + Np:o + 2 * Np]
-        floor = P[o + 2 * Np:o + 3 * Np] if self.with_clearance else None  # clearance floor
+        part = split_parameters(P, self._sizes)
+        x0 = part["x0"]
+        ref = ca.reshape(part["ref"], 3, Np)
+        obs_c = ca.reshape(part["obs_c"], 3, no * Np)
+        obs_r, w_q, w_r = part["obs_r"], part["Q"], part["R"]
+        floor = part.get("floor")  # the clearance floor (with min_clearance)
 
         def stage_at(j, q, fn=stage):
             return fn(q, ref[:, j], obs_c[:, j * no:(j + 1) * no], obs_r, w_q[j], w_r[j])

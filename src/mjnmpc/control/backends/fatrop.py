@@ -29,7 +29,7 @@ import casadi as ca
 import numpy as np
 
 from mjnmpc.control.backends.base import SqpResult
-from mjnmpc.control.problem import NmpcNlp, eq11_stage, speed_stage
+from mjnmpc.control.problem import NmpcNlp, eq11_stage, speed_stage, split_parameters
 
 __all__ = ["FatropBackend", "available"]
 
@@ -40,14 +40,6 @@ def available() -> bool:
         return bool(ca.has_nlpsol("fatrop"))
     except Exception:  # pragma: no cover - very old CasADi
         return False
-
-
-def _split(p, sizes: dict) -> dict:
-    out, o = {}, 0
-    for k, n in sizes.items():
-        out[k] = p[o:o + n]
-        o += n
-    return out
 
 
 class FatropBackend:
@@ -67,7 +59,7 @@ class FatropBackend:
         no = max(n_obs, 1)
         step = model.step_fn(cfg.predictor, cfg.period, cfg.substeps)
         P = ca.SX.sym("p", nlp.n_p)
-        part = _split(P, nlp.sizes)
+        part = split_parameters(P, nlp.sizes)
         x0p = part["x0"]
         ref = ca.reshape(part["ref"], 3, Np)
         obs_c = ca.reshape(part["obs_c"], 3, no * Np)
