@@ -65,7 +65,7 @@ class FatropBackend:
         obs_c = ca.reshape(part["obs_c"], 3, no * Np)
         obs_r, w_q, w_r = part["obs_r"], part["Q"], part["R"]
         floor = part.get("floor")
-        ncl = len(model.capsule_radii) * n_obs if len(nlp.lbg) > nq * Np else 0  # clearance rows
+        ncl = len(model.capsule_radii) * n_obs if nlp.with_clearance else 0  # clearance rows
 
         ctrl_lo = np.asarray(nlp.lbx[:nq], float)
         ctrl_hi = np.asarray(nlp.ubx[:nq], float)
