@@ -169,3 +169,54 @@ def test_a_start_inside_the_clearance_margin_moves_out_instead_of_failing():
     assert run.metrics["solver_failures"] == 0 and run.metrics["invalid_commands"] == 0
     assert run.metrics["min_clearance_m"] >= start - 1e-4
     assert run.log["clearance"][-1] > 0.03 - 1e-3  # out of the margin by the end
+
+
+@pytest.mark.parametrize("clearance", [None, 0.01])
+def test_the_stage_for_the_occupied_slots_equals_the_full_stage_bit_for_bit(clearance):
+    """The condensed backend's stage variants (`stage_variants`): with the empty slots after
+    the last occupied one left out of D_o, cost, gradient, Hessian, distances and their minimum
+    are those of the stage over every slot, to the bit (CasADi's VM: the compiled code may
+    contract a*b + c into one FMA differently in the two); the Jacobian rows of the occupied
+    pairs too, the empty ones' rows are zero. The switch picks the variant by the last occupied
+    slot, so an occupied slot after an empty one runs the full stage."""
+    from dataclasses import replace
+
+    import casadi as ca
+
+    from mjnmpc.control.backends.condensed import CondensedSqp
+    from mjnmpc.control.problem import NmpcConfig, NmpcNlp
+    from mjnmpc.control.slots import DUMMY_CENTRE, stage_variants
+
+    am = ArmModel()
+    cfg = replace(NmpcConfig(), min_clearance=clearance)
+    k = 8
+    solver = CondensedSqp(NmpcNlp(am, cfg, k), compile=False)
+    assert solver.stage_variants == stage_variants(k) == (2, 8)
+    switch, cheap = solver._stage_function(am)
+    full = switch.find_function("nmpc_stage")
+    oc_sym = ca.MX.sym("oc", 3, k)
+    index = ca.Function("index", [oc_sym], [solver._occupied(oc_sym)])
+    rng = np.random.default_rng(3)
+    for occupied in ([], [0], [0, 1], [1], [0, 1, 2], [0, 5], list(range(8))):
+        for _ in range(20):
+            q = rng.uniform(-2, 2, 4)
+            oc = np.full((3, k), DUMMY_CENTRE)
+            oc[:, occupied] = rng.uniform(-0.6, 0.6, (3, len(occupied)))
+            r = np.ones(k)
+            r[occupied] = rng.uniform(0.02, 0.1, len(occupied))
+            args = (q, rng.uniform(-0.5, 0.8, 3), oc, r, 10.0, 0.8)
+            last = max(occupied, default=-1) + 1
+            ind = int(index(oc))
+            assert ind == (0 if last <= 2 else 1)
+            got, want = switch(ind, *args), full(*args)
+            for i in (0, 1, 2, 3, 5):  # cost, gradient, Hessian, distances, their minimum
+                assert np.array_equal(np.array(got[i]), np.array(want[i])), (occupied, i)
+            jg, jw = np.array(got[4]), np.array(want[4])
+            n_in = 3 * (2 if ind == 0 else k)
+            assert np.array_equal(jg[:n_in], jw[:n_in])
+            assert not jg[n_in:].any()
+            if clearance is None:
+                assert not jw.any()  # nothing reads it: structurally zero
+            got_c, want_c = cheap(ind, *args), cheap.find_function("nmpc_stage_cost")(*args)
+            for a, b in zip(got_c, want_c):
+                assert np.array_equal(np.array(a), np.array(b))

@@ -44,7 +44,7 @@ from pydantic_core import PydanticCustomError
 
 from mjnmpc.control.fuzzy import DEFUZZIFIERS, IMPLICATIONS
 from mjnmpc.control.fuzzy_nmpc import FUZZY_UPDATES
-from mjnmpc.control.problem import SOLVERS
+from mjnmpc.control.problem import MIN_SHARPNESS, SOLVERS
 from mjnmpc.errors import ConfigError, unknown_key
 from mjnmpc.model.predictors import PREDICTORS
 from mjnmpc.params import PLANT_TIMESTEP
@@ -366,8 +366,8 @@ class NmpcSettings(Table):
         1, f"an integer in [1, {MAX_SUBSTEPS}] (RK4 steps per period)")
     Dp_smoothing: Annotated[Positive, Field(le=MAX_SMOOTHING)] = F(
         2e-3, f"a number in (0, {MAX_SMOOTHING:g}] [m]")
-    Do_sharpness: Annotated[Positive, Field(le=MAX_SHARPNESS)] = F(
-        100.0, f"a number in (0, {MAX_SHARPNESS:g}] [1/m]")
+    Do_sharpness: Annotated[Positive, Field(ge=MIN_SHARPNESS, le=MAX_SHARPNESS)] = F(
+        100.0, f"a number in [{MIN_SHARPNESS:g}, {MAX_SHARPNESS:g}] [1/m]")
     min_clearance: NonNegative | None = F(None, "a number >= 0 [m]")
     solver: Literal[SOLVERS] = F(  # type: ignore[valid-type]
         "sqp", f"one of {', '.join(repr(s) for s in SOLVERS)}")

@@ -23,19 +23,26 @@ from mjnmpc.model.predictors import PREDICTORS
 from mjnmpc.robot import RobotModel
 
 __all__ = ["NmpcConfig", "NmpcNlp", "eq11_stage", "speed_stage", "split_parameters", "SOLVERS",
-           "MAX_SLOTS"]
+           "MAX_SLOTS", "MIN_SHARPNESS"]
 
 MAX_SLOTS = 64  # obstacle slots: the generated code grows with them (NmpcConfig.obstacle_slots)
+# [1/m] the least Do_sharpness: an empty obstacle slot (`mjnmpc.control.slots.EMPTY_ABOVE`) then
+# adds exactly zero to D_o and its derivatives; below it the soft minimum's own bias, ln(pairs)/k,
+# is metres anyway
+MIN_SHARPNESS = 1.0
 SOLVERS = ("sqp", "exact-sqp", "ipopt")  # the backends, chosen by name (mjnmpc.control.backends)
 
 
-def eq11_stage(model: RobotModel, cfg: "NmpcConfig", q, ref, centres, radii, wq, wr):
+def eq11_stage(model: RobotModel, cfg: "NmpcConfig", q, ref, centres, radii, wq, wr,
+               in_cost: int | None = None):
     """Eq. (11) at one prediction step, as SX: the cost and the capsule-obstacle pair distances.
 
     The one definition every backend uses (the flat NLP of `NmpcNlp.flat`, the condensed stages of
     `mjnmpc.control.backends.condensed`), so they solve the same NLP. D_p is smoothed at 0 (``Dp_smoothing``),
     D_o is a soft minimum over the pairs (``Do_sharpness``); ``centres``/``radii`` list the
-    obstacles (none: no obstacle term).
+    obstacles (none: no obstacle term). ``in_cost``: only the first ``in_cost`` obstacles enter
+    D_o, the others give their distances only (the condensed backend's stages for empty slots,
+    whose terms are exactly zero: `mjnmpc.control.slots`).
     """
     dp_lo, dp_hi = cfg.Dp_range
     do_lo, do_hi = cfg.Do_range
@@ -50,7 +57,7 @@ def eq11_stage(model: RobotModel, cfg: "NmpcConfig", q, ref, centres, radii, wq,
           for c, r in zip(centres, radii) for (a, b), rc in zip(capsules, radii_c)]
     if ds:
         # Eq. (11), obstacle term
-        d_o = soft_min(ds, cfg.Do_sharpness)
+        d_o = soft_min(ds if in_cost is None else ds[:len(radii_c) * in_cost], cfg.Do_sharpness)
         cost = cost + wr * (ca.exp(-d_o) - math.exp(-do_hi)) / (math.exp(-do_lo) - math.exp(-do_hi))
     return cost, ds
 
@@ -73,7 +80,8 @@ class NmpcConfig:
         Dp_smoothing: delta of D_p = sqrt(|e|^2 + delta^2) - delta, which removes the kink of
             |e| at 0 that a Newton-type solver cannot handle [m].
         Do_sharpness: k of the soft minimum over link-obstacle pairs [1/m]; the soft minimum
-            is a lower bound of the true minimum, within ln(pairs)/k.
+            is a lower bound of the true minimum, within ln(pairs)/k. At least 1 1/m
+            (`MIN_SHARPNESS`: an empty obstacle slot then adds exactly 0).
         min_clearance: Optional hard constraint: every link-obstacle distance >= this [m].
         solver: ``"sqp"`` (the fast condensed SQP of `mjnmpc.control.backends.condensed`, compiled), ``"exact-sqp"`` (exact-Hessian SQP on the flat SX NLP, eigenvalue-
             clipped) or ``"ipopt"`` (CasADi + IPOPT, exact Hessian: the baseline).
@@ -149,7 +157,7 @@ class NmpcConfig:
         num("max_joint_speed_deg", 0)
         num("substeps", 0, integer=True)
         num("Dp_smoothing", 0)
-        num("Do_sharpness", 0)
+        num("Do_sharpness", MIN_SHARPNESS, strict=False)
         num("max_iter", 0, integer=True)
         num("tol", 0)
         num("speed_weight", 0, strict=False)

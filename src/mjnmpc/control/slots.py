@@ -29,13 +29,20 @@ from typing import Sequence
 
 import numpy as np
 
+from mjnmpc.control.problem import MIN_SHARPNESS
 from mjnmpc.model.kinematics_np import point_segment_distance_np
 
 __all__ = ["ObstacleArrays", "SLOT_TOLERANCE", "band_for", "pair_distances", "select",
-           "DUMMY_CENTRE"]
+           "DUMMY_CENTRE", "EMPTY_ABOVE", "stage_variants"]
 
 SLOT_TOLERANCE = 1e-4  # [m] bound on the change of every D_o(k+j) from the omitted obstacles
 DUMMY_CENTRE = 1e3  # [m] an unused slot: a sphere 1 km away, exp(-k d) = 0 in double precision
+# A slot whose centre's first coordinate is beyond this is empty [m]: no obstacle of a scene is
+# (the schema bounds every coordinate by 100 m), and an empty slot's terms of D_o and of its
+# derivatives are exactly zero for Do_sharpness >= MIN_SHARPNESS (exp(-k d) underflows: the
+# empty sphere is >= 1.5 km from anything within 100 m). The condensed backend skips the work
+# of the empty slots after the last occupied one (`CondensedSqp`'s stage variants).
+EMPTY_ABOVE = DUMMY_CENTRE / 2
 
 
 def band_for(sharpness: float, n_pairs: int, tol: float = SLOT_TOLERANCE) -> float:
@@ -83,3 +90,11 @@ def select(dist: np.ndarray, band: float) -> np.ndarray:
     near = per_obs - per_obs.min(axis=1, keepdims=True)  # (S, n), >= 0
     need = np.flatnonzero((near < band).any(axis=0))
     return need[np.argsort(per_obs.min(axis=0)[need], kind="stable")]
+
+
+def stage_variants(k: int) -> tuple[int, ...]:
+    """The occupied-slot counts the condensed backend compiles a stage for, with ``k`` slots:
+    2 and k (a stage with its last occupied slot at i <= 2 runs the 2-slot code). The paper's
+    scenes have one or two obstacles; the 4-slot and 1-slot stages were measured and do not pay
+    for their code (the README's speed section)."""
+    return tuple(sorted({min(2, k), k}))

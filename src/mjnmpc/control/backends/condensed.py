@@ -53,17 +53,20 @@ import numpy as np
 
 from mjnmpc.control.backends.base import SqpResult, clip_eigenvalues
 from mjnmpc.control.problem import NmpcNlp, eq11_stage, speed_stage, split_parameters
+from mjnmpc.control.slots import EMPTY_ABOVE, stage_variants
 
 __all__ = ["CondensedSqp", "cache_dir", "CFLAGS", "SMALL", "C_LOOP_MAXN"]
 
-# -O3 -march=native: 15 us per evaluation at the paper's shape vs 22 us with -O1, for +0.7 s of
-# compile time. The cache key includes the CPU model, so a cache is never shared across CPUs.
-# Large sources (many obstacles: 21 spheres give 1.5 MB of C) take 25 s at -O3 and 13 s at -O1.
-# The paper's shape is 404 kB, the extended one (Np = Nc = 20) 705 kB: both get -O3 (cold
-# builds 2.8 s and 4.7 s); a 400 kB limit had silently put the paper's shape at -O1.
+# -O3 -march=native against -O1, measured side by side on one closed loop's own instances
+# (cold builds; the sources with the 8 obstacle slots and the stage variants, csqp.c included):
+# the paper's shape (Np = 5, Nc = 1, 818 kB of C) 0.065 against 0.075 ms a solve for 8.1 against
+# 5.7 s of compile; Np = Nc = 5 (1.09 MB) 0.33 against 0.39 ms for 9.4 against 6.4 s. Larger
+# sources (more slots, the 7-joint arm: 1.8 and 2.5 MB for the bundled workcells) take -O1,
+# whose compile time grows more slowly. The cache key includes the CPU model, so a cache is
+# never shared across CPUs.
 CFLAGS = ("-O3", "-march=native", "-shared", "-fPIC")
 CFLAGS_LARGE = ("-O1", "-shared", "-fPIC")
-LARGE_SOURCE = 800_000  # [bytes]
+LARGE_SOURCE = 1_200_000  # [bytes]
 DAQP_NONCONVEX = -5  # DAQP's exit flag for a Hessian that is not positive definite
 # Up to this many decision variables the step's sensitivities are propagated as directions
 # (``fwd``) and the exact Hessian is condensed in the generated C (n x n output, with its LDL
@@ -245,6 +248,8 @@ class CondensedSqp:
             if cfg.predictor == "rk4" and fwd.n_instructions() > EXPANDED_STEP_LIMIT:
                 fwd = self._rk4_fwd_called(model)
             return "fwd", fwd
+        # the first step's A_0 multiplies S_0 = 0 (x0 is a parameter): nmpc_step_b leaves it out
+        self._step_b = ca.Function("nmpc_step_b", [x, v], [xn, ca.jacobian(xn, v)])
         return "ab", ca.Function("nmpc_step_ab", [x, v], [xn, ca.jacobian(xn, x), ca.jacobian(xn, v)])
 
     def _rk4_fwd_called(self, model) -> ca.Function:
@@ -274,7 +279,14 @@ class CondensedSqp:
         return ca.Function("nmpc_step_fwd", [X, V, S, SU], [xk, sk])
 
     def _stage_function(self, model):
-        """l_j(q), its gradient and exact Hessian in q, the pair distances and their Jacobian."""
+        """l_j(q), its gradient and exact Hessian in q, the pair distances and their Jacobian
+        (structurally zero without ``min_clearance``: nothing reads it), and the cheap stage
+        (cost, distances, their minimum).
+
+        The full stage is compiled for each occupied-slot count of `stage_variants` and chosen
+        per stage at run time (`_occupied`): the empty slots after the last occupied one give
+        their distances only, and their terms of D_o and its derivatives, exactly zero, are not
+        computed (the same outputs, bit for bit: `tests/test_slots.py`)."""
         cfg, n_obs = self.config, self.n_obs
         nq = self.nq
         q = ca.SX.sym("q", nq)
@@ -283,17 +295,46 @@ class CondensedSqp:
         orad = ca.SX.sym("orad", max(n_obs, 1))
         wq = ca.SX.sym("wq")
         wr = ca.SX.sym("wr")
-        cost, ds = eq11_stage(model, cfg, q, ref, [oc[:, i] for i in range(n_obs)],
-                              [orad[i] for i in range(n_obs)], wq, wr)
-        outs_d = [ca.SX.zeros(0, 1), ca.SX.zeros(0, nq), ca.SX(ca.inf)]
-        if n_obs:
-            ds = ca.vertcat(*ds)
-            outs_d = [ds, ca.jacobian(ds, q), ca.mmin(ds)]
-        hess, grad = ca.hessian(cost, q)
-        full = ca.Function("nmpc_stage", [q, ref, oc, orad, wq, wr], [cost, grad, hess, *outs_d])
-        cheap = ca.Function("nmpc_stage_cost", [q, ref, oc, orad, wq, wr],
-                            [cost, outs_d[0], outs_d[2]])
+        ins = [q, ref, oc, orad, wq, wr]
+        centres, radii = [oc[:, i] for i in range(n_obs)], [orad[i] for i in range(n_obs)]
+
+        def stage(in_cost, name, jac_sparsity=None):
+            cost, ds = eq11_stage(model, cfg, q, ref, centres, radii, wq, wr, in_cost)
+            outs_d = [ca.SX.zeros(0, 1), ca.SX.zeros(0, nq), ca.SX(ca.inf)]
+            if n_obs:
+                ds = ca.vertcat(*ds)
+                if not self.with_clearance:
+                    jac = ca.SX(ds.numel(), nq)
+                elif in_cost is None or in_cost == n_obs:
+                    jac = ca.jacobian(ds, q)
+                else:  # the empty slots' rows are zero: no row of the QP they bound is active
+                    n_in = len(model.capsule_radii) * in_cost
+                    jac = ca.vertcat(ca.jacobian(ds[:n_in], q), ca.SX(ds.numel() - n_in, nq))
+                if jac_sparsity is not None:
+                    jac = ca.project(jac, jac_sparsity)
+                outs_d = [ds, jac, ca.mmin(ds)]
+            hess, grad = ca.hessian(cost, q)
+            return (ca.Function(name, ins, [cost, grad, hess, *outs_d]),
+                    ca.Function(name + "_cost", ins, [cost, outs_d[0], outs_d[2]]))
+
+        full, cheap = stage(None, "nmpc_stage")
+        # (exact for Do_sharpness >= MIN_SHARPNESS, which NmpcConfig enforces)
+        self.stage_variants = stage_variants(n_obs) if n_obs > 1 else (n_obs,)
+        if len(self.stage_variants) > 1:
+            sp = full.sparsity_out(4)
+            fewer = [stage(v, f"nmpc_stage_{v}", sp) for v in self.stage_variants[:-1]]
+            full = ca.Function.conditional("nmpc_stage_occupied", [f for f, _ in fewer], full)
+            cheap = ca.Function.conditional("nmpc_stage_cost_occupied", [c for _, c in fewer],
+                                            cheap)
         return full, cheap
+
+    def _occupied(self, oc) -> ca.MX:
+        """The index into `stage_variants` of a stage's slot centres ``oc`` (3 x k, MX): the
+        first variant with at least as many slots as the last occupied one's number."""
+        k = oc.size2()
+        occupied = oc[0, :] < EMPTY_ABOVE  # (1, k): 1 if occupied
+        last = ca.mmax(occupied * ca.DM(np.arange(1, k + 1)).T)
+        return sum(last > v for v in self.stage_variants[:-1])
 
     def _build(self, model):
         cfg, n_obs = self.config, self.n_obs
@@ -314,7 +355,11 @@ class CondensedSqp:
         floor = part.get("floor")  # the clearance floor (with min_clearance)
 
         def stage_at(j, q, fn=stage):
-            return fn(q, ref[:, j], obs_c[:, j * no:(j + 1) * no], obs_r, w_q[j], w_r[j])
+            oc = obs_c[:, j * no:(j + 1) * no]
+            args = (q, ref[:, j], oc, obs_r, w_q[j], w_r[j])
+            if len(self.stage_variants) > 1:
+                return fn(self._occupied(oc), *args)
+            return fn(*args)
 
         # with sensitivities: f, grad, g, dg/du, and per stage S_q,j = dq_j/du and d2 l_j/dq2
         x, S = x0, ca.MX(nx, nd)  # structurally zero: causality keeps S_j's later columns empty
@@ -329,6 +374,9 @@ class CondensedSqp:
                                           list(range(nq * c, nq * c + nq))), 1.0)
             if kind == "fwd":
                 x, S = step(x, uj, S, E)
+            elif j == 0:
+                x, B = self._step_b(x, uj)
+                S = B @ E
             else:
                 x, A, B = step(x, uj)
                 S = A @ S + B @ E
@@ -523,7 +571,12 @@ class CondensedSqp:
 
         Each iteration: one evaluation with derivatives, one QP, a full step tried with the
         next evaluation (kept if the l1 merit decreases enough), else backtracking on the
-        cheap cost-and-violation function. The bounds are the problem's (compiled in).
+        cheap cost-and-violation function. After a rejected full step the next one is tested
+        on the cheap function first, and evaluated with derivatives only if it is kept: the
+        two give the same f and violation (to the bit on the bundled shapes), so the iterates
+        are those of always evaluating, with fewer wasted derivative evaluations where full
+        steps are often rejected (half of them at Np = Nc = 5, a tenth at the paper's Nc = 1).
+        The bounds are the problem's (compiled in).
         """
         if self.loop == "c":
             return self._solve_c(x0, p)
@@ -534,6 +587,7 @@ class CondensedSqp:
         u = np.clip(np.asarray(x0, dtype=float).ravel(), lo, hi)
         self._set_parameters(np.asarray(p, dtype=float).ravel())
         mu = 10.0
+        rejected = False  # the last full step was rejected by the line search
         sense = np.zeros(n + m, dtype=np.int32)
         cur = 0
         outs = self._call("eval", u, None, cur)
@@ -575,12 +629,18 @@ class CondensedSqp:
             merit = f + mu * viol
             slope = min(float(grad @ d) - mu * viol, 0.0)
             ut = np.minimum(np.maximum(u + d, lo), hi)
-            trial = self._call("eval", ut, None, 1 - cur)
-            ft = float(trial[0][0])
-            mt = ft + mu * float(trial[2][0])
+            if rejected:  # the last full step was: test this one on the cheap fg first
+                ft_, vt = self._call("fg", ut)
+                mt = float(ft_[0]) + mu * float(vt[0])
+            else:
+                trial = self._call("eval", ut, None, 1 - cur)
+                mt = float(trial[0][0]) + mu * float(trial[2][0])
             if math.isfinite(mt) and mt <= merit + 1e-4 * slope:
-                u, f, outs, cur = ut, ft, trial, 1 - cur
+                if rejected:
+                    trial = self._call("eval", ut, None, 1 - cur)
+                u, f, outs, cur, rejected = ut, float(trial[0][0]), trial, 1 - cur, False
                 continue
+            rejected = True
             alpha = 0.5
             for _ in range(30):
                 ut = np.minimum(np.maximum(u + alpha * d, lo), hi)

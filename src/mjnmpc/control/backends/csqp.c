@@ -18,7 +18,10 @@
  *     change). It starts from the unconstrained minimum, so in the stage layout a Newton step
  *     within every bound is its first and last iterate;
  *   - l1-merit backtracking line search, the full step tried with nmpc_eval, shorter ones
- *     with the cheap nmpc_fg.
+ *     with the cheap nmpc_fg; after a rejected full step the next full step is tested on
+ *     nmpc_fg first too, and nmpc_eval runs only if it is accepted (condensed.py: the same
+ *     f and violation, so the same iterates, and 2.4 of 8.3 evaluations a solve saved at
+ *     Np = Nc = 5, where half the full steps are rejected).
  *
  * No global state: every call allocates its own workspace, so concurrent calls are safe.
  */
@@ -395,7 +398,7 @@ int mjnmpc_sqp(int n, int m, int nq, int ns, int speed, const double* p, double*
   size_t sz_out, nd;
   double *mem, *out[2], *ut, *d, *hw, *lam, *x;
   double mu = 10.0, f, fval = 0.0;
-  int cur = 0, it, status = SQP_MAX_ITER, n_qp = 0, i;
+  int cur = 0, it, status = SQP_MAX_ITER, n_qp = 0, i, tried_cheap = 0;
   Call ce, cf;
   size_t off[N_EVAL_OUT + 1];
   if (n < 1 || n > MAXN || m < 0 || nq < 0 || nq > MAXN || (stage && ns < 1)) return SQP_BAD_SIZE;
@@ -454,7 +457,7 @@ int mjnmpc_sqp(int n, int m, int nq, int ns, int speed, const double* p, double*
   f = O(cur, 0)[0];
   for (it = 1; it <= max_iter; ++it) {
     const double* grad = O(cur, 1);
-    double viol = O(cur, 2)[0], merit, slope, ft, mt, alpha, dmax;
+    double viol = O(cur, 2)[0], merit, slope, mt, alpha, dmax;
     int accepted = 0, k;
     if (!isfinite(f)) {
       status = SQP_NONFINITE;
@@ -505,15 +508,26 @@ int mjnmpc_sqp(int n, int m, int nq, int ns, int speed, const double* p, double*
     for (i = 0; i < n; ++i) slope += grad[i] * d[i];
     if (slope > 0.0) slope = 0.0;
     for (i = 0; i < n; ++i) ut[i] = clip(u[i] + d[i], lbx[i], ubx[i]);
-    EVAL(ut, 1 - cur);
-    ft = O(1 - cur, 0)[0];
-    mt = ft + mu * O(1 - cur, 2)[0];
+    if (tried_cheap) { /* the last full step was rejected: test this one on nmpc_fg first */
+      double fo[2];
+      cf.arg[0] = ut;
+      cf.res[0] = fo;
+      cf.res[1] = fo + 1;
+      nmpc_fg(cf.arg, cf.res, cf.iw, cf.w, 0);
+      mt = fo[0] + mu * fo[1];
+      if (isfinite(mt) && mt <= merit + 1e-4 * slope) EVAL(ut, 1 - cur);
+    } else {
+      EVAL(ut, 1 - cur);
+      mt = O(1 - cur, 0)[0] + mu * O(1 - cur, 2)[0];
+    }
     if (isfinite(mt) && mt <= merit + 1e-4 * slope) {
       memcpy(u, ut, sizeof(double) * n);
-      f = ft;
+      f = O(1 - cur, 0)[0];
       cur = 1 - cur;
+      tried_cheap = 0;
       continue;
     }
+    tried_cheap = 1;
     alpha = 0.5;
     for (k = 0; k < 30; ++k) {
       double fo[2];
