@@ -388,7 +388,10 @@ def register(sub) -> None:
     p.set_defaults(func=_cmd_bench)
 
     p = sub.add_parser("sweep", help="run a scenario sweep on a process pool or a Dask cluster")
-    p.add_argument("spec", help="a sweep .toml, or a bundled one: fuzzy-vs-fixed, robustness")
+    from mjnmpc.sweep import bundled_sweeps
+
+    p.add_argument("spec", help="a sweep .toml, or a bundled one: "
+                                + ", ".join(sorted(bundled_sweeps())))
     p.add_argument("--workers", type=int, help="local worker processes (default: CPU count)")
     p.add_argument("--scheduler", help="a Dask scheduler address, e.g. tcp://10.0.0.5:8786")
     p.add_argument("--out", help="output directory (default runs/sweeps/NAME); rerun to resume")

@@ -107,19 +107,24 @@ class SweepSpec:
         self.keep_logs = doc.keep_logs
 
 
+def bundled_sweeps() -> dict[str, Path]:
+    """Names and paths of the sweep specs shipped with the package (``mjnmpc/sweeps``)."""
+    from importlib import resources
+
+    root = resources.files("mjnmpc") / "sweeps"
+    return {Path(str(p)).stem: Path(str(p)) for p in root.iterdir() if str(p).endswith(".toml")}
+
+
 def load_sweep(path: str | Path | SweepSpec) -> SweepSpec:
     """Read a sweep file: a path, or the name of a bundled sweep (``mjnmpc/sweeps``); a
     `SweepSpec` is returned as it is."""
     if isinstance(path, SweepSpec):
         return path
-    from importlib import resources
-
     try:
         import tomllib
     except ModuleNotFoundError:  # pragma: no cover
         import tomli as tomllib
-    bundled = {Path(str(p)).stem: Path(str(p)) for p in (resources.files("mjnmpc") / "sweeps").iterdir()
-               if str(p).endswith(".toml")}
+    bundled = bundled_sweeps()
     p = bundled.get(str(path), Path(path))
     if not p.is_file():
         raise ConfigError("SPEC", str(path), f"a sweep .toml file or one of {sorted(bundled)}")

@@ -94,7 +94,9 @@ def select(dist: np.ndarray, band: float) -> np.ndarray:
 
 def stage_variants(k: int) -> tuple[int, ...]:
     """The occupied-slot counts the condensed backend compiles a stage for, with ``k`` slots:
-    2 and k (a stage with its last occupied slot at i <= 2 runs the 2-slot code). The paper's
-    scenes have one or two obstacles; the 4-slot and 1-slot stages were measured and do not pay
-    for their code (the README's speed section)."""
+    2 and k (a stage whose last occupied slot is the first or second runs the 2-slot code, any
+    other the k-slot one). The paper's scenes have one or two obstacles. Each further variant
+    costs compile time for scenes with 3 to k - 1 obstacles near: on paper-workspace at Np =
+    Nc = 5 with 8 slots, (1, 2, 4, 8) built in 6.8 s and (2, 8) in 5.0 s (-O1, cold) for the same
+    0.37 ms a solve; (1, 8) left the 2-sphere scene at 0.46 ms, as with no variants."""
     return tuple(sorted({min(2, k), k}))

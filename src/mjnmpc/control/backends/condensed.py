@@ -17,7 +17,15 @@ of one flat expansion:
   solution; otherwise DAQP (dense, nq Nc variables, called directly: CasADi's ``conic`` wrapper
   costs 130 us a call here, DAQP itself 7 us) solves the QP, its active set carried to the next
   iteration (DAQP's flags: 1 active at the upper bound, 3 at the lower one). An l1-merit
-  backtracking line search.
+  backtracking line search; after a rejected full step the next one is tested on the cheap
+  cost-and-violation function first (half the full steps are rejected at Np = Nc = 5).
+* **Only the occupied obstacle slots cost work.** The stage is compiled for 2 and for all k
+  slots (`mjnmpc.control.slots.stage_variants`) and chosen per stage at run time by the last
+  occupied slot: the empty slots' terms of D_o and its derivatives are exactly zero, and left
+  out (the same outputs to the bit in CasADi's VM, `tests/test_slots.py`). The first step's
+  A_0 (it multiplies S_0 = 0) and, without ``min_clearance``, the distances' Jacobian (which
+  nothing reads) are not formed. On paper-workspace's own Np = Nc = 5 instances (2 spheres in 8
+  slots) these four take a solve from 0.47 to 0.33 ms, side by side in one process.
 
 Everything but the QP and the loop is generated as C, compiled once with the system's C
 compiler and cached by the hash of its source (``$MJNMPC_CACHE``, else
@@ -32,8 +40,8 @@ and numpy; beyond ``SMALL`` it also projects and condenses the stage Hessians (t
 loop's numpy step). One foreign call per solve; measured on the paper's fuzzy instances it
 halves the time per solve (0.13 against 0.24 ms), the interpreter between iterations having been
 half of it; on paper-workspace's closed-loop instances at Np = Nc = 5 (20 variables) 0.58
-against 1.36 ms. The Python loop stays as the reference (``c_loop=False``) and for larger
-problems, whose QPs profit from DAQP's warm-started active set.
+against 1.36 ms (before the slot variants). The Python loop stays as the reference
+(``c_loop=False``) and for larger problems, whose QPs profit from DAQP's warm-started active set.
 """
 
 from __future__ import annotations
