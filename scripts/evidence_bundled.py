@@ -3,6 +3,9 @@ fixed weights, with and without the 1 cm hard clearance, on paper-workspace and 
 
     python scripts/evidence_bundled.py [--out docs/evidence-bundled.json]
 
+At the 1 ms plant step of the #17 evidence (the sweeps pin it too): runs that touch an obstacle
+depend on the step (README, "The physics timestep").
+
 Prints a Markdown table (errors in mm; "away" / "near": every link farther / closer than the
 0.2 m boundary, params.FUZZY_BOUNDARY; min clearance over the run and when it occurs).
 """
@@ -27,6 +30,7 @@ SETTINGS = (
     ("predictive tuner (+1cm)", [TUNER]),
 )
 SCENARIOS = ("paper-workspace", "paper-on-path")
+STEP = ["plant.timestep=0.001"]  # the step #17's evidence (and its sweeps) were run at
 
 
 def mm(x):
@@ -40,7 +44,7 @@ def main(argv=None) -> int:
     rows = []
     for name in SCENARIOS:
         for label, sets in SETTINGS:
-            m = simulate(load_scenario(name, sets)).metrics
+            m = simulate(load_scenario(name, sets + STEP)).metrics
             rows.append({"scenario": name, "setting": label, **{k: m.get(k) for k in (
                 "rms_tracking_error_m", "max_tracking_error_m", "rms_tracking_error_away_m",
                 "rms_tracking_error_near_m", "min_clearance_m", "min_clearance_time_s",
