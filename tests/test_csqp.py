@@ -207,3 +207,49 @@ def test_c_loop_beyond_small_reaches_the_python_loops_optimum(am):
             assert abs(a.cost - b.cost) <= 2e-6 * (1.0 + abs(b.cost))
     pb.solver.loop = "c"
     assert solved >= 5
+
+
+@pytest.mark.parametrize("nc", [1, 5])
+@pytest.mark.parametrize("clearance", [None, 0.02])
+def test_the_line_search_function_measures_what_the_derivative_evaluation_does(am, nc, clearance):
+    """nmpc_fg (the line search's cost and l1 violation) equals nmpc_eval's at the same point,
+    to the bit in CasADi's VM, and both equal the flat NLP's (IPOPT's) cost and violation: the
+    loops accept a full step on either (a step after a rejected one is tested on nmpc_fg
+    first), so they must measure the same thing. Two spheres in 8 slots, a clearance floor that
+    differs per step (the restoration's), points around the hold and far from it."""
+    from dataclasses import replace
+
+    from mjnmpc.control.backends.condensed import CondensedSqp
+    from mjnmpc.control.problem import NmpcNlp
+    from mjnmpc.control.slots import DUMMY_CENTRE
+
+    cfg = replace(NmpcConfig(), Nc=nc, min_clearance=clearance)
+    nlp = NmpcNlp(am, cfg, 8)
+    solver = CondensedSqp(nlp, compile=False)
+    flat, _ = nlp.flat()
+    import casadi as ca
+
+    flat_fg = ca.Function("flat", [flat["x"], flat["p"]], [flat["f"], flat["g"]])
+    rng = np.random.default_rng(7)
+    violated = 0
+    for _ in range(12):
+        centres = np.full((cfg.Np, 8, 3), DUMMY_CENTRE)
+        centres[:, :2] = rng.uniform(-0.5, 0.7, (1, 2, 3))
+        radii = np.ones(8)
+        radii[:2] = 0.05
+        floor = rng.uniform(0.0, 0.3, cfg.Np)
+        x0 = np.concatenate([rng.uniform(-1.5, 1.5, 4), rng.uniform(-0.2, 0.2, 4)])
+        p = nlp.parameters(x0, rng.uniform(-0.3, 0.8, (cfg.Np, 3)), centres, radii, 10.0, 0.8,
+                           floor)
+        solver._set_parameters(p)
+        u = rng.uniform(-20, 20, solver.n)
+        ev = solver._call("eval", u, None, 0)
+        f, viol = solver._call("fg", u)
+        assert f[0] == ev[0][0] and viol[0] == ev[2][0]
+        ff, gg = (np.asarray(a).ravel() for a in flat_fg(u, p))
+        flat_viol = np.sum(np.maximum(gg - nlp.ubg, 0) + np.maximum(nlp.lbg - gg, 0))
+        assert f[0] == pytest.approx(ff[0], rel=1e-12)
+        assert viol[0] == pytest.approx(flat_viol, rel=1e-10, abs=1e-12)
+        violated += flat_viol > 0
+    if clearance:  # the points do violate the floor (the paper's motors cannot reach Eq. 14)
+        assert violated

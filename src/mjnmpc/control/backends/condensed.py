@@ -449,8 +449,8 @@ class CondensedSqp:
             if ls is not None:
                 f = f + ls
             g2.append(x[nq:])
-            if with_clear:
-                g2.append(dj)
+            if with_clear:  # the rows of nmpc_eval's g, so both measure the same violation
+                g2.append(dj - floor[j])
             clear.append(cl)
         fg = ca.Function("nmpc_fg", [U, P], [f, violation(ca.vertcat(*g2))])
         traj = ca.Function("nmpc_traj", [U, P], [ca.horzcat(*xs).T, ca.vertcat(*clear), f])
