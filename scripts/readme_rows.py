@@ -19,7 +19,8 @@ import json
 import math
 import sys
 
-ROWS = [("free", []), ("paper-workspace", []), ("paper-on-path", []),
+ROWS = [("free", []), ("paper-workspace", []), ("paper-workspace", ["controller.min_clearance=0.01"]),
+        ("paper-on-path", []),
         ("paper-workspace", ["controller.R=0"]), ("paper-on-path", ["controller.R=0"]),
         ("circle", []), ("spline", []), ("trajectory", []), ("arm7-workcell", []),
         ("arm7-workcell", ["controller.R=0"]), ("workcell", []), ("paper-fuzzy", [])]
