@@ -581,9 +581,10 @@ class CondensedSqp:
         next evaluation (kept if the l1 merit decreases enough), else backtracking on the
         cheap cost-and-violation function. After a rejected full step the next one is tested
         on the cheap function first, and evaluated with derivatives only if it is kept: the
-        two give the same f and violation (to the bit on the bundled shapes), so the iterates
-        are those of always evaluating, with fewer wasted derivative evaluations where full
-        steps are often rejected (half of them at Np = Nc = 5, a tenth at the paper's Nc = 1).
+        two compute the same f and violation (equal to the bit in CasADi's VM, tested;
+        compiled, up to how gcc fuses multiply-adds in each), so the iterates are those of
+        always evaluating, with fewer wasted derivative evaluations where full steps are often
+        rejected (half of them at Np = Nc = 5, a tenth at the paper's Nc = 1).
         The bounds are the problem's (compiled in).
         """
         if self.loop == "c":
