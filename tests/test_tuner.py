@@ -84,3 +84,17 @@ def test_a_short_closed_loop_runs_as_a_plug_in_kind():
     r = simulate(sc)
     assert r.metrics["status"] == "completed" and r.metrics["solver_failures"] == 0
     assert r.metrics["collisions"] == 0
+
+
+def test_the_short_kind_name_is_the_same_controller():
+    """``controller.kind = "predictive-fuzzy"`` (the package's entry point) runs the same class
+    as the module:Class form, to the same log; a kind that is neither says which exist."""
+    from mjnmpc.scenario import controller_class, load_scenario
+    from mjnmpc.sim import simulate
+
+    assert controller_class("predictive-fuzzy") is PredictiveFuzzyNmpcController
+    runs = [simulate(load_scenario("paper-on-path", [f'controller.kind="{k}"', "duration=3.0"]))
+            for k in ("predictive-fuzzy", KIND)]
+    assert np.array_equal(runs[0].log["q"], runs[1].log["q"])
+    with pytest.raises(ConfigError, match="predictive-fuzzy"):
+        controller_class("predictive-fuzz")

@@ -56,25 +56,14 @@ def make_controller(kind: str, settings: dict, *, config=None) -> Controller:
     """A controller by kind: ``fixed``, ``fuzzy``, an entry point of ``mjnmpc.controllers``,
     or ``package.module:Class`` (found on ``sys.path`` or in the working directory).
     ``config``: the scenario's `NmpcConfig`, already built, for ``fixed`` and ``fuzzy``."""
-    from importlib.metadata import entry_points
-
-    cls = None
     if kind == "fixed":
         from mjnmpc.control.nmpc import NmpcController as cls
     elif kind == "fuzzy":
         from mjnmpc.control.fuzzy_nmpc import FuzzyNmpcController as cls
-    elif ":" in kind:
-        mod, _, name = kind.partition(":")
-        try:
-            cls = getattr(_import_from_cwd_too(mod), name)
-        except (ImportError, AttributeError) as exc:
-            raise ConfigError("controller.kind", kind, f"an importable module:Class ({exc})") from None
-    else:
-        eps = {ep.name: ep for ep in entry_points(group="mjnmpc.controllers")}
-        if kind not in eps:
-            raise ConfigError("controller.kind", kind,
-                              f"one of {sorted(eps)} or 'package.module:Class'")
-        cls = eps[kind].load()
+    else:  # the scenario parser's own lookup (the same one-line errors)
+        from mjnmpc.scenario import controller_class
+
+        cls = controller_class(kind)
     try:
         ctrl = cls(settings, config=config) if kind in ("fixed", "fuzzy") and config else cls(settings)
     except MjnmpcError:
