@@ -8,8 +8,9 @@ Each row is ``mjnmpc run NAME [--set ...]`` (the closed-loop table, its R = 0 ro
 of ``mjnmpc compare paper-workspace paper-on-path``); the JSON keeps every metric the README
 prints, at full precision. ``--compare`` prints, per row, IDENTICAL or each metric that differs
 (with the difference), and the solve-time medians side by side; it exits 1 if an accuracy
-metric moved by more than ``--tol`` (default 1e-4 m = 0.1 mm, the README's "unchanged"), so a
-structural change can be checked against the rows before it.
+metric moved by more than ``--tol`` (default 1e-4 m = 0.1 mm, the README's "unchanged"), a
+count or a time changed, or a row is in one file only, so a structural change can be checked
+against the rows before it.
 """
 
 from __future__ import annotations
@@ -60,13 +61,16 @@ def _same(a, b) -> bool:
 
 
 def compare(before: str, after: str, tol: float) -> int:
+    """Print the differences; 1 if an accuracy metric moved by more than ``tol``, a count or
+    a time changed (contact steps, failures, when the minimum clearance occurs: to 1 ms), or
+    a row is in only one of the files."""
     a, b = (json.load(open(f))["rows"] for f in (before, after))
-    worst = 0.0
-    for key, ra in a.items():
-        rb = b.get(key)
-        if rb is None:
-            print(f"{key:<60} missing in {after}")
-            worst = math.inf
+    worst, moved = 0.0, []
+    for key in [*a, *(k for k in b if k not in a)]:
+        ra, rb = a.get(key), b.get(key)
+        if ra is None or rb is None:
+            print(f"{key:<60} only in {before if rb is None else after}")
+            moved.append(key)
             continue
         diffs = []
         for x in (*ACCURACY, *OTHER):
@@ -77,13 +81,17 @@ def compare(before: str, after: str, tol: float) -> int:
                 diffs.append(f"{x} {u:.6g} -> {v:.6g} ({v - u:+.1e})")
                 if x in ACCURACY:
                     worst = max(worst, abs(v - u))
+                elif abs(v - u) > (1e-3 if x.endswith("_s") else 0):
+                    moved.append(f"{key}: {x}")
             else:
                 diffs.append(f"{x} {u} -> {v}")
-                worst = math.inf
+                moved.append(f"{key}: {x}")
         times = f"solve {ra['solve_ms']['median']:.3f} -> {rb['solve_ms']['median']:.3f} ms"
         print(f"{key:<60} {times}  " + ("IDENTICAL" if not diffs else "; ".join(diffs)))
     print(f"largest change of an accuracy metric: {worst:.2e} m (tolerance {tol:g} m)")
-    return 0 if worst <= tol else 1
+    if moved:
+        print(f"counts, times or rows that changed: {len(moved)} ({moved[0]}, ...)")
+    return 0 if worst <= tol and not moved else 1
 
 
 def main() -> int:

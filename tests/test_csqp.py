@@ -221,7 +221,7 @@ def test_the_line_search_function_measures_what_the_derivative_evaluation_does(a
 
     from mjnmpc.control.backends.condensed import CondensedSqp
     from mjnmpc.control.problem import NmpcNlp
-    from mjnmpc.control.slots import DUMMY_CENTRE
+    from mjnmpc.control.slots import DUMMY_CENTRE, EMPTY_RADIUS
 
     cfg = replace(NmpcConfig(), Nc=nc, min_clearance=clearance)
     nlp = NmpcNlp(am, cfg, 8)
@@ -235,9 +235,9 @@ def test_the_line_search_function_measures_what_the_derivative_evaluation_does(a
     for _ in range(12):
         centres = np.full((cfg.Np, 8, 3), DUMMY_CENTRE)
         centres[:, :2] = rng.uniform(-0.5, 0.7, (1, 2, 3))
-        radii = np.ones(8)
+        radii = np.full(8, EMPTY_RADIUS)
         radii[:2] = 0.05
-        floor = rng.uniform(0.0, 0.3, cfg.Np)
+        floor = rng.uniform(0.0, 1.0, cfg.Np)  # up to 1 m: most draws violate it somewhere
         x0 = np.concatenate([rng.uniform(-1.5, 1.5, 4), rng.uniform(-0.2, 0.2, 4)])
         p = nlp.parameters(x0, rng.uniform(-0.3, 0.8, (cfg.Np, 3)), centres, radii, 10.0, 0.8,
                            floor)
@@ -252,4 +252,4 @@ def test_the_line_search_function_measures_what_the_derivative_evaluation_does(a
         assert viol[0] == pytest.approx(flat_viol, rel=1e-10, abs=1e-12)
         violated += flat_viol > 0
     if clearance:  # the points do violate the floor (the paper's motors cannot reach Eq. 14)
-        assert violated
+        assert violated >= 6

@@ -172,42 +172,50 @@ def test_a_start_inside_the_clearance_margin_moves_out_instead_of_failing():
 
 
 @pytest.mark.parametrize("clearance", [None, 0.01])
-def test_the_stage_for_the_occupied_slots_equals_the_full_stage_bit_for_bit(clearance):
+def test_the_stage_for_the_occupied_slots_equals_the_full_stage_bit_for_bit(clearance, monkeypatch):
     """The condensed backend's stage variants (`stage_variants`): with the empty slots after
     the last occupied one left out of D_o, cost, gradient, Hessian, distances and their minimum
-    are those of the stage over every slot, to the bit (CasADi's VM: the compiled code may
+    are those of a stage built without variants, to the bit (CasADi's VM: the compiled code may
     contract a*b + c into one FMA differently in the two); the Jacobian rows of the occupied
     pairs too, the empty ones' rows are zero. The switch picks the variant by the last occupied
-    slot, so an occupied slot after an empty one runs the full stage."""
+    slot (radius > 0), so an occupied slot after an empty one runs the full stage, and a moving
+    obstacle that has drifted beyond any scene's coordinates is still occupied."""
     from dataclasses import replace
 
     import casadi as ca
 
-    from mjnmpc.control.backends.condensed import CondensedSqp
+    import mjnmpc.control.backends.condensed as condensed
     from mjnmpc.control.problem import NmpcConfig, NmpcNlp
-    from mjnmpc.control.slots import DUMMY_CENTRE, stage_variants
+    from mjnmpc.control.slots import DUMMY_CENTRE, EMPTY_RADIUS, stage_variants
 
     am = ArmModel()
     cfg = replace(NmpcConfig(), min_clearance=clearance)
     k = 8
-    solver = CondensedSqp(NmpcNlp(am, cfg, k), compile=False)
+    solver = condensed.CondensedSqp(NmpcNlp(am, cfg, k), compile=False)
     assert solver.stage_variants == stage_variants(k) == (2, 8)
     switch, cheap = solver._stage_function(am)
-    full = switch.find_function("nmpc_stage")
-    oc_sym = ca.MX.sym("oc", 3, k)
-    index = ca.Function("index", [oc_sym], [solver._occupied(oc_sym)])
+    monkeypatch.setattr(condensed, "stage_variants", lambda n: (n,))
+    plain = condensed.CondensedSqp(NmpcNlp(am, cfg, k), compile=False)
+    assert plain.stage_variants == (k,)
+    full, full_cheap = plain._stage_function(am)  # built on its own, no switch
+    r_sym = ca.MX.sym("r", k)
+    index = ca.Function("index", [r_sym], [solver._occupied(r_sym)])
     rng = np.random.default_rng(3)
+    seen = set()
     for occupied in ([], [0], [0, 1], [1], [0, 1, 2], [0, 5], list(range(8))):
-        for _ in range(20):
+        for trial in range(20):
             q = rng.uniform(-2, 2, 4)
             oc = np.full((3, k), DUMMY_CENTRE)
             oc[:, occupied] = rng.uniform(-0.6, 0.6, (3, len(occupied)))
-            r = np.ones(k)
+            if occupied and trial == 0:  # drifted far away, still an obstacle
+                oc[:, occupied[-1]] = 3 * DUMMY_CENTRE
+            r = np.full(k, EMPTY_RADIUS)
             r[occupied] = rng.uniform(0.02, 0.1, len(occupied))
             args = (q, rng.uniform(-0.5, 0.8, 3), oc, r, 10.0, 0.8)
             last = max(occupied, default=-1) + 1
-            ind = int(index(oc))
+            ind = int(index(r))
             assert ind == (0 if last <= 2 else 1)
+            seen.add(ind)
             got, want = switch(ind, *args), full(*args)
             for i in (0, 1, 2, 3, 5):  # cost, gradient, Hessian, distances, their minimum
                 assert np.array_equal(np.array(got[i]), np.array(want[i])), (occupied, i)
@@ -215,8 +223,8 @@ def test_the_stage_for_the_occupied_slots_equals_the_full_stage_bit_for_bit(clea
             n_in = 3 * (2 if ind == 0 else k)
             assert np.array_equal(jg[:n_in], jw[:n_in])
             assert not jg[n_in:].any()
-            if clearance is None:
-                assert not jw.any()  # nothing reads it: structurally zero
-            got_c, want_c = cheap(ind, *args), cheap.find_function("nmpc_stage_cost")(*args)
-            for a, b in zip(got_c, want_c):
+            if clearance:
+                assert jw[:3 * max(last, 1)].any()  # the occupied pairs' rows are not zero
+            for a, b in zip(cheap(ind, *args), full_cheap(*args)):
                 assert np.array_equal(np.array(a), np.array(b))
+    assert seen == {0, 1}

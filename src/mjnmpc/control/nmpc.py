@@ -19,7 +19,8 @@ import numpy as np
 from mjnmpc.control.backends import make_backend
 from mjnmpc.control.base import Controller, Task
 from mjnmpc.control.problem import MAX_SLOTS, SOLVERS, NmpcConfig, NmpcNlp, eq11_stage
-from mjnmpc.control.slots import DUMMY_CENTRE, ObstacleArrays, band_for, pair_distances, select
+from mjnmpc.control.slots import (DUMMY_CENTRE, EMPTY_RADIUS, ObstacleArrays, band_for,
+                                  pair_distances, select)
 from mjnmpc.robot import RobotModel
 from mjnmpc.types import ControlInfo, Measurement
 
@@ -223,7 +224,7 @@ class NmpcController(Controller):
             return pb.parameters(x0, refs, None, None, Q, R)
         k = pb.n_obstacles
         c = np.full((self.config.Np, k, 3), DUMMY_CENTRE)
-        r = np.ones(k)
+        r = np.full(k, EMPTY_RADIUS)
         c[:, :len(idx)] = centres[:, idx]
         r[:len(idx)] = radii[idx]
         return pb.parameters(x0, refs, c, r, Q, R, floor)

@@ -26,7 +26,7 @@ __all__ = ["NmpcConfig", "NmpcNlp", "eq11_stage", "speed_stage", "split_paramete
            "MAX_SLOTS", "MIN_SHARPNESS"]
 
 MAX_SLOTS = 64  # obstacle slots: the generated code grows with them (NmpcConfig.obstacle_slots)
-# [1/m] the least Do_sharpness: an empty obstacle slot (`mjnmpc.control.slots.EMPTY_ABOVE`) then
+# [1/m] the least Do_sharpness: an empty obstacle slot (`mjnmpc.control.slots.EMPTY_RADIUS`) then
 # adds exactly zero to D_o and its derivatives; below it the soft minimum's own bias, ln(pairs)/k,
 # is metres anyway
 MIN_SHARPNESS = 1.0

@@ -29,20 +29,21 @@ from typing import Sequence
 
 import numpy as np
 
-from mjnmpc.control.problem import MIN_SHARPNESS
 from mjnmpc.model.kinematics_np import point_segment_distance_np
 
 __all__ = ["ObstacleArrays", "SLOT_TOLERANCE", "band_for", "pair_distances", "select",
-           "DUMMY_CENTRE", "EMPTY_ABOVE", "stage_variants"]
+           "DUMMY_CENTRE", "EMPTY_RADIUS", "stage_variants"]
 
 SLOT_TOLERANCE = 1e-4  # [m] bound on the change of every D_o(k+j) from the omitted obstacles
-DUMMY_CENTRE = 1e3  # [m] an unused slot: a sphere 1 km away, exp(-k d) = 0 in double precision
-# A slot whose centre's first coordinate is beyond this is empty [m]: no obstacle of a scene is
-# (the schema bounds every coordinate by 100 m), and an empty slot's terms of D_o and of its
-# derivatives are exactly zero for Do_sharpness >= MIN_SHARPNESS (exp(-k d) underflows: the
-# empty sphere is >= 1.5 km from anything within 100 m). The condensed backend skips the work
-# of the empty slots after the last occupied one (`CondensedSqp`'s stage variants).
-EMPTY_ABOVE = DUMMY_CENTRE / 2
+# An empty slot holds a sphere 1 km away (every coordinate 1e3 m; a scene's are at most 100 m)
+# with radius -1 m. Its terms of D_o and of its derivatives are exactly zero for Do_sharpness >=
+# `mjnmpc.control.problem.MIN_SHARPNESS` (exp(-k d) underflows: it is >= 1.5 km from anything
+# within 100 m), and the radius marks it: every obstacle's radius is > 0 (`SphereObstacle`), and
+# a radius does not move, so a moving obstacle, however far it goes, is never taken for an
+# empty slot. The condensed backend skips the work of the empty slots after the last occupied
+# one (`CondensedSqp`'s stage variants).
+DUMMY_CENTRE = 1e3  # [m]
+EMPTY_RADIUS = -1.0  # [m]
 
 
 def band_for(sharpness: float, n_pairs: int, tol: float = SLOT_TOLERANCE) -> float:

@@ -20,9 +20,10 @@ of one flat expansion:
   backtracking line search; after a rejected full step the next one is tested on the cheap
   cost-and-violation function first (half the full steps are rejected at Np = Nc = 5).
 * **Only the occupied obstacle slots cost work.** The stage is compiled for 2 and for all k
-  slots (`mjnmpc.control.slots.stage_variants`) and chosen per stage at run time by the last
-  occupied slot: the empty slots' terms of D_o and its derivatives are exactly zero, and left
-  out (the same outputs to the bit in CasADi's VM, `tests/test_slots.py`). The first step's
+  slots (`mjnmpc.control.slots.stage_variants`) and chosen at run time by the last occupied
+  slot (empty slots have a negative radius): the empty slots' terms of D_o and its derivatives
+  are exactly zero, and left out (the same outputs to the bit in CasADi's VM, but for the empty
+  slots' never-active rows of the distance Jacobian: `tests/test_slots.py`). The first step's
   A_0 (it multiplies S_0 = 0) and, without ``min_clearance``, the distances' Jacobian (which
   nothing reads) are not formed. On paper-workspace's own Np = Nc = 5 instances (2 spheres in 8
   slots) these four take a solve from 0.47 to 0.33 ms, side by side in one process.
@@ -61,20 +62,21 @@ import numpy as np
 
 from mjnmpc.control.backends.base import SqpResult, clip_eigenvalues
 from mjnmpc.control.problem import NmpcNlp, eq11_stage, speed_stage, split_parameters
-from mjnmpc.control.slots import EMPTY_ABOVE, stage_variants
+from mjnmpc.control.slots import stage_variants
 
 __all__ = ["CondensedSqp", "cache_dir", "CFLAGS", "SMALL", "C_LOOP_MAXN"]
 
 # -O3 -march=native against -O1, measured side by side on one closed loop's own instances
 # (cold builds; the sources with the 8 obstacle slots and the stage variants, csqp.c included):
 # the paper's shape (Np = 5, Nc = 1, 818 kB of C) 0.065 against 0.075 ms a solve for 8.1 against
-# 5.7 s of compile; Np = Nc = 5 (1.09 MB) 0.33 against 0.39 ms for 9.4 against 6.4 s. Larger
-# sources (more slots, the 7-joint arm: 1.8 and 2.5 MB for the bundled workcells) take -O1,
+# 5.7 s of compile; Np = Nc = 5 (1.09 MB, 1.21 MB with min_clearance) 0.33 against 0.39 ms
+# for 9.4 against 6.4 s. Larger sources (more slots, the 7-joint arm: 1.8 and 2.5 MB for the
+# bundled workcells) take -O1,
 # whose compile time grows more slowly. The cache key includes the CPU model, so a cache is
 # never shared across CPUs.
 CFLAGS = ("-O3", "-march=native", "-shared", "-fPIC")
 CFLAGS_LARGE = ("-O1", "-shared", "-fPIC")
-LARGE_SOURCE = 1_200_000  # [bytes]
+LARGE_SOURCE = 1_300_000  # [bytes]
 DAQP_NONCONVEX = -5  # DAQP's exit flag for a Hessian that is not positive definite
 # Up to this many decision variables the step's sensitivities are propagated as directions
 # (``fwd``) and the exact Hessian is condensed in the generated C (n x n output, with its LDL
@@ -292,9 +294,11 @@ class CondensedSqp:
         (cost, distances, their minimum).
 
         The full stage is compiled for each occupied-slot count of `stage_variants` and chosen
-        per stage at run time (`_occupied`): the empty slots after the last occupied one give
-        their distances only, and their terms of D_o and its derivatives, exactly zero, are not
-        computed (the same outputs, bit for bit: `tests/test_slots.py`)."""
+        at run time (`_occupied`): the empty slots after the last occupied one give their
+        distances only, and their terms of D_o and its derivatives, exactly zero, are not
+        computed -- the same outputs, bit for bit in CasADi's VM (`tests/test_slots.py`), but for
+        the empty slots' rows of the distance Jacobian with ``min_clearance``: zero instead of
+        the gradient of a sphere 1 km away, rows whose bound is never active."""
         cfg, n_obs = self.config, self.n_obs
         nq = self.nq
         q = ca.SX.sym("q", nq)
@@ -336,12 +340,13 @@ class CondensedSqp:
                                             cheap)
         return full, cheap
 
-    def _occupied(self, oc) -> ca.MX:
-        """The index into `stage_variants` of a stage's slot centres ``oc`` (3 x k, MX): the
-        first variant with at least as many slots as the last occupied one's number."""
-        k = oc.size2()
-        occupied = oc[0, :] < EMPTY_ABOVE  # (1, k): 1 if occupied
-        last = ca.mmax(occupied * ca.DM(np.arange(1, k + 1)).T)
+    def _occupied(self, radii) -> ca.MX:
+        """The index into `stage_variants` for the slots' radii (k, MX): the first variant with
+        at least as many slots as the last occupied one's number (empty slots have radius
+        `EMPTY_RADIUS` < 0, every obstacle > 0)."""
+        k = radii.numel()
+        occupied = radii > 0  # (k,): 1 if occupied
+        last = ca.mmax(occupied * ca.DM(np.arange(1, k + 1)))
         return sum(last > v for v in self.stage_variants[:-1])
 
     def _build(self, model):
@@ -362,12 +367,11 @@ class CondensedSqp:
         obs_r, w_q, w_r = part["obs_r"], part["Q"], part["R"]
         floor = part.get("floor")  # the clearance floor (with min_clearance)
 
+        variant = self._occupied(obs_r) if len(self.stage_variants) > 1 else None
+
         def stage_at(j, q, fn=stage):
-            oc = obs_c[:, j * no:(j + 1) * no]
-            args = (q, ref[:, j], oc, obs_r, w_q[j], w_r[j])
-            if len(self.stage_variants) > 1:
-                return fn(self._occupied(oc), *args)
-            return fn(*args)
+            args = (q, ref[:, j], obs_c[:, j * no:(j + 1) * no], obs_r, w_q[j], w_r[j])
+            return fn(*args) if variant is None else fn(variant, *args)
 
         # with sensitivities: f, grad, g, dg/du, and per stage S_q,j = dq_j/du and d2 l_j/dq2
         x, S = x0, ca.MX(nx, nd)  # structurally zero: causality keeps S_j's later columns empty
