@@ -17,6 +17,11 @@ from mjnmpc.cli import main
 FAST = ["--set", "duration=0.5", "--set", "controller.codegen=false"]
 
 
+def _run_argv(scenario: str, out, sets) -> list[str]:
+    """``mjnmpc run SCENARIO --out OUT`` with FAST and one ``--set`` per item of ``sets``."""
+    return ["run", scenario, "--out", str(out), *FAST, *(a for s in sets for a in ("--set", s))]
+
+
 def _cli(argv) -> int:
     try:
         return main(list(argv))
@@ -74,9 +79,7 @@ def one_line_error(capsys, argv, field: str) -> str:
 ])
 def test_bad_scenario_values_are_one_line(capsys, tmp_path, sets, field):
     """Each bad value of the issue: exit 2, one line naming the field, no run (no outputs)."""
-    argv = ["run", "free", "--out", str(tmp_path / "o"), *FAST]
-    for s in sets:
-        argv += ["--set", s]
+    argv = _run_argv("free", tmp_path / "o", sets)
     one_line_error(capsys, argv, field)
     assert not (tmp_path / "o").exists() or not any((tmp_path / "o").iterdir())
 
@@ -90,9 +93,7 @@ def test_bad_scenario_values_are_one_line(capsys, tmp_path, sets, field):
 ])
 def test_overrides_into_arrays_are_one_line(capsys, tmp_path, sets, field):
     """--set with a negative, non-numeric or out-of-range array index: one line naming --set."""
-    argv = ["run", "paper-workspace", "--out", str(tmp_path / "o"), *FAST]
-    for s in sets:
-        argv += ["--set", s]
+    argv = _run_argv("paper-workspace", tmp_path / "o", sets)
     one_line_error(capsys, argv, field)
 
 
@@ -104,9 +105,7 @@ def test_overrides_into_arrays_are_one_line(capsys, tmp_path, sets, field):
 ])
 def test_friction_errors_name_the_plant_field(capsys, tmp_path, sets, field):
     """Friction errors of an MJCF arm name plant.*, the field the user wrote."""
-    argv = ["run", "arm7-workcell", "--out", str(tmp_path / "o"), *FAST]
-    for s in sets:
-        argv += ["--set", s]
+    argv = _run_argv("arm7-workcell", tmp_path / "o", sets)
     one_line_error(capsys, argv, field)
 
 

@@ -548,6 +548,11 @@ class CondensedSqp:
             for _, _, ins, _ in sets:
                 ins[1][:] = p
 
+    def _fg_merit(self, u, mu: float) -> float:
+        """The l1 merit f + mu viol at ``u`` from the cheap fg (the line search's function)."""
+        f, viol = self._call("fg", u)
+        return float(f[0]) + mu * float(viol[0])
+
     def trajectory(self, u, p) -> tuple[np.ndarray, np.ndarray, float]:
         """Predicted states (Np+1, 2 nq), minimum clearance per step (Np,) and cost."""
         xs, cl, f = self._call("traj", np.asarray(u, float).ravel(), p)
@@ -643,8 +648,7 @@ class CondensedSqp:
             slope = min(float(grad @ d) - mu * viol, 0.0)
             ut = np.minimum(np.maximum(u + d, lo), hi)
             if rejected:  # the last full step was: test this one on the cheap fg first
-                ft_, vt = self._call("fg", ut)
-                mt = float(ft_[0]) + mu * float(vt[0])
+                mt = self._fg_merit(ut, mu)
             else:
                 trial = self._call("eval", ut, None, 1 - cur)
                 mt = float(trial[0][0]) + mu * float(trial[2][0])
@@ -657,8 +661,7 @@ class CondensedSqp:
             alpha = 0.5
             for _ in range(30):
                 ut = np.minimum(np.maximum(u + alpha * d, lo), hi)
-                ft_, vt = self._call("fg", ut)
-                mt = float(ft_[0]) + mu * float(vt[0])
+                mt = self._fg_merit(ut, mu)
                 if math.isfinite(mt) and mt <= merit + 1e-4 * alpha * slope:
                     break
                 alpha *= 0.5

@@ -386,6 +386,16 @@ typedef struct {
 
 static double clip(double x, double lo, double hi) { return x < lo ? lo : (x > hi ? hi : x); }
 
+/* The l1 merit f + mu viol at xp from the cheap nmpc_fg (the line search's function). */
+static double fg_merit(Call* cf, const double* xp, double mu) {
+  double fo[2];
+  cf->arg[0] = xp;
+  cf->res[0] = fo;
+  cf->res[1] = fo + 1;
+  nmpc_fg(cf->arg, cf->res, cf->iw, cf->w, 0);
+  return fo[0] + mu * fo[1];
+}
+
 /* One solve. u: in, the initial guess; out, the solution. info: [f, iterations, QP solves,
  * violation at u]. Returns an SQP_* status. nmpc_eval's outputs: nq = 0, the small layout (f,
  * grad, viol, J^T, qp_lo, qp_hi, H, d, pivot, predicted, excess); nq > 0, the stage layout
@@ -509,12 +519,7 @@ int mjnmpc_sqp(int n, int m, int nq, int ns, int speed, const double* p, double*
     if (slope > 0.0) slope = 0.0;
     for (i = 0; i < n; ++i) ut[i] = clip(u[i] + d[i], lbx[i], ubx[i]);
     if (tried_cheap) { /* the last full step was rejected: test this one on nmpc_fg first */
-      double fo[2];
-      cf.arg[0] = ut;
-      cf.res[0] = fo;
-      cf.res[1] = fo + 1;
-      nmpc_fg(cf.arg, cf.res, cf.iw, cf.w, 0);
-      mt = fo[0] + mu * fo[1];
+      mt = fg_merit(&cf, ut, mu);
       if (isfinite(mt) && mt <= merit + 1e-4 * slope) EVAL(ut, 1 - cur);
     } else {
       EVAL(ut, 1 - cur);
@@ -530,13 +535,8 @@ int mjnmpc_sqp(int n, int m, int nq, int ns, int speed, const double* p, double*
     tried_cheap = 1;
     alpha = 0.5;
     for (k = 0; k < 30; ++k) {
-      double fo[2];
       for (i = 0; i < n; ++i) ut[i] = clip(u[i] + alpha * d[i], lbx[i], ubx[i]);
-      cf.arg[0] = ut;
-      cf.res[0] = fo;
-      cf.res[1] = fo + 1;
-      nmpc_fg(cf.arg, cf.res, cf.iw, cf.w, 0);
-      mt = fo[0] + mu * fo[1];
+      mt = fg_merit(&cf, ut, mu);
       if (isfinite(mt) && mt <= merit + 1e-4 * alpha * slope) {
         accepted = 1;
         break;
