@@ -69,8 +69,10 @@ def main(argv: list[str] | None = None) -> int:
     # 2. Your own controller: any object with period, reset(task) and compute(measurement).
     mine = mjnmpc.run("free", LookAhead())
     m = mine.metrics
-    print(f"free, {m.controller}: {mine.status}, rms {m.rms_tracking_error_m * 1e3:.2f} mm, "
-          f"max {m.max_tracking_error_m * 1e3:.2f} mm, invalid commands {m.invalid_commands}")
+    print(
+        f"free, {m.controller}: {mine.status}, rms {m.rms_tracking_error_m * 1e3:.2f} mm, "
+        f"max {m.max_tracking_error_m * 1e3:.2f} mm, invalid commands {m.invalid_commands}"
+    )
     print(f"  wrote {mine.write(out / 'free-lookahead', overwrite=True)}")
     return 0
 

@@ -19,7 +19,15 @@ from mjnmpc.bench import PAPER, _closed_loop, _solver_section
 if __name__ == "__main__":
     res, recs = _closed_loop(PAPER, [])
     s = _solver_section(res, recs, 2)
-    print(json.dumps({"src": mjnmpc.__file__, "solve_median_ms": s["solve_ms"]["median"],
-                      "replay_median_ms": s["replay_ms"]["median"],
-                      "ipopt_median_ms": s["ipopt_ms"]["median"], "speedup": s["speedup"],
-                      "rms_mm": s["rms_tracking_error_mm"]}))
+    print(
+        json.dumps(
+            {
+                "src": mjnmpc.__file__,
+                "solve_median_ms": s["solve_ms"]["median"],
+                "replay_median_ms": s["replay_ms"]["median"],
+                "ipopt_median_ms": s["ipopt_ms"]["median"],
+                "speedup": s["speedup"],
+                "rms_mm": s["rms_tracking_error_mm"],
+            }
+        )
+    )

@@ -24,9 +24,18 @@ SETTINGS = (
     ("fixed R=0.8", ['controller.kind="fixed"', "controller.R=0.8"]),
     ("fixed R=1.3", ['controller.kind="fixed"', "controller.R=1.3"]),
     ("paper fuzzy (Table V)", ['controller.kind="fuzzy"']),
-    ("fixed R=0 +1cm", ['controller.kind="fixed"', "controller.R=0.0", "controller.min_clearance=0.01"]),
-    ("fixed R=0.4 +1cm", ['controller.kind="fixed"', "controller.R=0.4", "controller.min_clearance=0.01"]),
-    ("fixed R=0.8 +1cm", ['controller.kind="fixed"', "controller.R=0.8", "controller.min_clearance=0.01"]),
+    (
+        "fixed R=0 +1cm",
+        ['controller.kind="fixed"', "controller.R=0.0", "controller.min_clearance=0.01"],
+    ),
+    (
+        "fixed R=0.4 +1cm",
+        ['controller.kind="fixed"', "controller.R=0.4", "controller.min_clearance=0.01"],
+    ),
+    (
+        "fixed R=0.8 +1cm",
+        ['controller.kind="fixed"', "controller.R=0.8", "controller.min_clearance=0.01"],
+    ),
     ("predictive tuner (+1cm)", [TUNER]),
 )
 SCENARIOS = ("paper-workspace", "paper-on-path")
@@ -45,20 +54,41 @@ def main(argv=None) -> int:
     for name in SCENARIOS:
         for label, sets in SETTINGS:
             m = simulate(load_scenario(name, sets + STEP)).metrics
-            rows.append({"scenario": name, "setting": label, **{k: m.get(k) for k in (
-                "rms_tracking_error_m", "max_tracking_error_m", "rms_tracking_error_away_m",
-                "rms_tracking_error_near_m", "min_clearance_m", "min_clearance_time_s",
-                "collisions", "solver_failures", "status")}})
+            rows.append(
+                {
+                    "scenario": name,
+                    "setting": label,
+                    **{
+                        k: m.get(k)
+                        for k in (
+                            "rms_tracking_error_m",
+                            "max_tracking_error_m",
+                            "rms_tracking_error_away_m",
+                            "rms_tracking_error_near_m",
+                            "min_clearance_m",
+                            "min_clearance_time_s",
+                            "collisions",
+                            "solver_failures",
+                            "status",
+                        )
+                    },
+                }
+            )
             print(f"{name} {label}: done", file=sys.stderr, flush=True)
-    print("| scenario | setting | RMS | max | RMS away | RMS near | min clearance | at t | contact steps | solver failures |")
+    print(
+        "| scenario | setting | RMS | max | RMS away | RMS near | min clearance | at t | contact steps | solver failures |"
+    )
     print("|---|---|---|---|---|---|---|---|---|---|")
     for r in rows:
         t = r["min_clearance_time_s"]
-        print(f"| {r['scenario']} | {r['setting']} | {mm(r['rms_tracking_error_m'])} | "
-              f"{mm(r['max_tracking_error_m'])} | {mm(r['rms_tracking_error_away_m'])} | "
-              f"{mm(r['rms_tracking_error_near_m'])} | {mm(r['min_clearance_m'])} | "
-              f"{'–' if t is None else f'{t:.1f} s'} | {r['collisions']:,} | {r['solver_failures']} |"
-              .replace(",", " "))
+        print(
+            f"| {r['scenario']} | {r['setting']} | {mm(r['rms_tracking_error_m'])} | "
+            f"{mm(r['max_tracking_error_m'])} | {mm(r['rms_tracking_error_away_m'])} | "
+            f"{mm(r['rms_tracking_error_near_m'])} | {mm(r['min_clearance_m'])} | "
+            f"{'–' if t is None else f'{t:.1f} s'} | {r['collisions']:,} | {r['solver_failures']} |".replace(
+                ",", " "
+            )
+        )
     if args.out:
         with open(args.out, "w") as fh:
             json.dump(rows, fh, indent=1)

@@ -13,7 +13,6 @@ placement (paired), and a seed's placements are the same in every spec that uses
 
 from __future__ import annotations
 
-import re
 import sys
 from pathlib import Path
 
@@ -39,7 +38,7 @@ def placements(seed: int, n: int) -> list[list[float]]:
         c = [round(float(x), 4) for x in rng.uniform(*BOX)]
         try:
             sc = load_scenario(BASE, [f"obstacles.0.centre={c}", f"obstacles.0.radius={RADIUS}"])
-        except Exception:  # noqa: BLE001 -- the scenario refuses it (e.g. below the floor)
+        except Exception:
             continue
         plant = Plant(sc.robot, sc.obstacles, timestep=sc.timestep, shapes=sc.shapes)
         plant.reset(sc.initial_joints)

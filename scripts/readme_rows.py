@@ -20,17 +20,34 @@ import json
 import math
 import sys
 
-ROWS = [("free", []), ("paper-workspace", []), ("paper-workspace", ["controller.min_clearance=0.01"]),
-        ("paper-on-path", []),
-        ("paper-workspace", ["controller.R=0"]), ("paper-on-path", ["controller.R=0"]),
-        ("circle", []), ("spline", []), ("trajectory", []), ("arm7-workcell", []),
-        ("arm7-workcell", ["controller.R=0"]), ("workcell", []), ("paper-fuzzy", [])]
+ROWS = [
+    ("free", []),
+    ("paper-workspace", []),
+    ("paper-workspace", ["controller.min_clearance=0.01"]),
+    ("paper-on-path", []),
+    ("paper-workspace", ["controller.R=0"]),
+    ("paper-on-path", ["controller.R=0"]),
+    ("circle", []),
+    ("spline", []),
+    ("trajectory", []),
+    ("arm7-workcell", []),
+    ("arm7-workcell", ["controller.R=0"]),
+    ("workcell", []),
+    ("paper-fuzzy", []),
+]
 for _scenario in ("paper-workspace", "paper-on-path"):  # mjnmpc compare's three settings
-    ROWS += [(_scenario, ['controller.kind="fixed"', "controller.R=0.8"]),
-             (_scenario, ['controller.kind="fixed"', "controller.R=1.3"]),
-             (_scenario, ['controller.kind="fuzzy"'])]
-ACCURACY = ("rms_tracking_error_m", "max_tracking_error_m", "rms_tracking_error_away_m",
-            "rms_tracking_error_near_m", "min_clearance_m")  # [m]
+    ROWS += [
+        (_scenario, ['controller.kind="fixed"', "controller.R=0.8"]),
+        (_scenario, ['controller.kind="fixed"', "controller.R=1.3"]),
+        (_scenario, ['controller.kind="fuzzy"']),
+    ]
+ACCURACY = (
+    "rms_tracking_error_m",
+    "max_tracking_error_m",
+    "rms_tracking_error_away_m",
+    "rms_tracking_error_near_m",
+    "min_clearance_m",
+)  # [m]
 OTHER = ("min_clearance_time_s", "collisions", "contact_time_s", "solver_failures")
 
 
@@ -46,10 +63,12 @@ def run(out: str, extra: list[str]) -> None:
         rows[key]["solve_ms"] = m["solve_time_ms"]
         r = rows[key]
         clear = "-" if r["min_clearance_m"] is None else f"{r['min_clearance_m'] * 1e3:.2f}"
-        print(f"{key:<60} rms {r['rms_tracking_error_m'] * 1e3:8.3f} mm  max "
-              f"{r['max_tracking_error_m'] * 1e3:8.2f} mm  clearance {clear} mm  contacts "
-              f"{r['collisions']} ({r['contact_time_s']:.2f} s)  RT {r['realtime_factor']:.0f}",
-              flush=True)
+        print(
+            f"{key:<60} rms {r['rms_tracking_error_m'] * 1e3:8.3f} mm  max "
+            f"{r['max_tracking_error_m'] * 1e3:8.2f} mm  clearance {clear} mm  contacts "
+            f"{r['collisions']} ({r['contact_time_s']:.2f} s)  RT {r['realtime_factor']:.0f}",
+            flush=True,
+        )
     with open(out, "w") as fh:
         json.dump({"set": extra, "rows": rows}, fh, indent=1)
 
@@ -97,8 +116,14 @@ def compare(before: str, after: str, tol: float) -> int:
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("out", nargs="?", help="the JSON to write")
-    ap.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
-                    help="an override for every row (repeatable)")
+    ap.add_argument(
+        "--set",
+        dest="sets",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="an override for every row (repeatable)",
+    )
     ap.add_argument("--compare", nargs=2, metavar=("BEFORE", "AFTER"))
     ap.add_argument("--tol", type=float, default=1e-4, help="[m] (default 1e-4)")
     args = ap.parse_args()

@@ -21,8 +21,11 @@ import sys
 import time
 from pathlib import Path
 
-CASES = (("paper-workspace", "Figs. 3-7"), ("paper-on-path", "Figs. 8-9"),
-         ("paper-fuzzy", "Figs. 14-17"))
+CASES = (
+    ("paper-workspace", "Figs. 3-7"),
+    ("paper-on-path", "Figs. 8-9"),
+    ("paper-fuzzy", "Figs. 14-17"),
+)
 
 
 def still(run_dir: Path, t: float) -> Path:
@@ -40,11 +43,15 @@ def still(run_dir: Path, t: float) -> Path:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     ap.add_argument("out", nargs="?", default="paper-figures", help="output folder")
     ap.add_argument("--no-video", action="store_true", help="skip the MP4s (figures only)")
     ap.add_argument("--speed", type=float, default=1.0, help="video playback speed")
-    ap.add_argument("--duration", type=float, help="shorten every case to this many seconds (a smoke test)")
+    ap.add_argument(
+        "--duration", type=float, help="shorten every case to this many seconds (a smoke test)"
+    )
     args = ap.parse_args(argv)
 
     from mjnmpc.commands import _frames_progress, _progress  # the CLI's own progress lines
@@ -68,27 +75,37 @@ def main(argv=None) -> int:
             figures = plot_log(run)
             made = list(figures)
             if not args.no_video:
-                made.append(render_log(run, speed=args.speed,
-                                       progress=_frames_progress(sys.stderr, f"{name}: ")))
+                made.append(
+                    render_log(
+                        run, speed=args.speed, progress=_frames_progress(sys.stderr, f"{name}: ")
+                    )
+                )
                 made.append(still(run, 0.45 * sc.duration))
             m = result.metrics
             rows.append((name, figs, m))
-            print(f"{name:<16} {len(made)} files in {time.perf_counter() - t0:5.1f} s: "
-                  f"rms {m['rms_tracking_error_m'] * 1e3:.1f} mm, collisions {m['collisions']}"
-                  + "".join(f"; no {k}: {why}" for k, why in figures.skipped.items()))
+            print(
+                f"{name:<16} {len(made)} files in {time.perf_counter() - t0:5.1f} s: "
+                f"rms {m['rms_tracking_error_m'] * 1e3:.1f} mm, collisions {m['collisions']}"
+                + "".join(f"; no {k}: {why}" for k, why in figures.skipped.items())
+            )
     except MjnmpcError as exc:
         sys.stderr.write(f"reproduce_paper: error: {exc}\n")
         return 2
 
-    lines = ["# The paper's three cases, reproduced", "",
-             "| case | paper | controller | rms error [mm] | max error [mm] | min clearance [mm] | "
-             "collision steps | solver median [ms] |",
-             "|---|---|---|---:|---:|---:|---:|---:|"]
+    lines = [
+        "# The paper's three cases, reproduced",
+        "",
+        "| case | paper | controller | rms error [mm] | max error [mm] | min clearance [mm] | "
+        "collision steps | solver median [ms] |",
+        "|---|---|---|---:|---:|---:|---:|---:|",
+    ]
     for name, figs, m in rows:
         mc = m["min_clearance_m"]
-        lines.append(f"| {name} | {figs} | {m['controller']} | {m['rms_tracking_error_m'] * 1e3:.1f} | "
-                     f"{m['max_tracking_error_m'] * 1e3:.1f} | {'-' if mc is None else f'{mc * 1e3:.1f}'} | "
-                     f"{m['collisions']} | {m['solve_time_ms']['median']:.2f} |")
+        lines.append(
+            f"| {name} | {figs} | {m['controller']} | {m['rms_tracking_error_m'] * 1e3:.1f} | "
+            f"{m['max_tracking_error_m'] * 1e3:.1f} | {'-' if mc is None else f'{mc * 1e3:.1f}'} | "
+            f"{m['collisions']} | {m['solve_time_ms']['median']:.2f} |"
+        )
     (out / "summary.md").write_text("\n".join(lines) + "\n")
     print(f"wrote {out / 'summary.md'}")
     return 0

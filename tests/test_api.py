@@ -22,21 +22,37 @@ ROOT = Path(__file__).resolve().parents[1]
 EXAMPLES = ROOT / "examples"
 TIMINGS = {"wall_time_s", "realtime_factor", "solve_time_ms", "wall_time_split_s"}
 OLD_EXPORTS = {  # what `mjnmpc` exported before the API, and where each lives
-    "ArmModel": "mjnmpc.model", "ArmParams": "mjnmpc.params", "ConfigError": "mjnmpc.errors",
-    "Measurement": "mjnmpc.plant", "MjnmpcError": "mjnmpc.errors", "MotorParams": "mjnmpc.params",
-    "PAPER_ARM": "mjnmpc.params", "Plant": "mjnmpc.plant", "RenderError": "mjnmpc.errors",
-    "RobotDescription": "mjnmpc.robot", "RobotModel": "mjnmpc.robot",
-    "SolverError": "mjnmpc.errors", "SphereObstacle": "mjnmpc.obstacles",
-    "mjcf_robot": "mjnmpc.robot", "paper_robot": "mjnmpc.robot"}
+    "ArmModel": "mjnmpc.model",
+    "ArmParams": "mjnmpc.params",
+    "ConfigError": "mjnmpc.errors",
+    "Measurement": "mjnmpc.plant",
+    "MjnmpcError": "mjnmpc.errors",
+    "MotorParams": "mjnmpc.params",
+    "PAPER_ARM": "mjnmpc.params",
+    "Plant": "mjnmpc.plant",
+    "RenderError": "mjnmpc.errors",
+    "RobotDescription": "mjnmpc.robot",
+    "RobotModel": "mjnmpc.robot",
+    "SolverError": "mjnmpc.errors",
+    "SphereObstacle": "mjnmpc.obstacles",
+    "mjcf_robot": "mjnmpc.robot",
+    "paper_robot": "mjnmpc.robot",
+}
 
 
 def _cli(*args, env=None, cwd=None):
-    return subprocess.run([sys.executable, "-m", "mjnmpc.cli", *args], capture_output=True,
-                          text=True, env=env, cwd=cwd)
+    return subprocess.run(
+        [sys.executable, "-m", "mjnmpc.cli", *args],
+        capture_output=True,
+        text=True,
+        env=env,
+        cwd=cwd,
+    )
 
 
 def _comparable(metrics: dict) -> dict:
     """The metrics without timings; NaN as None (``metrics.json`` may hold either)."""
+
     def norm(v):
         if isinstance(v, float) and math.isnan(v):
             return None
@@ -52,11 +68,17 @@ def _comparable(metrics: dict) -> dict:
 def test_import_is_light_and_changes_no_environment(gl):
     """After ``import mjnmpc`` none of MuJoCo, CasADi, matplotlib or the renderer is loaded and
     ``os.environ`` is unchanged, whatever MUJOCO_GL says."""
-    code = ("import os, sys; env = dict(os.environ); import mjnmpc; "
-            "print([m for m in ('mujoco', 'casadi', 'matplotlib', 'mjnmpc.render', 'mjnmpc.plot',"
-            " 'mjnmpc.sim') if m in sys.modules], dict(os.environ) == env)")
-    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                       env=dict(os.environ, MUJOCO_GL=gl))
+    code = (
+        "import os, sys; env = dict(os.environ); import mjnmpc; "
+        "print([m for m in ('mujoco', 'casadi', 'matplotlib', 'mjnmpc.render', 'mjnmpc.plot',"
+        " 'mjnmpc.sim') if m in sys.modules], dict(os.environ) == env)"
+    )
+    p = subprocess.run(
+        [sys.executable, "-c", code],
+        capture_output=True,
+        text=True,
+        env=dict(os.environ, MUJOCO_GL=gl),
+    )
     assert p.returncode == 0, p.stderr
     assert p.stdout.strip() == "[] True"
 
@@ -91,7 +113,8 @@ def test_mujoco_is_imported_only_through_the_guard():
             if re.match(r"\s*from mjnmpc\._mujoco import", line):
                 guarded = True
             elif re.match(r"\s*import mujoco\b", line) or (
-                    re.match(r"\s*from mujoco\b", line) and not guarded):
+                re.match(r"\s*from mujoco\b", line) and not guarded
+            ):
                 bad.append(f"{path.relative_to(ROOT)}:{n}: {line.strip()}")
     assert not bad, bad
 
@@ -114,12 +137,15 @@ def test_unusable_mujoco_gl_still_runs_and_only_rendering_complains(gl, tmp_path
 
 
 # -- the API against the CLI ------------------------------------------------------------------
-@pytest.mark.parametrize("name,sets,controller", [
-    ("paper-workspace", [], None),
-    ("paper-fuzzy", [], None),
-    ("free", [], "fuzzy"),
-    ("workcell", ["controller.R=1.3"], None),
-])
+@pytest.mark.parametrize(
+    "name,sets,controller",
+    [
+        ("paper-workspace", [], None),
+        ("paper-fuzzy", [], None),
+        ("free", [], "fuzzy"),
+        ("workcell", ["controller.R=1.3"], None),
+    ],
+)
 def test_api_metrics_equal_the_cli(name, sets, controller, tmp_path):
     """`mjnmpc.run` gives the metrics of ``mjnmpc run NAME --set duration=5 ...`` (every key but
     the timings), in memory and in the metrics.json it writes."""
@@ -140,16 +166,21 @@ def test_api_metrics_equal_the_cli(name, sets, controller, tmp_path):
     assert set(run.metrics) == set(cli)
     assert _comparable(run.metrics.to_dict()) == _comparable(cli)
     assert _comparable(written) == _comparable(cli)
-    assert sorted(p.name for p in (tmp_path / "api").iterdir()) == \
-        sorted(p.name for p in (tmp_path / "cli").iterdir())
+    assert sorted(p.name for p in (tmp_path / "api").iterdir()) == sorted(
+        p.name for p in (tmp_path / "cli").iterdir()
+    )
 
 
 # -- the examples and the docstrings ----------------------------------------------------------
 def test_quickstart_example_runs_and_matches_the_cli(tmp_path):
     """examples/quickstart.py runs; its paper-workspace metrics are the CLI's for duration=10;
     it writes the run and its figures; its own controller tracks ``free`` within 5 mm RMS."""
-    p = subprocess.run([sys.executable, str(EXAMPLES / "quickstart.py"), str(tmp_path / "out")],
-                       capture_output=True, text=True, cwd=tmp_path)
+    p = subprocess.run(
+        [sys.executable, str(EXAMPLES / "quickstart.py"), str(tmp_path / "out")],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+    )
     assert p.returncode == 0, p.stderr
     ws = tmp_path / "out" / "paper-workspace"
     assert {"metrics.json", "log.npz", "plant.mjb.gz", "path.png"} <= {f.name for f in ws.iterdir()}
@@ -166,8 +197,12 @@ def test_quickstart_example_runs_and_matches_the_cli(tmp_path):
 def test_compare_weights_example_runs(tmp_path):
     """examples/compare_weights.py prints one row per setting; without the obstacle term the
     links run into the obstacles, with R = 0.8 they at most graze one (paper-workspace, #17)."""
-    p = subprocess.run([sys.executable, str(EXAMPLES / "compare_weights.py"), "--duration", "20"],
-                       capture_output=True, text=True, cwd=tmp_path)
+    p = subprocess.run(
+        [sys.executable, str(EXAMPLES / "compare_weights.py"), "--duration", "20"],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+    )
     assert p.returncode == 0, p.stderr
     rows = {ln[:16].strip(): ln[16:].split() for ln in p.stdout.splitlines()[2:]}
     assert list(rows) == list(runpy.run_path(str(EXAMPLES / "compare_weights.py"))["SETTINGS"])
@@ -205,15 +240,21 @@ def test_docstring_examples():
 def test_api_reference_builds_and_covers_every_exported_name(tmp_path):
     """``python -m pdoc -d google mjnmpc -o DIR`` (the README's command) documents every name
     of ``mjnmpc.__all__``, each with its docstring."""
-    p = subprocess.run([sys.executable, "-m", "pdoc", "-d", "google", "mjnmpc", "-o",
-                        str(tmp_path)], capture_output=True, text=True)
+    p = subprocess.run(
+        [sys.executable, "-m", "pdoc", "-d", "google", "mjnmpc", "-o", str(tmp_path)],
+        capture_output=True,
+        text=True,
+    )
     assert p.returncode == 0, p.stderr
     page = (tmp_path / "mjnmpc.html").read_text()
     missing = [n for n in mjnmpc.__all__ if f'id="{n}"' not in page]
     assert not missing, missing
     assert "Run a scenario in closed loop" in page  # a docstring, rendered
-    undocumented = [n for n in mjnmpc.__all__ if n != "__version__"
-                    and not (getattr(mjnmpc, n).__doc__ or "").strip()]
+    undocumented = [
+        n
+        for n in mjnmpc.__all__
+        if n != "__version__" and not (getattr(mjnmpc, n).__doc__ or "").strip()
+    ]
     assert not undocumented, undocumented
 
 
@@ -229,11 +270,20 @@ def test_override_returns_a_new_scenario_and_leaves_the_old_one():
 
 def test_mapping_and_string_overrides_agree():
     """``{"key": value}`` (Python values) and ``["key=value"]`` (TOML text) are the same change."""
-    strings = ["duration=3", "controller.R=1.3", "controller.kind=\"fuzzy\"",
-               "path.rectangle.size=[0.3, 0.2]", "obstacles.1.velocity=[0.0, 0.0, 0.001]"]
-    mapping = {"duration": 3, "controller.R": 1.3, "controller.kind": "fuzzy",
-               "path.rectangle.size": np.array([0.3, 0.2]),
-               "obstacles.1.velocity": (0.0, np.float64(0.0), 1e-3)}
+    strings = [
+        "duration=3",
+        "controller.R=1.3",
+        'controller.kind="fuzzy"',
+        "path.rectangle.size=[0.3, 0.2]",
+        "obstacles.1.velocity=[0.0, 0.0, 0.001]",
+    ]
+    mapping = {
+        "duration": 3,
+        "controller.R": 1.3,
+        "controller.kind": "fuzzy",
+        "path.rectangle.size": np.array([0.3, 0.2]),
+        "obstacles.1.velocity": (0.0, np.float64(0.0), 1e-3),
+    }
     a = mjnmpc.load_scenario("paper-workspace", strings)
     b = mjnmpc.load_scenario("paper-workspace", mapping)
     assert a.raw == b.raw
@@ -253,13 +303,16 @@ def test_relative_files_resolve_against_the_scenario_folder(tmp_path, monkeypatc
         mjnmpc.load_scenario("workcell", base_dir=folder)
 
 
-@pytest.mark.parametrize("overrides,field", [
-    ({"controller.Npp": 3}, "controller"),
-    ({"duration": None}, "duration"),
-    ({"duration": -1.0}, "duration"),
-    (["duration"], "--set"),
-    ([3], "overrides"),
-])
+@pytest.mark.parametrize(
+    "overrides,field",
+    [
+        ({"controller.Npp": 3}, "controller"),
+        ({"duration": None}, "duration"),
+        ({"duration": -1.0}, "duration"),
+        (["duration"], "--set"),
+        ([3], "overrides"),
+    ],
+)
 def test_bad_overrides_are_one_line_config_errors(overrides, field):
     """A bad override raises `ConfigError` naming the field, on one line."""
     with pytest.raises(ConfigError) as exc:

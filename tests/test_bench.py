@@ -11,9 +11,12 @@ def test_bench_quick_json_has_every_key():
     and the build times: every key. paper_fuzzy, extended and arm7 are the same code on other
     settings; horizon, scale and the render have tests of their own (below,
     tests/test_bench_scale.py, tests/test_render.py)."""
-    p = subprocess.run([sys.executable, "-m", "mjnmpc.cli", "bench", "--quick", "--json",
-                        "--only", "paper,build"],
-                       capture_output=True, text=True, timeout=900)
+    p = subprocess.run(
+        [sys.executable, "-m", "mjnmpc.cli", "bench", "--quick", "--json", "--only", "paper,build"],
+        capture_output=True,
+        text=True,
+        timeout=900,
+    )
     assert p.returncode == 0, p.stderr[-2000:]
     b = json.loads(p.stdout)
     assert "horizon" not in b and "scale" not in b and "extended" not in b
@@ -35,8 +38,12 @@ def test_bench_quick_json_has_every_key():
 
 def test_bench_only_names_the_allowed_sections():
     """An unknown section is one line naming the field and the allowed names."""
-    p = subprocess.run([sys.executable, "-m", "mjnmpc.cli", "bench", "--only", "paper,nope"],
-                       capture_output=True, text=True, timeout=120)
+    p = subprocess.run(
+        [sys.executable, "-m", "mjnmpc.cli", "bench", "--only", "paper,nope"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     lines = (p.stdout + p.stderr).strip().splitlines()
     assert p.returncode == 2 and len(lines) == 1 and "--only" in lines[0] and "scale" in lines[0]
 

@@ -9,18 +9,25 @@ from mjnmpc.cli import main
 
 
 def _run(*args):
-    return subprocess.run([sys.executable, "-m", "mjnmpc.cli", *args], capture_output=True,
-                          text=True)
+    return subprocess.run(
+        [sys.executable, "-m", "mjnmpc.cli", *args], capture_output=True, text=True
+    )
 
 
-@pytest.mark.parametrize("args,field", [
-    (("run", "no-such-scenario"), "scenario"),
-    (("run", "free", "--set", "controller.Npp=3"), "controller"),
-    (("run", "free", "--set", "duration=-1"), "duration"),
-    (("run", "free", "--set", "obstacles=[{centre=[0.0,0.0,-0.5], radius=0.1}]"), "obstacles[0]"),
-    (("plot", "/nonexistent"), "LOG_DIR"),
-    (("validate", "--samples", "0"), "--samples"),
-])
+@pytest.mark.parametrize(
+    "args,field",
+    [
+        (("run", "no-such-scenario"), "scenario"),
+        (("run", "free", "--set", "controller.Npp=3"), "controller"),
+        (("run", "free", "--set", "duration=-1"), "duration"),
+        (
+            ("run", "free", "--set", "obstacles=[{centre=[0.0,0.0,-0.5], radius=0.1}]"),
+            "obstacles[0]",
+        ),
+        (("plot", "/nonexistent"), "LOG_DIR"),
+        (("validate", "--samples", "0"), "--samples"),
+    ],
+)
 def test_bad_input_is_one_line_exit_2(args, field):
     """Bad input exits 2 with one line on stderr naming the field, and no traceback."""
     p = _run(*args)
@@ -38,9 +45,19 @@ def test_refuses_to_overwrite(tmp_path):
 
 def test_run_with_plots(tmp_path):
     """run --plots writes the figure PNGs next to the log."""
-    assert main(["run", "paper-fuzzy", "--set", "duration=3.0", "--out", str(tmp_path), "--plots"]) == 0
-    for name in ("path.png", "joint_positions.png", "joint_velocities.png", "voltages.png",
-                 "postures.png", "weights.png", "clearance_solve_time.png"):
+    assert (
+        main(["run", "paper-fuzzy", "--set", "duration=3.0", "--out", str(tmp_path), "--plots"])
+        == 0
+    )
+    for name in (
+        "path.png",
+        "joint_positions.png",
+        "joint_velocities.png",
+        "voltages.png",
+        "postures.png",
+        "weights.png",
+        "clearance_solve_time.png",
+    ):
         assert (tmp_path / name).stat().st_size > 1000
 
 
@@ -61,8 +78,23 @@ def test_sigint_saves_partial_log(tmp_path):
     import numpy as np
 
     out = tmp_path / "run"
-    p = subprocess.Popen([sys.executable, "-u", "-m", "mjnmpc.cli", "run", "paper-fuzzy", "--set", "duration=600.0", "--out",
-                          str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    p = subprocess.Popen(
+        [
+            sys.executable,
+            "-u",
+            "-m",
+            "mjnmpc.cli",
+            "run",
+            "paper-fuzzy",
+            "--set",
+            "duration=600.0",
+            "--out",
+            str(out),
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     # interrupt inside the loop: the header line is printed just before simulating starts
     assert p.stdout.readline().startswith("paper-fuzzy")
     time.sleep(2.0)
@@ -75,8 +107,9 @@ def test_sigint_saves_partial_log(tmp_path):
         assert 0 < len(log["t"]) < 1200 and log["q"].shape == (len(log["t"]), 4)
 
 
-@pytest.mark.parametrize("argv", [["--version"], ["scenarios", "--version"],
-                                  ["run", "free", "--version"]])
+@pytest.mark.parametrize(
+    "argv", [["--version"], ["scenarios", "--version"], ["run", "free", "--version"]]
+)
 def test_version_anywhere(argv, capsys):
     """--version is accepted before or after the subcommand, and prints the version."""
     from importlib.metadata import version
@@ -86,9 +119,14 @@ def test_version_anywhere(argv, capsys):
     assert e.value.code == 0 and capsys.readouterr().out.strip() == f"mjnmpc {version('mjnmpc')}"
 
 
-@pytest.mark.parametrize("argv", [["--debug", "run", "no-such-scenario"],
-                                  ["run", "no-such-scenario", "--debug"],
-                                  ["run", "--debug", "no-such-scenario"]])
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["--debug", "run", "no-such-scenario"],
+        ["run", "no-such-scenario", "--debug"],
+        ["run", "--debug", "no-such-scenario"],
+    ],
+)
 def test_debug_anywhere(argv):
     """--debug before or after the subcommand shows the traceback (the error is raised)."""
     from mjnmpc.errors import ConfigError
@@ -100,14 +138,29 @@ def test_debug_anywhere(argv):
 def test_warnings_are_one_line(tmp_path, capsys):
     """Each scenario warning reaches stderr as one line, 'mjnmpc: warning: ...', and the run
     goes on."""
-    assert main(["run", "free", "--set", "duration=0.5", "--set", "path.speed=5.0",
-                 "--out", str(tmp_path)]) == 0
+    assert (
+        main(
+            [
+                "run",
+                "free",
+                "--set",
+                "duration=0.5",
+                "--set",
+                "path.speed=5.0",
+                "--out",
+                str(tmp_path),
+            ]
+        )
+        == 0
+    )
     err = [ln for ln in capsys.readouterr().err.splitlines() if not ln.startswith("  ")]
-    assert err == ["mjnmpc: warning: path: asks for a tool speed of 5 m/s, more than the motors "
-                   "give at the start posture (about 3.5 m/s: each joint's no-load speed times "
-                   "its lever arm |J_i(q0)|)",
-                   "mjnmpc: warning: duration: 0.5 s is longer than one traversal of the closed "
-                   "path (0.28 s): the path repeats (1.79 traversals)"]
+    assert err == [
+        "mjnmpc: warning: path: asks for a tool speed of 5 m/s, more than the motors "
+        "give at the start posture (about 3.5 m/s: each joint's no-load speed times "
+        "its lever arm |J_i(q0)|)",
+        "mjnmpc: warning: duration: 0.5 s is longer than one traversal of the closed "
+        "path (0.28 s): the path repeats (1.79 traversals)",
+    ]
 
 
 def test_sweep_summary_unknown_baseline(tmp_path):
@@ -116,11 +169,13 @@ def test_sweep_summary_unknown_baseline(tmp_path):
     (tmp_path / "results.csv").write_text(
         "id,draw,setting,status,rms_tracking_error_m,rms_tracking_error_away_m,collisions,min_clearance_m\n"
         "d0000-g00-s0,0,fixed,completed,0.01,0.01,0,0.1\n"
-        "d0000-g00-s1,0,fuzzy,completed,0.02,0.02,0,0.1\n")
+        "d0000-g00-s1,0,fuzzy,completed,0.02,0.02,0,0.1\n"
+    )
     p = _run("sweep-summary", str(tmp_path), "--baseline", "nope")
     assert p.returncode == 2 and "Traceback" not in p.stderr
     assert p.stderr.strip().splitlines() == [
-        "mjnmpc: error: --baseline: got 'nope'; expected one of ['fixed', 'fuzzy']"]
+        "mjnmpc: error: --baseline: got 'nope'; expected one of ['fixed', 'fuzzy']"
+    ]
 
 
 def test_sweep_keep_logs_flag(tmp_path, monkeypatch):

@@ -16,11 +16,13 @@ from mjnmpc.sim import simulate, write_outputs
 
 @pytest.fixture(scope="module")
 def runs():
-    out = {name: simulate(load_scenario(name))
-           for name in ("free", "paper-workspace", "paper-on-path")}
+    out = {
+        name: simulate(load_scenario(name)) for name in ("free", "paper-workspace", "paper-on-path")
+    }
     # the same paper-workspace with the 1 cm hard clearance under Eq. (11)
-    out["paper-workspace+1cm"] = simulate(load_scenario("paper-workspace",
-                                                        ["controller.min_clearance=0.01"]))
+    out["paper-workspace+1cm"] = simulate(
+        load_scenario("paper-workspace", ["controller.min_clearance=0.01"])
+    )
     return out
 
 
@@ -141,20 +143,37 @@ def test_user_controller_plugs_in():
 def test_user_controller_from_cli(tmp_path):
     """--controller module:Class loads a user's controller without editing mjnmpc."""
     mod = tmp_path / "myctrl.py"
-    mod.write_text("import numpy as np\n"
-                   "class Zero:\n"
-                   "    period = 0.5\n"
-                   "    def __init__(self, settings):\n        self.settings = settings\n"
-                   "    def reset(self, task):\n        pass\n"
-                   "    def compute(self, m):\n        return np.zeros(4)\n")
+    mod.write_text(
+        "import numpy as np\n"
+        "class Zero:\n"
+        "    period = 0.5\n"
+        "    def __init__(self, settings):\n        self.settings = settings\n"
+        "    def reset(self, task):\n        pass\n"
+        "    def compute(self, m):\n        return np.zeros(4)\n"
+    )
     out = tmp_path / "out"
     import os
     import shutil
 
     env = {**os.environ, "PYTHONPATH": str(tmp_path)}
-    p = subprocess.run([sys.executable, "-m", "mjnmpc.cli", "run", "free", "--controller",
-                        "myctrl:Zero", "--set", "duration=1.0", "--out", str(out)],
-                       capture_output=True, text=True, env=env)
+    p = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "mjnmpc.cli",
+            "run",
+            "free",
+            "--controller",
+            "myctrl:Zero",
+            "--set",
+            "duration=1.0",
+            "--out",
+            str(out),
+        ],
+        capture_output=True,
+        text=True,
+        env=env,
+    )
     assert p.returncode == 0, p.stderr
     m = json.loads((out / "metrics.json").read_text())
     assert m["controller"] == "myctrl:Zero" and m["samples"] == 2
@@ -162,9 +181,23 @@ def test_user_controller_from_cli(tmp_path):
     exe = shutil.which("mjnmpc", path=os.path.dirname(sys.executable))
     assert exe is not None
     env.pop("PYTHONPATH")
-    p = subprocess.run([exe, "run", "free", "--controller", "myctrl:Zero", "--set",
-                        "duration=1.0", "--out", str(tmp_path / "out2")], capture_output=True,
-                       text=True, env=env, cwd=tmp_path)
+    p = subprocess.run(
+        [
+            exe,
+            "run",
+            "free",
+            "--controller",
+            "myctrl:Zero",
+            "--set",
+            "duration=1.0",
+            "--out",
+            str(tmp_path / "out2"),
+        ],
+        capture_output=True,
+        text=True,
+        env=env,
+        cwd=tmp_path,
+    )
     assert p.returncode == 0, p.stderr
 
 
@@ -212,9 +245,18 @@ def test_metrics_and_log_files(tmp_path, runs):
     text = (tmp_path / "metrics.json").read_text()
     m = json.loads(text, parse_constant=lambda c: pytest.fail(f"metrics.json holds {c}"))
     assert m["rms_tracking_error_near_m"] is None  # never near an obstacle: null, not NaN
-    for k in ("scenario", "controller", "rms_tracking_error_m", "max_tracking_error_m",
-              "min_clearance_m", "collisions", "solve_time_ms", "solver_failures", "sim_time_s",
-              "wall_time_s"):
+    for k in (
+        "scenario",
+        "controller",
+        "rms_tracking_error_m",
+        "max_tracking_error_m",
+        "min_clearance_m",
+        "collisions",
+        "solve_time_ms",
+        "solver_failures",
+        "sim_time_s",
+        "wall_time_s",
+    ):
         assert k in m
     assert set(m["solve_time_ms"]) == {"median", "p95", "max"}
     with np.load(tmp_path / "log.npz") as log:

@@ -7,8 +7,8 @@ import daqp
 import numpy as np
 import pytest
 
-from mjnmpc.control.nmpc import NmpcConfig, NmpcProblem
 from mjnmpc.control.backends.base import clip_eigenvalues
+from mjnmpc.control.nmpc import NmpcConfig, NmpcProblem
 from mjnmpc.model import ArmModel
 from mjnmpc.model.kinematics_np import capsule_clearance, joint_points_np
 
@@ -42,8 +42,9 @@ def _c_qp(dll, h, g, a, lo, hi):
     h, g, lo, hi = (np.ascontiguousarray(x, dtype=float) for x in (h, g, lo, hi))
     jt = np.ascontiguousarray(a, dtype=float)  # row-major (m, n) = column-major J^T
     x, fval, lam = np.zeros(n), np.zeros(1), np.zeros(n + m)
-    rc = dll.mjnmpc_qp(n, m, _ptr(h), _ptr(g), _ptr(jt), _ptr(lo), _ptr(hi), _ptr(x), _ptr(fval),
-                       _ptr(lam))
+    rc = dll.mjnmpc_qp(
+        n, m, _ptr(h), _ptr(g), _ptr(jt), _ptr(lo), _ptr(hi), _ptr(x), _ptr(fval), _ptr(lam)
+    )
     return rc, x, float(fval[0]), lam
 
 
@@ -69,7 +70,9 @@ def _random_qp(rng, degenerate=False):
     return h, g, a, lo, hi
 
 
-@pytest.mark.parametrize("degenerate", [False, True], ids=["general", "repeated-rows-and-equalities"])
+@pytest.mark.parametrize(
+    "degenerate", [False, True], ids=["general", "repeated-rows-and-equalities"]
+)
 def test_c_qp_satisfies_kkt_and_agrees_with_daqp(dll, degenerate):
     """300 random strictly convex QPs (n <= 12, up to 24 general constraints, some bounds
     infinite; then with a repeated row and an equality each): KKT conditions hold to 1e-7 and
@@ -136,8 +139,11 @@ def _instances(am, rng, count, Np=5, near=False):
     return out
 
 
-@pytest.mark.parametrize("cfg", [dict(), dict(min_clearance=0.01), dict(Nc=3, period=0.25)],
-                         ids=["paper", "clearance-constraint", "Nc3"])
+@pytest.mark.parametrize(
+    "cfg",
+    [dict(), dict(min_clearance=0.01), dict(Nc=3, period=0.25)],
+    ids=["paper", "clearance-constraint", "Nc3"],
+)
 def test_c_loop_reaches_the_python_loops_optimum(am, paper, cfg):
     """The C loop and the Python loop (DAQP) from the same starts: both succeed (or both find the
     QP infeasible), costs equal to the stopping tolerance, moves within 1 mV where they are well determined, the same iteration counts
@@ -239,8 +245,9 @@ def test_the_line_search_function_measures_what_the_derivative_evaluation_does(a
         radii[:2] = 0.05
         floor = rng.uniform(0.0, 1.0, cfg.Np)  # up to 1 m: most draws violate it somewhere
         x0 = np.concatenate([rng.uniform(-1.5, 1.5, 4), rng.uniform(-0.2, 0.2, 4)])
-        p = nlp.parameters(x0, rng.uniform(-0.3, 0.8, (cfg.Np, 3)), centres, radii, 10.0, 0.8,
-                           floor)
+        p = nlp.parameters(
+            x0, rng.uniform(-0.3, 0.8, (cfg.Np, 3)), centres, radii, 10.0, 0.8, floor
+        )
         solver._set_parameters(p)
         u = rng.uniform(-20, 20, solver.n)
         ev = solver._call("eval", u, None, 0)

@@ -62,8 +62,18 @@ def assert_consistent_or_absent(out: Path) -> str:
 def _log_consistent(path: Path) -> int:
     with np.load(path) as log:
         n = len(log["t"])
-        for k in ("q", "qd", "voltages", "ee", "ref", "clearance", "solve_time", "iterations",
-                  "success", "fallback"):
+        for k in (
+            "q",
+            "qd",
+            "voltages",
+            "ee",
+            "ref",
+            "clearance",
+            "solve_time",
+            "iterations",
+            "success",
+            "fallback",
+        ):
             assert len(log[k]) == n, (k, len(log[k]), n)
         nf = len(log["t_fine"])
         for k in ("q_fine", "ee_fine", "ref_fine", "clearance_fine"):
@@ -81,8 +91,9 @@ def _mount(tmp_path: Path, name: str, options: str) -> Path:
     d.mkdir()
     if os.geteuid() != 0:
         pytest.skip("mounting a tmpfs needs root: the simulated-error tests cover this case")
-    p = subprocess.run(["mount", "-t", "tmpfs", "-o", options, "tmpfs", str(d)],
-                       capture_output=True, text=True)
+    p = subprocess.run(
+        ["mount", "-t", "tmpfs", "-o", options, "tmpfs", str(d)], capture_output=True, text=True
+    )
     if p.returncode != 0:
         pytest.skip(f"cannot mount a tmpfs here ({p.stderr.strip()})")
     return d
@@ -118,8 +129,22 @@ def test_read_only_video_and_render(mounts, tmp_path, capsys):
     """--video into a read-only location fails before the run; render --out there too."""
     ro = mounts("ro", "ro,size=1m")
     out = tmp_path / "run"
-    assert _cli(["run", "free", "--set", "duration=0.5", *FAST, "--out", str(out),
-                 "--video", str(ro / "v.mp4")]) == 2
+    assert (
+        _cli(
+            [
+                "run",
+                "free",
+                "--set",
+                "duration=0.5",
+                *FAST,
+                "--out",
+                str(out),
+                "--video",
+                str(ro / "v.mp4"),
+            ]
+        )
+        == 2
+    )
     lines = _errors(capsys)
     assert len(lines) == 1 and lines[0].startswith("mjnmpc: error: --video")
     assert not out.exists() or not (out / "log.npz").exists()  # nothing ran
@@ -174,8 +199,9 @@ def test_full_disk_while_rendering_is_one_line(mounts, tmp_path, capsys, monkeyp
     assert _cli(["run", "free", "--set", "duration=1.0", *FAST, "--out", str(out)]) == 0
     disk = mounts("v", "size=64k")
     capsys.readouterr()
-    rc = _cli(["render", str(out), "--out", str(disk / "v.mp4"), "--width", "320",
-               "--height", "240"])
+    rc = _cli(
+        ["render", str(out), "--out", str(disk / "v.mp4"), "--width", "320", "--height", "240"]
+    )
     if rc == 0:
         pytest.skip("the video fitted in 64 kB")
     lines = _errors(capsys)
@@ -185,8 +211,9 @@ def test_full_disk_while_rendering_is_one_line(mounts, tmp_path, capsys, monkeyp
 
 # -- signals -------------------------------------------------------------------------------------
 def _start(args, out):
-    return subprocess.Popen([*CLI, *args, "--out", str(out)], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
+    return subprocess.Popen(
+        [*CLI, *args, "--out", str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+    )
 
 
 def _finish(p, timeout=120):
@@ -338,8 +365,12 @@ def test_killing_the_sweep_parent_kills_its_workers_and_resumes(reference, tmp_p
 
     spec_path, table = reference
     out = tmp_path / "out"
-    p = subprocess.Popen([*CLI, "sweep", str(spec_path), "--out", str(out), "--workers", "2"],
-                         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    p = subprocess.Popen(
+        [*CLI, "sweep", str(spec_path), "--out", str(out), "--workers", "2"],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     assert _wait(lambda: len(list((out / "runs").glob("*.json"))) >= 1, 180)
     kids = _children(p.pid)
     assert kids
@@ -360,12 +391,20 @@ def test_sigkill_of_one_worker_is_retried(reference, tmp_path):
     run crashed, and a rerun said nothing to do)."""
     spec_path, table = reference
     out = tmp_path / "out"
-    p = subprocess.Popen([*CLI, "sweep", str(spec_path), "--out", str(out), "--workers", "2"],
-                         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    p = subprocess.Popen(
+        [*CLI, "sweep", str(spec_path), "--out", str(out), "--workers", "2"],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     assert _wait(lambda: len(list((out / "runs").glob("*.json"))) >= 1, 180)
-    workers = [k for k in _children(p.pid)
-               if "spawn_main" in Path(f"/proc/{k}/cmdline").read_bytes().decode(errors="replace")
-               and "resource_tracker" not in Path(f"/proc/{k}/cmdline").read_bytes().decode(errors="replace")]
+    workers = [
+        k
+        for k in _children(p.pid)
+        if "spawn_main" in Path(f"/proc/{k}/cmdline").read_bytes().decode(errors="replace")
+        and "resource_tracker"
+        not in Path(f"/proc/{k}/cmdline").read_bytes().decode(errors="replace")
+    ]
     assert workers
     os.kill(workers[0], signal.SIGKILL)
     _, err = p.communicate(timeout=300)
@@ -390,7 +429,6 @@ def test_rerun_after_a_crashed_record_retries_it(reference, tmp_path):
     f.write_text(json.dumps(rec))
     s = run_sweep(load_sweep(spec_path), out, executor=_InProcess())
     assert s["ran"] == 1 and _table(out) == table
-
 
 
 def test_plot_to_a_read_only_location(mounts, tmp_path, capsys):

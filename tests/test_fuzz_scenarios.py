@@ -34,7 +34,9 @@ def _toml_value(v) -> str:
     if isinstance(v, int):
         return str(v)
     if isinstance(v, float):
-        return "nan" if math.isnan(v) else ("inf" if v > 0 else "-inf") if math.isinf(v) else repr(v)
+        return (
+            "nan" if math.isnan(v) else ("inf" if v > 0 else "-inf") if math.isinf(v) else repr(v)
+        )
     if isinstance(v, str):
         return json.dumps(v)
     if isinstance(v, list):
@@ -51,7 +53,13 @@ def to_toml(doc: dict) -> str:
 
 def _paths(node, prefix=()):
     """Every key path in a nested dict/list document."""
-    items = node.items() if isinstance(node, dict) else enumerate(node) if isinstance(node, list) else ()
+    items = (
+        node.items()
+        if isinstance(node, dict)
+        else enumerate(node)
+        if isinstance(node, list)
+        else ()
+    )
     for k, v in items:
         yield prefix + (k,)
         yield from _paths(v, prefix + (k,))
@@ -60,10 +68,36 @@ def _paths(node, prefix=()):
 PATHS = sorted(_paths(BASE), key=str)
 # Values a careless hand (or a script) writes. No huge durations or tiny periods: a valid but
 # hour-long run would only test patience.
-ODD = st.sampled_from([-1, 0, 3, -0.5, 0.0, 0.25, 0.5, 2.0, float("nan"), float("inf"),
-                       -float("inf"), "x", "", "fuzzy", "fixed", "rk4", True, False, [], [0.1],
-                       [1, 2, 3], [0.7, 0.0, 0.15], ["a", "b", "c"], {}, {"centre": [0, 0, 0]},
-                       {"centre": [0.7, 0.2, 0.1], "radius": 0.03}])
+ODD = st.sampled_from(
+    [
+        -1,
+        0,
+        3,
+        -0.5,
+        0.0,
+        0.25,
+        0.5,
+        2.0,
+        float("nan"),
+        float("inf"),
+        -float("inf"),
+        "x",
+        "",
+        "fuzzy",
+        "fixed",
+        "rk4",
+        True,
+        False,
+        [],
+        [0.1],
+        [1, 2, 3],
+        [0.7, 0.0, 0.15],
+        ["a", "b", "c"],
+        {},
+        {"centre": [0, 0, 0]},
+        {"centre": [0.7, 0.2, 0.1], "radius": 0.03},
+    ]
+)
 KEYS = st.sampled_from(["durration", "Np", "Q", "radius", "centre", "kind", "speed", "x"])
 
 
@@ -115,8 +149,11 @@ def _run(text: str):
 def _messages(stderr: str) -> list[str]:
     """stderr without progress lines and one-line warnings (a valid scenario may warn before a
     later step refuses it)."""
-    return [ln for ln in stderr.splitlines()
-            if ln.strip() and not ln.startswith("mjnmpc: warning: ") and not ln.startswith("  ")]
+    return [
+        ln
+        for ln in stderr.splitlines()
+        if ln.strip() and not ln.startswith("mjnmpc: warning: ") and not ln.startswith("  ")
+    ]
 
 
 def _check(rc, stderr, ran):
@@ -134,32 +171,56 @@ EXAMPLES = int(os.environ.get("MJNMPC_FUZZ_EXAMPLES", "0"))
 DEEP = EXAMPLES > 0
 
 
-@settings(max_examples=EXAMPLES or 80, deadline=None, derandomize=not DEEP,
-          suppress_health_check=list(HealthCheck))
+@settings(
+    max_examples=EXAMPLES or 80,
+    deadline=None,
+    derandomize=not DEEP,
+    suppress_health_check=list(HealthCheck),
+)
 @given(st.data())
 def test_mutated_scenarios_run_or_fail_cleanly(data):
     """Mutations of a valid scenario: changed values, deleted keys, unknown keys."""
     _check(*_run(to_toml(_mutate(BASE, data))))
 
 
-@settings(max_examples=EXAMPLES or 40, deadline=None, derandomize=not DEEP,
-          suppress_health_check=list(HealthCheck))
+@settings(
+    max_examples=EXAMPLES or 40,
+    deadline=None,
+    derandomize=not DEEP,
+    suppress_health_check=list(HealthCheck),
+)
 @given(st.one_of(st.text(max_size=200), st.binary(max_size=100).map(lambda b: b.decode("latin-1"))))
 def test_random_text_is_rejected_cleanly(text):
     """Arbitrary text is not a scenario: exit 2 with one line (or, by luck, a valid one)."""
     _check(*_run(text))
 
 
-@settings(max_examples=EXAMPLES or 40, deadline=None, derandomize=not DEEP,
-          suppress_health_check=list(HealthCheck))
+@settings(
+    max_examples=EXAMPLES or 40,
+    deadline=None,
+    derandomize=not DEEP,
+    suppress_health_check=list(HealthCheck),
+)
 @given(st.text(min_size=0, max_size=40))
 def test_random_overrides_are_rejected_cleanly(item):
     """``--set`` with arbitrary text: runs or exit 2 with one line."""
     with tempfile.TemporaryDirectory() as tmp:
         err = io.StringIO()
         with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
-            rc = _main(["run", "free", "--out", str(Path(tmp, "o")), "--set", "duration=0.5",
-                       "--set", "controller.codegen=false", "--set", item])
+            rc = _main(
+                [
+                    "run",
+                    "free",
+                    "--out",
+                    str(Path(tmp, "o")),
+                    "--set",
+                    "duration=0.5",
+                    "--set",
+                    "controller.codegen=false",
+                    "--set",
+                    item,
+                ]
+            )
         _check(rc, err.getvalue(), (Path(tmp, "o") / "log.npz").is_file())
 
 
@@ -178,13 +239,32 @@ def _path_base(name: str) -> dict:
 
 PATH_BASES = [_path_base(n) for n in ("circle", "spline", "trajectory")]
 PATH_KEYS = sorted({p for b in PATH_BASES for p in _paths(b) if p[0] == "path"}, key=str)
-PATH_ODD = st.sampled_from(["yz", "xz", "ab", [0, 0, 0], [1.0, 0.0, 0.0], [0.7, 0.0, 0.0], 0.15,
-                            -0.1, 0.0, True, "figure-eight.csv", "nope.csv",
-                            [[0.7, 0, 0], [0.7, 0.1, 0]], [[0.7, 0, 0]]])
+PATH_ODD = st.sampled_from(
+    [
+        "yz",
+        "xz",
+        "ab",
+        [0, 0, 0],
+        [1.0, 0.0, 0.0],
+        [0.7, 0.0, 0.0],
+        0.15,
+        -0.1,
+        0.0,
+        True,
+        "figure-eight.csv",
+        "nope.csv",
+        [[0.7, 0, 0], [0.7, 0.1, 0]],
+        [[0.7, 0, 0]],
+    ]
+)
 
 
-@settings(max_examples=EXAMPLES or 30, deadline=None, derandomize=not DEEP,
-          suppress_health_check=list(HealthCheck))
+@settings(
+    max_examples=EXAMPLES or 30,
+    deadline=None,
+    derandomize=not DEEP,
+    suppress_health_check=list(HealthCheck),
+)
 @given(st.data())
 def test_mutated_new_paths_run_or_fail_cleanly(data):
     """Mutations of the circle, spline and CSV paths (values, deleted and added keys, another
@@ -216,8 +296,11 @@ def _mesh_bytes(data) -> tuple[bytes, str]:
     mesh = trimesh.creation.box(extents=2 * np.asarray(half))
     v, f = mesh.vertices.copy(), mesh.faces.copy()
     for _ in range(data.draw(st.integers(0, 3))):
-        kind = data.draw(st.sampled_from(["nan", "inf", "huge", "tiny", "flat", "degenerate",
-                                          "duplicate", "drop"]))
+        kind = data.draw(
+            st.sampled_from(
+                ["nan", "inf", "huge", "tiny", "flat", "degenerate", "duplicate", "drop"]
+            )
+        )
         i = data.draw(st.integers(0, len(v) - 1))
         if kind == "nan":
             v[i, data.draw(st.integers(0, 2))] = np.nan
@@ -242,13 +325,16 @@ def _mesh_bytes(data) -> tuple[bytes, str]:
             raw = trimesh.exchange.stl.export_stl(m)
         elif fmt == "ascii":
             name = data.draw(st.binary(max_size=12)).replace(b"\n", b"")
-            raw = trimesh.exchange.stl.export_stl_ascii(m).encode().replace(
-                b"solid", b"solid " + name, 1)
+            raw = (
+                trimesh.exchange.stl.export_stl_ascii(m)
+                .encode()
+                .replace(b"solid", b"solid " + name, 1)
+            )
         else:
             raw = trimesh.exchange.obj.export_obj(m).encode()
     damage = data.draw(st.sampled_from(["none", "none", "truncate", "append", "garbage", "empty"]))
     if damage == "truncate":
-        raw = raw[:data.draw(st.integers(0, len(raw)))]
+        raw = raw[: data.draw(st.integers(0, len(raw)))]
     elif damage == "append":
         raw += data.draw(st.binary(min_size=1, max_size=64))
     elif damage == "garbage":
@@ -258,8 +344,12 @@ def _mesh_bytes(data) -> tuple[bytes, str]:
     return raw, "obj" if fmt == "obj" else "stl"
 
 
-@settings(max_examples=EXAMPLES or 40, deadline=None, derandomize=not DEEP,
-          suppress_health_check=list(HealthCheck))
+@settings(
+    max_examples=EXAMPLES or 40,
+    deadline=None,
+    derandomize=not DEEP,
+    suppress_health_check=list(HealthCheck),
+)
 @given(st.data())
 def test_mutated_meshes_load_or_fail_cleanly(data):
     """Mutated mesh files: parse_shape gives a one-line ConfigError, or a shape MuJoCo compiles
@@ -275,8 +365,9 @@ def test_mutated_meshes_load_or_fail_cleanly(data):
         path = Path(tmp, f"m.{ext}")
         path.write_bytes(raw)
         try:
-            shape = parse_shape({"mesh": str(path), "pos": [0.5, -0.6, 0.4], "scale": scale},
-                                "obstacles[0]", None)
+            shape = parse_shape(
+                {"mesh": str(path), "pos": [0.5, -0.6, 0.4], "scale": scale}, "obstacles[0]", None
+            )
         except ConfigError as exc:
             text = str(exc)
             assert "\n" not in text and text.startswith("obstacles[0]"), text
@@ -290,27 +381,66 @@ def test_mutated_meshes_load_or_fail_cleanly(data):
 
 # -- sweep specs (issue #18): mutated specs are refused in one line up front, or expand -----------
 SWEEP_BASE = {
-    "name": "fz", "base": "free", "seed": 1, "draws": 2,
+    "name": "fz",
+    "base": "free",
+    "seed": 1,
+    "draws": 2,
     "set": ["duration=0.5", "controller.codegen=false"],
-    "random": {"controller.R": {"uniform": [0.0, 1.0]},
-               "obstacles": {"choice": [[], [{"centre": [0.4, -0.6, 0.5], "radius": 0.03}]]}},
+    "random": {
+        "controller.R": {"uniform": [0.0, 1.0]},
+        "obstacles": {"choice": [[], [{"centre": [0.4, -0.6, 0.5], "radius": 0.03}]]},
+    },
     "grid": {"controller.Np": [4, 5]},
     "settings": [{"label": "a", "set": ["controller.Q=10"]}, {"label": "b", "set": []}],
 }
 SWEEP_PATHS = sorted(_paths(SWEEP_BASE), key=str)
-SWEEP_ODD = st.sampled_from([
-    -1, 0, 2, 1e9, float("nan"), float("inf"), "x", "", "free", "nosuch", "duration",
-    "duration=", "=1", "controller.Npp=3", "controller.R=nan", True, [], [1, 2], ["a", "b"],
-    [[1, 2], [1, 2, 3]], [0.0, [1.0]], {"uniform": [0, 1]}, {"uniform": ["a", "b"]},
-    {"normal": [0, -1]}, {"choice": []}, {"choice": [{"a": 1}]}, {"label": "a"},
-    {"label": "b", "set": ["controller.R=0.1"]}, [{"label": "a"}, {"label": "a"}],
-    ["controller.R=0.5"], ["obstacles.0.radius=0.05"], ["obstacles.-1.radius=0.05"]])
-SWEEP_KEYS = st.sampled_from(["drawz", "controller.Npp", "obstacles.0.radius", "path.speed",
-                              "uniform", "label", "x"])
+SWEEP_ODD = st.sampled_from(
+    [
+        -1,
+        0,
+        2,
+        1e9,
+        float("nan"),
+        float("inf"),
+        "x",
+        "",
+        "free",
+        "nosuch",
+        "duration",
+        "duration=",
+        "=1",
+        "controller.Npp=3",
+        "controller.R=nan",
+        True,
+        [],
+        [1, 2],
+        ["a", "b"],
+        [[1, 2], [1, 2, 3]],
+        [0.0, [1.0]],
+        {"uniform": [0, 1]},
+        {"uniform": ["a", "b"]},
+        {"normal": [0, -1]},
+        {"choice": []},
+        {"choice": [{"a": 1}]},
+        {"label": "a"},
+        {"label": "b", "set": ["controller.R=0.1"]},
+        [{"label": "a"}, {"label": "a"}],
+        ["controller.R=0.5"],
+        ["obstacles.0.radius=0.05"],
+        ["obstacles.-1.radius=0.05"],
+    ]
+)
+SWEEP_KEYS = st.sampled_from(
+    ["drawz", "controller.Npp", "obstacles.0.radius", "path.speed", "uniform", "label", "x"]
+)
 
 
-@settings(max_examples=EXAMPLES or 40, deadline=None, derandomize=not DEEP,
-          suppress_health_check=list(HealthCheck))
+@settings(
+    max_examples=EXAMPLES or 40,
+    deadline=None,
+    derandomize=not DEEP,
+    suppress_health_check=list(HealthCheck),
+)
 @given(st.data())
 def test_mutated_sweep_specs_are_checked_cleanly(data):
     """Mutated sweep specs: load_sweep, expand and the up-front check give one ConfigError line

@@ -3,8 +3,13 @@
 import numpy as np
 import pytest
 
-from mjnmpc.control.fuzzy import (FuzzySystem, FuzzyVariable, MembershipFunction, Rule,
-                                  paper_fuzzy_system)
+from mjnmpc.control.fuzzy import (
+    FuzzySystem,
+    FuzzyVariable,
+    MembershipFunction,
+    Rule,
+    paper_fuzzy_system,
+)
 from mjnmpc.errors import ConfigError
 
 TABLE_V = {
@@ -67,12 +72,24 @@ def test_lom_takes_the_larger_value_on_ties():
 
 def _weak_system(defuzzification="lom"):
     """Two Gaussian input terms whose tails are all that fires mid-universe (below 1e-38 for x in [4, 6])."""
-    x = FuzzyVariable("x", (0.0, 10.0), {"lo": MembershipFunction("gauss", (0.0, 0.3)),
-                                          "hi": MembershipFunction("gauss", (10.0, 0.3))})
-    y = FuzzyVariable("y", (0.0, 10.0), {"small": MembershipFunction("tri", (0.0, 1.0, 2.0)),
-                                          "big": MembershipFunction("tri", (8.0, 9.0, 10.0)),
-                                          "any": MembershipFunction("trap", (0, 0, 10, 10))},
-                      default=5.0)  # "any" only covers the universe (no rule uses it)
+    x = FuzzyVariable(
+        "x",
+        (0.0, 10.0),
+        {
+            "lo": MembershipFunction("gauss", (0.0, 0.3)),
+            "hi": MembershipFunction("gauss", (10.0, 0.3)),
+        },
+    )
+    y = FuzzyVariable(
+        "y",
+        (0.0, 10.0),
+        {
+            "small": MembershipFunction("tri", (0.0, 1.0, 2.0)),
+            "big": MembershipFunction("tri", (8.0, 9.0, 10.0)),
+            "any": MembershipFunction("trap", (0, 0, 10, 10)),
+        },
+        default=5.0,
+    )  # "any" only covers the universe (no rule uses it)
     rules = [Rule({"x": "lo"}, {"y": "small"}), Rule({"x": "hi"}, {"y": "big"})]
     return FuzzySystem([x], [y], rules, defuzzification=defuzzification)
 
@@ -102,10 +119,17 @@ def test_centroid_is_configurable_and_smoother():
 
 
 def _simple(**kw):
-    x = FuzzyVariable("x", (0, 1), {"lo": MembershipFunction("tri", (0, 0, 1)),
-                                    "hi": MembershipFunction("tri", (0, 1, 1))})
-    y = FuzzyVariable("y", (0, 1), {"lo": MembershipFunction("tri", (0, 0, 1)),
-                                    "hi": MembershipFunction("tri", (0, 1, 1))}, default=0.0)
+    x = FuzzyVariable(
+        "x",
+        (0, 1),
+        {"lo": MembershipFunction("tri", (0, 0, 1)), "hi": MembershipFunction("tri", (0, 1, 1))},
+    )
+    y = FuzzyVariable(
+        "y",
+        (0, 1),
+        {"lo": MembershipFunction("tri", (0, 0, 1)), "hi": MembershipFunction("tri", (0, 1, 1))},
+        default=0.0,
+    )
     rules = kw.pop("rules", [Rule({"x": "lo"}, {"y": "hi"})])
     return FuzzySystem([x], [y], rules, **kw)
 
@@ -127,11 +151,23 @@ def test_bad_universes_are_rejected():
     with pytest.raises(ConfigError, match="lo < hi"):
         FuzzyVariable("x", (1, 0), {"a": MembershipFunction("tri", (0, 0.5, 1))})
     with pytest.raises(ConfigError, match="cover the universe"):
-        FuzzyVariable("x", (0, 1), {"a": MembershipFunction("tri", (0, 0.2, 0.4)),
-                                    "b": MembershipFunction("tri", (0.6, 0.8, 1.0))})
+        FuzzyVariable(
+            "x",
+            (0, 1),
+            {
+                "a": MembershipFunction("tri", (0, 0.2, 0.4)),
+                "b": MembershipFunction("tri", (0.6, 0.8, 1.0)),
+            },
+        )
     with pytest.raises(ConfigError, match="peaks inside"):
-        FuzzyVariable("x", (0, 1), {"a": MembershipFunction("trap", (0, 0, 1, 1)),
-                                    "b": MembershipFunction("tri", (0.9, 1.5, 2.0))})
+        FuzzyVariable(
+            "x",
+            (0, 1),
+            {
+                "a": MembershipFunction("trap", (0, 0, 1, 1)),
+                "b": MembershipFunction("tri", (0.9, 1.5, 2.0)),
+            },
+        )
     with pytest.raises(ConfigError, match="fuzzy.defuzzification"):
         _simple(defuzzification="median")
 
@@ -163,11 +199,13 @@ def test_fuzzy_weight_iteration_settles_or_is_counted(update):
     (weights move only towards caution within a sample) settles in every sample, by
     construction: lom's outputs are finitely many; the plain fixed point may cycle and is then
     counted as unsettled."""
-    from mjnmpc.sim import make_controller, simulate
     from mjnmpc.scenario import load_scenario
+    from mjnmpc.sim import make_controller, simulate
 
-    sc = load_scenario("paper-on-path", ['controller.kind="fuzzy"', "duration=25.0",
-                                         f'controller.fuzzy_update="{update}"'])
+    sc = load_scenario(
+        "paper-on-path",
+        ['controller.kind="fuzzy"', "duration=25.0", f'controller.fuzzy_update="{update}"'],
+    )
     from mjnmpc.bench import _recording
 
     c = make_controller("fuzzy", {k: v for k, v in sc.controller.items() if k != "kind"})
@@ -177,7 +215,7 @@ def test_fuzzy_weight_iteration_settles_or_is_counted(update):
     passes = {}
     for k, pb, p, _, _ in rec:  # the weights each pass was solved with: p ends in Q, R
         n = pb.config.Np
-        passes.setdefault(k, []).append((p[-2 * n:-n], p[-n:]))
+        passes.setdefault(k, []).append((p[-2 * n : -n], p[-n:]))
     assert max(len(v) for v in passes.values()) <= 4
     if update == "monotone":
         assert c.unsettled == 0

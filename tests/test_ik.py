@@ -28,10 +28,13 @@ def test_candidates_reach_the_point_and_rank_by_clearance(name):
         assert np.linalg.norm(model.fk(c.q) - target) <= 1e-6
         assert np.all(c.q >= ranges[:, 0] - 1e-9) and np.all(c.q <= ranges[:, 1] + 1e-9)
         assert c.clearance == pytest.approx(
-            min(robot.clearance(c.q, o.centre, o.radius) for o in sc.planner_obstacles), abs=1e-12)
+            min(robot.clearance(c.q, o.centre, o.radius) for o in sc.planner_obstacles), abs=1e-12
+        )
     feasible = [c.clearance for c in cands if c.feasible]
     assert feasible == sorted(feasible, reverse=True) and cands[0].feasible
-    given = min(robot.clearance(sc.initial_joints, o.centre, o.radius) for o in sc.planner_obstacles)
+    given = min(
+        robot.clearance(sc.initial_joints, o.centre, o.radius) for o in sc.planner_obstacles
+    )
     assert cands[0].clearance >= given - 1e-12
 
 
@@ -53,8 +56,10 @@ def test_scenario_without_initial_joints_starts_on_the_path_and_clear(name):
     sc = parse_scenario(data, default_name=name, base_dir=path.parent)
     model = robot_model(sc.planner_robot)
     assert np.linalg.norm(model.fk(sc.initial_joints) - sc.reference.waypoints[0]) <= 1e-6
-    clear = min((sc.robot.clearance(sc.initial_joints, o.centre, o.radius)
-                 for o in sc.planner_obstacles), default=np.inf)
+    clear = min(
+        (sc.robot.clearance(sc.initial_joints, o.centre, o.radius) for o in sc.planner_obstacles),
+        default=np.inf,
+    )
     assert sc.start_clearance == pytest.approx(clear, abs=1e-12) and clear > 0
     m = simulate(sc).metrics
     assert m["status"] == "completed" and m["collisions"] == 0

@@ -25,8 +25,16 @@ def test_scene_file_compiles_like_standalone():
     """models/scene.xml (with its include) compiles to the same model as the inlined scene."""
     a = mujoco.MjModel.from_xml_path(str(ROOT / "models" / "scene.xml"))
     b = mujoco.MjModel.from_xml_string(mjcf.standalone_scene_xml())
-    for attr in ("body_mass", "body_inertia", "dof_armature", "dof_damping", "actuator_gear",
-                 "actuator_ctrlrange", "geom_size", "jnt_axis"):
+    for attr in (
+        "body_mass",
+        "body_inertia",
+        "dof_armature",
+        "dof_damping",
+        "actuator_gear",
+        "actuator_ctrlrange",
+        "geom_size",
+        "jnt_axis",
+    ):
         np.testing.assert_array_equal(getattr(a, attr), getattr(b, attr))
 
 
@@ -36,10 +44,14 @@ def test_model_numbers_come_from_params():
     arm = PAPER_ARM
     ids = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, n) for n in mjcf.BODY_NAMES]
     np.testing.assert_allclose(m.body_mass[ids], arm.masses, rtol=0, atol=0)
-    np.testing.assert_allclose(m.body_inertia[ids[0], 2], 2 / 3 * arm.masses[0] * arm.lengths[0] ** 2)
+    np.testing.assert_allclose(
+        m.body_inertia[ids[0], 2], 2 / 3 * arm.masses[0] * arm.lengths[0] ** 2
+    )
     for k in range(1, 4):
         it = arm.masses[k] * arm.lengths[k] ** 2 / 12
-        np.testing.assert_allclose(sorted(m.body_inertia[ids[k]]), sorted([arm.axial_inertia, it, it]))
+        np.testing.assert_allclose(
+            sorted(m.body_inertia[ids[k]]), sorted([arm.axial_inertia, it, it])
+        )
     np.testing.assert_allclose(m.dof_armature, arm.motor.armature, rtol=1e-15)
     np.testing.assert_allclose(m.dof_damping, arm.motor.damping, rtol=1e-15)
     np.testing.assert_allclose(m.actuator_gear[:, 0], arm.motor.gain, rtol=1e-15)

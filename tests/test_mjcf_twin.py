@@ -78,7 +78,7 @@ MIXED_XML = """
 def chain_xml(n: int = 7) -> str:
     """An n-joint serial chain with non-coordinate axes, body quats and rotated inertials."""
     rng = np.random.default_rng(7)
-    fmt = lambda xs: " ".join(repr(float(x)) for x in xs)  # noqa: E731
+    fmt = lambda xs: " ".join(repr(float(x)) for x in xs)
     body, close = "", ""
     for i in range(n):
         quat = rng.normal(size=4)
@@ -93,8 +93,10 @@ def chain_xml(n: int = 7) -> str:
                   mass="{1.5 - 0.1 * i}" diaginertia="{fmt(inertia)}"/>
         <geom name="link{i + 1}_collision" type="capsule" size="0.03" fromto="0 0 0 0.1 0 0.05"/>"""
         close = "\n      </body>" + close
-    motors = "\n".join(f'    <motor name="a{i + 1}" joint="j{i + 1}" gear="{50 - 5 * i}" '
-                       f'ctrlrange="-1 1"/>' for i in range(n))
+    motors = "\n".join(
+        f'    <motor name="a{i + 1}" joint="j{i + 1}" gear="{50 - 5 * i}" ctrlrange="-1 1"/>'
+        for i in range(n)
+    )
     return f"""<mujoco model="chain{n}">
   <compiler angle="radian"/>
   <worldbody>{body}
@@ -138,14 +140,17 @@ def _compare_with_mujoco(m, twin: MjcfTwin, states) -> dict:
         mujoco.mj_jacSite(m, d, jac, None, sid)
         links = _full_mass(m, d) - np.diag(twin.armature)
         z = d.geom_xmat[gids].reshape(-1, 3, 3)[:, :, 2]
-        caps = np.stack([d.geom_xpos[gids] + half[:, None] * z,
-                         d.geom_xpos[gids] - half[:, None] * z], axis=1)
-        for key, value in (("fk", np.abs(twin.fk(q) - d.site_xpos[sid]).max()),
-                           ("jac", np.abs(twin.jacobian(q) - jac).max()),
-                           ("mass", _rel(twin.mass(q), links)),
-                           ("bias", _rel(twin.bias(q, qd), d.qfrc_bias)),
-                           ("qdd", _rel(twin.qdd(q, qd, u), d.qacc)),
-                           ("caps", np.abs(twin.capsule_points(q) - caps).max(initial=0.0))):
+        caps = np.stack(
+            [d.geom_xpos[gids] + half[:, None] * z, d.geom_xpos[gids] - half[:, None] * z], axis=1
+        )
+        for key, value in (
+            ("fk", np.abs(twin.fk(q) - d.site_xpos[sid]).max()),
+            ("jac", np.abs(twin.jacobian(q) - jac).max()),
+            ("mass", _rel(twin.mass(q), links)),
+            ("bias", _rel(twin.bias(q, qd), d.qfrc_bias)),
+            ("qdd", _rel(twin.qdd(q, qd, u), d.qacc)),
+            ("caps", np.abs(twin.capsule_points(q) - caps).max(initial=0.0)),
+        ):
             err[key] = max(err[key], float(value))
     return err
 
@@ -153,8 +158,14 @@ def _compare_with_mujoco(m, twin: MjcfTwin, states) -> dict:
 def _states(twin: MjcfTwin, n: int, ctrl_scale: float, seed: int = 0):
     rng = np.random.default_rng(seed)
     lim = np.where(np.isfinite(twin.ctrl_range), twin.ctrl_range, [-ctrl_scale, ctrl_scale])
-    return [(rng.uniform(-np.pi, np.pi, twin.nq), rng.uniform(-3, 3, twin.nq),
-             rng.uniform(lim[:, 0], lim[:, 1])) for _ in range(n)]
+    return [
+        (
+            rng.uniform(-np.pi, np.pi, twin.nq),
+            rng.uniform(-3, 3, twin.nq),
+            rng.uniform(lim[:, 0], lim[:, 1]),
+        )
+        for _ in range(n)
+    ]
 
 
 MUJOCO_TOL = {"fk": 1e-12, "jac": 1e-12, "mass": 1e-10, "bias": 1e-8, "qdd": 1e-8, "caps": 1e-12}
@@ -195,7 +206,7 @@ def test_arm4dof_equals_closed_form(arm):
         pts = am.points(q)
         caps = twin.capsule_points(q)
         assert np.abs(caps[:, 0] - pts[:-1]).max() <= 1e-12  # capsule k: from points[k] ...
-        assert np.abs(caps[:, 1] - pts[1:]).max() <= 1e-12   # ... to points[k + 1]
+        assert np.abs(caps[:, 1] - pts[1:]).max() <= 1e-12  # ... to points[k + 1]
         assert _rel(twin.mass(q), am.mass(q)) <= 1e-12
         assert _rel(twin.bias(q, qd), am.bias(q, qd)) <= 1e-12
         assert _rel(twin.qdd(q, qd, u), am.qdd(q, qd, u)) <= 1e-12
@@ -218,15 +229,20 @@ def test_mixed_tree_reads_the_model(mixed):
     assert twin.actuator_names == ("m1", "m2", "m3", "m4", "m5")
     np.testing.assert_array_equal(twin.actuator_ids, [1, 4, 2, 0, 3])
     np.testing.assert_array_equal(twin.gear, [40, 25, 12, 3, 0.7])
-    np.testing.assert_array_equal(twin.ctrl_range, [[-1, 1], [-1.5, 1.5], [-np.inf, np.inf],
-                                                    [-2, 2], [-5, 5]])
+    np.testing.assert_array_equal(
+        twin.ctrl_range, [[-1, 1], [-1.5, 1.5], [-np.inf, np.inf], [-2, 2], [-5, 5]]
+    )
     np.testing.assert_array_equal(twin.joint_ranges[[0, 2]], [[-2, 2], [-0.1, 0.1]])
     assert np.isinf(twin.joint_ranges[[1, 3, 4]]).all()
     np.testing.assert_array_equal(twin.armature, [0.02, 0.015, 0.5, 0.01, 0.005])
     np.testing.assert_array_equal(twin.damping, [0.3, 0.2, 4, 0.1, 0.05])
     np.testing.assert_array_equal(twin.gravity, [0.3, -0.2, -9.81])
-    assert twin.capsule_geoms == ("link1_collision", "link2_collision", "link3_collision",
-                                  "tool_collision")
+    assert twin.capsule_geoms == (
+        "link1_collision",
+        "link2_collision",
+        "link3_collision",
+        "tool_collision",
+    )
     np.testing.assert_array_equal(twin.capsule_radii, [0.04, 0.03, 0.025, 0.015])
     np.testing.assert_allclose(m.qpos0[[3, 4]], [0.4, -0.3])  # the refs are MuJoCo's qpos0
     q = np.full(5, 0.3)
@@ -237,8 +253,9 @@ def test_gravity_is_bias_at_rest(mixed):
     """G(q) equals the bias forces at zero velocity."""
     _, twin = mixed
     for q, _, _ in _states(twin, 5, 1.0, seed=3):
-        np.testing.assert_allclose(twin.gravity_torques(q), twin.bias(q, np.zeros(5)),
-                                   rtol=0, atol=1e-12)
+        np.testing.assert_allclose(
+            twin.gravity_torques(q), twin.bias(q, np.zeros(5)), rtol=0, atol=1e-12
+        )
 
 
 def test_fromto_maps_from_to_the_first_end():
@@ -248,8 +265,9 @@ def test_fromto_maps_from_to_the_first_end():
       <site name="ee_site"/></body></worldbody>
       <actuator><motor joint="j"/></actuator></mujoco>"""
     twin = derive_twin(mujoco.MjModel.from_xml_string(xml))
-    np.testing.assert_allclose(twin.capsule_points([0.0])[0], [[0.1, 0.2, 0.3], [0.4, 0.6, 0.9]],
-                               rtol=0, atol=1e-15)
+    np.testing.assert_allclose(
+        twin.capsule_points([0.0])[0], [[0.1, 0.2, 0.3], [0.4, 0.6, 0.9]], rtol=0, atol=1e-15
+    )
 
 
 def test_frictionloss_enters_qdd_smoothed():
@@ -258,8 +276,12 @@ def test_frictionloss_enters_qdd_smoothed():
     twin = derive_twin(mujoco.MjModel.from_xml_string(xml), "tool_site")
     np.testing.assert_array_equal(twin.frictionloss, [0.7, 0, 0, 0, 0])
     for q, qd, u in _states(twin, 5, 10.0, seed=4):
-        rhs = (twin.gear * u - twin.damping * qd - twin.bias(q, qd)
-               - twin.frictionloss * np.tanh(qd / DRY_FRICTION_SMOOTHING))
+        rhs = (
+            twin.gear * u
+            - twin.damping * qd
+            - twin.bias(q, qd)
+            - twin.frictionloss * np.tanh(qd / DRY_FRICTION_SMOOTHING)
+        )
         want = np.linalg.solve(twin.mass(q) + np.diag(twin.armature), rhs)
         assert _rel(twin.qdd(q, qd, u), want) <= 1e-12
 
@@ -313,7 +335,7 @@ def random_tree_xml(seed: int) -> str:
     """A random tree: branches, 0-3 joints per body (hinge or slide, some sharing an axis),
     anchors, refs, body quats, rotated inertials, actuators in random order."""
     rng = np.random.default_rng(seed)
-    fmt = lambda xs: " ".join(repr(float(x)) for x in xs)  # noqa: E731
+    fmt = lambda xs: " ".join(repr(float(x)) for x in xs)
     count = [0]
 
     def body(depth: int) -> str:
@@ -326,24 +348,33 @@ def random_tree_xml(seed: int) -> str:
                 axis = [0, 1, 0] if rng.random() < 0.3 else rng.normal(size=3)
             anchor = rng.uniform(-0.05, 0.05, 3) if rng.random() < 0.5 else np.zeros(3)
             ref = rng.uniform(-1, 1) if rng.random() < 0.3 else 0.0
-            out += (f'<joint name="j{count[0]}" type="{kind}" axis="{fmt(axis)}" '
-                    f'pos="{fmt(anchor)}" ref="{ref!r}" armature="0.01" damping="0.1"/>')
+            out += (
+                f'<joint name="j{count[0]}" type="{kind}" axis="{fmt(axis)}" '
+                f'pos="{fmt(anchor)}" ref="{ref!r}" armature="0.01" damping="0.1"/>'
+            )
             count[0] += 1
         a, b = rng.uniform(0.005, 0.02, 2)
-        out += (f'<inertial pos="{fmt(rng.uniform(-0.1, 0.1, 3))}" quat="{fmt(rng.normal(size=4))}"'
-                f' mass="{rng.uniform(0.2, 2)!r}" '
-                f'diaginertia="{fmt([a, b, rng.uniform(max(a, b), a + b)])}"/>')
-        out += (f'<geom name="g{count[0]}_{depth}_{rng.integers(10**9)}" type="capsule" '
-                f'size="0.02" fromto="{fmt(rng.uniform(-0.1, 0.1, 6))}"/>')
+        out += (
+            f'<inertial pos="{fmt(rng.uniform(-0.1, 0.1, 3))}" quat="{fmt(rng.normal(size=4))}"'
+            f' mass="{rng.uniform(0.2, 2)!r}" '
+            f'diaginertia="{fmt([a, b, rng.uniform(max(a, b), a + b)])}"/>'
+        )
+        out += (
+            f'<geom name="g{count[0]}_{depth}_{rng.integers(10**9)}" type="capsule" '
+            f'size="0.02" fromto="{fmt(rng.uniform(-0.1, 0.1, 6))}"/>'
+        )
         if depth < 4:
             out += "".join(body(depth + 1) for _ in range(rng.choice([1, 1, 1, 2])))
         return out + "</body>"
 
     tree = body(0).replace("</body>", '<site name="ee_site" pos="0.05 0.02 0.01"/></body>', 1)
-    motors = "".join(f'<motor joint="j{i}" gear="{rng.uniform(1, 5)!r}"/>'
-                     for i in rng.permutation(count[0]))
-    return (f'<mujoco><compiler angle="radian"/><worldbody>{tree}</worldbody>'
-            f"<actuator>{motors}</actuator></mujoco>")
+    motors = "".join(
+        f'<motor joint="j{i}" gear="{rng.uniform(1, 5)!r}"/>' for i in rng.permutation(count[0])
+    )
+    return (
+        f'<mujoco><compiler angle="radian"/><worldbody>{tree}</worldbody>'
+        f"<actuator>{motors}</actuator></mujoco>"
+    )
 
 
 @pytest.mark.parametrize("seed", range(8))
@@ -359,6 +390,7 @@ def test_random_trees_equal_mujoco(seed):
 
 # -- out of scope: one line naming the element ------------------------------------------------
 
+
 def _arm_with(body: str = "", actuators: str = "", extra: str = "") -> str:
     return f"""<mujoco><worldbody><body name="b1"><joint name="j1"/><geom size="0.1"/>
       <site name="ee_site"/>{body}</body></worldbody>
@@ -366,37 +398,78 @@ def _arm_with(body: str = "", actuators: str = "", extra: str = "") -> str:
 
 
 REFUSED = {
-    "ball joint": (_arm_with('<body name="b2"><joint name="jb" type="ball"/><geom size="0.1"/>'
-                             '</body>'), "joint 'jb'", "ball"),
-    "free joint": ("""<mujoco><worldbody><body name="floating"><freejoint name="root"/>
+    "ball joint": (
+        _arm_with('<body name="b2"><joint name="jb" type="ball"/><geom size="0.1"/></body>'),
+        "joint 'jb'",
+        "ball",
+    ),
+    "free joint": (
+        """<mujoco><worldbody><body name="floating"><freejoint name="root"/>
         <geom size="0.1"/><site name="ee_site"/></body></worldbody></mujoco>""",
-                   "joint 'root'", "free"),
-    "tendon": (_arm_with('<body name="b2"><joint name="j2"/><geom size="0.1"/></body>',
-                         '<motor joint="j2"/>',
-                         '<tendon><fixed name="coupling"><joint joint="j1" coef="1"/>'
-                         '<joint joint="j2" coef="-1"/></fixed></tendon>'),
-               "tendons", "['coupling']"),
-    "equality": (_arm_with('<body name="b2"><joint name="j2"/><geom size="0.1"/></body>',
-                           '<motor joint="j2"/>',
-                           '<equality><joint name="mimic" joint1="j1" joint2="j2"/></equality>'),
-                 "equality", "['mimic']"),
-    "position actuator": (_arm_with('<body name="b2"><joint name="j2"/><geom size="0.1"/></body>',
-                                    '<position name="servo" joint="j2" kp="10"/>'),
-                          "actuator 'servo'", "<position>"),
-    "general actuator": (_arm_with('<body name="b2"><joint name="j2"/><geom size="0.1"/></body>',
-                                   '<general name="gen" joint="j2" gainprm="5"/>'),
-                         "actuator 'gen'", "<general>"),
-    "site actuator": (_arm_with("", '<motor name="thruster" site="ee_site"/>'),
-                      "actuator 'thruster'", "site"),
-    "joint without actuator": (_arm_with('<body name="b2"><joint name="idle"/><geom size="0.1"/>'
-                                         '</body>'), "joint 'idle'", "got []"),
-    "joint with two actuators": (_arm_with("", '<motor name="a2" joint="j1"/>'), "joint 'j1'",
-                                 "['a1', 'a2']"),
+        "joint 'root'",
+        "free",
+    ),
+    "tendon": (
+        _arm_with(
+            '<body name="b2"><joint name="j2"/><geom size="0.1"/></body>',
+            '<motor joint="j2"/>',
+            '<tendon><fixed name="coupling"><joint joint="j1" coef="1"/>'
+            '<joint joint="j2" coef="-1"/></fixed></tendon>',
+        ),
+        "tendons",
+        "['coupling']",
+    ),
+    "equality": (
+        _arm_with(
+            '<body name="b2"><joint name="j2"/><geom size="0.1"/></body>',
+            '<motor joint="j2"/>',
+            '<equality><joint name="mimic" joint1="j1" joint2="j2"/></equality>',
+        ),
+        "equality",
+        "['mimic']",
+    ),
+    "position actuator": (
+        _arm_with(
+            '<body name="b2"><joint name="j2"/><geom size="0.1"/></body>',
+            '<position name="servo" joint="j2" kp="10"/>',
+        ),
+        "actuator 'servo'",
+        "<position>",
+    ),
+    "general actuator": (
+        _arm_with(
+            '<body name="b2"><joint name="j2"/><geom size="0.1"/></body>',
+            '<general name="gen" joint="j2" gainprm="5"/>',
+        ),
+        "actuator 'gen'",
+        "<general>",
+    ),
+    "site actuator": (
+        _arm_with("", '<motor name="thruster" site="ee_site"/>'),
+        "actuator 'thruster'",
+        "site",
+    ),
+    "joint without actuator": (
+        _arm_with('<body name="b2"><joint name="idle"/><geom size="0.1"/></body>'),
+        "joint 'idle'",
+        "got []",
+    ),
+    "joint with two actuators": (
+        _arm_with("", '<motor name="a2" joint="j1"/>'),
+        "joint 'j1'",
+        "['a1', 'a2']",
+    ),
     "missing site": (_arm_with().replace('name="ee_site"', 'name="tcp"'), "site", "'tcp'"),
-    "unnamed capsule": (_arm_with('<geom type="capsule" size="0.01" fromto="0 0 0 0 0 1"/>'),
-                        "collision capsule", "name"),
-    "no joints": ("<mujoco><worldbody><site name='ee_site'/></worldbody></mujoco>", "joints",
-                  "at least one"),
+    "unnamed capsule": (
+        _arm_with('<geom type="capsule" size="0.01" fromto="0 0 0 0 0 1"/>'),
+        "collision capsule",
+        "name",
+    ),
+    "no joints": (
+        "<mujoco><worldbody><site name='ee_site'/></worldbody></mujoco>",
+        "joints",
+        "at least one",
+    ),
 }
 
 

@@ -9,16 +9,19 @@ from mjnmpc.validate import PREDICTION_TOL, cross_validate
 
 @pytest.fixture(scope="module")
 def rows():
-    return {r.quantity.split(" ")[0] + r.quantity.split(" ")[1]: r
-            for r in cross_validate(samples=100, seed=3)}
+    return {
+        r.quantity.split(" ")[0] + r.quantity.split(" ")[1]: r
+        for r in cross_validate(samples=100, seed=3)
+    }
 
 
 def _get(rows, prefix):
     return next(r for k, r in rows.items() if k.startswith(prefix))
 
 
-@pytest.mark.parametrize("prefix,tol", [("FK", 1e-12), ("Jacobian", 1e-12), ("M", 1e-10),
-                                        ("C", 1e-8), ("qdd", 1e-8)])
+@pytest.mark.parametrize(
+    "prefix,tol", [("FK", 1e-12), ("Jacobian", 1e-12), ("M", 1e-10), ("C", 1e-8), ("qdd", 1e-8)]
+)
 def test_analytic_equals_mujoco(rows, prefix, tol):
     """FK, Jacobian, M, C+G and Eq. (7)'s qdd equal MuJoCo to tight tolerances."""
     r = _get(rows, prefix)
@@ -68,7 +71,9 @@ def test_appendix_typos_are_exactly_the_listed_ones():
         # M(2,2): the constant m4 l4 l2 should be m4 l4 l2 c34
         mp[1, 1] += -m4 * l4 * l2 + m4 * l4 * l2 * c34
         # M(2,3): (m4 l3 l3) c3 should be (m4 l2 l3) c3, and 1/2 m4 l4 l2 lacks c34
-        mp[1, 2] += -m4 * l3 * l3 * c3 + m4 * l2 * l3 * c3 - m4 * l4 * l2 / 2 + m4 * l4 * l2 / 2 * c34
+        mp[1, 2] += (
+            -m4 * l3 * l3 * c3 + m4 * l2 * l3 * c3 - m4 * l4 * l2 / 2 + m4 * l4 * l2 / 2 * c34
+        )
         mp[2, 1] = mp[1, 2]
         # M(2,4): 1/2 m4 l4 l2 lacks c34
         mp[1, 3] += -m4 * l4 * l2 / 2 + m4 * l4 * l2 / 2 * c34
@@ -111,5 +116,6 @@ def test_closed_form_equals_lagrangian_derivation():
     rng = np.random.default_rng(5)
     for q, qd in zip(rng.uniform(-3, 3, (30, 4)), rng.uniform(-3, 3, (30, 4))):
         np.testing.assert_allclose(am.mass(q), np.asarray(am.lagrangian_mass_fn(q)), atol=1e-14)
-        np.testing.assert_allclose(am.bias(q, qd), np.asarray(am.lagrangian_bias_fn(q, qd)).ravel(),
-                                   atol=1e-13)
+        np.testing.assert_allclose(
+            am.bias(q, qd), np.asarray(am.lagrangian_bias_fn(q, qd)).ravel(), atol=1e-13
+        )

@@ -81,9 +81,11 @@ def test_condensed_derivatives_equal_the_flat_nlp(problems):
 
     fast, ipopt, am = problems
     nlp = ipopt.nlp
-    flat = ca.Function("flat", [nlp["x"], nlp["p"]],
-                       [nlp["f"], ca.gradient(nlp["f"], nlp["x"]), nlp["g"],
-                        ca.jacobian(nlp["g"], nlp["x"])])
+    flat = ca.Function(
+        "flat",
+        [nlp["x"], nlp["p"]],
+        [nlp["f"], ca.gradient(nlp["f"], nlp["x"]), nlp["g"], ca.jacobian(nlp["g"], nlp["x"])],
+    )
     vm = NmpcProblem(am, NmpcConfig(codegen=False), 2)
     assert fast.solver.compiled and not vm.solver.compiled
     rng = np.random.default_rng(3)
@@ -122,14 +124,22 @@ def test_planner_distance_matches_plant(problems):
     from mjnmpc.plant import Plant
 
     sqp, _, am = problems
-    obs = [SphereObstacle((0.45, 0.05, 0.3), 0.05, name="a"),
-           SphereObstacle((0.1, -0.1, 0.3), 0.05, name="b")]
+    obs = [
+        SphereObstacle((0.45, 0.05, 0.3), 0.05, name="a"),
+        SphereObstacle((0.1, -0.1, 0.3), 0.05, name="b"),
+    ]
     plant = Plant(obstacles=obs)
     q = am.inverse_kinematics([0.7, 0.0, 0.0])
     plant.reset(q)
     # zero voltage and zero speed: the arm stays put over one period to first order
-    p = sqp.parameters(np.r_[q, np.zeros(4)], np.tile(am.fk(q), (5, 1)),
-                       np.tile(np.array([o.centre for o in obs]), (5, 1, 1)), [0.05, 0.05], 10, 0.8)
+    p = sqp.parameters(
+        np.r_[q, np.zeros(4)],
+        np.tile(am.fk(q), (5, 1)),
+        np.tile(np.array([o.centre for o in obs]), (5, 1, 1)),
+        [0.05, 0.05],
+        10,
+        0.8,
+    )
     _, clear, _ = sqp.predict(np.zeros((1, 4)), p)
     from mjnmpc.model.kinematics_np import capsule_clearance, joint_points_np
 
@@ -245,17 +255,25 @@ def test_control_has_no_import_cycle():
         name = name.removesuffix(".__init__")
         deps = set()
         for node in ast.parse(f.read_text()).body:  # module level only
-            if isinstance(node, ast.ImportFrom) and node.module and node.module.startswith("mjnmpc.control"):
+            if (
+                isinstance(node, ast.ImportFrom)
+                and node.module
+                and node.module.startswith("mjnmpc.control")
+            ):
                 deps.add(node.module)
         graph[name] = deps
 
     def reaches(a, b, seen=()):
-        return any(d == b or (d not in seen and reaches(d, b, (*seen, d))) for d in graph.get(a, ()))
+        return any(
+            d == b or (d not in seen and reaches(d, b, (*seen, d))) for d in graph.get(a, ())
+        )
 
     assert not graph["mjnmpc.control.problem"] & {m for m in graph if m != "mjnmpc.control.problem"}
     for m in graph:
         if m.startswith("mjnmpc.control.backends"):
-            assert not any(d in ("mjnmpc.control.nmpc", "mjnmpc.control.fuzzy_nmpc") for d in graph[m])
+            assert not any(
+                d in ("mjnmpc.control.nmpc", "mjnmpc.control.fuzzy_nmpc") for d in graph[m]
+            )
         assert not reaches(m, m), f"import cycle through {m}"
 
 
@@ -278,8 +296,9 @@ def test_a_reused_problem_gives_the_results_of_a_new_one():
     for key in ("q", "qd", "voltages", "q_fine", "clearance_fine"):
         assert np.array_equal(first.log[key], second.log[key])
     other = []
-    t = threading.Thread(target=lambda: other.append(
-        nmpc.shared_problem(pb.model, pb.config, pb.n_obstacles)))
+    t = threading.Thread(
+        target=lambda: other.append(nmpc.shared_problem(pb.model, pb.config, pb.n_obstacles))
+    )
     t.start()
     t.join()
     assert other[0] is not pb

@@ -5,7 +5,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from mjnmpc import ArmParams, ConfigError, MotorParams, PAPER_ARM
+from mjnmpc import PAPER_ARM, ArmParams, ConfigError, MotorParams
 
 
 def test_paper_values_are_tables_ii_and_iii():

@@ -17,8 +17,10 @@ from mjnmpc.sim import simulate
 RMS_BOUND = 0.005  # [m]
 
 
-@pytest.mark.parametrize("name,kind", [("circle", CircleReference), ("spline", SplineReference),
-                                       ("trajectory", TrajectoryReference)])
+@pytest.mark.parametrize(
+    "name,kind",
+    [("circle", CircleReference), ("spline", SplineReference), ("trajectory", TrajectoryReference)],
+)
 def test_new_path_kinds_are_tracked(name, kind):
     """Full duration (<= 60 s simulated), RMS error <= 5 mm, no collision, no solver failure;
     the path is at about 2.5 cm/s and IK put the tool on its first point."""
@@ -45,4 +47,6 @@ def test_bundled_csv_is_the_documented_figure_eight():
     np.testing.assert_allclose(t, np.arange(161) * 0.25)
     np.testing.assert_allclose(p[:, 0], 0.7)
     s = p[:, 1] / 0.16
-    np.testing.assert_allclose((p[:, 2] / 0.08) ** 2, 4 * s**2 * (1 - s**2), atol=5e-5)  # 6 decimals
+    np.testing.assert_allclose(
+        (p[:, 2] / 0.08) ** 2, 4 * s**2 * (1 - s**2), atol=5e-5
+    )  # 6 decimals

@@ -4,10 +4,9 @@
 to the last bit; the capsule balls hold the capsules in every posture; no bundled scenario
 leaves anything out."""
 
-import tomllib
-
 import numpy as np
 import pytest
+import tomllib
 
 from mjnmpc._mujoco import mujoco
 from mjnmpc.obstacles import SphereObstacle
@@ -19,8 +18,11 @@ from mjnmpc.shapes import parse_shape
 Q0 = [-0.27829966, 0.92523900, -1.74167937, -0.21815811]  # paper-workspace's start
 MESHES = bundled_scenarios()["workcell"].parent
 
-NEAR = [SphereObstacle((0.41, 0.08, 0.29), 0.05), SphereObstacle((0.12, -0.10, 0.32), 0.05),
-        SphereObstacle((0.55, -0.2, 0.1), 0.08)]
+NEAR = [
+    SphereObstacle((0.41, 0.08, 0.29), 0.05),
+    SphereObstacle((0.12, -0.10, 0.32), 0.05),
+    SphereObstacle((0.55, -0.2, 0.1), 0.08),
+]
 # moving: from 2.2 m behind the arm (kept: moving obstacles always are) towards it at 0.6 m/s
 MOVING = [SphereObstacle((-2.2, 0.0, 0.3), 0.1, velocity=(0.6, 0.0, 0.0))]
 FAR = [SphereObstacle((-4.0 - 0.1 * (i % 4), 0.3 * (i // 4) - 0.6, 0.2), 0.05) for i in range(8)]
@@ -30,10 +32,20 @@ MIDDLE = [SphereObstacle((-2.0, 1.0, 0.5), 0.05), SphereObstacle((0.0, 2.2, 0.5)
 
 def _shapes(far=False):
     dx = -4.2 if far else 0.0
-    return [parse_shape({"box": [0.035, 0.035, 0.035], "pos": [0.41 + dx, 0.08, 0.12],
-                         "quat": [0.9239, 0, 0, 0.3827]}, "box", None),
-            parse_shape({"mesh": "meshes/fixture.stl", "pos": [0.30 + dx, -0.22, 0.28]}, "mesh",
-                        MESHES)]
+    return [
+        parse_shape(
+            {
+                "box": [0.035, 0.035, 0.035],
+                "pos": [0.41 + dx, 0.08, 0.12],
+                "quat": [0.9239, 0, 0, 0.3827],
+            },
+            "box",
+            None,
+        ),
+        parse_shape(
+            {"mesh": "meshes/fixture.stl", "pos": [0.30 + dx, -0.22, 0.28]}, "mesh", MESHES
+        ),
+    ]
 
 
 def _run(plant, seed=0, n=6, steps=400):
@@ -149,7 +161,10 @@ def test_no_bundled_scenario_leaves_anything_out():
             continue  # (loading the others costs seconds: IK starts)
         sc = load_scenario(path)
         keep_s, keep_k, bound = _far_bound(sc.robot, sc.obstacles, sc.shapes, EXACT_BELOW)
-        assert (keep_s, keep_k) == (tuple(range(len(sc.obstacles))), tuple(range(len(sc.shapes)))), name
+        assert (keep_s, keep_k) == (
+            tuple(range(len(sc.obstacles))),
+            tuple(range(len(sc.shapes))),
+        ), name
         assert bound == np.inf
         checked += 1
     assert checked >= 5

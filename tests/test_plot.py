@@ -6,14 +6,14 @@ import matplotlib
 
 matplotlib.use("Agg")
 
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-import pytest  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
+import pytest
 
-from mjnmpc import plot  # noqa: E402
-from mjnmpc.render import plant_model  # noqa: E402
-from mjnmpc.scenario import load_scenario  # noqa: E402
-from mjnmpc.sim import simulate, write_outputs  # noqa: E402
+from mjnmpc import plot
+from mjnmpc.render import plant_model
+from mjnmpc.scenario import load_scenario
+from mjnmpc.sim import simulate, write_outputs
 
 
 def _run(tmp_path_factory, name, *sets):
@@ -100,8 +100,11 @@ def test_every_obstacle_geom_is_drawn(workcell, arm7):
     for run, kinds in ((workcell, {"box", "mesh"}), (arm7, {"sphere"})):
         log = plot.load_log(run)
         model = plant_model(run, log)
-        names = sorted(model.geom(i).name for i in range(model.ngeom)
-                       if model.geom(i).name.startswith("obstacle"))
+        names = sorted(
+            model.geom(i).name
+            for i in range(model.ngeom)
+            if model.geom(i).name.startswith("obstacle")
+        )
         solids = plot.obstacle_solids(run, log)
         assert sorted(s.name for s in solids) == names and {s.kind for s in solids} == kinds
         views = plot.choose_views(plot.path_points(log))

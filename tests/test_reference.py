@@ -48,12 +48,15 @@ def test_rectangle_corners():
     np.testing.assert_allclose(np.ptp(c[:, 2]), 0.3)
 
 
-@pytest.mark.parametrize("kwargs,field", [
-    (dict(waypoints=[[0, 0, 0]]), "path.waypoints"),
-    (dict(waypoints=[[0, 0, 0], [0, 0, 0]]), "path.waypoints"),
-    (dict(waypoints=[[0, 0, 0], [1, 0, 0]], speed=-1), "path.speed"),
-    (dict(waypoints=[[0, 0, 0], [1, 0, 0]], segment_times=(1.0, 2.0)), "path.segment_times"),
-])
+@pytest.mark.parametrize(
+    "kwargs,field",
+    [
+        (dict(waypoints=[[0, 0, 0]]), "path.waypoints"),
+        (dict(waypoints=[[0, 0, 0], [0, 0, 0]]), "path.waypoints"),
+        (dict(waypoints=[[0, 0, 0], [1, 0, 0]], speed=-1), "path.speed"),
+        (dict(waypoints=[[0, 0, 0], [1, 0, 0]], segment_times=(1.0, 2.0)), "path.segment_times"),
+    ],
+)
 def test_bad_paths_name_the_field(kwargs, field):
     """Bad paths raise a ConfigError naming the field."""
     with pytest.raises(ConfigError, match=field.replace(".", r"\.")):
@@ -61,8 +64,13 @@ def test_bad_paths_name_the_field(kwargs, field):
 
 
 # -- circles, splines, CSV trajectories ---------------------------------------------------------
-from mjnmpc.reference import (CircleReference, SplineReference, TrajectoryReference,  # noqa: E402
-                              circle_axes, read_trajectory_csv)
+from mjnmpc.reference import (  # noqa: E402
+    CircleReference,
+    SplineReference,
+    TrajectoryReference,
+    circle_axes,
+    read_trajectory_csv,
+)
 
 
 def _speeds(ref, t):
@@ -114,8 +122,16 @@ def test_circle_rejects_a_zero_normal():
         CircleReference((0.7, 0, 0), 0.1, normal=(0.0, 0.0, 0.0))
 
 
-SPLINE = np.array([[0.70, -0.20, -0.12], [0.74, 0.00, -0.18], [0.70, 0.20, -0.10],
-                   [0.64, 0.16, 0.10], [0.66, -0.02, 0.16], [0.72, -0.18, 0.08]])
+SPLINE = np.array(
+    [
+        [0.70, -0.20, -0.12],
+        [0.74, 0.00, -0.18],
+        [0.70, 0.20, -0.10],
+        [0.64, 0.16, 0.10],
+        [0.66, -0.02, 0.16],
+        [0.72, -0.18, 0.08],
+    ]
+)
 
 
 def test_closed_spline_through_points_at_constant_speed():
@@ -137,7 +153,9 @@ def test_closed_spline_through_points_at_constant_speed():
     np.testing.assert_allclose(v_end, v_start, atol=1e-8)
     assert ref.length == pytest.approx(ref.period * 0.025)
     # the polyline through the points is shorter than the smooth curve through them
-    assert ref.length > np.linalg.norm(np.diff(np.vstack([SPLINE, SPLINE[:1]]), axis=0), axis=1).sum()
+    assert (
+        ref.length > np.linalg.norm(np.diff(np.vstack([SPLINE, SPLINE[:1]]), axis=0), axis=1).sum()
+    )
     assert ref.max_acceleration == pytest.approx(ref.max_curvature * 0.025**2)
 
 
@@ -153,11 +171,14 @@ def test_open_spline_holds_its_end_and_two_points_are_a_line():
     assert ref.position_at(1.0).shape == (3,)
 
 
-@pytest.mark.parametrize("points,closed,match", [
-    ([[0.5, 0, 0], [0.6, 0, 0]], True, r"path\.spline.*>= 3 points"),
-    ([[0.5, 0, 0], [0.5, 0, 0], [0.6, 0, 0]], False, r"path\.spline\[1\].*differs"),
-    ([[0.5, 0, 0], [0.6, 0, 0], [0.5, 0, 0]], True, r"path\.spline\[0\].*differs"),
-])
+@pytest.mark.parametrize(
+    "points,closed,match",
+    [
+        ([[0.5, 0, 0], [0.6, 0, 0]], True, r"path\.spline.*>= 3 points"),
+        ([[0.5, 0, 0], [0.5, 0, 0], [0.6, 0, 0]], False, r"path\.spline\[1\].*differs"),
+        ([[0.5, 0, 0], [0.6, 0, 0], [0.5, 0, 0]], True, r"path\.spline\[0\].*differs"),
+    ],
+)
 def test_bad_splines(points, closed, match):
     """Too few points for a closed spline, or a repeated point, name the field."""
     with pytest.raises(ConfigError, match=match):
@@ -170,7 +191,9 @@ def test_trajectory_interpolates_cubically_and_holds(tmp_path):
     column order are read."""
     t = np.linspace(0, 4, 9)
     p = np.stack([0.5 + 0.01 * t**3, 0.1 * t - 0.02 * t**2, np.full_like(t, 0.2)], axis=1)
-    rows = "\n".join(f"{z!r}, {a!r}, {ti!r}, {y!r}" for ti, (a, y, z) in zip(t.tolist(), p.tolist()))
+    rows = "\n".join(
+        f"{z!r}, {a!r}, {ti!r}, {y!r}" for ti, (a, y, z) in zip(t.tolist(), p.tolist())
+    )
     f = tmp_path / "traj.csv"
     f.write_text(f"# made by a test\nz [m], x [m], t [s], y [m]\n\n{rows}\n")
     ref = read_trajectory_csv(f)
@@ -191,15 +214,21 @@ def test_trajectory_interpolates_cubically_and_holds(tmp_path):
     np.testing.assert_allclose(read_trajectory_csv(g).position_at(0.5), [0.5, 0.05, 0])
 
 
-@pytest.mark.parametrize("text,match", [
-    ("0,0.5,0,0\n", r"path\.csv: .*at least 2 rows"),
-    ("0,0.5,0,0\n1,0.5,0.1\n", r"path\.csv line 2: got '1,0.5,0.1'; expected a row of 4 finite"),
-    ("0.5,0.5,0,0\n1,0.5,0.1,0\n", r"path\.csv line 1: .*first time t = 0"),
-    ("0,0.5,0,0\n1,0.5,0,0\n1,0.5,0.1,0\n", r"path\.csv line 3: .*strictly increasing"),
-    ("time,x,y,z\n0,0.5,0,0\n", r"path\.csv line 1: .*header naming the columns t, x, y, z"),
-    ("t,x,y,z\n0,0.5,0,0\n1,a,0,0\n", r"path\.csv line 3: got '1,a,0,0'"),
-    ("0,0.5,0,0\n1,0.5,nan,0\n", r"path\.csv line 2: .*finite"),
-])
+@pytest.mark.parametrize(
+    "text,match",
+    [
+        ("0,0.5,0,0\n", r"path\.csv: .*at least 2 rows"),
+        (
+            "0,0.5,0,0\n1,0.5,0.1\n",
+            r"path\.csv line 2: got '1,0.5,0.1'; expected a row of 4 finite",
+        ),
+        ("0.5,0.5,0,0\n1,0.5,0.1,0\n", r"path\.csv line 1: .*first time t = 0"),
+        ("0,0.5,0,0\n1,0.5,0,0\n1,0.5,0.1,0\n", r"path\.csv line 3: .*strictly increasing"),
+        ("time,x,y,z\n0,0.5,0,0\n", r"path\.csv line 1: .*header naming the columns t, x, y, z"),
+        ("t,x,y,z\n0,0.5,0,0\n1,a,0,0\n", r"path\.csv line 3: got '1,a,0,0'"),
+        ("0,0.5,0,0\n1,0.5,nan,0\n", r"path\.csv line 2: .*finite"),
+    ],
+)
 def test_bad_csv_names_the_line(tmp_path, text, match):
     """Every defect of a CSV trajectory is one line naming the file's line."""
     f = tmp_path / "bad.csv"
@@ -211,5 +240,7 @@ def test_bad_csv_names_the_line(tmp_path, text, match):
 
 def test_missing_csv(tmp_path):
     """A missing CSV file names path.csv and the path tried."""
-    with pytest.raises(ConfigError, match=r"path\.csv: got '.*nope\.csv'; expected an existing CSV"):
+    with pytest.raises(
+        ConfigError, match=r"path\.csv: got '.*nope\.csv'; expected an existing CSV"
+    ):
         read_trajectory_csv(tmp_path / "nope.csv")

@@ -45,8 +45,9 @@ def run_dir(tmp_path_factory):
 def test_video_size_fps_duration_and_motion(run_dir, speed, size, fps):
     """Duration = simulated time / speed within one frame; size and fps as asked; frames change."""
     _backend_or_skip()
-    video = render.render_log(run_dir, run_dir / f"v{speed}.mp4", speed=speed, width=size[0],
-                              height=size[1], fps=fps)
+    video = render.render_log(
+        run_dir, run_dir / f"v{speed}.mp4", speed=speed, width=size[0], height=size[1], fps=fps
+    )
     meta, frames = _decode(video)
     assert tuple(meta["size"]) == size
     assert meta["fps"] == pytest.approx(fps)
@@ -94,19 +95,41 @@ def test_render_cli_keeps_existing_video(run_dir):
         render.render_log(run_dir, video, progress=stop)
     assert video.read_bytes() == b"old"
     assert not [p for p in run_dir.iterdir() if p.name.startswith(".keep")]
-    assert main(["render", str(run_dir), "--out", str(video), "--overwrite", "--width", "160",
-                 "--height", "120"]) == 0
+    assert (
+        main(
+            [
+                "render",
+                str(run_dir),
+                "--out",
+                str(video),
+                "--overwrite",
+                "--width",
+                "160",
+                "--height",
+                "120",
+            ]
+        )
+        == 0
+    )
     meta, _ = _decode(video)
     assert tuple(meta["size"]) == (160, 120)
 
 
-@pytest.mark.parametrize("args,field", [
-    (("--width", "641"), "--width"), (("--fps", "0"), "--fps"), (("--speed", "nan"), "--speed"),
-    (("--out", "x.avi"), "--out"),
-])
+@pytest.mark.parametrize(
+    "args,field",
+    [
+        (("--width", "641"), "--width"),
+        (("--fps", "0"), "--fps"),
+        (("--speed", "nan"), "--speed"),
+        (("--out", "x.avi"), "--out"),
+    ],
+)
 def test_render_cli_bad_options(run_dir, args, field):
-    p = subprocess.run([sys.executable, "-m", "mjnmpc.cli", "render", str(run_dir), *args],
-                       capture_output=True, text=True)
+    p = subprocess.run(
+        [sys.executable, "-m", "mjnmpc.cli", "render", str(run_dir), *args],
+        capture_output=True,
+        text=True,
+    )
     assert p.returncode == 2 and "Traceback" not in p.stderr
     lines = p.stderr.strip().splitlines()
     assert len(lines) == 1 and field in lines[0]
@@ -115,11 +138,13 @@ def test_render_cli_bad_options(run_dir, args, field):
 def test_simulation_never_imports_the_renderer():
     """The loop (scenario -> simulate -> write) loads neither mjnmpc.render nor mediapy nor
     matplotlib."""
-    code = ("import sys, tempfile; from mjnmpc.scenario import load_scenario; "
-            "from mjnmpc.sim import simulate, write_outputs; "
-            "write_outputs(simulate(load_scenario('free', ['duration=1.0'])), tempfile.mkdtemp()); "
-            "bad = [m for m in ('mjnmpc.render', 'mjnmpc.plot', 'mediapy', 'matplotlib') if m in sys.modules]; "
-            "assert not bad, bad")
+    code = (
+        "import sys, tempfile; from mjnmpc.scenario import load_scenario; "
+        "from mjnmpc.sim import simulate, write_outputs; "
+        "write_outputs(simulate(load_scenario('free', ['duration=1.0'])), tempfile.mkdtemp()); "
+        "bad = [m for m in ('mjnmpc.render', 'mjnmpc.plot', 'mediapy', 'matplotlib') if m in sys.modules]; "
+        "assert not bad, bad"
+    )
     p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert p.returncode == 0, p.stderr
 
@@ -130,13 +155,21 @@ def test_reproduce_script_writes_every_case(tmp_path):
     from pathlib import Path
 
     script = Path(__file__).resolve().parents[1] / "scripts" / "reproduce_paper.py"
-    p = subprocess.run([sys.executable, str(script), str(tmp_path), "--duration", "1.0"],
-                       capture_output=True, text=True)
+    p = subprocess.run(
+        [sys.executable, str(script), str(tmp_path), "--duration", "1.0"],
+        capture_output=True,
+        text=True,
+    )
     assert p.returncode == 0, p.stderr
     for case in ("paper-workspace", "paper-on-path", "paper-fuzzy"):
         names = {f.name for f in (tmp_path / case).iterdir()}
-        assert {"path.png", "tracking_error.png", "joint_positions.png", "video.mp4",
-                "still.png"} <= names
+        assert {
+            "path.png",
+            "tracking_error.png",
+            "joint_positions.png",
+            "video.mp4",
+            "still.png",
+        } <= names
         assert ("weights.png" in names) == (case == "paper-fuzzy")  # only the fuzzy Q, R vary
         # progress off a terminal: lines, not carriage returns
         assert f"{case}: simulating 1.0 / 1.0 s (100 %)" in p.stderr
@@ -170,16 +203,33 @@ def test_missing_gl_library_is_one_line(run_dir):
         pytest.skip("libOSMesa is installed here")
     env = dict(os.environ, MUJOCO_GL="osmesa")
     env.pop("PYOPENGL_PLATFORM", None)
-    p = subprocess.run([sys.executable, "-m", "mjnmpc.cli", "render", str(run_dir), "--out",
-                        str(run_dir / "osmesa.mp4")], capture_output=True, text=True, env=env)
+    p = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "mjnmpc.cli",
+            "render",
+            str(run_dir),
+            "--out",
+            str(run_dir / "osmesa.mp4"),
+        ],
+        capture_output=True,
+        text=True,
+        env=env,
+    )
     lines = p.stderr.strip().splitlines()
     assert p.returncode == 2 and len(lines) == 1 and "MUJOCO_GL=osmesa" in lines[0], p.stderr
-    p = subprocess.run([sys.executable, "-m", "mjnmpc.cli", "validate", "--samples", "2"],
-                       capture_output=True, text=True, env=env)
+    p = subprocess.run(
+        [sys.executable, "-m", "mjnmpc.cli", "validate", "--samples", "2"],
+        capture_output=True,
+        text=True,
+        env=env,
+    )
     assert p.returncode == 0, p.stderr
 
 
 # -- colours, overlay, contacts, cameras, progress -------------------------------------------------
+
 
 def test_links_grey_obstacles_red(run_dir):
     """The replay recolours: the arm's geoms grey (r = g = b), every obstacle geom red, the
@@ -222,8 +272,14 @@ def test_contact_frames_are_tinted(run_dir):
     b = 3
     red = np.array(render.CONTACT_RGB)
     for img, tinted in ((touch, True), (clear, False)):
-        border = np.concatenate([img[:b].reshape(-1, 3), img[-b:].reshape(-1, 3),
-                                 img[:, :b].reshape(-1, 3), img[:, -b:].reshape(-1, 3)])
+        border = np.concatenate(
+            [
+                img[:b].reshape(-1, 3),
+                img[-b:].reshape(-1, 3),
+                img[:, :b].reshape(-1, 3),
+                img[:, -b:].reshape(-1, 3),
+            ]
+        )
         assert np.all(border == red) == tinted
     # 0.5 s is outside the touching window: the same frame as without the change
     np.testing.assert_array_equal(_frames(run_dir, 0.5, patch=touching), _frames(run_dir, 0.5))
@@ -247,8 +303,25 @@ def test_camera_named_and_free(run_dir):
     videos = {}
     for cam in ("workspace", "90,-30,1.5", "0,-89,2,0.4,0,0"):
         v = run_dir / f"cam{len(videos)}.mp4"
-        assert main(["render", str(run_dir), "--out", str(v), "--camera", cam, "--width", "160",
-                     "--height", "120", "--speed", "3"]) == 0
+        assert (
+            main(
+                [
+                    "render",
+                    str(run_dir),
+                    "--out",
+                    str(v),
+                    "--camera",
+                    cam,
+                    "--width",
+                    "160",
+                    "--height",
+                    "120",
+                    "--speed",
+                    "3",
+                ]
+            )
+            == 0
+        )
         videos[cam] = _decode(v)[1][0].astype(int)
     default = _frames(run_dir, 0.0)
     named = _frames(run_dir, 0.0, camera="workspace")
@@ -263,14 +336,21 @@ def test_camera_named_and_free(run_dir):
 def test_bad_camera_is_one_line_before_any_work(run_dir, tmp_path, cmd):
     """A bad --camera exits 2 with one line naming the scene's cameras; run checks it before
     simulating (no log is written)."""
-    args = ([str(run_dir), "--out", str(tmp_path / "v.mp4")] if cmd == "render" else
-            ["free", "--set", "duration=1.0", "--out", str(tmp_path / "run"), "--video"])
-    p = subprocess.run([sys.executable, "-m", "mjnmpc.cli", cmd, *args, "--camera", "x"],
-                       capture_output=True, text=True)
+    args = (
+        [str(run_dir), "--out", str(tmp_path / "v.mp4")]
+        if cmd == "render"
+        else ["free", "--set", "duration=1.0", "--out", str(tmp_path / "run"), "--video"]
+    )
+    p = subprocess.run(
+        [sys.executable, "-m", "mjnmpc.cli", cmd, *args, "--camera", "x"],
+        capture_output=True,
+        text=True,
+    )
     lines = p.stderr.strip().splitlines()
     assert p.returncode == 2 and len(lines) == 1, p.stderr
-    assert ("--camera: got 'x'; expected one of ['workspace'] or azimuth,elevation,distance"
-            in lines[0])
+    assert (
+        "--camera: got 'x'; expected one of ['workspace'] or azimuth,elevation,distance" in lines[0]
+    )
     assert not any(tmp_path.rglob("log.npz")) and not any(tmp_path.rglob("*.mp4"))
 
 
@@ -285,8 +365,13 @@ def test_parse_camera_accepts():
     assert render.parse_camera(None, []) is None
     assert render.parse_camera("top", ["top"]).name == "top"
     c = render.parse_camera(" 45, -30, 1.5, 0.4, 0, 0.1", [])
-    assert (c.name, c.azimuth, c.elevation, c.distance, c.lookat) == (None, 45, -30, 1.5,
-                                                                     (0.4, 0.0, 0.1))
+    assert (c.name, c.azimuth, c.elevation, c.distance, c.lookat) == (
+        None,
+        45,
+        -30,
+        1.5,
+        (0.4, 0.0, 0.1),
+    )
 
 
 class _Stream:

@@ -118,8 +118,12 @@ def _toml_value(v) -> str:
 
 def _toml(data: dict) -> str:
     """A scenario dictionary as TOML: top-level values, tables, arrays of tables."""
-    lines = [f"{k} = {_toml_value(v)}" for k, v in data.items() if not isinstance(v, (dict, list))
-             or (isinstance(v, list) and not (v and isinstance(v[0], dict)))]
+    lines = [
+        f"{k} = {_toml_value(v)}"
+        for k, v in data.items()
+        if not isinstance(v, (dict, list))
+        or (isinstance(v, list) and not (v and isinstance(v[0], dict)))
+    ]
     for k, v in data.items():
         if isinstance(v, dict):
             lines += [f"[{k}]"] + [f"{kk} = {_toml_value(vv)}" for kk, vv in v.items()]
@@ -142,10 +146,14 @@ def _arm5_scenario(xml_path: Path) -> dict:
     """A polyline from the tool's start (7 cm at 2 cm/s), an obstacle away from it."""
     p0 = _tool_at(xml_path, ARM5_Q0)
     waypoints = [p0, p0 + [0.0, -0.04, 0.0], p0 + [0.0, -0.04, 0.03]]
-    return {"name": "arm5-line", "duration": ARM5_DURATION, "initial_joints": ARM5_Q0,
-            "robot": {"mjcf": xml_path.name},  # relative to the scenario file
-            "path": {"waypoints": [list(map(float, w)) for w in waypoints], "speed": 0.02},
-            "obstacles": [{"centre": ARM5_OBSTACLE[0], "radius": ARM5_OBSTACLE[1]}]}
+    return {
+        "name": "arm5-line",
+        "duration": ARM5_DURATION,
+        "initial_joints": ARM5_Q0,
+        "robot": {"mjcf": xml_path.name},  # relative to the scenario file
+        "path": {"waypoints": [list(map(float, w)) for w in waypoints], "speed": 0.02},
+        "obstacles": [{"centre": ARM5_OBSTACLE[0], "radius": ARM5_OBSTACLE[1]}],
+    }
 
 
 @pytest.fixture(scope="module")
@@ -175,8 +183,12 @@ def test_arm5_description_follows_joint_order(arm5):
     assert robot.nq == 5 and robot.name == "arm5" and robot.site == "ee_site"
     assert robot.joint_names == ARM5_JOINTS
     assert robot.actuator_names == ARM5_MOTORS
-    assert robot.capsule_geoms == ("turret_collision", "upper_arm_collision",
-                                   "forearm_collision", "hand_collision")
+    assert robot.capsule_geoms == (
+        "turret_collision",
+        "upper_arm_collision",
+        "forearm_collision",
+        "hand_collision",
+    )
     np.testing.assert_array_equal(robot.ctrl_range, [[-24, 24]] * 3 + [[-12, 12]] * 2)
     np.testing.assert_array_equal(robot.capsule_radii, [0.04, 0.03, 0.025, 0.02])
     assert robot.floor_z == 0.0
@@ -194,10 +206,15 @@ def test_arm5_cross_validates(arm5):
     xml, _ = arm5
     rows = cross_validate(robot=mjcf_robot(xml), samples=40)
     names = [r.quantity for r in rows]
-    for name in ("FK vs ee_site", "Jacobian vs mj_jacSite", "M + armature vs mj_fullM",
-                 "C + G vs qfrc_bias", "qdd of Eq. 7 vs qacc",
-                 "RK4 predictor (4 substeps) vs MuJoCo, T = 0.5 s",
-                 "capsule-sphere distance vs mj_geomDistance"):
+    for name in (
+        "FK vs ee_site",
+        "Jacobian vs mj_jacSite",
+        "M + armature vs mj_fullM",
+        "C + G vs qfrc_bias",
+        "qdd of Eq. 7 vs qacc",
+        "RK4 predictor (4 substeps) vs MuJoCo, T = 0.5 s",
+        "capsule-sphere distance vs mj_geomDistance",
+    ):
         assert name in names, names
     checked = [r for r in rows if r.tolerance is not None]
     assert len(checked) == 7
@@ -259,13 +276,20 @@ def test_arm5_outputs_write_and_plot(arm5_run, tmp_path):
     np.testing.assert_array_equal(log["capsules"], result.log["capsules"])
     paths = plot_log(tmp_path)
     names = {p.name for p in paths}
-    assert {"path.png", "joint_positions.png", "joint_velocities.png", "voltages.png",
-            "postures.png", "clearance_solve_time.png"} <= names
+    assert {
+        "path.png",
+        "joint_positions.png",
+        "joint_velocities.png",
+        "voltages.png",
+        "postures.png",
+        "clearance_solve_time.png",
+    } <= names
     for p in paths:
         assert p.stat().st_size > 1000, p
 
 
 # -- the bundled 7-DOF arm -----------------------------------------------------------------------
+
 
 def test_arm7dof_plant_tool_is_the_twin_fk(tmp_path):
     """3 s of the bundled arm7dof on a 5 cm line completes, and the plant's tool (MuJoCo's
@@ -275,9 +299,16 @@ def test_arm7dof_plant_tool_is_the_twin_fk(tmp_path):
     q0 = [float(x) for x in m.key_qpos[0]]  # the home keyframe (Franka's ready pose)
     p0 = _tool_at(xml, q0)
     path = tmp_path / "arm7.toml"
-    path.write_text(_toml({"duration": 3.0, "robot": "arm7dof", "initial_joints": q0,
-                           "path": {"waypoints": [list(p0), list(p0 + [0.0, 0.05, 0.0])],
-                                    "speed": 0.02}}))
+    path.write_text(
+        _toml(
+            {
+                "duration": 3.0,
+                "robot": "arm7dof",
+                "initial_joints": q0,
+                "path": {"waypoints": [list(p0), list(p0 + [0.0, 0.05, 0.0])], "speed": 0.02},
+            }
+        )
+    )
     scenario = load_scenario(path)
     assert scenario.robot.nq == 7 and scenario.planner_arm is None
     result = simulate(scenario)
@@ -294,6 +325,7 @@ def test_arm7dof_plant_tool_is_the_twin_fk(tmp_path):
 
 # -- bad robots: one line naming the field -------------------------------------------------------
 
+
 def _with(xml: str, old: str, new: str) -> str:
     assert old in xml
     return xml.replace(old, new, 1)
@@ -301,41 +333,73 @@ def _with(xml: str, old: str, new: str) -> str:
 
 BAD_XML = {
     "broken.xml": "<mujoco><worldbody><body><joint name='j'/></body></worldbody",  # unclosed
-    "unknown_joint.xml": _with(ARM5_XML, 'joint="elbow_joint" class="distal"/>',
-                               'joint="knee_joint" class="distal"/>'),
-    "ball.xml": _with(ARM5_XML, '<site name="ee_site"', '<body name="ball_link" pos="0.1 0 0">'
-                      '<joint name="ball_joint" type="ball"/><inertial pos="0 0 0" mass="0.1" '
-                      'diaginertia="1e-4 1e-4 1e-4"/></body><site name="ee_site"'),
-    "position.xml": _with(ARM5_XML, '<motor name="elbow" joint="elbow_joint" class="distal"/>',
-                          '<position name="elbow" joint="elbow_joint" kp="10"/>'),
-    "tendon.xml": _with(ARM5_XML, "</actuator>", '</actuator><tendon><fixed name="coupling">'
-                        '<joint joint="elbow_joint" coef="1"/><joint joint="wrist_joint" '
-                        'coef="-1"/></fixed></tendon>'),
+    "unknown_joint.xml": _with(
+        ARM5_XML, 'joint="elbow_joint" class="distal"/>', 'joint="knee_joint" class="distal"/>'
+    ),
+    "ball.xml": _with(
+        ARM5_XML,
+        '<site name="ee_site"',
+        '<body name="ball_link" pos="0.1 0 0">'
+        '<joint name="ball_joint" type="ball"/><inertial pos="0 0 0" mass="0.1" '
+        'diaginertia="1e-4 1e-4 1e-4"/></body><site name="ee_site"',
+    ),
+    "position.xml": _with(
+        ARM5_XML,
+        '<motor name="elbow" joint="elbow_joint" class="distal"/>',
+        '<position name="elbow" joint="elbow_joint" kp="10"/>',
+    ),
+    "tendon.xml": _with(
+        ARM5_XML,
+        "</actuator>",
+        '</actuator><tendon><fixed name="coupling">'
+        '<joint joint="elbow_joint" coef="1"/><joint joint="wrist_joint" '
+        'coef="-1"/></fixed></tendon>',
+    ),
 }
 
 # case: (changes to the good scenario, the message's start, words it must contain)
 BAD_ROBOTS = {
     "unknown name": ({"robot": "nope"}, "robot: got 'nope'", ["'arm4dof'", "'arm7dof'", "mjcf"]),
     "misspelt name": ({"robot": "arm7dfo"}, "robot: got 'arm7dfo'", ["did you mean 'arm7dof'"]),
-    "missing file": ({"robot": {"mjcf": "missing.xml"}}, "robot.mjcf: got", ["missing.xml",
-                                                                             "existing MJCF"]),
+    "missing file": (
+        {"robot": {"mjcf": "missing.xml"}},
+        "robot.mjcf: got",
+        ["missing.xml", "existing MJCF"],
+    ),
     "malformed XML": ({"robot": {"mjcf": "broken.xml"}}, "robot.mjcf: got", ["compiles"]),
-    "does not compile": ({"robot": {"mjcf": "unknown_joint.xml"}}, "robot.mjcf: got",
-                         ["compiles", "knee_joint"]),
+    "does not compile": (
+        {"robot": {"mjcf": "unknown_joint.xml"}},
+        "robot.mjcf: got",
+        ["compiles", "knee_joint"],
+    ),
     "ball joint": ({"robot": {"mjcf": "ball.xml"}}, "robot.mjcf: joint 'ball_joint'", ["ball"]),
-    "position actuator": ({"robot": {"mjcf": "position.xml"}}, "robot.mjcf: actuator 'elbow'",
-                          ["<position>", "<motor>"]),
+    "position actuator": (
+        {"robot": {"mjcf": "position.xml"}},
+        "robot.mjcf: actuator 'elbow'",
+        ["<position>", "<motor>"],
+    ),
     "tendon": ({"robot": {"mjcf": "tendon.xml"}}, "robot.mjcf: tendons", ["coupling"]),
-    "missing site": ({"robot": {"mjcf": "arm5.xml", "site": "tool"}}, "robot.site",
-                     ["'tool'", "ee_site"]),
-    "initial_joints length": ({"initial_joints": [0.0, 0.1, 0.2, 0.3]}, "initial_joints",
-                              ["exactly 5"]),
-    "plant.mjcf with an MJCF robot": ({"plant": {"mjcf": "arm5.xml"}}, "plant.mjcf",
-                                      ["robot.mjcf"]),
-    "max_joint_speed length": ({"robot": {"mjcf": "arm5.xml", "max_joint_speed": [1.0, 1.0]}},
-                               "robot.max_joint_speed", ["5 numbers"]),
-    "name and mjcf": ({"robot": {"name": "arm7dof", "mjcf": "arm5.xml"}}, "robot",
-                      ["not both"]),
+    "missing site": (
+        {"robot": {"mjcf": "arm5.xml", "site": "tool"}},
+        "robot.site",
+        ["'tool'", "ee_site"],
+    ),
+    "initial_joints length": (
+        {"initial_joints": [0.0, 0.1, 0.2, 0.3]},
+        "initial_joints",
+        ["exactly 5"],
+    ),
+    "plant.mjcf with an MJCF robot": (
+        {"plant": {"mjcf": "arm5.xml"}},
+        "plant.mjcf",
+        ["robot.mjcf"],
+    ),
+    "max_joint_speed length": (
+        {"robot": {"mjcf": "arm5.xml", "max_joint_speed": [1.0, 1.0]}},
+        "robot.max_joint_speed",
+        ["5 numbers"],
+    ),
+    "name and mjcf": ({"robot": {"name": "arm7dof", "mjcf": "arm5.xml"}}, "robot", ["not both"]),
 }
 
 
@@ -401,6 +465,7 @@ def test_max_joint_speed_reaches_the_planner(tmp_path):
 
 # -- the default robot ---------------------------------------------------------------------------
 
+
 def test_explicit_arm4dof_is_the_default():
     """robot = "arm4dof" gives the same scenario as no robot (planner and plant arms, initial
     joints, description) and the same closed loop over 3 s of paper-workspace, bit for bit."""
@@ -412,14 +477,30 @@ def test_explicit_arm4dof_is_the_default():
     np.testing.assert_array_equal(explicit.initial_joints, implicit.initial_joints)
     a, b = explicit.robot, implicit.robot
     assert a.key == b.key and a.name == b.name == "arm4dof" and a.mjcf is b.mjcf is None
-    assert (a.joint_names, a.actuator_names, a.capsule_geoms, a.site, a.reach, a.floor_z,
-            a.base_column) == (b.joint_names, b.actuator_names, b.capsule_geoms, b.site,
-                               b.reach, b.floor_z, b.base_column)
+    assert (
+        a.joint_names,
+        a.actuator_names,
+        a.capsule_geoms,
+        a.site,
+        a.reach,
+        a.floor_z,
+        a.base_column,
+    ) == (
+        b.joint_names,
+        b.actuator_names,
+        b.capsule_geoms,
+        b.site,
+        b.reach,
+        b.floor_z,
+        b.base_column,
+    )
     np.testing.assert_array_equal(a.ctrl_range, b.ctrl_range)
     ra, rb = simulate(explicit), simulate(implicit)
     timing = {"wall_time_s", "realtime_factor", "wall_time_split_s", "solve_time_ms"}
-    same = [json.dumps({k: v for k, v in r.metrics.items() if k not in timing}, sort_keys=True)
-            for r in (ra, rb)]  # JSON: NaN (no sample away from obstacles) equals NaN
+    same = [
+        json.dumps({k: v for k, v in r.metrics.items() if k not in timing}, sort_keys=True)
+        for r in (ra, rb)
+    ]  # JSON: NaN (no sample away from obstacles) equals NaN
     assert same[0] == same[1]
     assert ra.metrics["solver_failures"] == 0 and ra.metrics["samples"] == 6
     for key in ("q", "qd", "voltages", "ee", "q_fine", "ee_fine", "clearance_fine"):
@@ -432,13 +513,20 @@ def test_paper_arm_in_a_user_scene(tmp_path):
     not only the arm's is one line (it used to be a broadcasting traceback)."""
     models = Path(__file__).resolve().parents[1] / "models"
     a = simulate(load_scenario("paper-workspace", ["duration=3.0"])).metrics
-    b = simulate(load_scenario("paper-workspace", ["duration=3.0",
-                                                   f'plant.mjcf="{models / "scene.xml"}"'])).metrics
+    b = simulate(
+        load_scenario("paper-workspace", ["duration=3.0", f'plant.mjcf="{models / "scene.xml"}"'])
+    ).metrics
     for k in ("rms_tracking_error_m", "max_tracking_error_m", "min_clearance_m", "collisions"):
         assert a[k] == b[k]
-    extra = (models / "scene.xml").read_text().replace(
-        "</mujoco>", '<worldbody><body name="cart" pos="2 0 0"><joint name="extra" type="slide"/>'
-                     '<geom type="box" size=".1 .1 .1"/></body></worldbody></mujoco>')
+    extra = (
+        (models / "scene.xml")
+        .read_text()
+        .replace(
+            "</mujoco>",
+            '<worldbody><body name="cart" pos="2 0 0"><joint name="extra" type="slide"/>'
+            '<geom type="box" size=".1 .1 .1"/></body></worldbody></mujoco>',
+        )
+    )
     (tmp_path / "arm4dof.xml").write_text((models / "arm4dof.xml").read_text())
     (tmp_path / "scene.xml").write_text(extra)
     with pytest.raises(ConfigError) as e:  # when the scenario loads, before anything runs
@@ -469,8 +557,9 @@ def test_review_fixes(tmp_path, capsys):
     assert np.linalg.norm(model.fk_np(q) - np.asarray(r7.reach_centre), axis=1).max() <= r7.reach
     models = Path(__file__).resolve().parents[1] / "models"
     with pytest.raises(ConfigError, match=r"^plant\.mass_scale"):
-        load_scenario("paper-workspace", [f'plant.mjcf="{models / "scene.xml"}"',
-                                          "plant.mass_scale=1.1"])
+        load_scenario(
+            "paper-workspace", [f'plant.mjcf="{models / "scene.xml"}"', "plant.mass_scale=1.1"]
+        )
     # without plant.mjb.gz a bundled robot's run replays in its own model
     run = simulate(load_scenario("arm7-workcell", ["duration=1.0"]))
     write_outputs(run, tmp_path / "a7")

@@ -42,41 +42,57 @@ def one_line_error(capsys, argv, field: str) -> str:
 
 
 # -- bad scenario values: the issue's examples, each a one-line error naming its field --------------
-@pytest.mark.parametrize("sets,field", [
-    (['path.segment_times=["a", 1.0]'], "path.segment_times"),
-    (["controller.Dp_range=[0, 1000]"], "controller.Dp_range"),  # was an OverflowError
-    (["controller.Do_range=[0, 1000]"], "controller.Do_range"),
-    (["controller.period=1e5"], "controller.period"),  # was a MemoryError
-    (["controller.Np=1000000"], "controller.Np"),  # was still building after a minute
-    (["controller.substeps=1000000"], "controller.substeps"),
-    (["controller.max_iter=1e9"], "controller.max_iter"),
-    (['name="a\\u0000b"'], "name"),  # a NUL in the name
-    (['name="../../x"'], "name"),  # the default --out would escape runs/
-    (['name="/tmp/abs"'], "name"),
-    (["initial_joints=[1e10, 0, 0, 0]"], "initial_joints"),  # MuJoCo reset it, "completed"
-    (["plant.mass_scale=1e300"], "plant.mass_scale"),
-    (["plant.viscous_friction=[1e300, 0, 0, 0]"], "plant.viscous_friction"),
-    (["plant.timestep=1.0"], "plant.timestep"),
-    (["path.speed=1000"], "path.speed"),
-    (["duration=1e9"], "duration"),
-    (["path.rectangle.size=[1e30, 1e30]"], "path.rectangle.size"),  # numpy overflow warnings
-    (["obstacles=[{centre=[0.7, 0.0, -2.0], radius=0.05}]"], "obstacles[0].centre"),  # under the floor
-    (["obstacles=[{centre=[0.0, 0.0, -0.3], radius=0.05}]"], "obstacles[0].centre"),  # in the base
-    (["duration=3.0", "obstacles=[{centre=[0.7, 0.0, -0.5], radius=0.05, velocity=[-0.5, 0, 0]}]"],
-     "obstacles[0].velocity"),  # drives through the base column
-    (["obstacles=[{centre=[0.7, 0.0, 0.1], radius=0.05, velocity=[100, 0, 0]}]"],
-     "obstacles[0].velocity"),
-    (["obstacles=[{box=[10, 10, 10]}]"], "obstacles[0].box"),  # not "mesh in millimetres"
-    (["obstacles=[{box=[2, 2, 2], scale=2.0}]"], "obstacles[0].box"),
-    (["path.waypoints=[[0.7, 0.0], [0.7, 0.1]]", "path.rectangle={}"], "path"),  # 2-D points
-    (["plant.dry_friction=1.0"], "plant.dry_friction"),  # was plant.viscous_friction: got None
-    (["path.segment_times=[]"], "path.segment_times"),  # was reported as path.speed
-    (['controller.kind="nosuch"'], "controller.kind"),  # came after the banner
-    (['controller.kind="nosuch.module:Cls"'], "controller.kind"),
-    (["obstacles.-1.radius=0.1"], "obstacles"),  # on a scenario without obstacles
-    (["obstacles.x.radius=0.1"], "obstacles"),
-    (["plant.mjcf=\"no-such-scene.xml\""], "plant.mjcf"),
-])
+@pytest.mark.parametrize(
+    "sets,field",
+    [
+        (['path.segment_times=["a", 1.0]'], "path.segment_times"),
+        (["controller.Dp_range=[0, 1000]"], "controller.Dp_range"),  # was an OverflowError
+        (["controller.Do_range=[0, 1000]"], "controller.Do_range"),
+        (["controller.period=1e5"], "controller.period"),  # was a MemoryError
+        (["controller.Np=1000000"], "controller.Np"),  # was still building after a minute
+        (["controller.substeps=1000000"], "controller.substeps"),
+        (["controller.max_iter=1e9"], "controller.max_iter"),
+        (['name="a\\u0000b"'], "name"),  # a NUL in the name
+        (['name="../../x"'], "name"),  # the default --out would escape runs/
+        (['name="/tmp/abs"'], "name"),
+        (["initial_joints=[1e10, 0, 0, 0]"], "initial_joints"),  # MuJoCo reset it, "completed"
+        (["plant.mass_scale=1e300"], "plant.mass_scale"),
+        (["plant.viscous_friction=[1e300, 0, 0, 0]"], "plant.viscous_friction"),
+        (["plant.timestep=1.0"], "plant.timestep"),
+        (["path.speed=1000"], "path.speed"),
+        (["duration=1e9"], "duration"),
+        (["path.rectangle.size=[1e30, 1e30]"], "path.rectangle.size"),  # numpy overflow warnings
+        (
+            ["obstacles=[{centre=[0.7, 0.0, -2.0], radius=0.05}]"],
+            "obstacles[0].centre",
+        ),  # under the floor
+        (
+            ["obstacles=[{centre=[0.0, 0.0, -0.3], radius=0.05}]"],
+            "obstacles[0].centre",
+        ),  # in the base
+        (
+            [
+                "duration=3.0",
+                "obstacles=[{centre=[0.7, 0.0, -0.5], radius=0.05, velocity=[-0.5, 0, 0]}]",
+            ],
+            "obstacles[0].velocity",
+        ),  # drives through the base column
+        (
+            ["obstacles=[{centre=[0.7, 0.0, 0.1], radius=0.05, velocity=[100, 0, 0]}]"],
+            "obstacles[0].velocity",
+        ),
+        (["obstacles=[{box=[10, 10, 10]}]"], "obstacles[0].box"),  # not "mesh in millimetres"
+        (["obstacles=[{box=[2, 2, 2], scale=2.0}]"], "obstacles[0].box"),
+        (["path.waypoints=[[0.7, 0.0], [0.7, 0.1]]", "path.rectangle={}"], "path"),  # 2-D points
+        (["plant.dry_friction=1.0"], "plant.dry_friction"),  # was plant.viscous_friction: got None
+        (["path.segment_times=[]"], "path.segment_times"),  # was reported as path.speed
+        (['controller.kind="nosuch"'], "controller.kind"),  # came after the banner
+        (['controller.kind="nosuch.module:Cls"'], "controller.kind"),
+        (["obstacles.-1.radius=0.1"], "obstacles"),  # on a scenario without obstacles
+        (["obstacles.x.radius=0.1"], "obstacles"),
+        (['plant.mjcf="no-such-scene.xml"'], "plant.mjcf"),
+    ],
+)
 def test_bad_scenario_values_are_one_line(capsys, tmp_path, sets, field):
     """Each bad value of the issue: exit 2, one line naming the field, no run (no outputs)."""
     argv = _run_argv("free", tmp_path / "o", sets)
@@ -84,25 +100,31 @@ def test_bad_scenario_values_are_one_line(capsys, tmp_path, sets, field):
     assert not (tmp_path / "o").exists() or not any((tmp_path / "o").iterdir())
 
 
-@pytest.mark.parametrize("sets,field", [
-    (["obstacles.-1.radius=0.1"], "--set"),  # was an AttributeError
-    (["obstacles.x.radius=0.1"], "--set"),
-    (["obstacles.5.radius=0.1"], "--set"),
-    (["obstacles.0.radius.x=1"], "--set"),
-    (["path.segment_times=[1e-6, 1e-6, 1e-6, 1e-6]", "path.speed=0.03"], "path.speed"),
-])
+@pytest.mark.parametrize(
+    "sets,field",
+    [
+        (["obstacles.-1.radius=0.1"], "--set"),  # was an AttributeError
+        (["obstacles.x.radius=0.1"], "--set"),
+        (["obstacles.5.radius=0.1"], "--set"),
+        (["obstacles.0.radius.x=1"], "--set"),
+        (["path.segment_times=[1e-6, 1e-6, 1e-6, 1e-6]", "path.speed=0.03"], "path.speed"),
+    ],
+)
 def test_overrides_into_arrays_are_one_line(capsys, tmp_path, sets, field):
     """--set with a negative, non-numeric or out-of-range array index: one line naming --set."""
     argv = _run_argv("paper-workspace", tmp_path / "o", sets)
     one_line_error(capsys, argv, field)
 
 
-@pytest.mark.parametrize("sets,field", [
-    (["plant.dry_friction=1.0"], "plant.dry_friction"),
-    (["plant.dry_friction=[1, 2]"], "plant.dry_friction"),  # was reported as arm.*
-    (["plant.viscous_friction=[1, 2]"], "plant.viscous_friction"),
-    (["plant.viscous_friction=[-1, 0, 0, 0, 0, 0, 0]"], "plant.viscous_friction"),
-])
+@pytest.mark.parametrize(
+    "sets,field",
+    [
+        (["plant.dry_friction=1.0"], "plant.dry_friction"),
+        (["plant.dry_friction=[1, 2]"], "plant.dry_friction"),  # was reported as arm.*
+        (["plant.viscous_friction=[1, 2]"], "plant.viscous_friction"),
+        (["plant.viscous_friction=[-1, 0, 0, 0, 0, 0, 0]"], "plant.viscous_friction"),
+    ],
+)
 def test_friction_errors_name_the_plant_field(capsys, tmp_path, sets, field):
     """Friction errors of an MJCF arm name plant.*, the field the user wrote."""
     argv = _run_argv("arm7-workcell", tmp_path / "o", sets)
@@ -111,16 +133,22 @@ def test_friction_errors_name_the_plant_field(capsys, tmp_path, sets, field):
 
 def test_segment_times_imply_a_bounded_speed(capsys, tmp_path):
     """Segment times that ask for more than the path speed bound are refused like path.speed."""
-    path = 'path={waypoints=[[0.7, -0.1, 0.0], [0.7, 0.1, 0.0]], segment_times=[1e-4]}'
-    line = one_line_error(capsys, ["run", "free", "--out", str(tmp_path / "o"), *FAST,
-                                   "--set", path], "path.segment_times")
+    path = "path={waypoints=[[0.7, -0.1, 0.0], [0.7, 0.1, 0.0]], segment_times=[1e-4]}"
+    line = one_line_error(
+        capsys,
+        ["run", "free", "--out", str(tmp_path / "o"), *FAST, "--set", path],
+        "path.segment_times",
+    )
     assert "at most 10 m/s" in line
 
 
 def test_empty_controller_option_is_refused(capsys, tmp_path):
     """--controller '' was silently ignored: now one line naming --controller."""
-    line = one_line_error(capsys, ["run", "free", "--out", str(tmp_path / "o"), *FAST,
-                                   "--controller", ""], "--controller")
+    line = one_line_error(
+        capsys,
+        ["run", "free", "--out", str(tmp_path / "o"), *FAST, "--controller", ""],
+        "--controller",
+    )
     assert "fixed, fuzzy" in line
 
 
@@ -128,17 +156,35 @@ def test_warnings_do_not_precede_an_error(capsys, tmp_path):
     """A scenario that warns (a path too fast for the motors) and then fails on --out leaves
     one line, the error: warnings are held until the input is checked."""
     (tmp_path / "file").write_text("x")
-    one_line_error(capsys, ["run", "free", *FAST, "--set", "path.speed=5.0",
-                            "--out", str(tmp_path / "file" / "o")], "--out")
+    one_line_error(
+        capsys,
+        ["run", "free", *FAST, "--set", "path.speed=5.0", "--out", str(tmp_path / "file" / "o")],
+        "--out",
+    )
 
 
 def test_period_longer_than_duration_warns_in_one_line(tmp_path, capsys):
     """A period longer than the run is probably a smoke test: it runs, with one warning line."""
-    assert _cli(["run", "free", "--out", str(tmp_path / "o"), "--set", "duration=0.2",
-                 "--set", "controller.codegen=false"]) == 0
+    assert (
+        _cli(
+            [
+                "run",
+                "free",
+                "--out",
+                str(tmp_path / "o"),
+                "--set",
+                "duration=0.2",
+                "--set",
+                "controller.codegen=false",
+            ]
+        )
+        == 0
+    )
     err = [ln for ln in capsys.readouterr().err.splitlines() if ln.startswith("mjnmpc: warning")]
-    assert err == ["mjnmpc: warning: controller.period: 0.5 s is longer than duration 0.2 s: "
-                   "the run computes a single command"]
+    assert err == [
+        "mjnmpc: warning: controller.period: 0.5 s is longer than duration 0.2 s: "
+        "the run computes a single command"
+    ]
 
 
 def test_schema_gives_every_size_like_field_an_upper_bound():
@@ -155,11 +201,15 @@ def test_schema_gives_every_size_like_field_an_upper_bound():
 
 
 # -- plant.mjcf scenes whose joints differ from the arm's -------------------------------------------
-@pytest.mark.parametrize("extra", [
-    '<body name="x" pos="1 1 0"><joint name="xb" type="ball"/><geom type="sphere" size="0.02" contype="0" conaffinity="0"/></body>',
-    '<body name="x" pos="1 1 0"><freejoint name="xf"/><geom type="sphere" size="0.02" contype="0" conaffinity="0"/></body>',
-    '<body name="x" pos="1 1 0"><joint name="xh" type="hinge"/><geom type="sphere" size="0.02" contype="0" conaffinity="0"/></body>',
-], ids=["ball", "free", "fifth-hinge"])
+@pytest.mark.parametrize(
+    "extra",
+    [
+        '<body name="x" pos="1 1 0"><joint name="xb" type="ball"/><geom type="sphere" size="0.02" contype="0" conaffinity="0"/></body>',
+        '<body name="x" pos="1 1 0"><freejoint name="xf"/><geom type="sphere" size="0.02" contype="0" conaffinity="0"/></body>',
+        '<body name="x" pos="1 1 0"><joint name="xh" type="hinge"/><geom type="sphere" size="0.02" contype="0" conaffinity="0"/></body>',
+    ],
+    ids=["ball", "free", "fifth-hinge"],
+)
 def test_plant_scene_with_other_joints_is_one_line(capsys, tmp_path, extra):
     """A plant.mjcf scene with a ball joint, a free body or a fifth hinge ("could not broadcast
     (4,) into (7,)"): one line naming plant.mjcf; the scene resolves against the scenario file."""
@@ -168,11 +218,13 @@ def test_plant_scene_with_other_joints_is_one_line(capsys, tmp_path, extra):
     scene = (models / "scene.xml").read_text().replace("</worldbody>", extra + "</worldbody>")
     (tmp_path / "scene.xml").write_text(scene)
     (tmp_path / "s.toml").write_text(
-        'duration = 0.5\ninitial_joints = [-0.278, 0.925, -1.742, -0.218]\n[path]\n'
+        "duration = 0.5\ninitial_joints = [-0.278, 0.925, -1.742, -0.218]\n[path]\n"
         'rectangle = { centre = [0.7, 0.0, 0.0], size = [0.4, 0.3], plane = "yz" }\n'
-        'closed = true\n[plant]\nmjcf = "scene.xml"\n')
-    one_line_error(capsys, ["run", str(tmp_path / "s.toml"), "--out", str(tmp_path / "o")],
-                   "plant.mjcf")
+        'closed = true\n[plant]\nmjcf = "scene.xml"\n'
+    )
+    one_line_error(
+        capsys, ["run", str(tmp_path / "s.toml"), "--out", str(tmp_path / "o")], "plant.mjcf"
+    )
 
 
 def test_plant_scene_resolves_against_the_scenario_file(tmp_path, monkeypatch):
@@ -185,9 +237,10 @@ def test_plant_scene_resolves_against_the_scenario_file(tmp_path, monkeypatch):
     for name in ("arm4dof.xml", "scene.xml"):
         shutil.copy(models / name, tmp_path / "case" / name)
     (tmp_path / "case" / "s.toml").write_text(
-        'duration = 0.5\ninitial_joints = [-0.278, 0.925, -1.742, -0.218]\n[path]\n'
+        "duration = 0.5\ninitial_joints = [-0.278, 0.925, -1.742, -0.218]\n[path]\n"
         'rectangle = { centre = [0.7, 0.0, 0.0], size = [0.4, 0.3], plane = "yz" }\n'
-        'closed = true\n[plant]\nmjcf = "scene.xml"\n')
+        'closed = true\n[plant]\nmjcf = "scene.xml"\n'
+    )
     (tmp_path / "elsewhere").mkdir()
     monkeypatch.chdir(tmp_path / "elsewhere")
     sc = load_scenario("../case/s.toml")
@@ -207,7 +260,7 @@ def _mesh_files(d: Path) -> dict:
         files[name] = trimesh.exchange.stl.export_stl(trimesh.Trimesh(v, box.faces, process=False))
     files["garbage"] = bytes(range(256)) * 10
     files["empty"] = b""
-    files["text"] = "solid x\nthis is no mesh\nendsolid\n".encode()
+    files["text"] = b"solid x\nthis is no mesh\nendsolid\n"
     out = {}
     for name, data in files.items():
         (d / f"{name}.stl").write_bytes(data)
@@ -220,9 +273,19 @@ def test_bad_mesh_files_are_one_line(capsys, tmp_path, name):
     """NaN or inf vertices (trimesh used to drop their faces first), garbage, empty and text
     files: one line naming the mesh, never "No module named 'charset_normalizer'"."""
     path = _mesh_files(tmp_path)[name]
-    line = one_line_error(capsys, ["run", "free", "--out", str(tmp_path / "o"), *FAST, "--set",
-                                   f'obstacles=[{{mesh="{path}", pos=[0.5, -0.6, 0.4]}}]'],
-                          "obstacles[0].mesh")
+    line = one_line_error(
+        capsys,
+        [
+            "run",
+            "free",
+            "--out",
+            str(tmp_path / "o"),
+            *FAST,
+            "--set",
+            f'obstacles=[{{mesh="{path}", pos=[0.5, -0.6, 0.4]}}]',
+        ],
+        "obstacles[0].mesh",
+    )
     assert "charset_normalizer" not in line and "module" not in line.lower()
 
 
@@ -236,8 +299,9 @@ def test_ascii_stl_with_a_non_ascii_name_loads(tmp_path):
     assert len(shape.faces) == 12 and np.allclose(np.ptp(shape.vertices, axis=0), 0.05)
 
 
-@pytest.mark.parametrize("subdivisions,faces", [
-    (4, 5120), pytest.param(6, 81920, marks=pytest.mark.faults)])  # 82k: the issue's STL (~5 s)
+@pytest.mark.parametrize(
+    "subdivisions,faces", [(4, 5120), pytest.param(6, 81920, marks=pytest.mark.faults)]
+)  # 82k: the issue's STL (~5 s)
 def test_mesh_cover_memory_does_not_grow_with_triangles(subdivisions, faces):
     """A fine mesh (the issue's 82k-triangle STL needed a 2.7 GiB allocation) is covered with
     bounded memory: its triangles are grouped, the cover still holds every hull vertex."""
@@ -264,9 +328,19 @@ def test_mesh_file_size_has_a_bound(tmp_path, monkeypatch, capsys):
 
     path = _mesh_files(tmp_path)["nonascii"]
     monkeypatch.setattr(shapes, "MAX_MESH_BYTES", 100)
-    line = one_line_error(capsys, ["run", "free", "--out", str(tmp_path / "o"), *FAST, "--set",
-                                   f'obstacles=[{{mesh="{path}", pos=[0.5, -0.6, 0.4]}}]'],
-                          "obstacles[0].mesh")
+    line = one_line_error(
+        capsys,
+        [
+            "run",
+            "free",
+            "--out",
+            str(tmp_path / "o"),
+            *FAST,
+            "--set",
+            f'obstacles=[{{mesh="{path}", pos=[0.5, -0.6, 0.4]}}]',
+        ],
+        "obstacles[0].mesh",
+    )
     assert "at most 0 MB" in line or "MB" in line
 
 
@@ -284,8 +358,9 @@ def test_out_without_room_is_refused_before_running(capsys, tmp_path, monkeypatc
 
     import mjnmpc.output as output
 
-    monkeypatch.setattr(output.shutil, "disk_usage",
-                        lambda p: sh._ntuple_diskusage(100 << 20, 100 << 20, 1000))
+    monkeypatch.setattr(
+        output.shutil, "disk_usage", lambda p: sh._ntuple_diskusage(100 << 20, 100 << 20, 1000)
+    )
     line = one_line_error(capsys, ["run", "free", *FAST, "--out", str(tmp_path / "o")], "--out")
     assert "MB free" in line
 
@@ -311,7 +386,11 @@ def test_enospc_while_writing_keeps_complete_files(capsys, tmp_path, monkeypatch
     errors = [ln for ln in (cap.out + cap.err).splitlines() if ln.startswith("mjnmpc: error")]
     assert len(errors) == 1 and "Traceback" not in cap.err  # the run's banner precedes it
     line = errors[0]
-    assert line.startswith("mjnmpc: error: --out") and "No space left on device" in line and "kept: log.npz, plant.mjb.gz" in line
+    assert (
+        line.startswith("mjnmpc: error: --out")
+        and "No space left on device" in line
+        and "kept: log.npz, plant.mjb.gz" in line
+    )
     with np.load(out / "log.npz") as log:
         assert len(log["t"]) == 1
     assert sorted(p.name for p in out.iterdir()) == ["log.npz", "plant.mjb.gz"]
@@ -321,8 +400,11 @@ def test_run_video_refuses_an_existing_file(capsys, tmp_path):
     """run --video FILE over an existing file needs --overwrite (as render), before running."""
     video = tmp_path / "v.mp4"
     video.write_bytes(b"old")
-    one_line_error(capsys, ["run", "free", *FAST, "--out", str(tmp_path / "o"), "--video",
-                            str(video)], "--video")
+    one_line_error(
+        capsys,
+        ["run", "free", *FAST, "--out", str(tmp_path / "o"), "--video", str(video)],
+        "--video",
+    )
     assert video.read_bytes() == b"old"
 
 
@@ -334,8 +416,12 @@ def test_overwrite_removes_an_earlier_runs_figures(tmp_path, capsys):
     for name in ("path.png", "weights.png", "video.mp4", "notes.txt"):
         (out / name).write_text("old")
     assert _cli(["run", "free", *FAST, "--out", str(out), "--overwrite"]) == 0
-    assert sorted(p.name for p in out.iterdir()) == ["log.npz", "metrics.json", "notes.txt",
-                                                     "plant.mjb.gz"]
+    assert sorted(p.name for p in out.iterdir()) == [
+        "log.npz",
+        "metrics.json",
+        "notes.txt",
+        "plant.mjb.gz",
+    ]
 
 
 # -- damaged logs ------------------------------------------------------------------------------------
@@ -343,8 +429,21 @@ def test_overwrite_removes_an_earlier_runs_figures(tmp_path, capsys):
 def run_dir(tmp_path_factory):
     """One real run (free, 1 s, two samples): the source of the damaged logs below."""
     out = tmp_path_factory.mktemp("run") / "r"
-    assert _cli(["run", "free", "--set", "duration=1.0", "--set", "controller.codegen=false",
-                 "--out", str(out)]) == 0
+    assert (
+        _cli(
+            [
+                "run",
+                "free",
+                "--set",
+                "duration=1.0",
+                "--set",
+                "controller.codegen=false",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     return out
 
 
@@ -378,8 +477,11 @@ def test_damaged_logs_are_one_line(capsys, tmp_path, run_dir, cmd, what):
     """plot and render on a log with a missing, 1-D, short, NaN, string, huge or otherwise
     inconsistent array: one line naming LOG_DIR, no traceback, no hang."""
     d = _damaged(run_dir, tmp_path / "d", DAMAGE[what])
-    one_line_error(capsys, [cmd, str(d), "--out", str(tmp_path / ("v.mp4" if cmd == "render"
-                                                                  else "figs"))], "LOG_DIR")
+    one_line_error(
+        capsys,
+        [cmd, str(d), "--out", str(tmp_path / ("v.mp4" if cmd == "render" else "figs"))],
+        "LOG_DIR",
+    )
 
 
 def test_truncated_and_garbage_npz_are_one_line(capsys, tmp_path, run_dir):
@@ -419,24 +521,42 @@ SPECS = {
     "missing base": ('base = "nosuch"\n', "base"),
     "bad base": ('base = "BAD.toml"\n', "base"),
     "override without =": ('base = "free"\nset = ["duration"]\n', "set[0]"),
-    "setting override without =": ('base = "free"\n[[settings]]\nlabel = "a"\nset = ["controller.R"]\n',
-                                   "settings[0].set[0]"),
-    "misspelled grid key": ('base = "free"\n[grid]\n"controller.Npp" = [4, 5]\n',
-                            'grid."controller.Npp"'),
-    "misspelled random key": ('base = "free"\ndraws = 2\n[random]\n"controler.R" = { uniform = [0, 1] }\n',
-                              'random."controler.R"'),
-    "uniform nan": ('base = "free"\ndraws = 2\n[random]\n"controller.R" = { uniform = [nan, 1] }\n',
-                    'random."controller.R"'),
-    "uniform strings": ('base = "free"\ndraws = 2\n[random]\n"controller.R" = { uniform = ["a", "b"] }\n',
-                        'random."controller.R"'),
-    "uniform ragged": ('base = "free"\ndraws = 2\n[random]\n"obstacles.0.centre" = '
-                       '{ uniform = [[0.5, 0.1], [0.6, [0.2], 0.3]] }\n', 'random."obstacles.0.centre"'),
+    "setting override without =": (
+        'base = "free"\n[[settings]]\nlabel = "a"\nset = ["controller.R"]\n',
+        "settings[0].set[0]",
+    ),
+    "misspelled grid key": (
+        'base = "free"\n[grid]\n"controller.Npp" = [4, 5]\n',
+        'grid."controller.Npp"',
+    ),
+    "misspelled random key": (
+        'base = "free"\ndraws = 2\n[random]\n"controler.R" = { uniform = [0, 1] }\n',
+        'random."controler.R"',
+    ),
+    "uniform nan": (
+        'base = "free"\ndraws = 2\n[random]\n"controller.R" = { uniform = [nan, 1] }\n',
+        'random."controller.R"',
+    ),
+    "uniform strings": (
+        'base = "free"\ndraws = 2\n[random]\n"controller.R" = { uniform = ["a", "b"] }\n',
+        'random."controller.R"',
+    ),
+    "uniform ragged": (
+        'base = "free"\ndraws = 2\n[random]\n"obstacles.0.centre" = '
+        "{ uniform = [[0.5, 0.1], [0.6, [0.2], 0.3]] }\n",
+        'random."obstacles.0.centre"',
+    ),
     "set of numbers": ('base = "free"\nset = [1, 2]\n', "set[0]"),
     "set invalid for every run": ('base = "free"\nset = ["duration=-1"]\n', "set"),
-    "setting invalid for every run": ('base = "free"\n[[settings]]\nlabel = "a"\nset = ["controller.Np=0"]\n',
-                                      "settings[0].set"),
-    "too many runs": ('base = "free"\ndraws = 100000\n[random]\n"controller.R" = { uniform = [0, 1] }\n'
-                      '[grid]\n"controller.Np" = [4, 5]\n', "sweep"),
+    "setting invalid for every run": (
+        'base = "free"\n[[settings]]\nlabel = "a"\nset = ["controller.Np=0"]\n',
+        "settings[0].set",
+    ),
+    "too many runs": (
+        'base = "free"\ndraws = 100000\n[random]\n"controller.R" = { uniform = [0, 1] }\n'
+        '[grid]\n"controller.Np" = [4, 5]\n',
+        "sweep",
+    ),
 }
 
 
@@ -447,8 +567,11 @@ def test_sweep_specs_that_cannot_work_are_one_line(capsys, tmp_path, what):
     text, field = SPECS[what]
     (tmp_path / "BAD.toml").write_text("duration = -1\n")
     (tmp_path / "s.toml").write_text(text)
-    one_line_error(capsys, ["sweep", str(tmp_path / "s.toml"), "--out", str(tmp_path / "o"),
-                            "--workers", "1"], field)
+    one_line_error(
+        capsys,
+        ["sweep", str(tmp_path / "s.toml"), "--out", str(tmp_path / "o"), "--workers", "1"],
+        field,
+    )
     assert not list((tmp_path / "o").glob("runs/*.json"))
 
 
@@ -471,8 +594,10 @@ def test_sweep_summary_of_an_all_invalid_sweep(capsys, tmp_path):
     """An all-invalid sweep summarises (no valid draw) and plots without a traceback (the log
     scale of the plot had no positive value)."""
     cols = "id,draw,setting,status,rms_tracking_error_m,rms_tracking_error_away_m,collisions,min_clearance_m,error\n"
-    d = _results(tmp_path / "a", cols + "d0000-g00-s0,0,fuzzy,invalid,,,,,bad\n"
-                                        "d0000-g00-s1,0,fixed,invalid,,,,,bad\n")
+    d = _results(
+        tmp_path / "a",
+        cols + "d0000-g00-s0,0,fuzzy,invalid,,,,,bad\nd0000-g00-s1,0,fixed,invalid,,,,,bad\n",
+    )
     assert _cli(["sweep-summary", str(d)]) == 0
     out = capsys.readouterr().out
     assert out.startswith("2 runs, 0 draws valid") and (d / "summary.png").stat().st_size > 1000
@@ -494,8 +619,9 @@ def test_sweep_on_a_locked_directory_is_refused(capsys, tmp_path):
     out = tmp_path / "o"
     (out / "runs").mkdir(parents=True)
     with _Lock(out):
-        line = one_line_error(capsys, ["sweep", str(tmp_path / "s.toml"), "--out", str(out)],
-                              "--out")
+        line = one_line_error(
+            capsys, ["sweep", str(tmp_path / "s.toml"), "--out", str(out)], "--out"
+        )
     assert "no other sweep" in line and not list((out / "runs").glob("*.json"))
 
 
@@ -512,8 +638,10 @@ def test_sweep_reruns_crashed_runs_and_edited_specs(tmp_path):
             fut.set_result(fn(*args))
             return fut
 
-    spec_text = ('name = "k"\nbase = "free"\nset = ["duration=0.5", "controller.codegen=false"]\n'
-                 '[grid]\n"controller.R" = [0.0, 0.5]\n')
+    spec_text = (
+        'name = "k"\nbase = "free"\nset = ["duration=0.5", "controller.codegen=false"]\n'
+        '[grid]\n"controller.R" = [0.0, 0.5]\n'
+    )
     (tmp_path / "s.toml").write_text(spec_text)
     out = tmp_path / "o"
     s = run_sweep(load_sweep(tmp_path / "s.toml"), out, executor=InProcess())
@@ -523,8 +651,9 @@ def test_sweep_reruns_crashed_runs_and_edited_specs(tmp_path):
     (out / "runs" / "d0000-g00-s0.json").write_text(json.dumps(rec))
     s = run_sweep(load_sweep(tmp_path / "s.toml"), out, executor=InProcess())
     assert s["ran"] == 1 and s["skipped"] == 1 and s["counts"]["completed"] == 1
-    (tmp_path / "s.toml").write_text(spec_text.replace('"controller.R" = [0.0, 0.5]',
-                                                       '"controller.R" = [0.0, 0.8]'))
+    (tmp_path / "s.toml").write_text(
+        spec_text.replace('"controller.R" = [0.0, 0.5]', '"controller.R" = [0.0, 0.8]')
+    )
     s = run_sweep(load_sweep(tmp_path / "s.toml"), out, executor=InProcess())
     assert s["ran"] == 1 and s["skipped"] == 1  # only the changed grid point
     import csv
@@ -535,21 +664,28 @@ def test_sweep_reruns_crashed_runs_and_edited_specs(tmp_path):
 
 
 # -- size-like options and files ------------------------------------------------------------------
-@pytest.mark.parametrize("argv,field", [
-    (["validate", "--samples", "1000000000"], "--samples"),
-    (["sweep", "robustness", "--workers", "100000"], "--workers"),
-    (["run", "free", *FAST, "--video", "--speed", "1e-9"], "--speed"),  # 1e13 frames: a hang
-])
+@pytest.mark.parametrize(
+    "argv,field",
+    [
+        (["validate", "--samples", "1000000000"], "--samples"),
+        (["sweep", "robustness", "--workers", "100000"], "--workers"),
+        (["run", "free", *FAST, "--video", "--speed", "1e-9"], "--speed"),  # 1e13 frames: a hang
+    ],
+)
 def test_size_like_options_have_bounds(capsys, tmp_path, argv, field):
     """Options that size the work have upper bounds: one line, before anything runs."""
-    one_line_error(capsys, [*argv, "--out", str(tmp_path / "o")] if argv[0] != "validate"
-                   else argv, field)
+    one_line_error(
+        capsys, [*argv, "--out", str(tmp_path / "o")] if argv[0] != "validate" else argv, field
+    )
 
 
 def test_render_speed_bound(capsys, tmp_path, run_dir):
     """render --speed 1e-9 asked for 1e13 frames: one line before the first frame."""
-    one_line_error(capsys, ["render", str(run_dir), "--out", str(tmp_path / "v.mp4"),
-                            "--speed", "1e-9"], "--speed")
+    one_line_error(
+        capsys,
+        ["render", str(run_dir), "--out", str(tmp_path / "v.mp4"), "--speed", "1e-9"],
+        "--speed",
+    )
 
 
 def test_oversized_scenario_and_csv_files(capsys, tmp_path, monkeypatch):

@@ -3,8 +3,7 @@
 import pytest
 
 from mjnmpc.errors import ConfigError
-from mjnmpc.scenario import (_read, apply_overrides, bundled_scenarios, load_scenario,
-                             parse_scenario)
+from mjnmpc.scenario import _read, apply_overrides, bundled_scenarios, load_scenario, parse_scenario
 
 
 @pytest.fixture()
@@ -21,8 +20,15 @@ def test_bundled_scenarios_load():
     from mjnmpc.scenario import ScenarioWarning
 
     names = set(bundled_scenarios())
-    assert {"free", "paper-workspace", "paper-on-path", "paper-fuzzy", "circle", "spline",
-            "trajectory"} <= names
+    assert {
+        "free",
+        "paper-workspace",
+        "paper-on-path",
+        "paper-fuzzy",
+        "circle",
+        "spline",
+        "trajectory",
+    } <= names
     with warnings.catch_warnings():
         warnings.simplefilter("error", ScenarioWarning)
         for n in names:
@@ -72,17 +78,23 @@ def test_initial_state_penetrating(base):
     _bad(base, r"initial_joints.*penetrate")
 
 
-@pytest.mark.parametrize("mutate,match", [
-    (lambda d: d.__setitem__("duration", 0), r"duration"),
-    (lambda d: d.__setitem__("duration", float("nan")), r"duration.*finite"),
-    (lambda d: d["controller"].__setitem__("period", -0.5), r"controller\.period"),
-    (lambda d: d["controller"].__setitem__("Nc", 7), r"controller\.Nc.*<= Np"),
-    (lambda d: d["controller"].__setitem__("period", 0.0005 * 3), r"controller\.period.*multiple"),
-    (lambda d: d["controller"].__setitem__("Q", "ten"), r"controller\.Q"),
-    (lambda d: d.__setitem__("initial_joints", [0, 0, 0]), r"initial_joints"),
-    (lambda d: d["path"].__setitem__("speed", 0), r"path\.speed"),
-    (lambda d: d.pop("path"), r"path"),
-])
+@pytest.mark.parametrize(
+    "mutate,match",
+    [
+        (lambda d: d.__setitem__("duration", 0), r"duration"),
+        (lambda d: d.__setitem__("duration", float("nan")), r"duration.*finite"),
+        (lambda d: d["controller"].__setitem__("period", -0.5), r"controller\.period"),
+        (lambda d: d["controller"].__setitem__("Nc", 7), r"controller\.Nc.*<= Np"),
+        (
+            lambda d: d["controller"].__setitem__("period", 0.0005 * 3),
+            r"controller\.period.*multiple",
+        ),
+        (lambda d: d["controller"].__setitem__("Q", "ten"), r"controller\.Q"),
+        (lambda d: d.__setitem__("initial_joints", [0, 0, 0]), r"initial_joints"),
+        (lambda d: d["path"].__setitem__("speed", 0), r"path\.speed"),
+        (lambda d: d.pop("path"), r"path"),
+    ],
+)
 def test_bad_fields(base, mutate, match):
     """Bad values name their field."""
     mutate(base)
@@ -135,44 +147,87 @@ def _parse(data, **kw):
         return parse_scenario(data, **kw)
 
 
-@pytest.mark.parametrize("sets,message", [
-    (["controller.Np=0"], "controller.Np: got 0; expected an integer in [1, 50] (prediction horizon)"),
-    (["obstacles.1.radius=-0.1"], "obstacles[1].radius: got -0.1; expected a number in (0, 100] [m]"),
-    (['path.rectangle.plane="yzx"'],
-     "path.rectangle.plane: got 'yzx'; expected one of 'yz', 'xz', 'xy'; did you mean 'yz'?"),
-    (["controller.Npp=5"], "controller: got 'Npp'; expected one of ['Do_range', 'Do_sharpness', "
-     "'Dp_range', 'Dp_smoothing', 'Nc', 'Np', 'Q', 'R', 'codegen', 'kind', 'max_iter', "
-     "'max_joint_speed_deg', 'min_clearance', 'obstacle_slots', 'period', 'predictor', 'rti', 'solver', "
-     "'speed_weight', 'substeps', 'time_budget', 'tol']; did you mean 'Np'?"),
-    (['robot="arm8dof"'], "robot: got 'arm8dof'; expected a bundled robot ('arm4dof', "
-     "'arm7dof') or a table {mjcf, site}; did you mean 'arm7dof'?"),
-    (["plant.dry_friction=5"],
-     "plant.dry_friction: got 5; expected a list of numbers in [0, 1000], one per joint: D_d [N m]"),
-    (["plant.dry_friction=[1, 2]"],
-     "plant.dry_friction: got [1.0, 2.0]; expected a list of 4 numbers >= 0, one per joint [N m]"),
-    (["plant.viscous_friction=[0, -1, 0, 0]"], "plant.viscous_friction: got [0, -1, 0, 0]; "
-     "expected a list of numbers in [0, 1000], one per joint: D_v [N m s/rad]"),
-    (["controller.Np=5.5"], "controller.Np: got 5.5; expected an integer in [1, 50] (prediction horizon)"),
-    (["controller.Np=true"], "controller.Np: got True; expected an integer in [1, 50] (prediction horizon)"),
-    (["obstacles.0.centre=[0.4, true, 0.3]"], "obstacles[0].centre: got [0.4, True, 0.3]; "
-     "expected [x, y, z] [m], each in [-100, 100]"),
-    (["duration=inf"], "duration: got inf; expected a finite number in (0, 3600] [s]"),
-    (['controller.kind="fuzzy"', "controller.fuzzy_iterations=0"],
-     "controller.fuzzy_iterations: got 0; expected an integer in [1, 20]"),
-    (["controller.kind=3"], "controller.kind: got 3; expected 'fixed', 'fuzzy', an entry point "
-     "or 'package.module:Class'"),
-    (["path.closed=1"], "path.closed: got 1; expected true or false (the end joins the start)"),
-    (["path.circle={centre=[0.7,0,0], radius=0.1}"], "path: got ['closed', 'circle', "
-     "'rectangle', 'speed']; expected exactly one of 'waypoints', 'rectangle', 'circle', "
-     "'spline', 'csv'"),
-])
+@pytest.mark.parametrize(
+    "sets,message",
+    [
+        (
+            ["controller.Np=0"],
+            "controller.Np: got 0; expected an integer in [1, 50] (prediction horizon)",
+        ),
+        (
+            ["obstacles.1.radius=-0.1"],
+            "obstacles[1].radius: got -0.1; expected a number in (0, 100] [m]",
+        ),
+        (
+            ['path.rectangle.plane="yzx"'],
+            "path.rectangle.plane: got 'yzx'; expected one of 'yz', 'xz', 'xy'; did you mean 'yz'?",
+        ),
+        (
+            ["controller.Npp=5"],
+            "controller: got 'Npp'; expected one of ['Do_range', 'Do_sharpness', "
+            "'Dp_range', 'Dp_smoothing', 'Nc', 'Np', 'Q', 'R', 'codegen', 'kind', 'max_iter', "
+            "'max_joint_speed_deg', 'min_clearance', 'obstacle_slots', 'period', 'predictor', 'rti', 'solver', "
+            "'speed_weight', 'substeps', 'time_budget', 'tol']; did you mean 'Np'?",
+        ),
+        (
+            ['robot="arm8dof"'],
+            "robot: got 'arm8dof'; expected a bundled robot ('arm4dof', "
+            "'arm7dof') or a table {mjcf, site}; did you mean 'arm7dof'?",
+        ),
+        (
+            ["plant.dry_friction=5"],
+            "plant.dry_friction: got 5; expected a list of numbers in [0, 1000], one per joint: D_d [N m]",
+        ),
+        (
+            ["plant.dry_friction=[1, 2]"],
+            "plant.dry_friction: got [1.0, 2.0]; expected a list of 4 numbers >= 0, one per joint [N m]",
+        ),
+        (
+            ["plant.viscous_friction=[0, -1, 0, 0]"],
+            "plant.viscous_friction: got [0, -1, 0, 0]; "
+            "expected a list of numbers in [0, 1000], one per joint: D_v [N m s/rad]",
+        ),
+        (
+            ["controller.Np=5.5"],
+            "controller.Np: got 5.5; expected an integer in [1, 50] (prediction horizon)",
+        ),
+        (
+            ["controller.Np=true"],
+            "controller.Np: got True; expected an integer in [1, 50] (prediction horizon)",
+        ),
+        (
+            ["obstacles.0.centre=[0.4, true, 0.3]"],
+            "obstacles[0].centre: got [0.4, True, 0.3]; "
+            "expected [x, y, z] [m], each in [-100, 100]",
+        ),
+        (["duration=inf"], "duration: got inf; expected a finite number in (0, 3600] [s]"),
+        (
+            ['controller.kind="fuzzy"', "controller.fuzzy_iterations=0"],
+            "controller.fuzzy_iterations: got 0; expected an integer in [1, 20]",
+        ),
+        (
+            ["controller.kind=3"],
+            "controller.kind: got 3; expected 'fixed', 'fuzzy', an entry point "
+            "or 'package.module:Class'",
+        ),
+        (["path.closed=1"], "path.closed: got 1; expected true or false (the end joins the start)"),
+        (
+            ["path.circle={centre=[0.7,0,0], radius=0.1}"],
+            "path: got ['closed', 'circle', "
+            "'rectangle', 'speed']; expected exactly one of 'waypoints', 'rectangle', 'circle', "
+            "'spline', 'csv'",
+        ),
+    ],
+)
 def test_one_line_errors(base, sets, message):
     """The schema's errors: one line naming the field path, the value, what is allowed (and
     the nearest valid name), exactly as users read them."""
     with pytest.raises(ConfigError) as e:
         parse_scenario(apply_overrides(base, sets))
-    assert str(e.value) == message.replace("['closed', 'circle', 'rectangle', 'speed']",
-                                           str(sorted(["closed", "circle", "rectangle", "speed"])))
+    assert str(e.value) == message.replace(
+        "['closed', 'circle', 'rectangle', 'speed']",
+        str(sorted(["closed", "circle", "rectangle", "speed"])),
+    )
 
 
 def test_friction_lengths_follow_the_robot(base):
@@ -181,22 +236,30 @@ def test_friction_lengths_follow_the_robot(base):
     d = apply_overrides(base, ['robot="arm7dof"', "plant.dry_friction=[1, 2]"])
     d.pop("initial_joints")
     d["obstacles"] = []
-    with pytest.raises(ConfigError, match=r"^plant\.dry_friction: got \[1\.0, 2\.0\]; expected a list of 7 numbers"):
+    with pytest.raises(
+        ConfigError, match=r"^plant\.dry_friction: got \[1\.0, 2\.0\]; expected a list of 7 numbers"
+    ):
         parse_scenario(d)
 
 
 def test_integral_floats_are_integers_everywhere(base):
     """Np = 5.0 and fuzzy_iterations = 2.0 are both accepted, as the integers 5 and 2 (in the
     controller's table too); max_spheres = 3.0 likewise."""
-    sc = _parse(apply_overrides(base, ['controller.kind="fuzzy"', "controller.Np=5.0",
-                                       "controller.fuzzy_iterations=2.0"]))
+    sc = _parse(
+        apply_overrides(
+            base,
+            ['controller.kind="fuzzy"', "controller.Np=5.0", "controller.fuzzy_iterations=2.0"],
+        )
+    )
     assert sc.controller["Np"] == 5 and type(sc.controller["Np"]) is int
     assert sc.controller["fuzzy_iterations"] == 2 and type(sc.controller["fuzzy_iterations"]) is int
     assert sc.nmpc_config.Np == 5
     from mjnmpc.control.fuzzy_nmpc import FuzzyNmpcController
 
     FuzzyNmpcController.check_settings(sc.controller)  # what the controller itself accepts
-    d = apply_overrides(base, ["obstacles=[{box=[0.03,0.03,0.03], pos=[0.4,0.1,0.3], max_spheres=3.0}]"])
+    d = apply_overrides(
+        base, ["obstacles=[{box=[0.03,0.03,0.03], pos=[0.4,0.1,0.3], max_spheres=3.0}]"]
+    )
     assert _parse(d, base_dir=None).shapes[0].max_spheres == 3
 
 
@@ -219,14 +282,25 @@ def test_plugin_controller_table_stays_open(base):
     """A plug-in's [controller] table takes any keys (the plug-in reads them); its period is
     still checked, and no value in it may be NaN."""
     # any importable class will do: the parser looks it up (a wrong kind fails at once)
-    d = apply_overrides(base, ['controller={kind="mjnmpc.control.base:Controller", gain=3, '
-                               'table={a=[1, 2]}, Np=2.5}'])
+    d = apply_overrides(
+        base,
+        ['controller={kind="mjnmpc.control.base:Controller", gain=3, table={a=[1, 2]}, Np=2.5}'],
+    )
     sc = _parse(d)
-    assert sc.controller == {"kind": "mjnmpc.control.base:Controller", "gain": 3, "table": {"a": [1, 2]}, "Np": 2.5}
+    assert sc.controller == {
+        "kind": "mjnmpc.control.base:Controller",
+        "gain": 3,
+        "table": {"a": [1, 2]},
+        "Np": 2.5,
+    }
     assert sc.nmpc_config is None and sc.period == 0.5
-    with pytest.raises(ConfigError, match=r"^controller\.period: got 0\.0007; expected a whole multiple"):
+    with pytest.raises(
+        ConfigError, match=r"^controller\.period: got 0\.0007; expected a whole multiple"
+    ):
         parse_scenario(apply_overrides(d, ["controller.period=0.0007"]))
-    with pytest.raises(ConfigError, match=r"^controller\.table\.a\[1\]: got nan; expected a finite number$"):
+    with pytest.raises(
+        ConfigError, match=r"^controller\.table\.a\[1\]: got nan; expected a finite number$"
+    ):
         parse_scenario(apply_overrides(d, ["controller.table.a=[1, nan]"]))
 
 
@@ -253,8 +327,10 @@ def test_circle_spline_and_csv_paths(free, tmp_path):
     from mjnmpc.reference import CircleReference, SplineReference, TrajectoryReference
 
     free["duration"] = 15.0
-    d = dict(free, path={"circle": {"centre": [0.7, 0, 0], "radius": 0.1, "normal": [1, 0, 0]},
-                         "speed": 0.02})
+    d = dict(
+        free,
+        path={"circle": {"centre": [0.7, 0, 0], "radius": 0.1, "normal": [1, 0, 0]}, "speed": 0.02},
+    )
     sc = _parse(d)
     assert isinstance(sc.reference, CircleReference) and sc.reference.speed == 0.02
     np.testing.assert_allclose(sc.reference.position_at(0), [0.7, 0, -0.1], atol=1e-12)
@@ -269,29 +345,65 @@ def test_circle_spline_and_csv_paths(free, tmp_path):
     np.testing.assert_allclose(ik, [0.7, 0, 0], atol=1e-6)
 
 
-@pytest.mark.parametrize("path,message", [
-    ({"circle": {"centre": [0.7, 0, 0], "radius": 0.1}, "segment_times": [1.0]},
-     "path.segment_times: got [1.0]; expected no segment_times with a curve (its speed is path.speed)"),
-    ({"waypoints": [[0.7, 0, 0], [0.7, 0.1, 0]], "speed": 0.02, "segment_times": [3.0]},
-     "path.speed: got 0.02; expected no speed with segment_times (one or the other)"),
-    ({"csv": "t.csv", "speed": 0.02}, "path.speed: got 0.02; expected no speed with csv (the file's times set it)"),
-    ({"csv": "t.csv", "closed": True}, "path.closed: got True; expected false with csv (a trajectory holds its last point)"),
-    ({"circle": {"centre": [0.7, 0, 0], "radius": 0.1}, "closed": False},
-     "path.closed: got False; expected true or left out (a circle is closed)"),
-    ({"circle": {"centre": [0.7, 0, 0], "radius": 0.1, "plane": "xz", "normal": [0, 1, 0]}},
-     "path.circle: got ['centre', 'normal', 'plane', 'radius']; expected one of 'plane' or 'normal', not both"),
-    ({"circle": {"centre": [0.7, 0, 0], "radius": 0}}, "path.circle.radius: got 0; expected a number in (0, 100] [m]"),
-    ({"circle": {"centre": [0.7, 0, 0], "radius": 0.1, "normal": [0, 0, 0]}},
-     "path.circle.normal: got [0.0, 0.0, 0.0]; expected a non-zero vector [nx, ny, nz]"),
-    ({"circle": {"centre": [0.7, 0, 0], "radius": 0.1, "plain": "yz"}},
-     "path.circle: got 'plain'; expected one of ['centre', 'normal', 'plane', 'radius']; did you mean 'plane'?"),
-    ({"spline": [[0.7, 0, 0], [1.3, 0, 0]]}, "path.spline[1]: got [1.3, 0.0, 0.0]; expected a "
-     "point closer than the arm's reach 1.2 m to the shoulder (origin)"),
-    ({"spline": [[0.7, 0, 0], [0.7, 0.1]]}, "path.spline[1]: got [0.7, 0.1]; expected a point [x, y, z] [m], |x|, |y|, |z| <= 100"),
-    ({"csv": "far.csv"}, "path.csv line 3: got [0.3, 0.0, -1.05]; expected a point above the "
-     "floor z = -1.0 m (the base)"),
-    ({"csv": 3}, "path.csv: got 3; expected a CSV file of t, x, y, z rows [s, m] (relative to the scenario file)"),
-])
+@pytest.mark.parametrize(
+    "path,message",
+    [
+        (
+            {"circle": {"centre": [0.7, 0, 0], "radius": 0.1}, "segment_times": [1.0]},
+            "path.segment_times: got [1.0]; expected no segment_times with a curve (its speed is path.speed)",
+        ),
+        (
+            {"waypoints": [[0.7, 0, 0], [0.7, 0.1, 0]], "speed": 0.02, "segment_times": [3.0]},
+            "path.speed: got 0.02; expected no speed with segment_times (one or the other)",
+        ),
+        (
+            {"csv": "t.csv", "speed": 0.02},
+            "path.speed: got 0.02; expected no speed with csv (the file's times set it)",
+        ),
+        (
+            {"csv": "t.csv", "closed": True},
+            "path.closed: got True; expected false with csv (a trajectory holds its last point)",
+        ),
+        (
+            {"circle": {"centre": [0.7, 0, 0], "radius": 0.1}, "closed": False},
+            "path.closed: got False; expected true or left out (a circle is closed)",
+        ),
+        (
+            {"circle": {"centre": [0.7, 0, 0], "radius": 0.1, "plane": "xz", "normal": [0, 1, 0]}},
+            "path.circle: got ['centre', 'normal', 'plane', 'radius']; expected one of 'plane' or 'normal', not both",
+        ),
+        (
+            {"circle": {"centre": [0.7, 0, 0], "radius": 0}},
+            "path.circle.radius: got 0; expected a number in (0, 100] [m]",
+        ),
+        (
+            {"circle": {"centre": [0.7, 0, 0], "radius": 0.1, "normal": [0, 0, 0]}},
+            "path.circle.normal: got [0.0, 0.0, 0.0]; expected a non-zero vector [nx, ny, nz]",
+        ),
+        (
+            {"circle": {"centre": [0.7, 0, 0], "radius": 0.1, "plain": "yz"}},
+            "path.circle: got 'plain'; expected one of ['centre', 'normal', 'plane', 'radius']; did you mean 'plane'?",
+        ),
+        (
+            {"spline": [[0.7, 0, 0], [1.3, 0, 0]]},
+            "path.spline[1]: got [1.3, 0.0, 0.0]; expected a "
+            "point closer than the arm's reach 1.2 m to the shoulder (origin)",
+        ),
+        (
+            {"spline": [[0.7, 0, 0], [0.7, 0.1]]},
+            "path.spline[1]: got [0.7, 0.1]; expected a point [x, y, z] [m], |x|, |y|, |z| <= 100",
+        ),
+        (
+            {"csv": "far.csv"},
+            "path.csv line 3: got [0.3, 0.0, -1.05]; expected a point above the "
+            "floor z = -1.0 m (the base)",
+        ),
+        (
+            {"csv": 3},
+            "path.csv: got 3; expected a CSV file of t, x, y, z rows [s, m] (relative to the scenario file)",
+        ),
+    ],
+)
 def test_bad_new_paths(free, tmp_path, path, message):
     """Each new path rule is one line naming its field; the file's own points are errors."""
     (tmp_path / "t.csv").write_text("0,0.7,0,0\n1,0.7,0.1,0\n")
@@ -318,8 +430,10 @@ def test_warns_when_a_curve_leaves_the_workspace(free):
     free["path"] = {"circle": {"centre": [0.9, 0, 0], "radius": 0.35, "plane": "xy"}}
     free["duration"] = 10.0
     (w,) = _warnings_of(free)
-    assert w == ("path: leaves the reachable workspace: [1.25, 0, 0] m is 1.25 m from the "
-                 "shoulder, beyond the arm's reach 1.2 m")
+    assert w == (
+        "path: leaves the reachable workspace: [1.25, 0, 0] m is 1.25 m from the "
+        "shoulder, beyond the arm's reach 1.2 m"
+    )
     free["path"] = {"spline": [[0.3, 0, -0.6], [0.4, 0, -0.99], [0.65, 0, -0.97]]}
     (w,) = _warnings_of(free)
     assert w == "path: goes below the floor z = -1 m (to [0.483, 0, -1.006] m)"
@@ -331,8 +445,10 @@ def test_warns_when_the_path_outruns_or_outaccelerates_the_motors(free):
     free["path"] = {"circle": {"centre": [0.7, 0, 0], "radius": 0.15}, "speed": 5.0}
     free["duration"] = 0.5  # one period (a shorter run warns of that too)
     notes = _warnings_of(free)
-    assert any(m.startswith("path: asks for a tool speed of 5 m/s, more than the motors give")
-               for m in notes)
+    assert any(
+        m.startswith("path: asks for a tool speed of 5 m/s, more than the motors give")
+        for m in notes
+    )
     free["path"]["speed"] = 0.5  # 0.5^2 / 0.15 = 1.67 m/s^2 > about 1.05
     (w,) = _warnings_of(free)
     assert w.startswith("path: asks for a tool acceleration of 1.67 m/s^2 (curvature x speed^2)")
@@ -341,8 +457,10 @@ def test_warns_when_the_path_outruns_or_outaccelerates_the_motors(free):
 def test_warns_when_duration_repeats_a_closed_path(base):
     """A duration longer than one traversal of a closed path warns; an open path does not."""
     (w,) = _warnings_of(apply_overrides(base, ["duration=60.0"]))
-    assert w == ("duration: 60 s is longer than one traversal of the closed path (56 s): the "
-                 "path repeats (1.07 traversals)")
+    assert w == (
+        "duration: 60 s is longer than one traversal of the closed path (56 s): the "
+        "path repeats (1.07 traversals)"
+    )
     assert _warnings_of(apply_overrides(base, ["duration=60.0", "path.closed=false"])) == []
 
 
@@ -361,7 +479,9 @@ def test_tool_capacity_of_the_paper_arm():
     for i in range(4):  # from rest, one motor at 24 V, gravity aside
         v = np.zeros(4)
         v[i] = 24.0
-        qdd = np.asarray(model.qdd(q, rest, v)).ravel() - np.asarray(model.qdd(q, rest, rest)).ravel()
+        qdd = (
+            np.asarray(model.qdd(q, rest, v)).ravel() - np.asarray(model.qdd(q, rest, rest)).ravel()
+        )
         assert cap.joint_accelerations[i] == pytest.approx(qdd[i], rel=1e-9)
     assert cap.speed == pytest.approx(float(cap.joint_speeds @ cap.levers))
     assert cap.acceleration == pytest.approx(float(cap.joint_accelerations @ cap.levers))

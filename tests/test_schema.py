@@ -46,22 +46,33 @@ def test_every_bundled_sweep_validates():
     specs = sorted(root.glob("*.toml"))
     assert specs
     for p in specs:
-        assert [e.message for e in validator.iter_errors(tomllib.loads(p.read_text()))] == [], p.name
+        assert [e.message for e in validator.iter_errors(tomllib.loads(p.read_text()))] == [], (
+            p.name
+        )
 
 
-@pytest.mark.parametrize("mutate", [
-    lambda d: d["controller"].__setitem__("Npp", 5),  # an unknown key
-    lambda d: d["controller"].__setitem__("Np", 0),
-    lambda d: d["controller"].__setitem__("Np", 5.5),
-    lambda d: d["controller"].__setitem__("solver", "osqp"),
-    lambda d: d["obstacles"][0].__setitem__("radius", -1),
-    lambda d: d["obstacles"][0].__setitem__("box", [0.1, 0.1, 0.1]),  # a sphere and a box
-    lambda d: d["path"].__setitem__("circle", {"centre": [0.7, 0, 0], "radius": 0.1}),  # two kinds
-    lambda d: d["path"]["rectangle"].__setitem__("plane", "zy"),
-    lambda d: d.__setitem__("robot", "arm8dof"),
-    lambda d: d.pop("duration"),
-    lambda d: d["plant"].__setitem__("dry_friction", 5) if "plant" in d else d.__setitem__("plant", {"dry_friction": 5}),
-])
+@pytest.mark.parametrize(
+    "mutate",
+    [
+        lambda d: d["controller"].__setitem__("Npp", 5),  # an unknown key
+        lambda d: d["controller"].__setitem__("Np", 0),
+        lambda d: d["controller"].__setitem__("Np", 5.5),
+        lambda d: d["controller"].__setitem__("solver", "osqp"),
+        lambda d: d["obstacles"][0].__setitem__("radius", -1),
+        lambda d: d["obstacles"][0].__setitem__("box", [0.1, 0.1, 0.1]),  # a sphere and a box
+        lambda d: d["path"].__setitem__(
+            "circle", {"centre": [0.7, 0, 0], "radius": 0.1}
+        ),  # two kinds
+        lambda d: d["path"]["rectangle"].__setitem__("plane", "zy"),
+        lambda d: d.__setitem__("robot", "arm8dof"),
+        lambda d: d.pop("duration"),
+        lambda d: (
+            d["plant"].__setitem__("dry_friction", 5)
+            if "plant" in d
+            else d.__setitem__("plant", {"dry_friction": 5})
+        ),
+    ],
+)
 def test_json_schema_refuses_what_the_parser_refuses(scenario_validator, mutate):
     """A bad type, range, choice or key fails the JSON Schema too (editors flag it)."""
     data, _ = _read("paper-workspace")

@@ -34,9 +34,20 @@ def _l_bracket(path):
 
 
 SHAPES = [
-    ({"box": [0.035, 0.035, 0.035], "pos": [0.41, 0.08, 0.29], "quat": [0.9239, 0, 0, 0.3827]}, None),
+    (
+        {"box": [0.035, 0.035, 0.035], "pos": [0.41, 0.08, 0.29], "quat": [0.9239, 0, 0, 0.3827]},
+        None,
+    ),
     ({"mesh": "meshes/fixture.stl", "pos": [0.10, -0.12, 0.32]}, MESHES),
-    ({"mesh": "L.stl", "pos": [0.35, -0.25, 0.1], "quat": [0.8, 0.2, 0.3, 0.1], "max_spheres": 6}, "L"),
+    (
+        {
+            "mesh": "L.stl",
+            "pos": [0.35, -0.25, 0.1],
+            "quat": [0.8, 0.2, 0.3, 0.1],
+            "max_spheres": 6,
+        },
+        "L",
+    ),
 ]
 
 
@@ -56,7 +67,7 @@ def test_cover_contains_the_hull(entry, base, tmp_path):
     assert 1 <= len(cov.radii) <= entry.get("max_spheres", 8)
     hull = trimesh.Trimesh(sh.vertices, sh.faces).convex_hull
     pts = np.vstack([sh.vertices, trimesh.sample.sample_surface(hull, 5000, seed=1)[0]])
-    inside = (np.linalg.norm(pts[:, None, :] - cov.centres[None], axis=2) <= cov.radii[None] + 1e-12)
+    inside = np.linalg.norm(pts[:, None, :] - cov.centres[None], axis=2) <= cov.radii[None] + 1e-12
     assert inside.any(axis=1).all()
 
 
@@ -77,8 +88,13 @@ def test_planner_distance_is_conservative_within_slack(entry, base, tmp_path):
         plant.reset(q)
         true = plant.distances()  # one sensor per capsule
         for k in range(3):
-            planner = min(_segment_sphere(pts[k], pts[k + 1], c, r) for c, r in
-                          zip(cov.centres, cov.radii)) - PAPER_ARM.capsule_radius
+            planner = (
+                min(
+                    _segment_sphere(pts[k], pts[k + 1], c, r)
+                    for c, r in zip(cov.centres, cov.radii)
+                )
+                - PAPER_ARM.capsule_radius
+            )
             if 1e-6 < true[k] < 9.0:
                 assert planner <= true[k] + 1e-6, (q, k)
                 assert true[k] - planner <= cov.slack + 1e-6, (q, k)
@@ -93,7 +109,9 @@ def _segment_sphere(a, b, c, r):
 
 
 def _cli(*args):
-    return subprocess.run([sys.executable, "-m", "mjnmpc.cli", *args], capture_output=True, text=True)
+    return subprocess.run(
+        [sys.executable, "-m", "mjnmpc.cli", *args], capture_output=True, text=True
+    )
 
 
 def _scenario_with(tmp_path, obstacle: str) -> Path:
@@ -103,14 +121,24 @@ def _scenario_with(tmp_path, obstacle: str) -> Path:
     return p
 
 
-@pytest.mark.parametrize("make,needle", [
-    (lambda d: (d / "junk.stl").write_bytes(b"\x00\x01 not a mesh" * 10), "obstacles[0].mesh"),
-    (lambda d: (d / "flat.stl").write_text(
-        "solid f\nfacet normal 0 0 1\nouter loop\nvertex 0 0 0\nvertex 0.1 0 0\nvertex 0 0.1 0\n"
-        "endloop\nendfacet\nendsolid f\n"), "obstacles[0].mesh"),
-    (lambda d: trimesh.creation.box(extents=[100, 100, 100]).export(d / "mm.stl"), "obstacles[0].scale"),
-    (lambda d: None, "obstacles[0].mesh"),
-])
+@pytest.mark.parametrize(
+    "make,needle",
+    [
+        (lambda d: (d / "junk.stl").write_bytes(b"\x00\x01 not a mesh" * 10), "obstacles[0].mesh"),
+        (
+            lambda d: (d / "flat.stl").write_text(
+                "solid f\nfacet normal 0 0 1\nouter loop\nvertex 0 0 0\nvertex 0.1 0 0\nvertex 0 0.1 0\n"
+                "endloop\nendfacet\nendsolid f\n"
+            ),
+            "obstacles[0].mesh",
+        ),
+        (
+            lambda d: trimesh.creation.box(extents=[100, 100, 100]).export(d / "mm.stl"),
+            "obstacles[0].scale",
+        ),
+        (lambda d: None, "obstacles[0].mesh"),
+    ],
+)
 def test_broken_mesh_files_exit_2_with_one_line(tmp_path, make, needle):
     """Unreadable, flat, millimetre-scale and missing meshes: exit 2, one line naming the field."""
     make(tmp_path)
@@ -119,7 +147,9 @@ def test_broken_mesh_files_exit_2_with_one_line(tmp_path, make, needle):
     sc = _scenario_with(tmp_path, f'mesh = "{target}"\npos = [0.5, 0.4, 0.4]')
     p = _cli("run", str(sc), "--out", str(tmp_path / "out"))
     lines = p.stderr.strip().splitlines()
-    assert p.returncode == 2 and len(lines) == 1 and needle in lines[0] and "Traceback" not in p.stderr
+    assert (
+        p.returncode == 2 and len(lines) == 1 and needle in lines[0] and "Traceback" not in p.stderr
+    )
     assert not (tmp_path / "out").exists()
 
 
@@ -144,7 +174,9 @@ def test_cover_is_cached_by_content(tmp_path, _private_cache):
     orig = shapes.sphere_cover
     shapes.sphere_cover = lambda *a: calls.append(a) or orig(*a)
     try:
-        again = parse_shape({"mesh": "meshes/fixture.stl", "pos": [0.1, -0.12, 0.32]}, "o", MESHES).cover()
+        again = parse_shape(
+            {"mesh": "meshes/fixture.stl", "pos": [0.1, -0.12, 0.32]}, "o", MESHES
+        ).cover()
     finally:
         shapes.sphere_cover = orig
     assert not calls and np.array_equal(first.radii, again.radii)

@@ -18,9 +18,14 @@ def _start(tmp_path, *args, cache=None):
     if cache is not None:
         env["MJNMPC_CACHE"] = str(cache)
     code = "import sys; from mjnmpc.cli import main; sys.exit(main(sys.argv[1:]))"
-    return subprocess.Popen([sys.executable, "-c", code, "run", *args], env=env,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            cwd=tmp_path)
+    return subprocess.Popen(
+        [sys.executable, "-c", code, "run", *args],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        cwd=tmp_path,
+    )
 
 
 def test_sigterm_during_the_cold_compile_is_one_line_and_writes_no_log(tmp_path):
@@ -53,8 +58,21 @@ def test_sigint_mid_run_keeps_a_consistent_log(tmp_path):
     metrics = json.loads((out / "metrics.json").read_text())
     n = len(log["t"])
     assert 0 < n < 112 and metrics["samples"] == n and metrics["status"] == "interrupted"
-    for key in ("q", "qd", "voltages", "ee", "ref", "clearance", "solve_time", "iterations",
-                "success", "fallback", "Q", "R", "capsules"):
+    for key in (
+        "q",
+        "qd",
+        "voltages",
+        "ee",
+        "ref",
+        "clearance",
+        "solve_time",
+        "iterations",
+        "success",
+        "fallback",
+        "Q",
+        "R",
+        "capsules",
+    ):
         assert len(log[key]) == n, key
     per = len(log["t_fine"]) / n
     assert per == 50 and len(log["q_fine"]) == len(log["clearance_fine"]) == len(log["t_fine"])

@@ -6,11 +6,11 @@ import warnings
 import numpy as np
 import pytest
 
+from mjnmpc.api import load_scenario
 from mjnmpc.control.nmpc import NmpcController, SlotWarning
 from mjnmpc.control.slots import SLOT_TOLERANCE, ObstacleArrays, band_for, pair_distances, select
 from mjnmpc.model import ArmModel
 from mjnmpc.obstacles import SphereObstacle
-from mjnmpc.api import load_scenario
 from mjnmpc.sim import simulate
 
 
@@ -24,15 +24,19 @@ def test_pair_distances_match_the_models_clearance():
     am = ArmModel()
     rng = np.random.default_rng(0)
     q = rng.uniform(-1.5, 1.5, (3, 4))
-    obs = [SphereObstacle(tuple(rng.uniform(-0.6, 0.6, 3)), float(rng.uniform(0.02, 0.1)))
-           for _ in range(5)]
+    obs = [
+        SphereObstacle(tuple(rng.uniform(-0.6, 0.6, 3)), float(rng.uniform(0.02, 0.1)))
+        for _ in range(5)
+    ]
     arr = ObstacleArrays(obs)
-    d = pair_distances(am.capsule_points(q), am.capsule_radii, arr.centres_at(np.zeros(3)),
-                       arr.radii)
+    d = pair_distances(
+        am.capsule_points(q), am.capsule_radii, arr.centres_at(np.zeros(3)), arr.radii
+    )
     for s in range(3):
         for i, ob in enumerate(obs):
-            assert d[s, :, i].min() == pytest.approx(am.clearance_np(q[s], ob.centre, ob.radius),
-                                                     abs=1e-12)
+            assert d[s, :, i].min() == pytest.approx(
+                am.clearance_np(q[s], ob.centre, ob.radius), abs=1e-12
+            )
 
 
 @pytest.mark.parametrize("seed", range(5))
@@ -44,10 +48,15 @@ def test_omitted_obstacles_change_the_soft_minimum_by_less_than_the_tolerance(se
     k = 100.0
     q = rng.uniform(-1.5, 1.5, (5, 4))
     n = 300
-    obs = ObstacleArrays([SphereObstacle(tuple(rng.uniform(-0.8, 0.8, 3)),
-                                         float(rng.uniform(0.01, 0.05))) for _ in range(n)])
-    d = pair_distances(am.capsule_points(q), am.capsule_radii, obs.centres_at(np.zeros(5)),
-                       obs.radii)
+    obs = ObstacleArrays(
+        [
+            SphereObstacle(tuple(rng.uniform(-0.8, 0.8, 3)), float(rng.uniform(0.01, 0.05)))
+            for _ in range(n)
+        ]
+    )
+    d = pair_distances(
+        am.capsule_points(q), am.capsule_radii, obs.centres_at(np.zeros(5)), obs.radii
+    )
     band = band_for(k, 3 * n)
     idx = select(d, band)
     assert len(idx) < n  # it does leave some out
@@ -60,8 +69,17 @@ def test_omitted_obstacles_change_the_soft_minimum_by_less_than_the_tolerance(se
 
 def _far_spheres(n, rng):
     """Spheres behind the base, out of the arm's way (x < -0.3 m)."""
-    return [{"centre": [float(rng.uniform(-1.2, -0.45)), float(rng.uniform(-0.8, 0.8)),
-                        float(rng.uniform(0.0, 0.8))], "radius": 0.04} for _ in range(n)]
+    return [
+        {
+            "centre": [
+                float(rng.uniform(-1.2, -0.45)),
+                float(rng.uniform(-0.8, 0.8)),
+                float(rng.uniform(0.0, 0.8)),
+            ],
+            "radius": 0.04,
+        }
+        for _ in range(n)
+    ]
 
 
 def _with(scenario_name, extra, sets=()):
@@ -83,8 +101,9 @@ def test_k_slots_equal_all_obstacles_compiled_in():
     assert few.status == every.status == "completed"
     assert few.metrics["invalid_commands"] == every.metrics["invalid_commands"] == 0
     assert np.max(np.abs(few.log["ee_fine"] - every.log["ee_fine"])) < 1e-4
-    assert few.metrics["min_clearance_m"] == pytest.approx(every.metrics["min_clearance_m"],
-                                                           abs=1e-4)
+    assert few.metrics["min_clearance_m"] == pytest.approx(
+        every.metrics["min_clearance_m"], abs=1e-4
+    )
 
 
 def test_a_moving_obstacle_is_never_omitted():
@@ -120,8 +139,11 @@ def test_a_moving_obstacle_is_never_omitted():
 def test_more_obstacles_than_slots_recompile_with_a_warning():
     """When more obstacles can matter than slots, the controller says so and grows the slots."""
     extra = [{"centre": [0.41 + 0.03 * i, 0.08, 0.29], "radius": 0.02} for i in range(3)]
-    sc = _with("paper-workspace", extra, ["duration=2", "controller.obstacle_slots=1",
-                                               "controller.codegen=false"])
+    sc = _with(
+        "paper-workspace",
+        extra,
+        ["duration=2", "controller.obstacle_slots=1", "controller.codegen=false"],
+    )
     ctrl = NmpcController(dict(sc.controller), config=sc.nmpc_config)
     with pytest.warns(SlotWarning, match="obstacle_slots"):
         simulate(sc, ctrl)
@@ -158,8 +180,9 @@ def test_a_start_inside_the_clearance_margin_moves_out_instead_of_failing():
     centre = mid + normal * (am.capsule_radii[1] + r + 0.015)
     raw = dict(sc.raw)
     raw["obstacles"] = [{"centre": [float(x) for x in centre], "radius": r}]
-    sc = load_scenario(raw, ["duration=8", "controller.min_clearance=0.03",
-                             "controller.codegen=false"])  # the same NLP, no compile
+    sc = load_scenario(
+        raw, ["duration=8", "controller.min_clearance=0.03", "controller.codegen=false"]
+    )  # the same NLP, no compile
     ctrl = NmpcController(dict(sc.controller), config=sc.nmpc_config)
     run = simulate(sc, ctrl)
     assert ctrl.restorations > 0  # the floor was lowered
@@ -224,7 +247,7 @@ def test_the_stage_for_the_occupied_slots_equals_the_full_stage_bit_for_bit(clea
             assert np.array_equal(jg[:n_in], jw[:n_in])
             assert not jg[n_in:].any()
             if clearance:
-                assert jw[:3 * max(last, 1)].any()  # the occupied pairs' rows are not zero
+                assert jw[: 3 * max(last, 1)].any()  # the occupied pairs' rows are not zero
             for a, b in zip(cheap(ind, *args), full_cheap(*args)):
                 assert np.array_equal(np.array(a), np.array(b))
     assert seen == {0, 1}

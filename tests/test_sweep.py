@@ -64,14 +64,31 @@ def test_process_pool_and_dask_give_the_same_table(tmp_path):
     spec.draws = 4
     spec.common = ["duration=3.0"]
     s1 = run_sweep(spec, tmp_path / "pool", workers=2)
-    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                      dashboard_address=None) as cluster, Client(cluster) as client:
+    with (
+        LocalCluster(
+            n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
+        ) as cluster,
+        Client(cluster) as client,
+    ):
         s2 = run_sweep(spec, tmp_path / "dask", executor=client.get_executor())
         # and the command line's --scheduler path, on the same cluster
         (tmp_path / "spec.toml").write_text(SPEC)
-        p = subprocess.run([sys.executable, "-m", "mjnmpc.cli", "sweep", str(tmp_path / "spec.toml"),
-                            "--out", str(tmp_path / "cli"), "--scheduler", cluster.scheduler_address],
-                           capture_output=True, text=True, timeout=600)
+        p = subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "mjnmpc.cli",
+                "sweep",
+                str(tmp_path / "spec.toml"),
+                "--out",
+                str(tmp_path / "cli"),
+                "--scheduler",
+                cluster.scheduler_address,
+            ],
+            capture_output=True,
+            text=True,
+            timeout=600,
+        )
         assert p.returncode == 0, p.stderr[-1500:]
     assert s1["ran"] == s2["ran"] == 4 * len(spec.settings) == 16
     assert len(_table(tmp_path / "cli")) == 12  # the tiny SPEC: 3 draws x 2 grid x 2 settings
@@ -86,9 +103,22 @@ def test_process_pool_and_dask_give_the_same_table(tmp_path):
 def test_killed_sweep_resumes_with_only_the_missing_runs(spec, tmp_path):
     """SIGKILL a sweep after a few runs; the rerun skips them and completes the rest."""
     out = tmp_path / "out"
-    p = subprocess.Popen([sys.executable, "-m", "mjnmpc.cli", "sweep", str(tmp_path / "tiny.toml"),
-                          "--out", str(out), "--workers", "1"], stdout=subprocess.DEVNULL,
-                         stderr=subprocess.DEVNULL, start_new_session=True)
+    p = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "mjnmpc.cli",
+            "sweep",
+            str(tmp_path / "tiny.toml"),
+            "--out",
+            str(out),
+            "--workers",
+            "1",
+        ],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        start_new_session=True,
+    )
     deadline = time.time() + 120
     while time.time() < deadline and len(list((out / "runs").glob("*.json"))) < 3:
         time.sleep(0.05)
@@ -106,8 +136,19 @@ def test_bad_sweep_files_are_one_line_errors(tmp_path):
     (tmp_path / "a.toml").write_text(SPEC.replace("draws = 3", "drawz = 3"))
     (tmp_path / "b.toml").write_text(SPEC.replace('base = "paper-on-path"', "base = 3"))
     for name, field in (("a.toml", "sweep"), ("b.toml", "base"), ("missing.toml", "SPEC")):
-        p = subprocess.run([sys.executable, "-m", "mjnmpc.cli", "sweep", str(tmp_path / name),
-                            "--out", str(tmp_path / "o")], capture_output=True, text=True)
+        p = subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "mjnmpc.cli",
+                "sweep",
+                str(tmp_path / name),
+                "--out",
+                str(tmp_path / "o"),
+            ],
+            capture_output=True,
+            text=True,
+        )
         lines = p.stderr.strip().splitlines()
         assert p.returncode == 2 and len(lines) == 1 and field in lines[0], p.stderr
 
@@ -169,33 +210,61 @@ def test_summary_refuses_an_unknown_baseline(tmp_path):
 
     (tmp_path / "results.csv").write_text(
         "id,draw,setting,status,rms_tracking_error_m,rms_tracking_error_away_m,collisions,min_clearance_m\n"
-        "a,0,fixed R=0.8,completed,0.01,0.01,0,0.1\nb,0,fuzzy,completed,0.02,0.02,0,0.1\n")
+        "a,0,fixed R=0.8,completed,0.01,0.01,0,0.1\nb,0,fuzzy,completed,0.02,0.02,0,0.1\n"
+    )
     with pytest.raises(ConfigError) as e:
         summarize(tmp_path, "fuzy")
-    assert str(e.value) == "--baseline: got 'fuzy'; expected one of ['fixed R=0.8', 'fuzzy']; did you mean 'fuzzy'?"
+    assert (
+        str(e.value)
+        == "--baseline: got 'fuzy'; expected one of ['fixed R=0.8', 'fuzzy']; did you mean 'fuzzy'?"
+    )
 
 
-@pytest.mark.parametrize("change,message", [
-    (("draws = 3", "drawz = 3"), "sweep: got 'drawz'; expected one of ['base', 'description', "
-     "'draws', 'grid', 'keep_logs', 'name', 'random', 'seed', 'set', 'settings']; did you mean 'draws'?"),
-    (("seed = 3", "seed = 3.5"), "seed: got 3.5; expected an integer >= 0"),
-    (("draws = 3", "draws = 0"), "draws: got 0; expected an integer >= 1 when [random] is given"),
-    (('label = "fuzzy"', 'label = "fixed R=0.8"'),
-     "settings[1].label: got 'fixed R=0.8'; expected a label no other setting has"),
-    (("{ uniform = [0.03, 0.06] }", "{ uniform = [0.03, [0.06]] }"),
-     'random."obstacles.0.radius".uniform: got [0.03, [0.06]]; expected [a, b]: two numbers or two lists of equal length'),
-    (("{ uniform = [0.03, 0.06] }", "{ uniformly = [0.03, 0.06] }"),
-     "random.\"obstacles.0.radius\": got {'uniformly': [0.03, 0.06]}; expected { uniform = [lo, hi] }, "
-     "{ choice = [...] } or { normal = [mean, sd] }"),
-    (('set = ["duration=2.0"]', 'set = ["duration"]'), "set[0]: got 'duration'; expected 'section.key=value'"),
-    (('"controller.Np" = [4, 5]', '"controller.Np" = []'),
-     'grid."controller.Np": got []; expected a list of 1 to 1000 values'),
-    (('label = "fuzzy"', 'label = "fuzzy"\nkeep = true'),
-     "settings[1]: got 'keep'; expected one of ['label', 'set']"),
-    (('base = "paper-on-path"', 'base = "paper-on-path"\nkeep_logs = "yes"'),
-     "keep_logs: got 'yes'; expected true or false: write each run's log.npz, metrics.json and "
-     "plant.mjb.gz to OUT/runs/RUN/"),
-])
+@pytest.mark.parametrize(
+    "change,message",
+    [
+        (
+            ("draws = 3", "drawz = 3"),
+            "sweep: got 'drawz'; expected one of ['base', 'description', "
+            "'draws', 'grid', 'keep_logs', 'name', 'random', 'seed', 'set', 'settings']; did you mean 'draws'?",
+        ),
+        (("seed = 3", "seed = 3.5"), "seed: got 3.5; expected an integer >= 0"),
+        (
+            ("draws = 3", "draws = 0"),
+            "draws: got 0; expected an integer >= 1 when [random] is given",
+        ),
+        (
+            ('label = "fuzzy"', 'label = "fixed R=0.8"'),
+            "settings[1].label: got 'fixed R=0.8'; expected a label no other setting has",
+        ),
+        (
+            ("{ uniform = [0.03, 0.06] }", "{ uniform = [0.03, [0.06]] }"),
+            'random."obstacles.0.radius".uniform: got [0.03, [0.06]]; expected [a, b]: two numbers or two lists of equal length',
+        ),
+        (
+            ("{ uniform = [0.03, 0.06] }", "{ uniformly = [0.03, 0.06] }"),
+            "random.\"obstacles.0.radius\": got {'uniformly': [0.03, 0.06]}; expected { uniform = [lo, hi] }, "
+            "{ choice = [...] } or { normal = [mean, sd] }",
+        ),
+        (
+            ('set = ["duration=2.0"]', 'set = ["duration"]'),
+            "set[0]: got 'duration'; expected 'section.key=value'",
+        ),
+        (
+            ('"controller.Np" = [4, 5]', '"controller.Np" = []'),
+            'grid."controller.Np": got []; expected a list of 1 to 1000 values',
+        ),
+        (
+            ('label = "fuzzy"', 'label = "fuzzy"\nkeep = true'),
+            "settings[1]: got 'keep'; expected one of ['label', 'set']",
+        ),
+        (
+            ('base = "paper-on-path"', 'base = "paper-on-path"\nkeep_logs = "yes"'),
+            "keep_logs: got 'yes'; expected true or false: write each run's log.npz, metrics.json and "
+            "plant.mjb.gz to OUT/runs/RUN/",
+        ),
+    ],
+)
 def test_bad_specs_name_the_field(tmp_path, change, message):
     """The sweep spec's schema: one line naming the field, the value and what is allowed."""
     from mjnmpc.errors import ConfigError

@@ -4,8 +4,11 @@ boundary, its registration as a plug-in kind, and a short closed loop."""
 import numpy as np
 import pytest
 
-from mjnmpc.control.predictive_fuzzy import (TUNER_DEFAULTS, PredictiveFuzzyNmpcController,
-                                             predictive_fuzzy_system)
+from mjnmpc.control.predictive_fuzzy import (
+    TUNER_DEFAULTS,
+    PredictiveFuzzyNmpcController,
+    predictive_fuzzy_system,
+)
 from mjnmpc.errors import ConfigError
 from mjnmpc.params import PAPER_ARM
 
@@ -35,7 +38,12 @@ def test_the_paper_motors_time_constant_sets_the_stopping_distance():
 
 def test_far_is_exactly_r_zero_and_q_ten_on_every_step():
     c = _tuner()
-    for d, rate in ((1.0, 0.0), (0.5, -0.02), (TUNER_DEFAULTS["boundary_base"], 0.0), (np.inf, 0.0)):
+    for d, rate in (
+        (1.0, 0.0),
+        (0.5, -0.02),
+        (TUNER_DEFAULTS["boundary_base"], 0.0),
+        (np.inf, 0.0),
+    ):
         q, r = c._weights(d, rate)
         assert q.shape == r.shape == (5,) and np.all(q == 10.0) and np.all(r == 0.0), (d, rate)
 
@@ -93,8 +101,10 @@ def test_the_short_kind_name_is_the_same_controller():
     from mjnmpc.sim import simulate
 
     assert controller_class("predictive-fuzzy") is PredictiveFuzzyNmpcController
-    runs = [simulate(load_scenario("paper-on-path", [f'controller.kind="{k}"', "duration=3.0"]))
-            for k in ("predictive-fuzzy", KIND)]
+    runs = [
+        simulate(load_scenario("paper-on-path", [f'controller.kind="{k}"', "duration=3.0"]))
+        for k in ("predictive-fuzzy", KIND)
+    ]
     assert np.array_equal(runs[0].log["q"], runs[1].log["q"])
     with pytest.raises(ConfigError, match="predictive-fuzzy"):
         controller_class("predictive-fuzz")

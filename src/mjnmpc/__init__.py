@@ -29,24 +29,41 @@ __version__ = "0.1.0"
 # name -> the module that defines it, imported on first access
 _LAZY = {
     # the Python API
-    "load_scenario": "mjnmpc.api", "override": "mjnmpc.api", "run": "mjnmpc.api",
-    "Run": "mjnmpc.api", "Metrics": "mjnmpc.api", "Log": "mjnmpc.api", "Fields": "mjnmpc.api",
-    "bundled_scenarios": "mjnmpc.scenario", "bundled_robots": "mjnmpc.robot",
+    "load_scenario": "mjnmpc.api",
+    "override": "mjnmpc.api",
+    "run": "mjnmpc.api",
+    "Run": "mjnmpc.api",
+    "Metrics": "mjnmpc.api",
+    "Log": "mjnmpc.api",
+    "Fields": "mjnmpc.api",
+    "bundled_scenarios": "mjnmpc.scenario",
+    "bundled_robots": "mjnmpc.robot",
     "Scenario": "mjnmpc.scenario",
     # writing controllers
-    "Controller": "mjnmpc.control.base", "Task": "mjnmpc.control.base",
-    "Measurement": "mjnmpc.types", "ControlInfo": "mjnmpc.types",
+    "Controller": "mjnmpc.control.base",
+    "Task": "mjnmpc.control.base",
+    "Measurement": "mjnmpc.types",
+    "ControlInfo": "mjnmpc.types",
     # the loop, one level down
-    "simulate": "mjnmpc.sim", "RunResult": "mjnmpc.sim",
+    "simulate": "mjnmpc.sim",
+    "RunResult": "mjnmpc.sim",
     # the arm, the robots, the plant, the planner's model
-    "ArmParams": "mjnmpc.params", "MotorParams": "mjnmpc.params", "PAPER_ARM": "mjnmpc.params",
-    "RobotDescription": "mjnmpc.robot", "RobotModel": "mjnmpc.robot",
-    "mjcf_robot": "mjnmpc.robot", "paper_robot": "mjnmpc.robot",
-    "SphereObstacle": "mjnmpc.obstacles", "Plant": "mjnmpc.plant", "ArmModel": "mjnmpc.model",
+    "ArmParams": "mjnmpc.params",
+    "MotorParams": "mjnmpc.params",
+    "PAPER_ARM": "mjnmpc.params",
+    "RobotDescription": "mjnmpc.robot",
+    "RobotModel": "mjnmpc.robot",
+    "mjcf_robot": "mjnmpc.robot",
+    "paper_robot": "mjnmpc.robot",
+    "SphereObstacle": "mjnmpc.obstacles",
+    "Plant": "mjnmpc.plant",
+    "ArmModel": "mjnmpc.model",
 }
 
-__all__ = sorted(["ConfigError", "MjnmpcError", "RenderError", "SolverError", "__version__",
-                  *_LAZY], key=str.lower)
+__all__ = sorted(
+    ["ConfigError", "MjnmpcError", "RenderError", "SolverError", "__version__", *_LAZY],
+    key=str.lower,
+)
 
 
 def __getattr__(name: str):

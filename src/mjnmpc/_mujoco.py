@@ -13,10 +13,25 @@ from __future__ import annotations
 import os
 import sys
 
-__all__ = ["mujoco", "guard_gl_env"]
+__all__ = ["mujoco", "rollout", "guard_gl_env"]
 
-_VALID_GL = {"", "disable", "disabled", "off", "false", "0", "enable", "enabled", "on", "true",
-             "1", "glfw", "glx", "egl", "osmesa"}
+_VALID_GL = {
+    "",
+    "disable",
+    "disabled",
+    "off",
+    "false",
+    "0",
+    "enable",
+    "enabled",
+    "on",
+    "true",
+    "1",
+    "glfw",
+    "glx",
+    "egl",
+    "osmesa",
+}
 _GL_LIBS = {"osmesa": "OSMesa", "egl": "EGL"}
 
 
@@ -40,3 +55,5 @@ def guard_gl_env() -> None:
 guard_gl_env()
 
 import mujoco  # noqa: E402  (after the guard, on purpose)
+from mujoco import rollout  # noqa: E402
+

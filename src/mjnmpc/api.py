@@ -34,13 +34,13 @@ from __future__ import annotations
 
 import copy
 import json
-from dataclasses import replace
 import math
 import tempfile
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from dataclasses import replace
 from os import PathLike
 from pathlib import Path
-from typing import Any, Callable, Iterator, Union
+from typing import Any, Union
 
 import numpy as np
 
@@ -49,8 +49,17 @@ from mjnmpc.robot import bundled_robots
 from mjnmpc.scenario import Scenario, apply_overrides, bundled_scenarios, parse_scenario
 from mjnmpc.scenario import load_scenario as _load_file
 
-__all__ = ["Fields", "Log", "Metrics", "Run", "bundled_robots", "bundled_scenarios",
-           "load_scenario", "override", "run"]
+__all__ = [
+    "Fields",
+    "Log",
+    "Metrics",
+    "Run",
+    "bundled_robots",
+    "bundled_scenarios",
+    "load_scenario",
+    "override",
+    "run",
+]
 
 Overrides = Union[Sequence[str], Mapping[str, Any], None]
 """``["section.key=value", ...]`` (TOML values, as ``--set``) or ``{"section.key": value}``."""
@@ -86,12 +95,22 @@ def _toml(value: Any, key: str) -> str:
         # a TOML basic string: JSON's escapes are TOML's, but not its surrogate pairs
         return json.dumps(str(value), ensure_ascii=False)
     if isinstance(value, Mapping):
-        return "{" + ", ".join(f"{json.dumps(str(k), ensure_ascii=False)} = {_toml(v, f'{key}.{k}')}"
-                               for k, v in value.items()) + "}"
+        return (
+            "{"
+            + ", ".join(
+                f"{json.dumps(str(k), ensure_ascii=False)} = {_toml(v, f'{key}.{k}')}"
+                for k, v in value.items()
+            )
+            + "}"
+        )
     if isinstance(value, (list, tuple)):
         return "[" + ", ".join(_toml(v, f"{key}[{i}]") for i, v in enumerate(value)) + "]"
-    raise ConfigError(key, value, "a number, string, boolean, list or table (TOML has no null: "
-                                  "to drop a key, edit scenario.raw and use load_scenario)")
+    raise ConfigError(
+        key,
+        value,
+        "a number, string, boolean, list or table (TOML has no null: "
+        "to drop a key, edit scenario.raw and use load_scenario)",
+    )
 
 
 def _override_items(overrides: Overrides) -> list[str]:
@@ -107,16 +126,23 @@ def _override_items(overrides: Overrides) -> list[str]:
             items.append(f"{key}={_toml(value, key)}")
         return items
     if not isinstance(overrides, Sequence):
-        raise ConfigError("overrides", overrides,
-                          "a list of 'section.key=value' strings or a {'section.key': value} dict")
+        raise ConfigError(
+            "overrides",
+            overrides,
+            "a list of 'section.key=value' strings or a {'section.key': value} dict",
+        )
     for item in overrides:
         if not isinstance(item, str):
             raise ConfigError("overrides", item, "'section.key=value' strings (or pass a dict)")
     return list(overrides)
 
 
-def load_scenario(source: str | PathLike | Mapping, overrides: Overrides = None, *,
-                  base_dir: str | PathLike | None = None) -> Scenario:
+def load_scenario(
+    source: str | PathLike | Mapping,
+    overrides: Overrides = None,
+    *,
+    base_dir: str | PathLike | None = None,
+) -> Scenario:
     """Read, override and validate a scenario.
 
     Args:
@@ -147,19 +173,24 @@ def load_scenario(source: str | PathLike | Mapping, overrides: Overrides = None,
     if isinstance(source, Scenario):
         return override(source, items, base_dir=base_dir)
     if not isinstance(source, (str, PathLike)):
-        raise ConfigError("scenario", type(source).__name__,
-                          "a bundled name, a path to a .toml file or a dict")
+        raise ConfigError(
+            "scenario", type(source).__name__, "a bundled name, a path to a .toml file or a dict"
+        )
     if base_dir is not None:
-        raise ConfigError("base_dir", str(base_dir), "not set for a file (its relative paths are "
-                                                     "relative to the file's folder)")
+        raise ConfigError(
+            "base_dir",
+            str(base_dir),
+            "not set for a file (its relative paths are relative to the file's folder)",
+        )
     scenario = _load_file(source, items)
     bundled = bundled_scenarios()
     path = bundled[source] if isinstance(source, str) and source in bundled else Path(source)
     return _remember(scenario, path.parent)  # the folder `mjnmpc.scenario.load_scenario` used
 
 
-def override(scenario: Scenario, overrides: Overrides, *,
-             base_dir: str | PathLike | None = None) -> Scenario:
+def override(
+    scenario: Scenario, overrides: Overrides, *, base_dir: str | PathLike | None = None
+) -> Scenario:
     """A new scenario: ``scenario.raw`` with ``overrides`` applied, validated again.
 
     Args:
@@ -211,8 +242,9 @@ class Fields(Mapping):
         try:
             return self[name]
         except KeyError:
-            raise AttributeError(f"{type(self).__name__} has no field {name!r}; "
-                                 f"fields: {', '.join(self._data)}") from None
+            raise AttributeError(
+                f"{type(self).__name__} has no field {name!r}; fields: {', '.join(self._data)}"
+            ) from None
 
     def __setattr__(self, name: str, value: Any) -> None:
         raise AttributeError(f"{type(self).__name__} is read-only (use to_dict() for a copy)")
@@ -239,7 +271,9 @@ class Fields(Mapping):
                 return "{" + ", ".join(f"{k}: {short(x)}" for k, x in v.items()) + "}"
             return repr(v)
 
-        return f"{type(self).__name__}({', '.join(f'{k}={short(v)}' for k, v in self._data.items())})"
+        return (
+            f"{type(self).__name__}({', '.join(f'{k}={short(v)}' for k, v in self._data.items())})"
+        )
 
     def to_dict(self) -> dict:
         """A plain ``dict`` copy (nested tables and arrays copied too)."""
@@ -304,8 +338,10 @@ class Run:
 
     def __repr__(self) -> str:
         m = self.metrics
-        return (f"Run(scenario={m.scenario!r}, controller={m.controller!r}, status={self.status!r}, "
-                f"rms_tracking_error_m={m.rms_tracking_error_m:.4g}, collisions={m.collisions})")
+        return (
+            f"Run(scenario={m.scenario!r}, controller={m.controller!r}, status={self.status!r}, "
+            f"rms_tracking_error_m={m.rms_tracking_error_m:.4g}, collisions={m.collisions})"
+        )
 
     def write(self, out_dir: str | PathLike, overwrite: bool = False) -> Path:
         """Write ``metrics.json``, ``log.npz`` and ``plant.mjb.gz`` into ``out_dir``, as
@@ -355,8 +391,12 @@ class Run:
 
         if out_dir is None:
             if self.out_dir is None:
-                raise ConfigError("out_dir", None, "a folder for the figures (or write() the run "
-                                                   "first: they then go next to its log)")
+                raise ConfigError(
+                    "out_dir",
+                    None,
+                    "a folder for the figures (or write() the run "
+                    "first: they then go next to its log)",
+                )
             return plot_log(self.out_dir)
         return plot_log(self._log_dir(), out_dir)
 
@@ -379,15 +419,21 @@ class Run:
 
         from mjnmpc.render import render_log
 
-        allowed = [p.name for p in inspect.signature(render_log).parameters.values()
-                   if p.kind is p.KEYWORD_ONLY]
+        allowed = [
+            p.name
+            for p in inspect.signature(render_log).parameters.values()
+            if p.kind is p.KEYWORD_ONLY
+        ]
         for key in video_options:
             if key not in allowed:
                 raise unknown_key("render", key, allowed)
         if video_path is None:
             if self.out_dir is None:
-                raise ConfigError("video_path", None, "an .mp4 path (or write() the run first: the "
-                                                      "video then goes next to its log)")
+                raise ConfigError(
+                    "video_path",
+                    None,
+                    "an .mp4 path (or write() the run first: the video then goes next to its log)",
+                )
             return render_log(self.out_dir, **video_options)
         return render_log(self._log_dir(), video_path, **video_options)
 
@@ -404,8 +450,12 @@ def _checked(controller, label: str):
     return controller
 
 
-def run(scenario: Scenario | str | PathLike | Mapping, controller: Any = None, *,
-        progress: Callable[[float, float], None] | None = None) -> Run:
+def run(
+    scenario: Scenario | str | PathLike | Mapping,
+    controller: Any = None,
+    *,
+    progress: Callable[[float, float], None] | None = None,
+) -> Run:
     """Run a scenario in closed loop (`mjnmpc.sim.simulate`), as ``mjnmpc run`` does.
 
     Args:
@@ -448,8 +498,9 @@ def run(scenario: Scenario | str | PathLike | Mapping, controller: Any = None, *
         except MjnmpcError:
             raise
         except Exception as exc:
-            raise ConfigError("controller", label,
-                              f"a class constructible from the settings ({exc})") from None
+            raise ConfigError(
+                "controller", label, f"a class constructible from the settings ({exc})"
+            ) from None
         _checked(instance, label)
     else:
         label = type(controller).__name__

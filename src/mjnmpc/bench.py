@@ -34,8 +34,12 @@ ARM7 = ("arm7-workcell",)
 
 def _stats(ms) -> dict:
     ms = np.asarray(ms, dtype=float)
-    return {"median": float(np.median(ms)), "p95": float(np.percentile(ms, 95)),
-            "max": float(ms.max()), "n": int(ms.size)}
+    return {
+        "median": float(np.median(ms)),
+        "p95": float(np.percentile(ms, 95)),
+        "max": float(ms.max()),
+        "n": int(ms.size),
+    }
 
 
 @contextlib.contextmanager
@@ -85,8 +89,15 @@ def _replay(records, every: int = 1) -> dict:
     from mjnmpc.control.nmpc import NmpcProblem
 
     ipopt: dict = {}
-    out = {"ours": [], "ipopt": [], "ours_nlp": [], "ipopt_nlp": [], "gaps": [], "du": [],
-           "loop_du": []}
+    out = {
+        "ours": [],
+        "ipopt": [],
+        "ours_nlp": [],
+        "ipopt_nlp": [],
+        "gaps": [],
+        "du": [],
+        "loop_du": [],
+    }
     samples = []
     for rec in records:
         by_sample: dict[int, list] = {}
@@ -94,7 +105,7 @@ def _replay(records, every: int = 1) -> dict:
             by_sample.setdefault(item[0], []).append(item[1:])
         samples += [by_sample[k] for k in sorted(by_sample)[::every]]
     for b in range(0, len(samples), REPLAY_BLOCK):
-        block = samples[b:b + REPLAY_BLOCK]
+        block = samples[b : b + REPLAY_BLOCK]
         mine = []
         for solves in block:
             mine.append([pb.solve(p, u0) for pb, p, u0, _ in solves])
@@ -104,8 +115,11 @@ def _replay(records, every: int = 1) -> dict:
                 key = (pb.config, pb.n_obstacles)
                 if key not in ipopt:
                     # IPOPT's own defaults: tol 1e-8, max_iter 3000
-                    ipopt[key] = NmpcProblem(pb.model, replace(pb.config, solver="ipopt", tol=1e-8,
-                                                               max_iter=3000), pb.n_obstacles)
+                    ipopt[key] = NmpcProblem(
+                        pb.model,
+                        replace(pb.config, solver="ipopt", tol=1e-8, max_iter=3000),
+                        pb.n_obstacles,
+                    )
                 ref = ipopt[key].solve(p, u0)
                 t_o += sol.solve_time
                 t_i += ref.solve_time
@@ -125,27 +139,34 @@ def _solver_section(results, records, ipopt_every: int):
     iters = np.concatenate([r.log["iterations"] for r in results])
     rp = _replay(records, ipopt_every)
     gaps = rp["gaps"]
-    out = {"solve_ms": _stats(ours), "iterations": {"median": float(np.median(iters)),
-                                                      "max": int(iters.max())},
-           # the same instances replayed side by side: our solver, then IPOPT
-           "replay_ms": _stats(rp["ours"]),
-           "ipopt_ms": _stats(rp["ipopt"]),
-           "speedup": float(np.median(rp["ipopt"]) / np.median(rp["ours"])),
-           # conservative: our closed-loop times (caches cold after MuJoCo's steps) against
-           # IPOPT's replayed ones
-           "speedup_vs_closed_loop_times": float(np.median(rp["ipopt"]) / np.median(ours)),
-           "replay_reproduces_loop_max_du_V": float(np.max(rp["loop_du"])),
-           "same_optimum": {"instances": len(gaps),
-                            "share_within_1e-5": float(np.mean(np.abs(gaps) <= 1e-5)) if gaps else float("nan"),
-                            "median_rel_cost_gap": float(np.median(gaps)) if gaps else float("nan"),
-                            "max_rel_cost_gap": float(np.max(gaps)) if gaps else float("nan"),
-                            "max_du_V": float(np.max(rp["du"])) if rp["du"] else float("nan")},
-           # every NLP solve on its own (the fuzzy controller makes several per sample)
-           "per_nlp_solve": {"ours_ms": _stats(rp["ours_nlp"]), "ipopt_ms": _stats(rp["ipopt_nlp"]),
-                             "speedup": float(np.median(rp["ipopt_nlp"]) / np.median(rp["ours_nlp"]))},
-           "failures": int(sum(r.metrics["solver_failures"] for r in results)),
-           "collisions": int(sum(r.metrics["collisions"] for r in results)),
-           "rms_tracking_error_mm": [1e3 * r.metrics["rms_tracking_error_m"] for r in results]}
+    out = {
+        "solve_ms": _stats(ours),
+        "iterations": {"median": float(np.median(iters)), "max": int(iters.max())},
+        # the same instances replayed side by side: our solver, then IPOPT
+        "replay_ms": _stats(rp["ours"]),
+        "ipopt_ms": _stats(rp["ipopt"]),
+        "speedup": float(np.median(rp["ipopt"]) / np.median(rp["ours"])),
+        # conservative: our closed-loop times (caches cold after MuJoCo's steps) against
+        # IPOPT's replayed ones
+        "speedup_vs_closed_loop_times": float(np.median(rp["ipopt"]) / np.median(ours)),
+        "replay_reproduces_loop_max_du_V": float(np.max(rp["loop_du"])),
+        "same_optimum": {
+            "instances": len(gaps),
+            "share_within_1e-5": float(np.mean(np.abs(gaps) <= 1e-5)) if gaps else float("nan"),
+            "median_rel_cost_gap": float(np.median(gaps)) if gaps else float("nan"),
+            "max_rel_cost_gap": float(np.max(gaps)) if gaps else float("nan"),
+            "max_du_V": float(np.max(rp["du"])) if rp["du"] else float("nan"),
+        },
+        # every NLP solve on its own (the fuzzy controller makes several per sample)
+        "per_nlp_solve": {
+            "ours_ms": _stats(rp["ours_nlp"]),
+            "ipopt_ms": _stats(rp["ipopt_nlp"]),
+            "speedup": float(np.median(rp["ipopt_nlp"]) / np.median(rp["ours_nlp"])),
+        },
+        "failures": int(sum(r.metrics["solver_failures"] for r in results)),
+        "collisions": int(sum(r.metrics["collisions"] for r in results)),
+        "rms_tracking_error_mm": [1e3 * r.metrics["rms_tracking_error_m"] for r in results],
+    }
     return out
 
 
@@ -192,9 +213,14 @@ def _baselines(pb, config, cap_s: float):
     class Capped(IpoptBackend):
         def _build(self, nlp) -> None:  # IpoptBackend._build's options, plus the cap
             self._bounds = dict(lbx=nlp.lbx, ubx=nlp.ubx, lbg=nlp.lbg, ubg=nlp.ubg)
-            opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
-                    "ipopt.max_iter": nlp.config.max_iter, "ipopt.tol": nlp.config.tol,
-                    "ipopt.max_wall_time": float(cap_s)}
+            opts = {
+                "ipopt.print_level": 0,
+                "print_time": False,
+                "ipopt.sb": "yes",
+                "ipopt.max_iter": nlp.config.max_iter,
+                "ipopt.tol": nlp.config.tol,
+                "ipopt.max_wall_time": float(cap_s),
+            }
             self.solver = ca.nlpsol("nmpc_ipopt", "ipopt", self.nlp, opts)
 
     nlp = NmpcNlp(pb.model, config, pb.shape.n_obstacles)
@@ -217,8 +243,9 @@ def _horizon_cell(n_p: int, n_c: int, quick: bool, duration: float | None = None
     # a short closed loop at the long horizons (IPOPT's flat NLP takes seconds a solve there)
     if duration is None:
         duration = 10.0 if quick else (56.0 if n_p <= 10 else 20.0)
-    res, recs = _closed_loop([HORIZON_BASE], [f"controller.Np={n_p}", f"controller.Nc={n_c}",
-                                              f"duration={duration!r}"])
+    res, recs = _closed_loop(
+        [HORIZON_BASE], [f"controller.Np={n_p}", f"controller.Nc={n_c}", f"duration={duration!r}"]
+    )
     rec = recs[0]
     by_sample: dict[int, list] = {}
     for item in rec:
@@ -256,35 +283,49 @@ def _horizon_cell(n_p: int, n_c: int, quick: bool, duration: float | None = None
     replay([samples[mid]])  # the first block: one sample, which sizes the subset
     probe = 1e-3 * max(times["ipopt"][0], times["fatrop"][0])
     n_rep = int(min(len(samples), max(1, budget // max(probe, 1e-9))))
-    rest = [i for i in np.unique(np.linspace(0, len(samples) - 1, n_rep).round().astype(int))
-            if i != mid][:n_rep - 1]
+    rest = [
+        i
+        for i in np.unique(np.linspace(0, len(samples) - 1, n_rep).round().astype(int))
+        if i != mid
+    ][: n_rep - 1]
     for b in range(0, len(rest), REPLAY_BLOCK):
-        replay([samples[i] for i in rest[b:b + REPLAY_BLOCK]])
+        replay([samples[i] for i in rest[b : b + REPLAY_BLOCK]])
     med = {k: float(np.median(v)) for k, v in times.items()}
     loop_ms = np.asarray(res[0].log["solve_time"]) * 1e3
-    out = {"Np": n_p, "Nc": n_c, "n": int(getattr(pb.solver, "n", 0)),
-           "loop": getattr(pb.solver, "loop", None),
-           "samples": len(samples), "replayed": len(times["ours"]), "closed_loop_s": duration,
-           "solve_ms": _stats(times["ours"]), "ipopt_ms": _stats(times["ipopt"]),
-           "fatrop_ms": _stats(times["fatrop"]),
-           "closed_loop_solve_ms": _stats(loop_ms),
-           "speedup": med["ipopt"] / med["ours"], "speedup_vs_fatrop": med["fatrop"] / med["ours"],
-           "ipopt_cap_s": cap, "ipopt_capped": int(capped[0]),
-           "speedup_is_lower_bound": bool(capped[0]),
-           "build_s": build_s,
-           "rms_tracking_error_mm": 1e3 * res[0].metrics["rms_tracking_error_m"],
-           "failures": int(res[0].metrics["solver_failures"])}
+    out = {
+        "Np": n_p,
+        "Nc": n_c,
+        "n": int(getattr(pb.solver, "n", 0)),
+        "loop": getattr(pb.solver, "loop", None),
+        "samples": len(samples),
+        "replayed": len(times["ours"]),
+        "closed_loop_s": duration,
+        "solve_ms": _stats(times["ours"]),
+        "ipopt_ms": _stats(times["ipopt"]),
+        "fatrop_ms": _stats(times["fatrop"]),
+        "closed_loop_solve_ms": _stats(loop_ms),
+        "speedup": med["ipopt"] / med["ours"],
+        "speedup_vs_fatrop": med["fatrop"] / med["ours"],
+        "ipopt_cap_s": cap,
+        "ipopt_capped": int(capped[0]),
+        "speedup_is_lower_bound": bool(capped[0]),
+        "build_s": build_s,
+        "rms_tracking_error_mm": 1e3 * res[0].metrics["rms_tracking_error_m"],
+        "failures": int(res[0].metrics["solver_failures"]),
+    }
     for name in ("ipopt", "fatrop"):
         g = np.asarray(gaps[name])
         out[f"same_optimum_{name}"] = {
             "instances": int(g.size),
             "share_within_1e-5": float(np.mean(np.abs(g) <= 1e-5)) if g.size else float("nan"),
-            "median_rel_cost_gap": float(np.median(g)) if g.size else float("nan")}
+            "median_rel_cost_gap": float(np.median(g)) if g.size else float("nan"),
+        }
     return out
 
 
-def _horizon_section(quick: bool, say=lambda msg: None, cells=None,
-                     duration: float | None = None) -> dict:
+def _horizon_section(
+    quick: bool, say=lambda msg: None, cells=None, duration: float | None = None
+) -> dict:
     """``horizon["Np=<a>,Nc=<b>"]`` for every cell of `horizon_cells` (or ``cells``; see
     `_horizon_cell`)."""
     out = {}
@@ -309,19 +350,27 @@ def plot_horizon(horizon: dict, path) -> None:
     import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(1, 3, figsize=(11, 3.6), sharey=True)
-    for ax, (label, pick) in zip(axes, (("Nc = 1", lambda a: 1), ("Nc = 5", lambda a: min(5, a)),
-                                        ("Nc = Np", lambda a: a))):
+    for ax, (label, pick) in zip(
+        axes, (("Nc = 1", lambda a: 1), ("Nc = 5", lambda a: min(5, a)), ("Nc = Np", lambda a: a))
+    ):
         nps = [a for a in HORIZON_NP if f"Np={a},Nc={pick(a)}" in horizon]
-        for key, name, style in (("solve_ms", "ours (condensed SQP)", "o-"),
-                                 ("ipopt_ms", "CasADi + IPOPT", "s--"),
-                                 ("fatrop_ms", "CasADi + fatrop", "^:")):
+        for key, name, style in (
+            ("solve_ms", "ours (condensed SQP)", "o-"),
+            ("ipopt_ms", "CasADi + IPOPT", "s--"),
+            ("fatrop_ms", "CasADi + fatrop", "^:"),
+        ):
             ys = [horizon[f"Np={a},Nc={pick(a)}"][key]["median"] for a in nps]
             ax.plot(nps, ys, style, label=name)
             if key == "ipopt_ms":  # a capped IPOPT median is a lower bound
                 for a, y in zip(nps, ys):
                     if horizon[f"Np={a},Nc={pick(a)}"].get("speedup_is_lower_bound"):
-                        ax.annotate("capped: ≥", (a, y), textcoords="offset points",
-                                    xytext=(-38, 4), fontsize=7)
+                        ax.annotate(
+                            "capped: ≥",
+                            (a, y),
+                            textcoords="offset points",
+                            xytext=(-38, 4),
+                            fontsize=7,
+                        )
         ax.set_yscale("log")
         ax.set_xscale("log", base=2)
         ax.set_xticks(list(HORIZON_NP), [str(a) for a in HORIZON_NP])
@@ -330,8 +379,9 @@ def plot_horizon(horizon: dict, path) -> None:
         ax.grid(True, which="both", alpha=0.3)
     axes[0].set_ylabel("solve time, median [ms]")
     axes[0].legend(fontsize=8)
-    fig.suptitle("paper-workspace, T = 0.5 s: the same NLP instances replayed side by side",
-                 fontsize=10)
+    fig.suptitle(
+        "paper-workspace, T = 0.5 s: the same NLP instances replayed side by side", fontsize=10
+    )
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
@@ -355,11 +405,20 @@ def _build_times(config: dict) -> dict:
         env = dict(os.environ, MJNMPC_CACHE=cache)
         out = []
         for _ in range(2):
-            p = subprocess.run([sys.executable, "-c", _BUILD, json.dumps(config)], env=env,
-                               capture_output=True, text=True, check=True)
+            p = subprocess.run(
+                [sys.executable, "-c", _BUILD, json.dumps(config)],
+                env=env,
+                capture_output=True,
+                text=True,
+                check=True,
+            )
             out.append(json.loads(p.stdout.strip().splitlines()[-1]))
-    return {"cold": out[0]["s"], "warm": out[1]["s"], "compiled": out[0]["compiled"],
-            "warm_cache_hit": out[1]["cache_hit"]}
+    return {
+        "cold": out[0]["s"],
+        "warm": out[1]["s"],
+        "compiled": out[0]["compiled"],
+        "warm_cache_hit": out[1]["cache_hit"],
+    }
 
 
 def _render_fps(duration: float) -> dict:
@@ -380,8 +439,13 @@ def _render_fps(duration: float) -> dict:
         render_log(tmp, os.path.join(tmp, "v.mp4"), width=640, height=480, fps=30)
         wall = time.perf_counter() - t0
     n = int(round(duration * 30))
-    return {"fps": n / wall, "frames": n, "size": [640, 480], "backend": backend,
-            "note": "end to end: replay, rasterise, read back, H.264 encode"}
+    return {
+        "fps": n / wall,
+        "frames": n,
+        "size": [640, 480],
+        "backend": backend,
+        "note": "end to end: replay, rasterise, read back, H.264 encode",
+    }
 
 
 SECTIONS = ("paper", "paper_fuzzy", "extended", "arm7", "horizon", "scale", "build", "render")
@@ -403,6 +467,7 @@ def run_benchmark(quick: bool = False, progress=None, only=None) -> dict:
 
         out["machine"]["cpu"] = platform.processor() or platform.machine()
     import casadi
+
     from mjnmpc._mujoco import mujoco
 
     out["machine"]["casadi"], out["machine"]["mujoco"] = casadi.__version__, mujoco.__version__
@@ -412,12 +477,16 @@ def run_benchmark(quick: bool = False, progress=None, only=None) -> dict:
         say("paper configuration, fixed weights (Np=5, Nc=1, T=0.5 s)")
         res, recs = _closed_loop(PAPER, sets_short)
         out["paper"] = _solver_section(res, recs, 4 if quick else 1)
-        out["closed_loop"] = {"scenario": PAPER[0],
-                              "realtime_factor": res[0].metrics["realtime_factor"],
-                              "sim_time_s": res[0].metrics["sim_time_s"],
-                              "wall_time_s": res[0].metrics["wall_time_s"],
-                              "share": {k: v / res[0].metrics["wall_time_s"]
-                                        for k, v in res[0].metrics["wall_time_split_s"].items()}}
+        out["closed_loop"] = {
+            "scenario": PAPER[0],
+            "realtime_factor": res[0].metrics["realtime_factor"],
+            "sim_time_s": res[0].metrics["sim_time_s"],
+            "wall_time_s": res[0].metrics["wall_time_s"],
+            "share": {
+                k: v / res[0].metrics["wall_time_s"]
+                for k, v in res[0].metrics["wall_time_split_s"].items()
+            },
+        }
 
     if "paper_fuzzy" in want:
         say("paper configuration, fuzzy weights")
@@ -453,8 +522,10 @@ def run_benchmark(quick: bool = False, progress=None, only=None) -> dict:
     if "render" in want:
         say("render throughput")
         out["render"] = _render_fps(4.0 if quick else 20.0)
-    out["memory"] = {"peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
-                     "peak_child_rss_mb": resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024}
+    out["memory"] = {
+        "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+        "peak_child_rss_mb": resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024,
+    }
     return out
 
 
@@ -462,62 +533,94 @@ def format_table(b: dict) -> str:
     rows = [f"machine: {b['machine']}", ""]
     solver_keys = [k for k in ("paper", "paper_fuzzy", "extended", "arm7") if k in b]
     if solver_keys:
-        rows += [f"{'[ms a sample]':<14} {'in the closed loop':^33} | {'replayed side by side, same instances':^63}".rstrip(),
-                 f"{'configuration':<14} {'ours median':>11} {'p95':>7} {'max':>7} {'iters':>5} |"
-                 f" {'ours median':>11} {'IPOPT median':>12} {'p95':>8} {'max':>8} {'speedup':>8} {'same opt':>9}"]
+        rows += [
+            f"{'[ms a sample]':<14} {'in the closed loop':^33} | {'replayed side by side, same instances':^63}".rstrip(),
+            f"{'configuration':<14} {'ours median':>11} {'p95':>7} {'max':>7} {'iters':>5} |"
+            f" {'ours median':>11} {'IPOPT median':>12} {'p95':>8} {'max':>8} {'speedup':>8} {'same opt':>9}",
+        ]
     for key in solver_keys:
         s = b[key]
         o, i, r = s["solve_ms"], s["ipopt_ms"], s["replay_ms"]
-        rows.append(f"{key:<14} {o['median']:>11.3f} {o['p95']:>7.2f} {o['max']:>7.2f} "
-                    f"{s['iterations']['median']:>5.0f} | {r['median']:>11.3f} {i['median']:>12.2f} "
-                    f"{i['p95']:>8.2f} {i['max']:>8.2f} {s['speedup']:>7.0f}x "
-                    f"{100 * s['same_optimum']['share_within_1e-5']:>8.1f}%")
+        rows.append(
+            f"{key:<14} {o['median']:>11.3f} {o['p95']:>7.2f} {o['max']:>7.2f} "
+            f"{s['iterations']['median']:>5.0f} | {r['median']:>11.3f} {i['median']:>12.2f} "
+            f"{i['p95']:>8.2f} {i['max']:>8.2f} {s['speedup']:>7.0f}x "
+            f"{100 * s['same_optimum']['share_within_1e-5']:>8.1f}%"
+        )
     if "paper_fuzzy" in b:
         pf = b["paper_fuzzy"]["per_nlp_solve"]
-        rows.append(f"{'  fuzzy, per NLP solve':<22} ours median {pf['ours_ms']['median']:.3f} ms, IPOPT "
-                    f"{pf['ipopt_ms']['median']:.2f} ms: {pf['speedup']:.0f}x ({pf['ours_ms']['n']} solves)")
+        rows.append(
+            f"{'  fuzzy, per NLP solve':<22} ours median {pf['ours_ms']['median']:.3f} ms, IPOPT "
+            f"{pf['ipopt_ms']['median']:.2f} ms: {pf['speedup']:.0f}x ({pf['ours_ms']['n']} solves)"
+        )
     if solver_keys:
-        rows.append("  IPOPT's replayed median over our closed-loop median (caches cold after MuJoCo): "
-                    + ", ".join(f"{k} {b[k]['speedup_vs_closed_loop_times']:.0f}x" for k in solver_keys))
+        rows.append(
+            "  IPOPT's replayed median over our closed-loop median (caches cold after MuJoCo): "
+            + ", ".join(f"{k} {b[k]['speedup_vs_closed_loop_times']:.0f}x" for k in solver_keys)
+        )
     rows.append("")
     if "closed_loop" in b:
         cl = b["closed_loop"]
         share = ", ".join(f"{k} {100 * v:.0f} %" for k, v in cl["share"].items())
-        rows.append(f"closed loop {cl['scenario']}: {cl['realtime_factor']:.0f}x real time "
-                    f"({cl['sim_time_s']:.0f} s in {cl['wall_time_s']:.2f} s; {share})")
+        rows.append(
+            f"closed loop {cl['scenario']}: {cl['realtime_factor']:.0f}x real time "
+            f"({cl['sim_time_s']:.0f} s in {cl['wall_time_s']:.2f} s; {share})"
+        )
     if "build_s" in b:
         bs = b["build_s"]
-        rows.append(f"solver build: cold {bs['cold']:.2f} s, warm {bs['warm']:.2f} s (paper); "
-                    f"cold {bs['extended']['cold']:.2f} s, warm {bs['extended']['warm']:.2f} s (extended)")
+        rows.append(
+            f"solver build: cold {bs['cold']:.2f} s, warm {bs['warm']:.2f} s (paper); "
+            f"cold {bs['extended']['cold']:.2f} s, warm {bs['extended']['warm']:.2f} s (extended)"
+        )
     if "render" in b:
         r = b["render"]
-        rows.append("render: " + (f"{r['fps']:.0f} frames/s at 640x480 ({r['backend']}, {r['note']})"
-                                  if r.get("fps") else f"skipped ({r.get('skipped')})"))
-    rows.append(f"memory: peak RSS {b['memory']['peak_rss_mb']:.0f} MB (children "
-                f"{b['memory']['peak_child_rss_mb']:.0f} MB)")
+        rows.append(
+            "render: "
+            + (
+                f"{r['fps']:.0f} frames/s at 640x480 ({r['backend']}, {r['note']})"
+                if r.get("fps")
+                else f"skipped ({r.get('skipped')})"
+            )
+        )
+    rows.append(
+        f"memory: peak RSS {b['memory']['peak_rss_mb']:.0f} MB (children "
+        f"{b['memory']['peak_child_rss_mb']:.0f} MB)"
+    )
     if solver_keys:
-        rows.append("same opt: share of the replayed instances where our optimum's cost is within 1e-5 "
-                    "(relative) of IPOPT's; the rest are other local optima of a non-convex NLP")
+        rows.append(
+            "same opt: share of the replayed instances where our optimum's cost is within 1e-5 "
+            "(relative) of IPOPT's; the rest are other local optima of a non-convex NLP"
+        )
     if "horizon" in b:
-        rows += ["", f"{'horizon [ms]':<16} {'n':>4} {'loop':>6} {'ours':>9} {'IPOPT':>9} {'fatrop':>9}"
-                 f" {'vs IPOPT':>9} {'vs fatrop':>9} {'replayed':>9}"]
+        rows += [
+            "",
+            f"{'horizon [ms]':<16} {'n':>4} {'loop':>6} {'ours':>9} {'IPOPT':>9} {'fatrop':>9}"
+            f" {'vs IPOPT':>9} {'vs fatrop':>9} {'replayed':>9}",
+        ]
         for key, c in b["horizon"].items():
-            rows.append(f"{key:<16} {c['n']:>4} {c['loop']:>6} {c['solve_ms']['median']:>9.3f} "
-                        f"{c['ipopt_ms']['median']:>9.1f} {c['fatrop_ms']['median']:>9.1f} "
-                        f"{c['speedup']:>8.0f}x {c['speedup_vs_fatrop']:>8.0f}x "
-                        f"{c['replayed']:>4}/{c['samples']}")
+            rows.append(
+                f"{key:<16} {c['n']:>4} {c['loop']:>6} {c['solve_ms']['median']:>9.3f} "
+                f"{c['ipopt_ms']['median']:>9.1f} {c['fatrop_ms']['median']:>9.1f} "
+                f"{c['speedup']:>8.0f}x {c['speedup_vs_fatrop']:>8.0f}x "
+                f"{c['replayed']:>4}/{c['samples']}"
+            )
     if "scale" in b:
         sc = b["scale"]
-        rows += ["", f"scale: {sc['scenario']}, {sc['duration_s']:.0f} s",
-                 f"{'N':>5} {'slots':>5} {'build cold':>10} {'warm':>6} {'solve med':>9} {'max':>6} "
-                 f"{'real time':>9} {'RSS MB':>7} | vs N=2: {'solve':>5} {'build':>5} {'RT':>5}"]
+        rows += [
+            "",
+            f"scale: {sc['scenario']}, {sc['duration_s']:.0f} s",
+            f"{'N':>5} {'slots':>5} {'build cold':>10} {'warm':>6} {'solve med':>9} {'max':>6} "
+            f"{'real time':>9} {'RSS MB':>7} | vs N=2: {'solve':>5} {'build':>5} {'RT':>5}",
+        ]
         for key, c in sc.items():
             if not key.startswith("N"):
                 continue
             v = c["vs_N2"]
-            rows.append(f"{key[1:]:>5} {c['slots']:>5} {c['build_s']['cold']:>9.2f}s "
-                        f"{c['build_s']['warm']:>5.2f}s {c['solve_ms']['median']:>8.3f}ms "
-                        f"{c['solve_ms']['max']:>5.2f} {c['realtime_factor']:>8.0f}x "
-                        f"{c['rss_mb']:>7.0f} |        {v['solve_median']:>5.2f} "
-                        f"{v['build_cold']:>5.2f} {v['realtime_factor']:>5.2f}")
+            rows.append(
+                f"{key[1:]:>5} {c['slots']:>5} {c['build_s']['cold']:>9.2f}s "
+                f"{c['build_s']['warm']:>5.2f}s {c['solve_ms']['median']:>8.3f}ms "
+                f"{c['solve_ms']['max']:>5.2f} {c['realtime_factor']:>8.0f}x "
+                f"{c['rss_mb']:>7.0f} |        {v['solve_median']:>5.2f} "
+                f"{v['build_cold']:>5.2f} {v['realtime_factor']:>5.2f}"
+            )
     return "\n".join(rows)

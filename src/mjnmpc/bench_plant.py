@@ -27,8 +27,10 @@ def far_spheres(n: int, seed: int = 0) -> list[SphereObstacle]:
     [0, 1] m): at least 2.7 m from any link in any posture, so the new plant leaves all out."""
     rng = np.random.default_rng(seed)
     lo, hi = np.array([-5.0, -1.0, 0.0]), np.array([-4.0, 1.0, 1.0])
-    return [SphereObstacle(tuple(float(x) for x in rng.uniform(lo, hi)), 0.05, name=f"far{i}")
-            for i in range(n)]
+    return [
+        SphereObstacle(tuple(float(x) for x in rng.uniform(lo, hi)), 0.05, name=f"far{i}")
+        for i in range(n)
+    ]
 
 
 def _time_hold(plant: Plant, n_steps: int) -> float:
@@ -38,8 +40,9 @@ def _time_hold(plant: Plant, n_steps: int) -> float:
     return (time.perf_counter() - t) / n_steps * 1e6
 
 
-def plant_step_cost(ns=(1, 2, 8, 64, 256), *, n_steps: int = 2000, repeats: int = 7,
-                    timestep: float = 1e-3) -> dict:
+def plant_step_cost(
+    ns=(1, 2, 8, 64, 256), *, n_steps: int = 2000, repeats: int = 7, timestep: float = 1e-3
+) -> dict:
     """µs per physics step of `Plant.hold`, old (all pairs) vs new, for N far spheres.
 
     Args:
@@ -59,8 +62,12 @@ def plant_step_cost(ns=(1, 2, 8, 64, 256), *, n_steps: int = 2000, repeats: int 
     empty = Plant(timestep=timestep)
     _time_hold(empty, n_steps)  # warm up
     base: list[float] = []
-    out: dict = {"timestep_s": timestep, "n_steps": n_steps, "repeats": repeats,
-                 "placement": " ".join(far_spheres.__doc__.split(":")[0].split())}
+    out: dict = {
+        "timestep_s": timestep,
+        "n_steps": n_steps,
+        "repeats": repeats,
+        "placement": " ".join(far_spheres.__doc__.split(":")[0].split()),
+    }
     for n in ns:
         spheres = far_spheres(n)
         old = Plant(obstacles=spheres, timestep=timestep, cull=False)
@@ -73,11 +80,21 @@ def plant_step_cost(ns=(1, 2, 8, 64, 256), *, n_steps: int = 2000, repeats: int 
             for name, plant in (("old", old), ("new", new), ("none", empty)):
                 runs[name].append(_time_hold(plant, n_steps))
         base += runs["none"]
-        row = {name: {"us_per_step": float(np.median(runs[name])), "runs": runs[name],
-                      "sensors": int(p.n_distances)} for name, p in (("old", old), ("new", new))}
-        row.update(kept_spheres=len(new.kept[0]), far_bound_m=float(new.far_bound),
-                   same_path=same, no_obstacles_us_per_step=float(np.median(runs["none"])),
-                   ratio_new_to_no_obstacles=row["new"]["us_per_step"] / float(np.median(runs["none"])))
+        row = {
+            name: {
+                "us_per_step": float(np.median(runs[name])),
+                "runs": runs[name],
+                "sensors": int(p.n_distances),
+            }
+            for name, p in (("old", old), ("new", new))
+        }
+        row.update(
+            kept_spheres=len(new.kept[0]),
+            far_bound_m=float(new.far_bound),
+            same_path=same,
+            no_obstacles_us_per_step=float(np.median(runs["none"])),
+            ratio_new_to_no_obstacles=row["new"]["us_per_step"] / float(np.median(runs["none"])),
+        )
         out[f"N{n}"] = row
     out["no_obstacles"] = {"us_per_step": float(np.median(base)), "runs": base}
     return out
@@ -102,34 +119,69 @@ def _alternative(kind: str, spheres, margin: float):
         if kind == "contacts_mocap":
             for g in spec.geoms:
                 if g.name.startswith("obstacle_"):
-                    g.margin = g.gap = margin  # detected within margin, active only at margin - gap = 0
+                    g.margin = g.gap = (
+                        margin  # detected within margin, active only at margin - gap = 0
+                    )
             for c in robot.capsule_geoms:
-                spec.add_sensor(name=f"c_{c}", objtype=O.mjOBJ_GEOM, objname=c,
-                                reftype=O.mjOBJ_UNKNOWN, **contact)
+                spec.add_sensor(
+                    name=f"c_{c}",
+                    objtype=O.mjOBJ_GEOM,
+                    objname=c,
+                    reftype=O.mjOBJ_UNKNOWN,
+                    **contact,
+                )
         return spec.compile()
     # the spheres as geoms of one static body, one sensor per capsule matched by that body
     spec = robot.spec()
     body = spec.worldbody.add_body(name="obstacles")
     m = margin if kind == "static_contacts" else 0.0
     for i, ob in enumerate(spheres):
-        body.add_geom(name=f"obstacle_{i}", type=mujoco.mjtGeom.mjGEOM_SPHERE, pos=list(ob.centre),
-                      size=[ob.radius, 0, 0], contype=0, conaffinity=1, margin=m, gap=m)
+        body.add_geom(
+            name=f"obstacle_{i}",
+            type=mujoco.mjtGeom.mjGEOM_SPHERE,
+            pos=list(ob.centre),
+            size=[ob.radius, 0, 0],
+            contype=0,
+            conaffinity=1,
+            margin=m,
+            gap=m,
+        )
     for c in robot.capsule_geoms:
         if kind == "static_contacts":
-            spec.add_sensor(name=f"c_{c}", objtype=O.mjOBJ_GEOM, objname=c,
-                            reftype=O.mjOBJ_BODY, refname="obstacles", **contact)
+            spec.add_sensor(
+                name=f"c_{c}",
+                objtype=O.mjOBJ_GEOM,
+                objname=c,
+                reftype=O.mjOBJ_BODY,
+                refname="obstacles",
+                **contact,
+            )
         else:
-            spec.add_sensor(name=f"d_{c}", type=S.mjSENS_GEOMDIST, objtype=O.mjOBJ_GEOM, objname=c,
-                            reftype=O.mjOBJ_BODY, refname="obstacles", cutoff=10.0)
+            spec.add_sensor(
+                name=f"d_{c}",
+                type=S.mjSENS_GEOMDIST,
+                objtype=O.mjOBJ_GEOM,
+                objname=c,
+                reftype=O.mjOBJ_BODY,
+                refname="obstacles",
+                cutoff=10.0,
+            )
     return spec.compile()
 
 
-ALTERNATIVES = ("all_pairs", "broad_phase_only", "contacts_mocap", "static_geomdist",
-                "static_contacts", "left_out")
+ALTERNATIVES = (
+    "all_pairs",
+    "broad_phase_only",
+    "contacts_mocap",
+    "static_geomdist",
+    "static_contacts",
+    "left_out",
+)
 
 
-def alternatives_step_cost(ns=(8, 64, 256), *, n_steps: int = 2000, repeats: int = 5,
-                           margin: float = 0.5) -> dict:
+def alternatives_step_cost(
+    ns=(8, 64, 256), *, n_steps: int = 2000, repeats: int = 5, margin: float = 0.5
+) -> dict:
     """µs per physics step of a bare `mujoco.rollout` (RK4, 1 ms) of the mechanisms considered
     for #15 item 2, with N far spheres (`far_spheres`), interleaved, medians:
 
@@ -145,8 +197,9 @@ def alternatives_step_cost(ns=(8, 64, 256), *, n_steps: int = 2000, repeats: int
 
     Returns ``{"margin_m", "n_steps", "repeats", "N<n>": {kind: us_per_step}}``.
     """
-    from mjnmpc._mujoco import mujoco
     from mujoco import rollout
+
+    from mjnmpc._mujoco import mujoco
 
     out: dict = {"margin_m": margin, "n_steps": n_steps, "repeats": repeats}
     spec_ = mujoco.mjtState.mjSTATE_FULLPHYSICS
@@ -165,8 +218,9 @@ def alternatives_step_cost(ns=(8, 64, 256), *, n_steps: int = 2000, repeats: int
         for _ in range(repeats):
             for kind, m, d, x0, ctrl in setups:
                 t = time.perf_counter()
-                rollout.rollout(m, d, x0[None], ctrl, control_spec=mujoco.mjtState.mjSTATE_CTRL,
-                                nstep=n_steps)
+                rollout.rollout(
+                    m, d, x0[None], ctrl, control_spec=mujoco.mjtState.mjSTATE_CTRL, nstep=n_steps
+                )
                 runs[kind].append((time.perf_counter() - t) / n_steps * 1e6)
         out[f"N{n}"] = {k: float(np.median(v)) for k, v in runs.items()}
     return out
@@ -175,5 +229,10 @@ def alternatives_step_cost(ns=(8, 64, 256), *, n_steps: int = 2000, repeats: int
 if __name__ == "__main__":  # pragma: no cover - a manual check: python -m mjnmpc.bench_plant
     import json
 
-    print(json.dumps({"plant": plant_step_cost(), "alternatives": alternatives_step_cost()},
-                     indent=1, default=float))
+    print(
+        json.dumps(
+            {"plant": plant_step_cost(), "alternatives": alternatives_step_cost()},
+            indent=1,
+            default=float,
+        )
+    )

@@ -60,8 +60,9 @@ def _worker(n: int, duration: float) -> dict:
     from mjnmpc.control.nmpc import NmpcController
     from mjnmpc.sim import simulate
 
-    sc = load_scenario("free", [f"duration={duration}", 'controller.kind="fixed"',
-                                "controller.R=0.8"])
+    sc = load_scenario(
+        "free", [f"duration={duration}", 'controller.kind="fixed"', "controller.R=0.8"]
+    )
     raw = dict(sc.raw)
     raw["obstacles"] = far_spheres(n)
     sc = load_scenario(raw, [f"duration={duration}"])
@@ -72,23 +73,35 @@ def _worker(n: int, duration: float) -> dict:
         run = simulate(sc, ctrl)
     m = run.metrics
     # the problem's construction, compile (cold) or cache load (warm) included: NmpcProblem's own
-    return {"build_s": ctrl.problem.build_time, "import_and_parse_s": t_import,
-            "solve_ms": {"median": m["solve_time_ms"]["median"], "max": m["solve_time_ms"]["max"]},
-            "realtime_factor": m["realtime_factor"],
-            "rss_mb": _peak_rss_mb(),
-            "slots": int(ctrl.problem.n_obstacles), "slot_resolves": int(ctrl.slot_resolves),
-            "slot_warnings": sum("obstacle_slots" in str(w.message) for w in caught),
-            "rms_tracking_error_m": m["rms_tracking_error_m"], "status": m["status"],
-            "compiled": bool(getattr(ctrl.problem.solver, "compiled", False)),
-            "cache_hit": bool(getattr(ctrl.problem.solver, "cache_hit", False))}
+    return {
+        "build_s": ctrl.problem.build_time,
+        "import_and_parse_s": t_import,
+        "solve_ms": {"median": m["solve_time_ms"]["median"], "max": m["solve_time_ms"]["max"]},
+        "realtime_factor": m["realtime_factor"],
+        "rss_mb": _peak_rss_mb(),
+        "slots": int(ctrl.problem.n_obstacles),
+        "slot_resolves": int(ctrl.slot_resolves),
+        "slot_warnings": sum("obstacle_slots" in str(w.message) for w in caught),
+        "rms_tracking_error_m": m["rms_tracking_error_m"],
+        "status": m["status"],
+        "compiled": bool(getattr(ctrl.problem.solver, "compiled", False)),
+        "cache_hit": bool(getattr(ctrl.problem.solver, "cache_hit", False)),
+    }
 
 
 def _run(n: int, duration: float, cache: str) -> dict:
     env = dict(os.environ, MJNMPC_CACHE=cache)
-    code = ("import json, sys; from mjnmpc.bench_scale import _worker; "
-            "print(json.dumps(_worker(int(sys.argv[1]), float(sys.argv[2]))))")
-    p = subprocess.run([sys.executable, "-c", code, str(n), str(duration)], env=env,
-                       capture_output=True, text=True, check=True)
+    code = (
+        "import json, sys; from mjnmpc.bench_scale import _worker; "
+        "print(json.dumps(_worker(int(sys.argv[1]), float(sys.argv[2]))))"
+    )
+    p = subprocess.run(
+        [sys.executable, "-c", code, str(n), str(duration)],
+        env=env,
+        capture_output=True,
+        text=True,
+        check=True,
+    )
     return json.loads(p.stdout.strip().splitlines()[-1])
 
 
@@ -105,21 +118,29 @@ def scale_section(quick: bool = False, say=lambda msg: None) -> dict:
             with tempfile.TemporaryDirectory() as fresh:
                 cold = _run(n, duration, fresh)
             warm = _run(n, duration, shared)
-            out[f"N{n}"] = {"build_s": {"cold": cold["build_s"], "warm": warm["build_s"],
-                                        "warm_cache_hit": warm["cache_hit"]},
-                            "solve_ms": cold["solve_ms"], "realtime_factor": cold["realtime_factor"],
-                            "rss_mb": cold["rss_mb"], "slots": cold["slots"],
-                            "slot_resolves": cold["slot_resolves"],
-                            "slot_warnings": cold["slot_warnings"],
-                            "rms_tracking_error_m": cold["rms_tracking_error_m"],
-                            "status": cold["status"]}
+            out[f"N{n}"] = {
+                "build_s": {
+                    "cold": cold["build_s"],
+                    "warm": warm["build_s"],
+                    "warm_cache_hit": warm["cache_hit"],
+                },
+                "solve_ms": cold["solve_ms"],
+                "realtime_factor": cold["realtime_factor"],
+                "rss_mb": cold["rss_mb"],
+                "slots": cold["slots"],
+                "slot_resolves": cold["slot_resolves"],
+                "slot_warnings": cold["slot_warnings"],
+                "rms_tracking_error_m": cold["rms_tracking_error_m"],
+                "status": cold["status"],
+            }
     lo = out["N2"]  # the acceptance's reference row
     for n in ns:
         row = out[f"N{n}"]
         row["vs_N2"] = {
             "solve_median": row["solve_ms"]["median"] / lo["solve_ms"]["median"],
             "build_cold": row["build_s"]["cold"] / lo["build_s"]["cold"],
-            "realtime_factor": row["realtime_factor"] / lo["realtime_factor"]}
+            "realtime_factor": row["realtime_factor"] / lo["realtime_factor"],
+        }
     return out
 
 
@@ -134,13 +155,24 @@ def plot_scale(scale: dict, path) -> None:
     ns = sorted(int(k[1:]) for k in scale if k.startswith("N") and k[1:].isdigit())
     row = [scale[f"N{n}"] for n in ns]
     fig, axes = plt.subplots(1, 4, figsize=(13, 3.3))
-    panels = (("solve [ms]", (("median", [r["solve_ms"]["median"] for r in row], "o-"),
-                              ("max", [r["solve_ms"]["max"] for r in row], "s--"))),
-              ("build [s]", (("cold (empty cache)", [r["build_s"]["cold"] for r in row], "o-"),
-                             ("warm (another scene's cache)", [r["build_s"]["warm"] for r in row],
-                              "s--"))),
-              ("closed loop [x real time]", (("", [r["realtime_factor"] for r in row], "o-"),)),
-              ("peak RSS [MB]", (("", [r["rss_mb"] for r in row], "o-"),)))
+    panels = (
+        (
+            "solve [ms]",
+            (
+                ("median", [r["solve_ms"]["median"] for r in row], "o-"),
+                ("max", [r["solve_ms"]["max"] for r in row], "s--"),
+            ),
+        ),
+        (
+            "build [s]",
+            (
+                ("cold (empty cache)", [r["build_s"]["cold"] for r in row], "o-"),
+                ("warm (another scene's cache)", [r["build_s"]["warm"] for r in row], "s--"),
+            ),
+        ),
+        ("closed loop [x real time]", (("", [r["realtime_factor"] for r in row], "o-"),)),
+        ("peak RSS [MB]", (("", [r["rss_mb"] for r in row], "o-"),)),
+    )
     for ax, (title, lines) in zip(axes, panels):
         for label, ys, style in lines:
             ax.plot(ns, ys, style, label=label or None)

@@ -47,8 +47,11 @@ def _cmd_models(args) -> int:
     out = Path(args.out)
     if args.check:
         files = mjcf.model_files()
-        stale = [name for name, text in files.items()
-                 if not (out / name).is_file() or (out / name).read_text() != text]
+        stale = [
+            name
+            for name, text in files.items()
+            if not (out / name).is_file() or (out / name).read_text() != text
+        ]
         if stale:
             print(f"out of date in {out}: {', '.join(stale)} (run 'mjnmpc models')")
             return 1
@@ -84,11 +87,18 @@ def _usage(field, value, allowed):
 def _global_options(parser, top: bool) -> None:
     """``--debug`` and ``--version``, accepted before and after the subcommand (a subcommand's
     parser leaves ``debug`` alone unless given, so ``mjnmpc --debug run X`` keeps it)."""
-    parser.add_argument("--debug", action="store_true",
-                        default=False if top else argparse.SUPPRESS,
-                        help="show tracebacks on errors")
-    parser.add_argument("--version", action="version", version=f"mjnmpc {_version()}",
-                        help="print the version and exit")
+    parser.add_argument(
+        "--debug",
+        action="store_true",
+        default=False if top else argparse.SUPPRESS,
+        help="show tracebacks on errors",
+    )
+    parser.add_argument(
+        "--version",
+        action="version",
+        version=f"mjnmpc {_version()}",
+        help="print the version and exit",
+    )
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -100,19 +110,29 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--samples", type=int, default=100, help="random states per row (default 100)")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--robot", metavar="MJCF", help="an MJCF arm (a path or a bundled robot name): "
-                   "cross-validate its derived twin instead of the paper arm's closed form")
+    p.add_argument(
+        "--robot",
+        metavar="MJCF",
+        help="an MJCF arm (a path or a bundled robot name): "
+        "cross-validate its derived twin instead of the paper arm's closed form",
+    )
     p.add_argument("--site", default="ee_site", help="the tool site with --robot (default ee_site)")
     p.set_defaults(func=_cmd_validate)
 
-    p = sub.add_parser("models", help="write models/: arm4dof.xml and scene.xml from the "
-                                      "parameters, and the bundled robots' MJCF")
+    p = sub.add_parser(
+        "models",
+        help="write models/: arm4dof.xml and scene.xml from the "
+        "parameters, and the bundled robots' MJCF",
+    )
     p.add_argument("--out", default="models", help="directory (default: models)")
     p.add_argument("--check", action="store_true", help="only check that the files are current")
     p.set_defaults(func=_cmd_models)
 
-    p = sub.add_parser("schema", help="print the JSON Schema of a scenario file (or a sweep "
-                                      "spec): editor completion and checks for TOML files")
+    p = sub.add_parser(
+        "schema",
+        help="print the JSON Schema of a scenario file (or a sweep "
+        "spec): editor completion and checks for TOML files",
+    )
     p.add_argument("--sweep", action="store_true", help="the sweep spec's schema instead")
     p.set_defaults(func=_cmd_schema)
 

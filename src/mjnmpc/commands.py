@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import shutil
 import sys
 from pathlib import Path
 
@@ -75,8 +74,11 @@ def _default_out(scenario) -> Path:
     kind = "".join(c if c.isalnum() or c in "-_." else "_" for c in scenario.controller["kind"])
     out = Path("runs") / f"{scenario.name}-{kind}"
     if Path("runs").resolve() not in out.resolve().parents:
-        raise ConfigError("name", scenario.name, "a name that keeps the default output inside "
-                          "runs/ (or pass --out)")
+        raise ConfigError(
+            "name",
+            scenario.name,
+            "a name that keeps the default output inside runs/ (or pass --out)",
+        )
     return out
 
 
@@ -99,8 +101,13 @@ def _cmd_run(args) -> int:
         from mjnmpc.output import check_writable
         from mjnmpc.render import camera_names, check_options, choose_backend, parse_camera
 
-        check_options(speed=args.speed, width=args.width, height=args.height, fps=args.fps,
-                      video=args.video or None)
+        check_options(
+            speed=args.speed,
+            width=args.width,
+            height=args.height,
+            fps=args.fps,
+            video=args.video or None,
+        )
         from mjnmpc.render import check_frames
 
         check_frames(scenario.duration, args.speed, args.fps)
@@ -111,9 +118,17 @@ def _cmd_run(args) -> int:
         if args.camera is not None:  # the scene's cameras: compile the plant's model (ms)
             from mjnmpc.plant import build_model
 
-            parse_camera(args.camera, camera_names(build_model(
-                scenario.robot, scenario.obstacles, timestep=scenario.timestep,
-                shapes=scenario.shapes)))
+            parse_camera(
+                args.camera,
+                camera_names(
+                    build_model(
+                        scenario.robot,
+                        scenario.obstacles,
+                        timestep=scenario.timestep,
+                        shapes=scenario.shapes,
+                    )
+                ),
+            )
         choose_backend()
     elif args.camera is not None:
         raise ConfigError("--camera", args.camera, "only with --video")
@@ -121,8 +136,10 @@ def _cmd_run(args) -> int:
     print(f"{scenario.name}: {scenario.description}".rstrip(": "))
     if scenario.start_clearance is not None:
         c = scenario.start_clearance
-        print(f"  initial_joints found by IK: {[round(float(x), 6) for x in scenario.initial_joints]}"
-              f" (clearance {'-' if not np.isfinite(c) else f'{c * 1e3:.1f} mm'})")
+        print(
+            f"  initial_joints found by IK: {[round(float(x), 6) for x in scenario.initial_joints]}"
+            f" (clearance {'-' if not np.isfinite(c) else f'{c * 1e3:.1f} mm'})"
+        )
     result = simulate(scenario, progress=_progress(sys.stderr))
     if sys.stderr.isatty():
         sys.stderr.write("\n")
@@ -130,21 +147,37 @@ def _cmd_run(args) -> int:
     written = [log_path, metrics_path, out / "plant.mjb.gz"]
     m = result.metrics
     st = m["solve_time_ms"]
-    print(f"  status {m['status']}, {m['samples']} samples, {m['sim_time_s']:.1f} s simulated "
-          f"in {m['wall_time_s']:.2f} s ({m['realtime_factor']:.0f}x real time)")
-    print(f"  tracking error  rms {m['rms_tracking_error_m'] * 1e3:.2f} mm, "
-          f"max {m['max_tracking_error_m'] * 1e3:.2f} mm")
+    print(
+        f"  status {m['status']}, {m['samples']} samples, {m['sim_time_s']:.1f} s simulated "
+        f"in {m['wall_time_s']:.2f} s ({m['realtime_factor']:.0f}x real time)"
+    )
+    print(
+        f"  tracking error  rms {m['rms_tracking_error_m'] * 1e3:.2f} mm, "
+        f"max {m['max_tracking_error_m'] * 1e3:.2f} mm"
+    )
     mc = m["min_clearance_m"]
-    print(f"  clearance       min {'-' if mc is None else f'{mc * 1e3:.1f} mm'}, "
-          f"collisions {m['collisions']} steps")
-    print(f"  solver          median {st['median']:.2f} ms, p95 {st['p95']:.2f} ms, "
-          f"max {st['max']:.2f} ms, failures {m['solver_failures']}")
+    print(
+        f"  clearance       min {'-' if mc is None else f'{mc * 1e3:.1f} mm'}, "
+        f"collisions {m['collisions']} steps"
+    )
+    print(
+        f"  solver          median {st['median']:.2f} ms, p95 {st['p95']:.2f} ms, "
+        f"max {st['max']:.2f} ms, failures {m['solver_failures']}"
+    )
     print(f"  wrote {log_path} and {metrics_path}")
     if video is not None:
         from mjnmpc.render import render_log
 
-        render_log(out, video, speed=args.speed, width=args.width, height=args.height, fps=args.fps,
-                   progress=_frames_progress(sys.stderr), camera=args.camera)
+        render_log(
+            out,
+            video,
+            speed=args.speed,
+            width=args.width,
+            height=args.height,
+            fps=args.fps,
+            progress=_frames_progress(sys.stderr),
+            camera=args.camera,
+        )
         written.append(video)
         print(f"  wrote {video}")
     if args.plots:
@@ -168,9 +201,11 @@ def _cmd_run(args) -> int:
     return 0
 
 
-COMPARE_SETTINGS = (("fixed R=0.8", ["controller.kind=\"fixed\"", "controller.R=0.8"]),
-                    ("fixed R=1.3", ["controller.kind=\"fixed\"", "controller.R=1.3"]),
-                    ("fuzzy", ["controller.kind=\"fuzzy\""]))
+COMPARE_SETTINGS = (
+    ("fixed R=0.8", ['controller.kind="fixed"', "controller.R=0.8"]),
+    ("fixed R=1.3", ['controller.kind="fixed"', "controller.R=1.3"]),
+    ("fuzzy", ['controller.kind="fuzzy"']),
+)
 
 
 def compare(scenarios, extra=()) -> list[dict]:
@@ -187,17 +222,21 @@ def compare(scenarios, extra=()) -> list[dict]:
 
 
 def format_compare(rows) -> str:
-    head = (f"{'scenario':<16} {'setting':<12} {'rms mm':>8} {'max mm':>8} {'rms away':>9} "
-            f"{'rms near':>9} {'min clear mm':>12} {'at t s':>7} {'collisions':>10} {'failures':>8}")
+    head = (
+        f"{'scenario':<16} {'setting':<12} {'rms mm':>8} {'max mm':>8} {'rms away':>9} "
+        f"{'rms near':>9} {'min clear mm':>12} {'at t s':>7} {'collisions':>10} {'failures':>8}"
+    )
     out = [head, "-" * len(head)]
     for r in rows:
         mc, mt = r["min_clearance_m"], r.get("min_clearance_time_s")
-        out.append(f"{r['scenario']:<16} {r['setting']:<12} {r['rms_tracking_error_m'] * 1e3:>8.1f} "
-                   f"{r['max_tracking_error_m'] * 1e3:>8.1f} {r['rms_tracking_error_away_m'] * 1e3:>9.1f} "
-                   f"{r['rms_tracking_error_near_m'] * 1e3:>9.1f} "
-                   f"{(mc if mc is not None else float('nan')) * 1e3:>12.1f} "
-                   f"{(mt if mt is not None else float('nan')):>7.1f} {r['collisions']:>10d} "
-                   f"{r['solver_failures']:>8d}")
+        out.append(
+            f"{r['scenario']:<16} {r['setting']:<12} {r['rms_tracking_error_m'] * 1e3:>8.1f} "
+            f"{r['max_tracking_error_m'] * 1e3:>8.1f} {r['rms_tracking_error_away_m'] * 1e3:>9.1f} "
+            f"{r['rms_tracking_error_near_m'] * 1e3:>9.1f} "
+            f"{(mc if mc is not None else float('nan')) * 1e3:>12.1f} "
+            f"{(mt if mt is not None else float('nan')):>7.1f} {r['collisions']:>10d} "
+            f"{r['solver_failures']:>8d}"
+        )
     return "\n".join(out)
 
 
@@ -207,8 +246,10 @@ def _cmd_compare(args) -> int:
         print(json.dumps(rows, indent=2))
     else:
         print(format_compare(rows))
-        print("rms away/near: tracking error while every link is farther/closer than 0.2 m from "
-              "every obstacle")
+        print(
+            "rms away/near: tracking error while every link is farther/closer than 0.2 m from "
+            "every obstacle"
+        )
     return 0
 
 
@@ -234,11 +275,20 @@ def _cmd_render(args) -> int:
     from mjnmpc.render import camera_names, check_options, parse_camera, plant_model, render_log
 
     video = Path(args.out) if args.out else Path(args.log_dir) / "video.mp4"
-    check_options(speed=args.speed, width=args.width, height=args.height, fps=args.fps, video=video,
-                  video_field="--out")
+    check_options(
+        speed=args.speed,
+        width=args.width,
+        height=args.height,
+        fps=args.fps,
+        video=video,
+        video_field="--out",
+    )
     log = load_log(args.log_dir)  # a clear error for a wrong directory before anything else
-    camera = (None if args.camera is None else
-              parse_camera(args.camera, camera_names(plant_model(args.log_dir, log))))
+    camera = (
+        None
+        if args.camera is None
+        else parse_camera(args.camera, camera_names(plant_model(args.log_dir, log)))
+    )
     if video.exists() and not args.overwrite:
         raise ConfigError("--out", str(video), "a new file, or pass --overwrite")
     from mjnmpc.output import check_writable
@@ -246,8 +296,16 @@ def _cmd_render(args) -> int:
     check_writable(video.parent, "--out")  # before rendering: a read-only or full disk
     getattr(args, "ready", lambda: None)()
     t0 = time.perf_counter()
-    render_log(args.log_dir, video, speed=args.speed, width=args.width, height=args.height,
-               fps=args.fps, progress=_frames_progress(sys.stderr), camera=camera)
+    render_log(
+        args.log_dir,
+        video,
+        speed=args.speed,
+        width=args.width,
+        height=args.height,
+        fps=args.fps,
+        progress=_frames_progress(sys.stderr),
+        camera=camera,
+    )
     print(f"wrote {video} ({time.perf_counter() - t0:.1f} s)")
     return 0
 
@@ -273,11 +331,19 @@ def _cmd_sweep(args) -> int:
         raise ConfigError("--workers", args.workers, f"an integer in [1, {MAX_WORKERS}]")
     out = Path(args.out or Path("runs") / "sweeps" / spec.name)
     # SIGTERM arrives as Ctrl-C (mjnmpc.cli): run_sweep stops the workers, a rerun resumes
-    s = run_sweep(spec, out, workers=args.workers, scheduler=args.scheduler,
-                  progress=main_progress(), keep_logs=True if args.keep_logs else None)
+    s = run_sweep(
+        spec,
+        out,
+        workers=args.workers,
+        scheduler=args.scheduler,
+        progress=main_progress(),
+        keep_logs=True if args.keep_logs else None,
+    )
     counts = ", ".join(f"{v} {k}" for k, v in s["counts"].items() if v)
-    print(f"{spec.name}: {s['runs']} runs ({s['skipped']} done before, {s['ran']} now: "
-          f"{counts or 'nothing to do'}) in {s['wall_s']:.0f} s; table {s['table']}")
+    print(
+        f"{spec.name}: {s['runs']} runs ({s['skipped']} done before, {s['ran']} now: "
+        f"{counts or 'nothing to do'}) in {s['wall_s']:.0f} s; table {s['table']}"
+    )
     print(f"summary: mjnmpc sweep-summary {out}")
     return 0
 
@@ -293,14 +359,19 @@ def _cmd_sweep_summary(args) -> int:
 
 
 def _video_options(p) -> None:
-    p.add_argument("--speed", type=float, default=1.0, help="video playback speed (default 1 = real time)")
+    p.add_argument(
+        "--speed", type=float, default=1.0, help="video playback speed (default 1 = real time)"
+    )
     p.add_argument("--width", type=int, default=640, help="frame width [px] (default 640)")
     p.add_argument("--height", type=int, default=480, help="frame height [px] (default 480)")
     p.add_argument("--fps", type=int, default=30, help="frames per second (default 30)")
-    p.add_argument("--camera", metavar="NAME|AZ,EL,DIST[,X,Y,Z]",
-                   help="a named camera of the scene, or a free camera: azimuth, elevation [deg], "
-                        "distance [m] and optionally the point looked at [m] (default: the path's "
-                        "centre); default the scene's 'workspace' camera")
+    p.add_argument(
+        "--camera",
+        metavar="NAME|AZ,EL,DIST[,X,Y,Z]",
+        help="a named camera of the scene, or a free camera: azimuth, elevation [deg], "
+        "distance [m] and optionally the point looked at [m] (default: the path's "
+        "centre); default the scene's 'workspace' camera",
+    )
 
 
 def _cmd_scenarios(args) -> int:
@@ -329,33 +400,60 @@ def _cmd_ik(args) -> int:
     robot.check_point(target, "X Y Z")
     cands = ik_candidates(robot, robot_model(robot), target, obstacles)
     if args.json:
-        print(json.dumps([{"q": c.q.tolist(), "clearance_m": None if not np.isfinite(c.clearance)
-                           else c.clearance, "floor_m": None if not np.isfinite(c.floor) else c.floor,
-                           "feasible": c.feasible} for c in cands], indent=2))
+        print(
+            json.dumps(
+                [
+                    {
+                        "q": c.q.tolist(),
+                        "clearance_m": None if not np.isfinite(c.clearance) else c.clearance,
+                        "floor_m": None if not np.isfinite(c.floor) else c.floor,
+                        "feasible": c.feasible,
+                    }
+                    for c in cands
+                ],
+                indent=2,
+            )
+        )
         return 0 if cands else 1
     if not cands:
         print(f"no IK solution for {target.tolist()} within the joint ranges")
         return 1
-    print(f"{len(cands)} IK solutions for the tool at {target.tolist()} ({robot.name}), best first:")
+    print(
+        f"{len(cands)} IK solutions for the tool at {target.tolist()} ({robot.name}), best first:"
+    )
     for c in cands:
         cl = "-" if not np.isfinite(c.clearance) else f"{c.clearance * 1e3:8.1f} mm"
         fl = "-" if not np.isfinite(c.floor) else f"{c.floor * 1e3:6.0f} mm"
-        print(f"  clearance {cl}  above floor {fl}  {'ok  ' if c.feasible else 'HITS'}  "
-              f"initial_joints = {[round(float(x), 6) for x in c.q]}")
+        print(
+            f"  clearance {cl}  above floor {fl}  {'ok  ' if c.feasible else 'HITS'}  "
+            f"initial_joints = {[round(float(x), 6) for x in c.q]}"
+        )
     return 0
 
 
 def register(sub) -> None:
     """Add this module's subcommands to the CLI's subparsers."""
     p = sub.add_parser("run", help="run a scenario in closed loop")
-    p.add_argument("scenario", help="a bundled scenario name (see 'mjnmpc scenarios') or a .toml path")
+    p.add_argument(
+        "scenario", help="a bundled scenario name (see 'mjnmpc scenarios') or a .toml path"
+    )
     p.add_argument("--controller", help="fixed, fuzzy, an entry point, or package.module:Class")
-    p.add_argument("--set", action="append", metavar="KEY=VALUE",
-                   help="override a scenario field, e.g. controller.R=0 (repeatable)")
+    p.add_argument(
+        "--set",
+        action="append",
+        metavar="KEY=VALUE",
+        help="override a scenario field, e.g. controller.R=0 (repeatable)",
+    )
     p.add_argument("--out", help="output directory (default runs/SCENARIO-CONTROLLER)")
     p.add_argument("--overwrite", action="store_true", help="replace a non-empty output directory")
-    p.add_argument("--video", nargs="?", const="", default=None, metavar="FILE",
-                   help="also render an MP4 (default OUT/video.mp4)")
+    p.add_argument(
+        "--video",
+        nargs="?",
+        const="",
+        default=None,
+        metavar="FILE",
+        help="also render an MP4 (default OUT/video.mp4)",
+    )
     p.add_argument("--plots", action="store_true", help="also write the paper's figures as PNGs")
     _video_options(p)
     p.set_defaults(func=_cmd_run)
@@ -378,26 +476,35 @@ def register(sub) -> None:
     _video_options(p)
     p.set_defaults(func=_cmd_render)
 
-    p = sub.add_parser("bench", help="solver speed vs IPOPT, closed-loop throughput, build time, "
-                                     "render fps")
+    p = sub.add_parser(
+        "bench", help="solver speed vs IPOPT, closed-loop throughput, build time, render fps"
+    )
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--quick", action="store_true", help="shorter runs (a smoke test, < 2 min)")
-    p.add_argument("--only", metavar="SECTIONS", default=None,
-                   help="comma-separated sections: paper, paper_fuzzy, extended, arm7, horizon, "
-                        "scale, build, render (default: all)")
+    p.add_argument(
+        "--only",
+        metavar="SECTIONS",
+        default=None,
+        help="comma-separated sections: paper, paper_fuzzy, extended, arm7, horizon, "
+        "scale, build, render (default: all)",
+    )
     p.set_defaults(func=_cmd_bench)
 
     p = sub.add_parser("sweep", help="run a scenario sweep on a process pool or a Dask cluster")
     from mjnmpc.sweep import bundled_sweeps
 
-    p.add_argument("spec", help="a sweep .toml, or a bundled one: "
-                                + ", ".join(sorted(bundled_sweeps())))
+    p.add_argument(
+        "spec", help="a sweep .toml, or a bundled one: " + ", ".join(sorted(bundled_sweeps()))
+    )
     p.add_argument("--workers", type=int, help="local worker processes (default: CPU count)")
     p.add_argument("--scheduler", help="a Dask scheduler address, e.g. tcp://10.0.0.5:8786")
     p.add_argument("--out", help="output directory (default runs/sweeps/NAME); rerun to resume")
-    p.add_argument("--keep-logs", action="store_true",
-                   help="also write each run's log.npz, metrics.json and plant.mjb.gz to "
-                        "OUT/runs/RUN/ (for mjnmpc plot and render)")
+    p.add_argument(
+        "--keep-logs",
+        action="store_true",
+        help="also write each run's log.npz, metrics.json and plant.mjb.gz to "
+        "OUT/runs/RUN/ (for mjnmpc plot and render)",
+    )
     p.set_defaults(func=_cmd_sweep)
 
     p = sub.add_parser("sweep-summary", help="paired comparison of a finished sweep, and a plot")
@@ -406,14 +513,17 @@ def register(sub) -> None:
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=_cmd_sweep_summary)
 
-    p = sub.add_parser("ik", help="start postures for a tool position, ranked by obstacle clearance")
+    p = sub.add_parser(
+        "ik", help="start postures for a tool position, ranked by obstacle clearance"
+    )
     p.add_argument("x", type=float)
     p.add_argument("y", type=float)
     p.add_argument("z", type=float)
     p.add_argument("--scenario", help="take the robot and the obstacles from this scenario")
     p.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a scenario field")
-    p.add_argument("--robot", help="a bundled robot or an MJCF file (without --scenario; default "
-                                   "arm4dof)")
+    p.add_argument(
+        "--robot", help="a bundled robot or an MJCF file (without --scenario; default arm4dof)"
+    )
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=_cmd_ik)
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import difflib
 import reprlib
-from typing import Iterable
+from collections.abc import Iterable
 
 # A value quoted in an error line: long lists and strings are elided (a 10 000-point path would
 # otherwise fill the terminal) and numpy arrays are shown as lists, on one line.
@@ -37,7 +37,9 @@ class ConfigError(MjnmpcError, ValueError):
         self.field = field
         self.value = value
         self.allowed = allowed
-        super().__init__(f"{field}: got {one_line(value)}; expected {' '.join(str(allowed).split())}")
+        super().__init__(
+            f"{field}: got {one_line(value)}; expected {' '.join(str(allowed).split())}"
+        )
 
 
 class UnknownKeyError(ConfigError):

@@ -47,12 +47,14 @@ def _starts(robot, n: int, seed: int) -> list[np.ndarray]:
     ranges = np.asarray(robot.joint_ranges, dtype=float)
     lo = np.where(np.isfinite(ranges[:, 0]), ranges[:, 0], -np.pi)
     hi = np.where(np.isfinite(ranges[:, 1]), ranges[:, 1], np.pi)
-    return [np.asarray(robot.home, dtype=float)] + [lo + (hi - lo) * rng.uniform(0, 1, robot.nq)
-                                                     for _ in range(n)]
+    return [np.asarray(robot.home, dtype=float)] + [
+        lo + (hi - lo) * rng.uniform(0, 1, robot.nq) for _ in range(n)
+    ]
 
 
-def ik_candidates(robot, model, target, obstacles=(), *, starts: int = N_STARTS,
-                  seed: int = 0) -> list[Candidate]:
+def ik_candidates(
+    robot, model, target, obstacles=(), *, starts: int = N_STARTS, seed: int = 0
+) -> list[Candidate]:
     """Distinct IK solutions for the tool at ``target`` within the joint ranges, best first
     (largest clearance, then nearest the home posture).
 
@@ -88,13 +90,22 @@ def ik_candidates(robot, model, target, obstacles=(), *, starts: int = N_STARTS,
     return sorted(found, key=lambda c: (not c.feasible, -c.clearance, np.abs(c.q - home).sum()))
 
 
-def choose_start(robot, model, target, obstacles=(), *, field_: str = "initial_joints") -> Candidate:
+def choose_start(
+    robot, model, target, obstacles=(), *, field_: str = "initial_joints"
+) -> Candidate:
     """The best `ik_candidates` solution; `ConfigError` if none is above the floor and clear of
     every obstacle."""
     cands = ik_candidates(robot, model, target, obstacles)
     if not cands or not cands[0].feasible:
-        why = ("no IK solution within the joint ranges" if not cands else
-               "every IK solution touches an obstacle or the floor")
-        raise ConfigError(field_, None, f"joint positions for the path's first point "
-                          f"{np.round(np.asarray(target, float), 4).tolist()} ({why}): give them")
+        why = (
+            "no IK solution within the joint ranges"
+            if not cands
+            else "every IK solution touches an obstacle or the floor"
+        )
+        raise ConfigError(
+            field_,
+            None,
+            f"joint positions for the path's first point "
+            f"{np.round(np.asarray(target, float), 4).tolist()} ({why}): give them",
+        )
     return cands[0]

@@ -19,8 +19,17 @@ import numpy as np
 
 from mjnmpc.params import PAPER_ARM, ArmParams
 
-__all__ = ["robot_xml", "scene_xml", "write_models", "BODY_NAMES", "JOINT_NAMES",
-           "ACTUATOR_NAMES", "COLLISION_GEOMS", "EE_SITE", "HOME_QPOS"]
+__all__ = [
+    "robot_xml",
+    "scene_xml",
+    "write_models",
+    "BODY_NAMES",
+    "JOINT_NAMES",
+    "ACTUATOR_NAMES",
+    "COLLISION_GEOMS",
+    "EE_SITE",
+    "HOME_QPOS",
+]
 
 BODY_NAMES = ("turret_link", "upper_arm_link", "forearm_link", "hand_link")
 JOINT_NAMES = ("turret_joint", "shoulder_joint", "elbow_joint", "wrist_joint")
@@ -51,8 +60,14 @@ def robot_xml(arm: ArmParams = PAPER_ARM) -> str:
     classes = []
     joint_class = []
     for j in range(4):
-        key = (mot.armature[j], mot.damping[j], mot.gain[j], mot.V_max[j],
-               arm.viscous_friction[j], arm.dry_friction[j])
+        key = (
+            mot.armature[j],
+            mot.damping[j],
+            mot.gain[j],
+            mot.V_max[j],
+            arm.viscous_friction[j],
+            arm.dry_friction[j],
+        )
         for name, k in classes:
             if k == key:
                 joint_class.append(name)
@@ -77,8 +92,10 @@ def robot_xml(arm: ArmParams = PAPER_ARM) -> str:
     def rod(m: float, length: float) -> str:
         # Uniform thin rod along x (the appendix's assumption): m l^2/12 about its centre.
         it = m * length**2 / 12.0
-        return (f'<inertial pos="{_v(length / 2, 0, 0)}" mass="{_f(m)}" '
-                f'diaginertia="{_v(ia, it, it)}"/>')
+        return (
+            f'<inertial pos="{_v(length / 2, 0, 0)}" mass="{_f(m)}" '
+            f'diaginertia="{_v(ia, it, it)}"/>'
+        )
 
     hx = " ".join(_f(q) for q in HOME_QPOS)
     return f"""<mujoco model="arm4dof">
@@ -193,7 +210,7 @@ def standalone_scene_xml(arm: ArmParams = PAPER_ARM) -> str:
     robot = robot_xml(arm)
     start = robot.index("  <compiler")
     end = robot.rindex("</mujoco>")
-    return (f'<mujoco model="arm4dof scene">\n{robot[start:end]}\n{_scene_body(arm)}\n</mujoco>\n')
+    return f'<mujoco model="arm4dof scene">\n{robot[start:end]}\n{_scene_body(arm)}\n</mujoco>\n'
 
 
 def model_files(arm: ArmParams = PAPER_ARM) -> dict[str, str]:

@@ -33,12 +33,27 @@ if TYPE_CHECKING:  # sim imports this module: the type only, no cycle at run tim
     from mjnmpc.scenario import Scenario
     from mjnmpc.sim import RunResult
 
-__all__ = ["write_outputs", "prepare_out_dir", "check_writable", "estimate_log_bytes",
-           "remove_stale", "RUN_FILES", "FIGURES"]
+__all__ = [
+    "write_outputs",
+    "prepare_out_dir",
+    "check_writable",
+    "estimate_log_bytes",
+    "remove_stale",
+    "RUN_FILES",
+    "FIGURES",
+]
 
 RUN_FILES = ("log.npz", "plant.mjb.gz", "metrics.json")  # in the order written: metrics last
-FIGURES = ("path.png", "tracking_error.png", "joint_positions.png", "joint_velocities.png",
-           "voltages.png", "postures.png", "weights.png", "clearance_solve_time.png")
+FIGURES = (
+    "path.png",
+    "tracking_error.png",
+    "joint_positions.png",
+    "joint_velocities.png",
+    "voltages.png",
+    "postures.png",
+    "weights.png",
+    "clearance_solve_time.png",
+)
 VIDEO = "video.mp4"
 FINE_PERIOD = 0.01  # [s] the fine log's resolution (mjnmpc.sim.FINE_PERIOD; not imported: sim
 #                     imports this module)
@@ -83,14 +98,15 @@ def estimate_log_bytes(scenario: Scenario) -> int:
     nq = int(scenario.robot.nq) if scenario.robot is not None else 4
     samples = int(scenario.duration / scenario.period) + 2
     fine = int(scenario.duration / FINE_PERIOD) + 2
-    np_ = int((scenario.nmpc_config.Np if scenario.nmpc_config is not None else 1))
+    np_ = int(scenario.nmpc_config.Np if scenario.nmpc_config is not None else 1)
     per_sample = 10 + 4 * nq + 2 * np_ + 6 * (nq + 2)  # t, q, qd, V, ee, ref, ..., Q, R, capsules
     per_fine = 8 + nq  # t, q, ee, ref, clearance
     return 8 * (samples * per_sample + fine * per_fine)
 
 
-def prepare_out_dir(out: str | Path, overwrite: bool, *, need_bytes: int = 0,
-                    field: str = "--out") -> Path:
+def prepare_out_dir(
+    out: str | Path, overwrite: bool, *, need_bytes: int = 0, field: str = "--out"
+) -> Path:
     """Check, before a run simulates, that ``out`` can take its files: a directory (new, empty, or
     ``overwrite``), writable, with ``need_bytes`` (times a margin) free."""
     out = Path(out)
@@ -108,8 +124,12 @@ def prepare_out_dir(out: str | Path, overwrite: bool, *, need_bytes: int = 0,
         free = shutil.disk_usage(out).free
         need = int(need_bytes * SPACE_MARGIN) + HEADROOM
         if free < need:
-            raise OutputError(field, str(out), f"a location with about {need / 1e6:.0f} MB free "
-                              f"for the run's log (it has {free / 1e6:.0f} MB)")
+            raise OutputError(
+                field,
+                str(out),
+                f"a location with about {need / 1e6:.0f} MB free "
+                f"for the run's log (it has {free / 1e6:.0f} MB)",
+            )
     return out
 
 
@@ -166,8 +186,11 @@ def write_outputs(result: RunResult, out_dir: str | Path) -> tuple[Path, Path]:
     def mjb(tmp):
         Path(tmp).write_bytes(gzip.compress(result.plant_mjb, 6, mtime=0))
 
-    jobs = [("log.npz", npz), ("plant.mjb.gz", mjb if result.plant_mjb is not None else None),
-            ("metrics.json", js)]
+    jobs = [
+        ("log.npz", npz),
+        ("plant.mjb.gz", mjb if result.plant_mjb is not None else None),
+        ("metrics.json", js),
+    ]
     done: list[str] = []
     with _signals_held():
         for name, write in jobs:
@@ -176,9 +199,13 @@ def write_outputs(result: RunResult, out_dir: str | Path) -> tuple[Path, Path]:
             try:
                 atomic_write(out / name, write)
             except OSError as exc:  # ENOSPC, EDQUOT, EIO: the temp file is already removed
-                raise OutputError("--out", str(out), f"a location that takes the run's files "
-                                  f"(writing {name} failed: {_reason(exc)}; written completely and kept: "
-                                  f"{', '.join(done) or 'nothing'})") from None
+                raise OutputError(
+                    "--out",
+                    str(out),
+                    f"a location that takes the run's files "
+                    f"(writing {name} failed: {_reason(exc)}; written completely and kept: "
+                    f"{', '.join(done) or 'nothing'})",
+                ) from None
             done.append(name)
     return out / "log.npz", out / "metrics.json"
 

@@ -7,8 +7,8 @@ Everything else -- the MJCF in ``models/``, the CasADi model, the NMPC bounds --
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field, fields, replace
-from typing import Sequence
 
 import numpy as np
 
@@ -26,8 +26,14 @@ FUZZY_BOUNDARY = 0.2  # [m] Section V: the boundary region around obstacles (met
 PLANT_TIMESTEP = 0.01
 
 
-def _vec(name: str, value: Sequence[float], *, positive: bool = False,
-         nonnegative: bool = False, n: int = N_JOINTS) -> tuple[float, ...]:
+def _vec(
+    name: str,
+    value: Sequence[float],
+    *,
+    positive: bool = False,
+    nonnegative: bool = False,
+    n: int = N_JOINTS,
+) -> tuple[float, ...]:
     """Validate a length-``n`` vector of finite floats and return it as a tuple."""
     try:
         arr = np.asarray(value, dtype=float)
@@ -44,8 +50,7 @@ def _vec(name: str, value: Sequence[float], *, positive: bool = False,
     return tuple(float(x) for x in arr)
 
 
-def _scalar(name: str, value: float, *, positive: bool = False,
-            nonnegative: bool = False) -> float:
+def _scalar(name: str, value: float, *, positive: bool = False, nonnegative: bool = False) -> float:
     try:
         x = float(value)
     except (TypeError, ValueError):
@@ -83,9 +88,16 @@ class MotorParams:
 
     def __post_init__(self) -> None:
         for f in fields(self):
-            object.__setattr__(self, f.name, _vec(f"motor.{f.name}", getattr(self, f.name),
-                                                   positive=f.name != "B_m",
-                                                   nonnegative=True))
+            object.__setattr__(
+                self,
+                f.name,
+                _vec(
+                    f"motor.{f.name}",
+                    getattr(self, f.name),
+                    positive=f.name != "B_m",
+                    nonnegative=True,
+                ),
+            )
 
     # Joint-side equivalents of Eq. (7) divided by r^2 (L_a neglected, Eq. 6).
     @property
@@ -108,8 +120,13 @@ class MotorParams:
     def no_load_speed(self) -> np.ndarray:
         """Steady joint speed at +V_max with no load, r K_T V / R_a / (B_m + K_E K_T / R_a) [rad/s]."""
         km = np.asarray(self.K_E) * np.asarray(self.K_T) / np.asarray(self.R_a)
-        return (np.asarray(self.r) * np.asarray(self.K_T) * np.asarray(self.V_max)
-                / np.asarray(self.R_a) / (np.asarray(self.B_m) + km))
+        return (
+            np.asarray(self.r)
+            * np.asarray(self.K_T)
+            * np.asarray(self.V_max)
+            / np.asarray(self.R_a)
+            / (np.asarray(self.B_m) + km)
+        )
 
 
 @dataclass(frozen=True)
@@ -148,19 +165,30 @@ class ArmParams:
     def __post_init__(self) -> None:
         object.__setattr__(self, "lengths", _vec("arm.lengths", self.lengths, positive=True))
         object.__setattr__(self, "masses", _vec("arm.masses", self.masses, positive=True))
-        object.__setattr__(self, "viscous_friction",
-                           _vec("arm.viscous_friction", self.viscous_friction, nonnegative=True))
-        object.__setattr__(self, "dry_friction",
-                           _vec("arm.dry_friction", self.dry_friction, nonnegative=True))
+        object.__setattr__(
+            self,
+            "viscous_friction",
+            _vec("arm.viscous_friction", self.viscous_friction, nonnegative=True),
+        )
+        object.__setattr__(
+            self, "dry_friction", _vec("arm.dry_friction", self.dry_friction, nonnegative=True)
+        )
         for name in ("capsule_radius", "axial_inertia", "max_joint_speed_deg", "gravity"):
-            object.__setattr__(self, name, _scalar(f"arm.{name}", getattr(self, name),
-                                                   positive=name != "gravity",
-                                                   nonnegative=True))
+            object.__setattr__(
+                self,
+                name,
+                _scalar(
+                    f"arm.{name}", getattr(self, name), positive=name != "gravity", nonnegative=True
+                ),
+            )
         if not isinstance(self.motor, MotorParams):
             raise ConfigError("arm.motor", self.motor, "a MotorParams")
         if self.capsule_radius >= min(self.lengths[1:]) / 2:
-            raise ConfigError("arm.capsule_radius", self.capsule_radius,
-                              f"a number < {min(self.lengths[1:]) / 2} (half the shortest link)")
+            raise ConfigError(
+                "arm.capsule_radius",
+                self.capsule_radius,
+                f"a number < {min(self.lengths[1:]) / 2} (half the shortest link)",
+            )
 
     @property
     def reach(self) -> float:
@@ -172,7 +200,7 @@ class ArmParams:
         """Eq. (14) bound [rad/s]."""
         return math.radians(self.max_joint_speed_deg)
 
-    def with_mass_scale(self, scale: float) -> "ArmParams":
+    def with_mass_scale(self, scale: float) -> ArmParams:
         """A copy with every link mass multiplied by ``scale`` (for model-mismatch studies)."""
         scale = _scalar("mass_scale", scale, positive=True)
         return replace(self, masses=tuple(m * scale for m in self.masses))

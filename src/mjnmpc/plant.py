@@ -48,21 +48,27 @@ No CasADi here; controllers never see `mujoco.MjData`, only `Measurement`.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Sequence
 
-from mjnmpc._mujoco import mujoco
 import numpy as np
-from mujoco import rollout
 
+from mjnmpc._mujoco import mujoco, rollout
 from mjnmpc.errors import ConfigError, first_line
 from mjnmpc.obstacles import SphereObstacle
 from mjnmpc.params import PAPER_ARM, PLANT_TIMESTEP, ArmParams
 from mjnmpc.robot import RobotDescription, paper_robot
 from mjnmpc.types import Measurement
 
-__all__ = ["EXACT_BELOW", "Plant", "Measurement", "build_model", "build_spec", "capsule_bounds",
-           "obstacle_bounds"]
+__all__ = [
+    "EXACT_BELOW",
+    "Plant",
+    "Measurement",
+    "build_model",
+    "build_spec",
+    "capsule_bounds",
+    "obstacle_bounds",
+]
 
 DISTANCE_CUTOFF = 10.0  # [m] beyond any distance in the workspace; MuJoCo caps at this.
 EXACT_BELOW = 1.5  # [m] clearances below this are MuJoCo's all-pairs value (fuzzy boundary < 1.2 m)
@@ -78,22 +84,35 @@ def _robot(robot, mjcf_path=None):
     raise ConfigError("robot", type(robot).__name__, "a RobotDescription or ArmParams")
 
 
-def build_model(robot: RobotDescription | ArmParams = PAPER_ARM,
-                obstacles: Sequence[SphereObstacle] = (), *, timestep: float = PLANT_TIMESTEP,
-                mjcf_path: str | Path | None = None, extra_geoms=None,
-                shapes=()) -> mujoco.MjModel:
+def build_model(
+    robot: RobotDescription | ArmParams = PAPER_ARM,
+    obstacles: Sequence[SphereObstacle] = (),
+    *,
+    timestep: float = PLANT_TIMESTEP,
+    mjcf_path: str | Path | None = None,
+    extra_geoms=None,
+    shapes=(),
+) -> mujoco.MjModel:
     """Compile the scene (see `build_spec`), with the robot's plant options applied."""
     robot = _robot(robot, mjcf_path)
-    model = _compile(build_spec(robot, obstacles, timestep=timestep, extra_geoms=extra_geoms,
-                                shapes=shapes), robot)
+    model = _compile(
+        build_spec(robot, obstacles, timestep=timestep, extra_geoms=extra_geoms, shapes=shapes),
+        robot,
+    )
     robot.tune(model)
     return model
 
 
-def build_spec(robot: RobotDescription | ArmParams = PAPER_ARM,
-               obstacles: Sequence[SphereObstacle] = (), *, timestep: float = PLANT_TIMESTEP,
-               mjcf_path: str | Path | None = None, extra_geoms=None, shapes=(),
-               keep: tuple[Sequence[int], Sequence[int]] | None = None) -> mujoco.MjSpec:
+def build_spec(
+    robot: RobotDescription | ArmParams = PAPER_ARM,
+    obstacles: Sequence[SphereObstacle] = (),
+    *,
+    timestep: float = PLANT_TIMESTEP,
+    mjcf_path: str | Path | None = None,
+    extra_geoms=None,
+    shapes=(),
+    keep: tuple[Sequence[int], Sequence[int]] | None = None,
+) -> mujoco.MjSpec:
     """The robot's scene with ``obstacles`` as mocap spheres and one distance sensor per
     (collision capsule, obstacle) pair.
 
@@ -116,9 +135,14 @@ def build_spec(robot: RobotDescription | ArmParams = PAPER_ARM,
     for i in keep_s:
         ob = obstacles[i]
         body = spec.worldbody.add_body(name=f"obstacle_{i}", pos=list(ob.centre), mocap=True)
-        body.add_geom(name=f"obstacle_{i}", type=mujoco.mjtGeom.mjGEOM_SPHERE,
-                      size=[ob.radius, 0, 0], rgba=[0.85, 0.15, 0.15, 1.0],
-                      contype=0, conaffinity=1)
+        body.add_geom(
+            name=f"obstacle_{i}",
+            type=mujoco.mjtGeom.mjGEOM_SPHERE,
+            size=[ob.radius, 0, 0],
+            rgba=[0.85, 0.15, 0.15, 1.0],
+            contype=0,
+            conaffinity=1,
+        )
     for k in keep_k:
         shapes[k].add_to_spec(spec, f"obstacle_shape_{k}")
     if extra_geoms is not None:
@@ -126,10 +150,15 @@ def build_spec(robot: RobotDescription | ArmParams = PAPER_ARM,
     obstacle_geoms = [g.name for g in spec.geoms if g.name.startswith("obstacle_")]
     for gname in robot.capsule_geoms:
         for oname in obstacle_geoms:
-            spec.add_sensor(name=f"dist_{gname}_{oname}", type=mujoco.mjtSensor.mjSENS_GEOMDIST,
-                            objtype=mujoco.mjtObj.mjOBJ_GEOM, objname=gname,
-                            reftype=mujoco.mjtObj.mjOBJ_GEOM, refname=oname,
-                            cutoff=DISTANCE_CUTOFF)
+            spec.add_sensor(
+                name=f"dist_{gname}_{oname}",
+                type=mujoco.mjtSensor.mjSENS_GEOMDIST,
+                objtype=mujoco.mjtObj.mjOBJ_GEOM,
+                objname=gname,
+                reftype=mujoco.mjtObj.mjOBJ_GEOM,
+                refname=oname,
+                cutoff=DISTANCE_CUTOFF,
+            )
     return spec
 
 
@@ -158,10 +187,15 @@ def capsule_bounds(model: mujoco.MjModel, geoms: Sequence[int]) -> tuple[np.ndar
             ends, extra = [p.copy()], float(model.geom_rbound[g])
         chain, b = [], int(model.geom_bodyid[g])  # the joints from the geom back to the root
         while b > 0:
-            chain += reversed(range(model.body_jntadr[b], model.body_jntadr[b] + model.body_jntnum[b]))
+            chain += reversed(
+                range(model.body_jntadr[b], model.body_jntadr[b] + model.body_jntnum[b])
+            )
             b = int(model.body_parentid[b])
         if not chain:  # a static geom: its own segment
-            centres[n], radii[n] = (ends[0] + ends[-1]) / 2, np.linalg.norm(ends[0] - ends[-1]) / 2 + extra
+            centres[n], radii[n] = (
+                (ends[0] + ends[-1]) / 2,
+                np.linalg.norm(ends[0] - ends[-1]) / 2 + extra,
+            )
             continue
         total, point = max(float(np.linalg.norm(e - data.xanchor[chain[0]])) for e in ends), None
         for j in chain:
@@ -177,7 +211,9 @@ def capsule_bounds(model: mujoco.MjModel, geoms: Sequence[int]) -> tuple[np.ndar
     return centres, radii
 
 
-def obstacle_bounds(obstacles: Sequence[SphereObstacle], shapes=()) -> tuple[np.ndarray, np.ndarray]:
+def obstacle_bounds(
+    obstacles: Sequence[SphereObstacle], shapes=()
+) -> tuple[np.ndarray, np.ndarray]:
     """Balls holding each static obstacle: ``(centres (N + S, 3), radii)`` [m], spheres first;
     a moving sphere gets radius inf (it may go anywhere). A shape's ball is centred on the
     middle of its vertices' box (MuJoCo collides with their convex hull, which it holds)."""
@@ -220,8 +256,9 @@ def _compile(spec: mujoco.MjSpec, robot: RobotDescription) -> mujoco.MjModel:
     try:
         return spec.compile()
     except Exception as exc:
-        raise ConfigError(field_, str(robot.mjcf or "<generated>"),
-                          f"an MJCF that compiles ({first_line(exc)})") from None
+        raise ConfigError(
+            field_, str(robot.mjcf or "<generated>"), f"an MJCF that compiles ({first_line(exc)})"
+        ) from None
 
 
 class Plant:
@@ -243,10 +280,17 @@ class Plant:
         far_bound: The least distance any left-out obstacle can reach [m] (inf: none left out).
     """
 
-    def __init__(self, robot: RobotDescription | ArmParams = PAPER_ARM,
-                 obstacles: Sequence[SphereObstacle] = (), *, timestep: float = PLANT_TIMESTEP,
-                 mjcf_path: str | Path | None = None, extra_geoms=None, shapes=(),
-                 cull: bool = True) -> None:
+    def __init__(
+        self,
+        robot: RobotDescription | ArmParams = PAPER_ARM,
+        obstacles: Sequence[SphereObstacle] = (),
+        *,
+        timestep: float = PLANT_TIMESTEP,
+        mjcf_path: str | Path | None = None,
+        extra_geoms=None,
+        shapes=(),
+        cull: bool = True,
+    ) -> None:
         if not (np.isfinite(timestep) and timestep > 0):
             raise ConfigError("plant.timestep", timestep, "a finite number > 0 [s]")
         self.robot = robot = _robot(robot, mjcf_path)
@@ -255,22 +299,31 @@ class Plant:
         self.shapes = tuple(shapes)
         self._timestep, self._extra_geoms = timestep, extra_geoms
         if cull:
-            keep_s, keep_k, self.far_bound = _far_bound(robot, self.obstacles, self.shapes,
-                                                        EXACT_BELOW)
+            keep_s, keep_k, self.far_bound = _far_bound(
+                robot, self.obstacles, self.shapes, EXACT_BELOW
+            )
         else:
             keep_s, keep_k = tuple(range(len(self.obstacles))), tuple(range(len(self.shapes)))
             self.far_bound = np.inf
         self.kept = (keep_s, keep_k)
         self._full_model = None
-        self.spec = build_spec(robot, self.obstacles, timestep=timestep,
-                               extra_geoms=extra_geoms, shapes=self.shapes, keep=self.kept)
+        self.spec = build_spec(
+            robot,
+            self.obstacles,
+            timestep=timestep,
+            extra_geoms=extra_geoms,
+            shapes=self.shapes,
+            keep=self.kept,
+        )
         self.model = m = _compile(self.spec, robot)
         robot.tune(m)
         self.data = mujoco.MjData(m)
-        kinds = ((mujoco.mjtObj.mjOBJ_JOINT, robot.joint_names),
-                 (mujoco.mjtObj.mjOBJ_ACTUATOR, robot.actuator_names),
-                 (mujoco.mjtObj.mjOBJ_GEOM, robot.capsule_geoms),
-                 (mujoco.mjtObj.mjOBJ_SITE, (robot.site,)))
+        kinds = (
+            (mujoco.mjtObj.mjOBJ_JOINT, robot.joint_names),
+            (mujoco.mjtObj.mjOBJ_ACTUATOR, robot.actuator_names),
+            (mujoco.mjtObj.mjOBJ_GEOM, robot.capsule_geoms),
+            (mujoco.mjtObj.mjOBJ_SITE, (robot.site,)),
+        )
         ids = {}
         for kind, names in kinds:
             for name in names:
@@ -278,20 +331,27 @@ class Plant:
                 if ids[name] < 0:
                     raise ConfigError("plant.mjcf", name, "a scene with the arm's named elements")
         if m.nq != robot.nq or m.nv != robot.nq or m.nu != robot.nq:
-            raise ConfigError("plant.mjcf", str(robot.mjcf),
-                              f"a scene whose only joints and actuators are the arm's {robot.nq}")
+            raise ConfigError(
+                "plant.mjcf",
+                str(robot.mjcf),
+                f"a scene whose only joints and actuators are the arm's {robot.nq}",
+            )
         self.ee_site = ids[robot.site]
         # ctrl in joint order -> MuJoCo's actuator order (an MJCF may declare motors in any order)
         order = np.array([ids[a] for a in robot.actuator_names])
         self._ctrl_order = None if np.array_equal(order, np.arange(m.nu)) else order
         self._kept_obstacles = [self.obstacles[i] for i in keep_s]
-        self._obstacle_mocap = [int(m.body_mocapid[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY,
-                                                                      f"obstacle_{i}")])
-                                for i in keep_s]
+        self._obstacle_mocap = [
+            int(m.body_mocapid[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, f"obstacle_{i}")])
+            for i in keep_s
+        ]
         self.n_distances = m.nsensordata  # the kept pairs
         self._mocap_moving = any(ob.moving for ob in self._kept_obstacles)
-        self._spec = (mujoco.mjtState.mjSTATE_CTRL | mujoco.mjtState.mjSTATE_MOCAP_POS) \
-            if self._mocap_moving else mujoco.mjtState.mjSTATE_CTRL
+        self._spec = (
+            (mujoco.mjtState.mjSTATE_CTRL | mujoco.mjtState.mjSTATE_MOCAP_POS)
+            if self._mocap_moving
+            else mujoco.mjtState.mjSTATE_CTRL
+        )
         self._state_spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
         self.reset()
 
@@ -312,9 +372,16 @@ class Plant:
         model = self.model
         if len(self.kept[0]) < len(self.obstacles) or len(self.kept[1]) < len(self.shapes):
             if self._full_model is None:
-                self._full_model = _compile(build_spec(
-                    self.robot, self.obstacles, timestep=self._timestep,
-                    extra_geoms=self._extra_geoms, shapes=self.shapes), self.robot)
+                self._full_model = _compile(
+                    build_spec(
+                        self.robot,
+                        self.obstacles,
+                        timestep=self._timestep,
+                        extra_geoms=self._extra_geoms,
+                        shapes=self.shapes,
+                    ),
+                    self.robot,
+                )
                 self.robot.tune(self._full_model)
             model = self._full_model
         buf = np.zeros(mujoco.mj_sizeModel(model), dtype=np.uint8)
@@ -352,8 +419,9 @@ class Plant:
     def measure(self) -> Measurement:
         """Current state as a controller sees it."""
         d = self.data
-        return Measurement(t=float(d.time), q=d.qpos.copy(), qd=d.qvel.copy(),
-                           ee=d.site_xpos[self.ee_site].copy())
+        return Measurement(
+            t=float(d.time), q=d.qpos.copy(), qd=d.qvel.copy(), ee=d.site_xpos[self.ee_site].copy()
+        )
 
     def distances(self) -> np.ndarray:
         """Signed capsule-obstacle distances at the current state [m] (< 0: penetration), of
@@ -380,12 +448,13 @@ class Plant:
             ts = t0 + np.arange(n_steps) * m.opt.timestep
             mocap = np.tile(d.mocap_pos.ravel(), (n_steps, 1))  # other mocap bodies stay put
             for i, ob in zip(self._obstacle_mocap, self._kept_obstacles):
-                mocap[:, 3 * i:3 * i + 3] = ob.centre_at(ts)
+                mocap[:, 3 * i : 3 * i + 3] = ob.centre_at(ts)
             control = np.concatenate([np.tile(v, (n_steps, 1)), mocap], axis=1)
         else:
             control = np.tile(v, (n_steps, 1))
-        states, sensors = rollout.rollout(m, d, x0[None], control[None], control_spec=self._spec,
-                                          nstep=n_steps)
+        states, sensors = rollout.rollout(
+            m, d, x0[None], control[None], control_spec=self._spec, nstep=n_steps
+        )
         states, sensors = states[0], sensors[0]
         mujoco.mj_setState(m, d, states[-1], self._state_spec)
         d.ctrl[:] = v
@@ -397,8 +466,13 @@ class Plant:
         clearance = sensors.min(axis=1) if self.n_distances else np.full(n_steps, np.inf)
         if self.far_bound < np.inf:
             np.minimum(clearance, self.far_bound, out=clearance)
-        return {"t": before[:, 0], "q": before[:, 1:1 + nq], "qd": before[:, 1 + nq:1 + nq + nv],
-                "clearance": clearance, "warnings": self._new_warnings()}
+        return {
+            "t": before[:, 0],
+            "q": before[:, 1 : 1 + nq],
+            "qd": before[:, 1 + nq : 1 + nq + nv],
+            "clearance": clearance,
+            "warnings": self._new_warnings(),
+        }
 
     def _new_warnings(self) -> int:
         """MuJoCo warnings (instability resets, full contact buffers, ...) since the last call.

@@ -25,9 +25,21 @@ import numpy as np
 from mjnmpc.errors import ConfigError
 from mjnmpc.params import FUZZY_BOUNDARY as BOUNDARY  # [m] Section V
 
-__all__ = ["plot_log", "load_log", "choose_views", "path_points", "obstacle_solids", "View",
-           "Solid", "Figures", "path_figure", "postures_figure", "tracking_error_figure",
-           "weights_skip_reason", "BOUNDARY"]
+__all__ = [
+    "plot_log",
+    "load_log",
+    "choose_views",
+    "path_points",
+    "obstacle_solids",
+    "View",
+    "Solid",
+    "Figures",
+    "path_figure",
+    "postures_figure",
+    "tracking_error_figure",
+    "weights_skip_reason",
+    "BOUNDARY",
+]
 
 JOINTS = ("turret (1)", "shoulder (2)", "elbow (3)", "wrist (4)")  # logs without joint names
 SNAP_DEG = 10.0  # a fitted direction within this angle of a coordinate axis is that axis
@@ -108,8 +120,9 @@ def _joint_labels(log) -> list[str]:
     n = log["q"].shape[1]
     if "joint_names" in log and len(log["joint_names"]) == n:
         names = [str(s) for s in log["joint_names"].tolist()]
-        return [f"{s.removesuffix('_joint').replace('_', ' ')} ({i + 1})"
-                for i, s in enumerate(names)]
+        return [
+            f"{s.removesuffix('_joint').replace('_', ' ')} ({i + 1})" for i, s in enumerate(names)
+        ]
     return list(JOINTS[:n]) + [f"joint {i + 1}" for i in range(len(JOINTS), n)]
 
 
@@ -153,8 +166,11 @@ def _headers(path: Path) -> dict:
                 continue
             with z.open(info) as fh:
                 version = np.lib.format.read_magic(fh)
-                read = (np.lib.format.read_array_header_1_0 if version == (1, 0)
-                        else np.lib.format.read_array_header_2_0)
+                read = (
+                    np.lib.format.read_array_header_1_0
+                    if version == (1, 0)
+                    else np.lib.format.read_array_header_2_0
+                )
                 shape, _, dtype = read(fh)
             heads[info.filename[:-4]] = (shape, dtype)
     return heads
@@ -163,6 +179,7 @@ def _headers(path: Path) -> dict:
 def _check_log(log: dict, where: str) -> None:
     """A run log's arrays agree: numeric, finite where a run writes finite values, the per-sample
     arrays with one row per ``t``, the fine arrays with one per ``t_fine``, times increasing."""
+
     def bad(what):
         return ConfigError("LOG_DIR", where, f"a run log as mjnmpc run writes it ({what})")
 
@@ -203,8 +220,11 @@ def _check_log(log: dict, where: str) -> None:
     for k, n in (("clearance", len(t)), ("solve_time", len(t)), ("clearance_fine", len(tf))):
         if k in log and log[k].shape != (n,):
             raise bad(f"'{k}' has shape {log[k].shape}, not ({n},)")
-    if "capsules" in log and (log["capsules"].ndim != 4 or log["capsules"].shape[0] != len(t)
-                              or log["capsules"].shape[2:] != (2, 3)):
+    if "capsules" in log and (
+        log["capsules"].ndim != 4
+        or log["capsules"].shape[0] != len(t)
+        or log["capsules"].shape[2:] != (2, 3)
+    ):
         raise bad(f"'capsules' has shape {log['capsules'].shape}, not ({len(t)}, K, 2, 3)")
 
 
@@ -218,18 +238,23 @@ def load_log(log_dir: str | Path) -> dict:
         heads = _headers(path)
         for k, (shape, dtype) in heads.items():
             if dtype.hasobject:
-                raise ConfigError("LOG_DIR", str(path), f"a run log without Python objects "
-                                  f"('{k}' holds them)")
+                raise ConfigError(
+                    "LOG_DIR", str(path), f"a run log without Python objects ('{k}' holds them)"
+                )
             if int(np.prod(shape, dtype=np.float64)) * dtype.itemsize > MAX_ARRAY_BYTES:
-                raise ConfigError("LOG_DIR", str(path), f"a run log ('{k}' has shape {shape}, "
-                                  f"more than {MAX_ARRAY_BYTES >> 20} MB)")
+                raise ConfigError(
+                    "LOG_DIR",
+                    str(path),
+                    f"a run log ('{k}' has shape {shape}, more than {MAX_ARRAY_BYTES >> 20} MB)",
+                )
         with np.load(path, allow_pickle=False) as f:
             log = {k: f[k] for k in f.files}
     except ConfigError:
         raise
     except Exception as exc:
-        raise ConfigError("LOG_DIR", str(path), f"a readable log.npz ({type(exc).__name__}: "
-                          f"{exc})") from None
+        raise ConfigError(
+            "LOG_DIR", str(path), f"a readable log.npz ({type(exc).__name__}: {exc})"
+        ) from None
     for k in (*_PER_SAMPLE, *_PER_FINE):
         if k not in log:
             raise ConfigError("LOG_DIR", str(path), f"a run log with '{k}'")
@@ -238,6 +263,7 @@ def load_log(log_dir: str | Path) -> dict:
 
 
 # -- views -----------------------------------------------------------------------------------------
+
 
 def _snap(v: np.ndarray) -> tuple[np.ndarray, int | None]:
     """``v`` as a coordinate axis if within SNAP_DEG of one (and which), else itself, signed so
@@ -314,11 +340,26 @@ def path_points(log) -> np.ndarray:
 
 # -- obstacles -------------------------------------------------------------------------------------
 
+
 def _box_mesh(centre, rot, half) -> tuple[np.ndarray, np.ndarray]:
     signs = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], float)
     verts = centre + (signs * half) @ rot.T
-    faces = np.array([[0, 1, 3], [0, 3, 2], [4, 6, 7], [4, 7, 5], [0, 4, 5], [0, 5, 1],
-                      [2, 3, 7], [2, 7, 6], [0, 2, 6], [0, 6, 4], [1, 5, 7], [1, 7, 3]])
+    faces = np.array(
+        [
+            [0, 1, 3],
+            [0, 3, 2],
+            [4, 6, 7],
+            [4, 7, 5],
+            [0, 4, 5],
+            [0, 5, 1],
+            [2, 3, 7],
+            [2, 7, 6],
+            [0, 2, 6],
+            [0, 6, 4],
+            [1, 5, 7],
+            [1, 7, 3],
+        ]
+    )
     return verts, faces
 
 
@@ -342,8 +383,9 @@ def _primitive_points(gtype: int, size: np.ndarray) -> np.ndarray:
 
 
 def _solids_from_model(model, log) -> list[Solid]:
-    from mjnmpc._mujoco import mujoco
     from scipy.spatial import ConvexHull
+
+    from mjnmpc._mujoco import mujoco
 
     data = mujoco.MjData(model)
     mujoco.mj_kinematics(model, data)
@@ -372,8 +414,8 @@ def _solids_from_model(model, log) -> list[Solid]:
             mid = int(model.geom_dataid[g])
             a, n = model.mesh_vertadr[mid], model.mesh_vertnum[mid]
             fa, fn = model.mesh_faceadr[mid], model.mesh_facenum[mid]
-            verts = pos + model.mesh_vert[a:a + n] @ rot.T
-            faces = model.mesh_face[fa:fa + fn].astype(int)
+            verts = pos + model.mesh_vert[a : a + n] @ rot.T
+            faces = model.mesh_face[fa : fa + fn].astype(int)
             kind = "mesh"
         else:
             pts = _primitive_points(gtype, size)
@@ -409,12 +451,16 @@ def obstacle_solids(log_dir: str | Path, log: dict | None = None) -> list[Solid]
     c = np.asarray(log.get("obstacle_centres", np.zeros((0, 3))), float).reshape(-1, 3)
     v = np.asarray(log.get("obstacle_velocities", np.zeros_like(c)), float).reshape(-1, 3)
     r = np.asarray(log.get("obstacle_radii", np.zeros(0)), float).ravel()
-    solids = [Solid(f"obstacle_{i}", "sphere", c[i], float(r[i]), empty, nofaces, v[i])
-              for i in range(len(r))]
+    solids = [
+        Solid(f"obstacle_{i}", "sphere", c[i], float(r[i]), empty, nofaces, v[i])
+        for i in range(len(r))
+    ]
     cc = np.asarray(log.get("cover_centres", np.zeros((0, 3))), float).reshape(-1, 3)
     cr = np.asarray(log.get("cover_radii", np.zeros(0)), float).ravel()
-    solids += [Solid(f"obstacle_cover_{i}", "sphere", cc[i], float(cr[i]), empty, nofaces,
-                     np.zeros(3)) for i in range(len(cr))]
+    solids += [
+        Solid(f"obstacle_cover_{i}", "sphere", cc[i], float(cr[i]), empty, nofaces, np.zeros(3))
+        for i in range(len(cr))
+    ]
     return solids
 
 
@@ -427,15 +473,28 @@ def _solid_points(s: Solid) -> np.ndarray:
 def _draw_solid_3d(ax, s: Solid, **kw):
     gid = f"obstacle:{s.name}"
     if s.kind == "sphere":
-        u, v = np.mgrid[0:2 * np.pi:24j, 0:np.pi:12j]
+        u, v = np.mgrid[0 : 2 * np.pi : 24j, 0 : np.pi : 12j]
         c, r = s.centre, s.radius
-        art = ax.plot_surface(c[0] + r * np.cos(u) * np.sin(v), c[1] + r * np.sin(u) * np.sin(v),
-                              c[2] + r * np.cos(v), color=OBSTACLE_COLOUR, alpha=0.5, lw=0, **kw)
+        art = ax.plot_surface(
+            c[0] + r * np.cos(u) * np.sin(v),
+            c[1] + r * np.sin(u) * np.sin(v),
+            c[2] + r * np.cos(v),
+            color=OBSTACLE_COLOUR,
+            alpha=0.5,
+            lw=0,
+            **kw,
+        )
     else:
         from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
-        art = Poly3DCollection(s.vertices[s.faces], facecolor=OBSTACLE_COLOUR, alpha=0.45,
-                               edgecolor="darkred", linewidths=0.2, **kw)
+        art = Poly3DCollection(
+            s.vertices[s.faces],
+            facecolor=OBSTACLE_COLOUR,
+            alpha=0.45,
+            edgecolor="darkred",
+            linewidths=0.2,
+            **kw,
+        )
         ax.add_collection3d(art)
     art.set_gid(gid)
     return art
@@ -444,8 +503,14 @@ def _draw_solid_3d(ax, s: Solid, **kw):
 def _draw_solid_2d(ax, s: Solid, view: View):
     import matplotlib.pyplot as plt
 
-    patch = plt.Polygon(s.outline(view), closed=True, facecolor=OBSTACLE_COLOUR, alpha=0.4,
-                        edgecolor="darkred", lw=0.6)
+    patch = plt.Polygon(
+        s.outline(view),
+        closed=True,
+        facecolor=OBSTACLE_COLOUR,
+        alpha=0.4,
+        edgecolor="darkred",
+        lw=0.6,
+    )
     patch.set_gid(f"obstacle:{s.name}")
     ax.add_patch(patch)
     return patch
@@ -501,11 +566,15 @@ def _pad_2d(ax, points2d) -> None:
 
 
 def _moving_tracks(solids, t_end: float):
-    return [(s, np.stack([s.centre, s.centre + s.velocity * t_end])) for s in solids
-            if np.any(s.velocity)]
+    return [
+        (s, np.stack([s.centre, s.centre + s.velocity * t_end]))
+        for s in solids
+        if np.any(s.velocity)
+    ]
 
 
 # -- the figures -----------------------------------------------------------------------------------
+
 
 def path_figure(log, solids, views):
     """Desired vs actual tool path (Figs. 3, 8, 14): 3-D, in the path's plane, edge-on."""
@@ -600,22 +669,29 @@ def postures_figure(log, solids, views):
         a.set_title(view.title, fontsize=9)
         a.grid(alpha=0.3)
         axes.append(a)
-    fig.colorbar(ScalarMappable(norm=norm, cmap=cmap), ax=axes, label="t [s]", shrink=0.8,
-                 pad=0.02)
+    fig.colorbar(ScalarMappable(norm=norm, cmap=cmap), ax=axes, label="t [s]", shrink=0.8, pad=0.02)
     # the link widths need the final layout: lay out first, then add the links
     fig.draw_without_rendering()
     span = float(np.ptp(pts, axis=0).max()) if len(pts) else 1.0
     for a, view in zip(axes, (None,) + tuple(views)):
         # each link twice: its capsule (true width, faint: postures overlap) and its axis
-        for width, alpha in ((_link_widths(a, seg_r, span if view is None else None), 0.1),
-                             (1.4, 0.95)):
+        for width, alpha in (
+            (_link_widths(a, seg_r, span if view is None else None), 0.1),
+            (1.4, 0.95),
+        ):
             if view is None:
-                lc = Line3DCollection(segs, colors=colours, alpha=alpha, capstyle="round",
-                                      linewidths=width)
+                lc = Line3DCollection(
+                    segs, colors=colours, alpha=alpha, capstyle="round", linewidths=width
+                )
                 a.add_collection3d(lc)
             else:
-                lc = LineCollection(view.project(segs), colors=colours, alpha=alpha,
-                                    capstyle="round", linewidths=width)
+                lc = LineCollection(
+                    view.project(segs),
+                    colors=colours,
+                    alpha=alpha,
+                    capstyle="round",
+                    linewidths=width,
+                )
                 a.add_collection(lc)
             lc.set_gid("postures")
     return fig
@@ -638,11 +714,31 @@ def tracking_error_figure(log):
         tx = ax.get_xaxis_transform()
         near = clear < BOUNDARY
         if near.any():
-            ax.fill_between(tf, 0, 1, where=near, transform=tx, color="C1", alpha=0.2, lw=0,
-                            step="mid", label=f"a link within {BOUNDARY:g} m of an obstacle")
+            ax.fill_between(
+                tf,
+                0,
+                1,
+                where=near,
+                transform=tx,
+                color="C1",
+                alpha=0.2,
+                lw=0,
+                step="mid",
+                label=f"a link within {BOUNDARY:g} m of an obstacle",
+            )
         if (clear <= 0).any():
-            ax.fill_between(tf, 0, 1, where=clear <= 0, transform=tx, color="C3", alpha=0.35,
-                            lw=0, step="mid", label="contact")
+            ax.fill_between(
+                tf,
+                0,
+                1,
+                where=clear <= 0,
+                transform=tx,
+                color="C3",
+                alpha=0.35,
+                lw=0,
+                step="mid",
+                label="contact",
+            )
     top = float(np.nanmax(err)) if len(err) and np.isfinite(err).any() else 1.0
     ax.set_ylim(0, 1.4 * max(top, 1e-3))  # headroom for the legend
     ax.set_xlabel("t [s]"), ax.set_ylabel("tracking error [mm]"), ax.grid(alpha=0.3)
@@ -659,8 +755,9 @@ def weights_skip_reason(log) -> str | None:
         qr[key] = w[np.isfinite(w)]
     if not any(len(w) for w in qr.values()):
         return "the controller logs no weights"
-    varies = [len(w) and float(np.ptp(w)) > 1e-9 * max(1.0, float(np.abs(w).max()))
-              for w in qr.values()]
+    varies = [
+        len(w) and float(np.ptp(w)) > 1e-9 * max(1.0, float(np.abs(w).max())) for w in qr.values()
+    ]
     if any(varies):
         return None
     const = ", ".join(f"{k} = {w[0]:g}" for k, w in qr.items() if len(w))
@@ -709,9 +806,13 @@ def plot_log(log_dir: str | Path, out_dir: str | Path | None = None) -> Figures:
         except OSError as exc:  # a full or read-only disk: the figures so far are kept
             from mjnmpc.errors import OutputError
 
-            raise OutputError("--out", str(out), f"a location that takes the figures (writing "
-                              f"{name} failed: {exc.strerror or type(exc).__name__}; written: "
-                              f"{', '.join(f.name for f in figures) or 'nothing'})") from None
+            raise OutputError(
+                "--out",
+                str(out),
+                f"a location that takes the figures (writing "
+                f"{name} failed: {exc.strerror or type(exc).__name__}; written: "
+                f"{', '.join(f.name for f in figures) or 'nothing'})",
+            ) from None
         finally:
             plt.close(fig)
         figures.append(p)
@@ -723,9 +824,11 @@ def plot_log(log_dir: str | Path, out_dir: str | Path | None = None) -> Figures:
 
     t = log["t"]
     labels = _joint_labels(log)
-    for key, name, unit, fname in (("q", "joint position", "rad", "joint_positions.png"),
-                                   ("qd", "joint velocity", "rad/s", "joint_velocities.png"),
-                                   ("voltages", "motor voltage", "V", "voltages.png")):
+    for key, name, unit, fname in (
+        ("q", "joint position", "rad", "joint_positions.png"),
+        ("qd", "joint velocity", "rad/s", "joint_velocities.png"),
+        ("voltages", "motor voltage", "V", "voltages.png"),
+    ):
         fig, ax = plt.subplots(figsize=(7, 3.5))
         for j, label in enumerate(labels):
             ax.plot(t, log[key][:, j], label=label)
@@ -745,8 +848,9 @@ def plot_log(log_dir: str | Path, out_dir: str | Path | None = None) -> Figures:
     fig, axs = plt.subplots(2, 1, figsize=(7, 4.5), sharex=True)
     if "clearance_fine" in log and np.isfinite(log["clearance_fine"]).any():
         axs[0].plot(log["t_fine"], log["clearance_fine"] * 1e3)
-        axs[0].axhline(BOUNDARY * 1e3, color="k", ls=":", lw=1,
-                       label=f"{BOUNDARY:g} m fuzzy boundary")
+        axs[0].axhline(
+            BOUNDARY * 1e3, color="k", ls=":", lw=1, label=f"{BOUNDARY:g} m fuzzy boundary"
+        )
         axs[0].legend(fontsize=8)
     axs[0].set_ylabel("clearance [mm]"), axs[0].grid(alpha=0.3)
     axs[1].plot(t, log["solve_time"] * 1e3)

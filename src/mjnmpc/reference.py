@@ -27,8 +27,16 @@ import numpy as np
 
 from mjnmpc.errors import ConfigError, first_line
 
-__all__ = ["Reference", "PathReference", "CircleReference", "SplineReference",
-           "TrajectoryReference", "rectangle", "circle_axes", "read_trajectory_csv"]
+__all__ = [
+    "Reference",
+    "PathReference",
+    "CircleReference",
+    "SplineReference",
+    "TrajectoryReference",
+    "rectangle",
+    "circle_axes",
+    "read_trajectory_csv",
+]
 
 N_DRAW = 400  # points a curve's `waypoints` has (for the figures and the video)
 N_CHECK = 2000  # points `samples()` gives (for the reach checks)
@@ -149,8 +157,11 @@ class PathReference(Reference):
         else:
             times = np.asarray(self.segment_times, dtype=float)
             if times.shape != seg.shape or not np.all(np.isfinite(times)) or np.any(times <= 0):
-                raise ConfigError("path.segment_times", list(self.segment_times),
-                                  f"{len(seg)} finite numbers > 0 [s]")
+                raise ConfigError(
+                    "path.segment_times",
+                    list(self.segment_times),
+                    f"{len(seg)} finite numbers > 0 [s]",
+                )
         object.__setattr__(self, "waypoints", w)
         object.__setattr__(self, "_pts", pts)
         object.__setattr__(self, "_seg", seg)
@@ -214,8 +225,9 @@ class _ArcLengthCurve(Reference):
     def waypoints(self) -> np.ndarray:
         """(N_DRAW, 3) points evenly spaced along the curve [m] (a closed curve's end, equal to
         its start, left out)."""
-        s = np.linspace(0.0, self.length, N_DRAW + (0 if self.closed else 1),
-                        endpoint=not self.closed)
+        s = np.linspace(
+            0.0, self.length, N_DRAW + (0 if self.closed else 1), endpoint=not self.closed
+        )
         return self._at_arc(s)
 
 
@@ -235,8 +247,11 @@ def circle_axes(plane: str | None = None, normal=None) -> tuple[np.ndarray, np.n
     n = np.asarray(normal, dtype=float)
     norm = float(np.linalg.norm(n))
     if not np.isfinite(norm) or norm < 1e-9:
-        raise ConfigError("path.circle.normal", list(np.asarray(normal).tolist()),
-                          "a non-zero vector [nx, ny, nz]")
+        raise ConfigError(
+            "path.circle.normal",
+            list(np.asarray(normal).tolist()),
+            "a non-zero vector [nx, ny, nz]",
+        )
     n = n / norm
     up = np.array([0.0, 0.0, 1.0]) if abs(n[2]) < 0.999 else np.array([0.0, 1.0, 0.0])
     v = up - np.dot(up, n) * n
@@ -280,8 +295,9 @@ class CircleReference(_ArcLengthCurve):
 
     def _at_arc(self, s):
         th = np.asarray(s, dtype=float) / self.radius - np.pi / 2
-        return self._c + self.radius * (np.cos(th)[..., None] * self._u
-                                        + np.sin(th)[..., None] * self._v)
+        return self._c + self.radius * (
+            np.cos(th)[..., None] * self._u + np.sin(th)[..., None] * self._v
+        )
 
 
 def _gauss_pieces(nodes: np.ndarray, speed_fn) -> np.ndarray:
@@ -315,23 +331,31 @@ class SplineReference(_ArcLengthCurve):
 
         p = np.asarray(self.points, dtype=float)
         if p.ndim != 2 or p.shape[1] != 3 or len(p) < (3 if self.closed else 2):
-            raise ConfigError("path.spline", np.asarray(self.points).tolist(),
-                              f"a list of >= {3 if self.closed else 2} points [x, y, z]"
-                              f"{' (closed)' if self.closed else ''}")
+            raise ConfigError(
+                "path.spline",
+                np.asarray(self.points).tolist(),
+                f"a list of >= {3 if self.closed else 2} points [x, y, z]"
+                f"{' (closed)' if self.closed else ''}",
+            )
         _check_speed(self.speed)
         knots = np.vstack([p, p[:1]]) if self.closed else p
         chord = np.linalg.norm(np.diff(knots, axis=0), axis=1)
         if np.any(chord <= 1e-12):
             k = int(np.argmax(chord <= 1e-12))
-            raise ConfigError(f"path.spline[{(k + 1) % len(p)}]", knots[k + 1].tolist(),
-                              "a point that differs from the one before it")
+            raise ConfigError(
+                f"path.spline[{(k + 1) % len(p)}]",
+                knots[k + 1].tolist(),
+                "a point that differs from the one before it",
+            )
         u = np.concatenate([[0.0], np.cumsum(chord)])
         cs = CubicSpline(u, knots, axis=0, bc_type="periodic" if self.closed else "not-a-knot")
         grid = np.unique(np.concatenate([np.linspace(a, b, 65) for a, b in zip(u[:-1], u[1:])]))
         pieces = _gauss_pieces(grid, lambda x: np.linalg.norm(cs(x, 1), axis=1))
         arc = np.concatenate([[0.0], np.cumsum(pieces)])
         if np.any(pieces <= 0):  # a cusp: the curve stops somewhere
-            raise ConfigError("path.spline", p.tolist(), "points a smooth curve passes without stopping")
+            raise ConfigError(
+                "path.spline", p.tolist(), "points a smooth curve passes without stopping"
+            )
         d1, d2 = cs(grid, 1), cs(grid, 2)
         kappa = np.linalg.norm(np.cross(d1, d2), axis=1) / np.linalg.norm(d1, axis=1) ** 3
         object.__setattr__(self, "points", p)
@@ -340,7 +364,9 @@ class SplineReference(_ArcLengthCurve):
         ends = 1.0 / np.linalg.norm(cs(grid[[0, -1]], 1), axis=1)
         u_of_s = CubicSpline(arc, grid, bc_type=((1, ends[0]), (1, ends[1])))
         if np.any(u_of_s(arc, 1) <= 0):  # pragma: no cover - a curve that nearly stops
-            raise ConfigError("path.spline", p.tolist(), "points a smooth curve passes without stopping")
+            raise ConfigError(
+                "path.spline", p.tolist(), "points a smooth curve passes without stopping"
+            )
         object.__setattr__(self, "_u_of_s", u_of_s)
         object.__setattr__(self, "_length", float(arc[-1]))
         object.__setattr__(self, "_kappa", float(kappa.max()))
@@ -450,7 +476,9 @@ def read_trajectory_csv(path: str | Path, field_: str = "path.csv") -> Trajector
     try:
         text = path.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as exc:
-        raise ConfigError(field_, str(path), f"a readable UTF-8 CSV file ({first_line(exc)})") from None
+        raise ConfigError(
+            field_, str(path), f"a readable UTF-8 CSV file ({first_line(exc)})"
+        ) from None
     order, rows, lines, header = [0, 1, 2, 3], [], [], False
     for lineno, line in enumerate(text.splitlines(), 1):
         s = line.strip()
@@ -461,22 +489,31 @@ def read_trajectory_csv(path: str | Path, field_: str = "path.csv") -> Trajector
             values = [float(c) for c in cells]
         except ValueError:
             if rows or header:
-                raise ConfigError(f"{field_} line {lineno}", s,
-                                  "a row of 4 numbers t, x, y, z [s, m]") from None
+                raise ConfigError(
+                    f"{field_} line {lineno}", s, "a row of 4 numbers t, x, y, z [s, m]"
+                ) from None
             names = [(re.match(r"[A-Za-z]+", c) or [""])[0].lower() for c in cells]
             if sorted(names) != ["t", "x", "y", "z"]:
-                raise ConfigError(f"{field_} line {lineno}", s,
-                                  "a header naming the columns t, x, y, z (or no header)") from None
+                raise ConfigError(
+                    f"{field_} line {lineno}",
+                    s,
+                    "a header naming the columns t, x, y, z (or no header)",
+                ) from None
             order, header = [names.index(k) for k in "txyz"], True
             continue
         if len(values) != 4 or not all(np.isfinite(values)):
-            raise ConfigError(f"{field_} line {lineno}", s, "a row of 4 finite numbers t, x, y, z [s, m]")
+            raise ConfigError(
+                f"{field_} line {lineno}", s, "a row of 4 finite numbers t, x, y, z [s, m]"
+            )
         row = [values[i] for i in order]
         if not rows and row[0] != 0.0:
             raise ConfigError(f"{field_} line {lineno}", s, "a first time t = 0 [s]")
         if rows and row[0] <= rows[-1][0]:
-            raise ConfigError(f"{field_} line {lineno}", s,
-                              f"a time t > {rows[-1][0]!r} s (the row before; strictly increasing)")
+            raise ConfigError(
+                f"{field_} line {lineno}",
+                s,
+                f"a time t > {rows[-1][0]!r} s (the row before; strictly increasing)",
+            )
         rows.append(row)
         lines.append(lineno)
         if len(rows) > MAX_CSV_ROWS:
@@ -484,5 +521,4 @@ def read_trajectory_csv(path: str | Path, field_: str = "path.csv") -> Trajector
     if len(rows) < 2:
         raise ConfigError(field_, str(path), "at least 2 rows t, x, y, z")
     a = np.asarray(rows, dtype=float)
-    return TrajectoryReference(a[:, 0], a[:, 1:], source=str(path),
-                               lines=tuple(lines))
+    return TrajectoryReference(a[:, 0], a[:, 1:], source=str(path), lines=tuple(lines))

@@ -22,15 +22,25 @@ import sys
 from pathlib import Path
 from typing import NamedTuple
 
-from mjnmpc._mujoco import mujoco
 import numpy as np
 
+from mjnmpc._mujoco import mujoco
 from mjnmpc.errors import ConfigError, OutputError, RenderError
 from mjnmpc.files import atomic_write
 from mjnmpc.params import FUZZY_BOUNDARY as BOUNDARY  # [m] Section V
 
-__all__ = ["render_log", "check_options", "frame_times", "Replay", "choose_backend", "BOUNDARY",
-           "plant_model", "parse_camera", "camera_names", "CameraSpec"]
+__all__ = [
+    "render_log",
+    "check_options",
+    "frame_times",
+    "Replay",
+    "choose_backend",
+    "BOUNDARY",
+    "plant_model",
+    "parse_camera",
+    "camera_names",
+    "CameraSpec",
+]
 
 MAX_TRAIL_SEGMENTS = 300  # trail decimated to this many line segments over the whole run
 PATH_TOLERANCE = 5e-4  # [m] the desired path is drawn as a polyline this close to it
@@ -43,17 +53,24 @@ BACKENDS = ("egl", "osmesa")
 # x264's veryfast preset on one thread: the encoder runs beside the rasteriser on these 2 cores.
 ENCODER_ARGS = ("-preset", "veryfast", "-threads", "1")
 
-_PROBE = ("import sys, mujoco, importlib; b = sys.argv[1]; "
-          "ctx = importlib.import_module('mujoco.' + b).GLContext(8, 8); ctx.make_current(); "
-          "r = mujoco.MjrContext(mujoco.MjModel.from_xml_string('<mujoco/>'), 150); ctx.free()")
+_PROBE = (
+    "import sys, mujoco, importlib; b = sys.argv[1]; "
+    "ctx = importlib.import_module('mujoco.' + b).GLContext(8, 8); ctx.make_current(); "
+    "r = mujoco.MjrContext(mujoco.MjModel.from_xml_string('<mujoco/>'), 150); ctx.free()"
+)
 
 
 def _probe(backend: str) -> str | None:
     """None if ``backend`` can create a context here, else the first line of its error."""
     env = dict(os.environ, MUJOCO_GL=backend, PYOPENGL_PLATFORM=backend)
     try:
-        p = subprocess.run([sys.executable, "-c", _PROBE, backend], env=env, capture_output=True,
-                           text=True, timeout=60)
+        p = subprocess.run(
+            [sys.executable, "-c", _PROBE, backend],
+            env=env,
+            capture_output=True,
+            text=True,
+            timeout=60,
+        )
     except (OSError, subprocess.TimeoutExpired) as exc:
         return str(exc)
     if p.returncode == 0:
@@ -67,8 +84,10 @@ def choose_backend(probe=_probe) -> str:
     """The OpenGL backend to render with; `RenderError` naming each failure if none works."""
     requested = os.environ.get("MUJOCO_GL", "").strip().lower()
     if os.environ.get("MJNMPC_GL_PROBLEM"):  # set by mjnmpc/__init__ before importing mujoco
-        raise RenderError(f"{os.environ['MJNMPC_GL_PROBLEM']}; set MUJOCO_GL=egl or osmesa with "
-                          "its library installed, or unset it")
+        raise RenderError(
+            f"{os.environ['MJNMPC_GL_PROBLEM']}; set MUJOCO_GL=egl or osmesa with "
+            "its library installed, or unset it"
+        )
     if requested in ("egl", "osmesa", "glfw"):
         order = (requested,)
     elif requested in ("", "enable", "enabled", "on", "true", "1"):
@@ -84,8 +103,10 @@ def choose_backend(probe=_probe) -> str:
         if err is None:
             return backend
         errors.append(f"{backend}: {err}")
-    raise RenderError("no offscreen OpenGL backend works here (" + "; ".join(errors) + "); "
-                      "install EGL (libegl1, Mesa) or OSMesa (libosmesa6), or set MUJOCO_GL")
+    raise RenderError(
+        "no offscreen OpenGL backend works here (" + "; ".join(errors) + "); "
+        "install EGL (libegl1, Mesa) or OSMesa (libosmesa6), or set MUJOCO_GL"
+    )
 
 
 def _context(backend: str, width: int, height: int):
@@ -96,7 +117,9 @@ def _context(backend: str, width: int, height: int):
         ctx = importlib.import_module(f"mujoco.{backend}").GLContext(width, height)
         ctx.make_current()
     except Exception as exc:
-        raise RenderError(f"MUJOCO_GL={backend}: could not create an OpenGL context ({exc})") from None
+        raise RenderError(
+            f"MUJOCO_GL={backend}: could not create an OpenGL context ({exc})"
+        ) from None
     return ctx
 
 
@@ -117,8 +140,11 @@ def plant_model(log_dir: str | Path, log: dict) -> mujoco.MjModel:
         # a real other version only)
         head = np.frombuffer(data[:16], dtype="<i4") if len(data) >= 16 else np.zeros(0)
         if len(head) < 4 or head[0] != 54321:
-            raise ConfigError("LOG_DIR", str(mjb), "a plant.mjb.gz holding a MuJoCo binary model "
-                              "(it is damaged: no model header)")
+            raise ConfigError(
+                "LOG_DIR",
+                str(mjb),
+                "a plant.mjb.gz holding a MuJoCo binary model (it is damaged: no model header)",
+            )
         same_version = int(head[3]) == int(getattr(mujoco, "mjVERSION_HEADER", head[3]))
         with tempfile.TemporaryDirectory() as tmp:
             path = Path(tmp, "plant.mjb")
@@ -132,13 +158,19 @@ def plant_model(log_dir: str | Path, log: dict) -> mujoco.MjModel:
                 exc = said[0] if said else exc
                 if same_version:  # this MuJoCo's own format, unreadable: damaged
                     why = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
-                    raise ConfigError("LOG_DIR", str(mjb), "an undamaged plant.mjb.gz (MuJoCo "
-                                      f"cannot read it: {why})") from None
+                    raise ConfigError(
+                        "LOG_DIR",
+                        str(mjb),
+                        f"an undamaged plant.mjb.gz (MuJoCo cannot read it: {why})",
+                    ) from None
                 import warnings
 
-                warnings.warn(f"{mjb} could not be read (another MuJoCo version?): replaying the "
-                              "run's robot with the log's spheres instead", RuntimeWarning,
-                              stacklevel=2)
+                warnings.warn(
+                    f"{mjb} could not be read (another MuJoCo version?): replaying the "
+                    "run's robot with the log's spheres instead",
+                    RuntimeWarning,
+                    stacklevel=2,
+                )
             finally:
                 mujoco.set_mju_user_warning(previous)
     from mjnmpc.obstacles import SphereObstacle
@@ -149,15 +181,26 @@ def plant_model(log_dir: str | Path, log: dict) -> mujoco.MjModel:
     name = str(log.get("robot", "arm4dof"))
     bundled = bundled_robots()
     if name not in bundled:
-        raise ConfigError("LOG_DIR", str(log_dir), f"a run with its plant.mjb.gz (robot {name!r} "
-                          "is not bundled, so the replay needs the saved plant)")
+        raise ConfigError(
+            "LOG_DIR",
+            str(log_dir),
+            f"a run with its plant.mjb.gz (robot {name!r} "
+            "is not bundled, so the replay needs the saved plant)",
+        )
     robot = paper_robot() if bundled[name] is None else mjcf_robot(bundled[name])
-    obs = [SphereObstacle(tuple(c), float(r), tuple(v)) for c, r, v in
-           zip(log["obstacle_centres"], log["obstacle_radii"], log["obstacle_velocities"])]
+    obs = [
+        SphereObstacle(tuple(c), float(r), tuple(v))
+        for c, r, v in zip(
+            log["obstacle_centres"], log["obstacle_radii"], log["obstacle_velocities"]
+        )
+    ]
     model = build_model(robot, obstacles=obs)
     if "q_fine" in log and np.ndim(log["q_fine"]) == 2 and log["q_fine"].shape[1] != model.nq:
-        raise ConfigError("LOG_DIR", str(log_dir), f"a log of {model.nq} joints for robot "
-                          f"{name!r} (it has {log['q_fine'].shape[1]})")
+        raise ConfigError(
+            "LOG_DIR",
+            str(log_dir),
+            f"a log of {model.nq} joints for robot {name!r} (it has {log['q_fine'].shape[1]})",
+        )
     return model
 
 
@@ -183,7 +226,7 @@ def _simplify(points: np.ndarray, tol: float) -> np.ndarray:
         a, b = p[i], p[j]
         ab = b - a
         n2 = float(ab @ ab)
-        seg = p[i + 1:j] - a
+        seg = p[i + 1 : j] - a
         if n2 > 0:
             seg = seg - np.outer(np.clip(seg @ ab / n2, 0, 1), ab)
         d = np.linalg.norm(seg, axis=1)
@@ -238,8 +281,11 @@ def parse_camera(text: str | None, names) -> CameraSpec | None:
         raise ConfigError("--camera", text, allowed)
     az, el, dist = nums[:3]
     if not -90.0 <= el <= 90.0 or not dist > 0:
-        raise ConfigError("--camera", text, f"{CAMERA_FORMAT} with elevation in [-90, 90] [deg] "
-                                            "and distance > 0 [m]")
+        raise ConfigError(
+            "--camera",
+            text,
+            f"{CAMERA_FORMAT} with elevation in [-90, 90] [deg] and distance > 0 [m]",
+        )
     return CameraSpec(None, az, el, dist, tuple(nums[3:]) if len(nums) == 6 else None)
 
 
@@ -271,9 +317,18 @@ class Replay:
         overlay: Draw the time and the tracking error on the frame.
     """
 
-    def __init__(self, model: mujoco.MjModel, log: dict, width: int = 640, height: int = 480,
-                 backend: str | None = None, samples: int = 0, skybox: bool = True,
-                 camera: CameraSpec | str | None = None, overlay: bool = True) -> None:
+    def __init__(
+        self,
+        model: mujoco.MjModel,
+        log: dict,
+        width: int = 640,
+        height: int = 480,
+        backend: str | None = None,
+        samples: int = 0,
+        skybox: bool = True,
+        camera: CameraSpec | str | None = None,
+        overlay: bool = True,
+    ) -> None:
         if not isinstance(camera, (CameraSpec, type(None))):
             camera = parse_camera(camera, camera_names(model))
         self.model = model
@@ -301,15 +356,23 @@ class Replay:
         # the desired path as the run asked for it (any path kind), in as few segments as
         # draw it to 0.5 mm (a rectangle: its corners; each segment is a geom every frame)
         self._path = _simplify(ref, PATH_TOLERANCE)
-        self._err = (np.linalg.norm(ee - ref, axis=1) if len(ref) == len(ee)
-                     else np.full(len(ee), np.nan))
+        self._err = (
+            np.linalg.norm(ee - ref, axis=1) if len(ref) == len(ee) else np.full(len(ee), np.nan)
+        )
         clear = np.asarray(log.get("clearance_fine", np.full(len(self._t), np.inf)), float)
         self._clear = clear if len(clear) == len(self._t) else np.full(len(self._t), np.inf)
-        self._obs_c = np.asarray(log.get("obstacle_centres", np.zeros((0, 3))), float).reshape(-1, 3)
-        self._obs_v = np.asarray(log.get("obstacle_velocities", np.zeros_like(self._obs_c)), float).reshape(-1, 3)
+        self._obs_c = np.asarray(log.get("obstacle_centres", np.zeros((0, 3))), float).reshape(
+            -1, 3
+        )
+        self._obs_v = np.asarray(
+            log.get("obstacle_velocities", np.zeros_like(self._obs_c)), float
+        ).reshape(-1, 3)
         self._obs_r = np.asarray(log.get("obstacle_radii", np.zeros(0)), float).ravel()
-        self._mocap = [model.body(f"obstacle_{i}").mocapid[0] for i in range(len(self._obs_r))
-                       if mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, f"obstacle_{i}") >= 0]
+        self._mocap = [
+            model.body(f"obstacle_{i}").mocapid[0]
+            for i in range(len(self._obs_r))
+            if mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, f"obstacle_{i}") >= 0
+        ]
 
         self._ctx = _context(backend or choose_backend(), width, height)
         n_extra = len(self._path) + len(self._trail) + len(self._obs_r) + 16
@@ -319,9 +382,13 @@ class Replay:
         flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = False  # the floor mirror doubles the scene
         flags[mujoco.mjtRndFlag.mjRND_SKYBOX] = skybox
         # the overlay's font, by frame height (150 % reads well at 480 px)
-        scale = (mujoco.mjtFontScale.mjFONTSCALE_100 if height < 360 else
-                 mujoco.mjtFontScale.mjFONTSCALE_150 if height < 900 else
-                 mujoco.mjtFontScale.mjFONTSCALE_200)
+        scale = (
+            mujoco.mjtFontScale.mjFONTSCALE_100
+            if height < 360
+            else mujoco.mjtFontScale.mjFONTSCALE_150
+            if height < 900
+            else mujoco.mjtFontScale.mjFONTSCALE_200
+        )
         self._mjr = mujoco.MjrContext(model, scale)
         mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, self._mjr)
         self.camera = self._camera(camera)
@@ -338,8 +405,9 @@ class Replay:
         cid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_CAMERA, name) if name else -1
         if spec is None or spec.name is not None:
             if cid < 0 and spec is not None:
-                raise ConfigError("--camera", spec.name,
-                                  f"one of {camera_names(m)} or {CAMERA_FORMAT}")
+                raise ConfigError(
+                    "--camera", spec.name, f"one of {camera_names(m)} or {CAMERA_FORMAT}"
+                )
             if cid >= 0:
                 cam.type = mujoco.mjtCamera.mjCAMERA_FIXED
                 cam.fixedcamid = cid
@@ -371,9 +439,17 @@ class Replay:
         if scn.ngeom >= scn.maxgeom:
             return
         g = scn.geoms[scn.ngeom]
-        mujoco.mjv_initGeom(g, mujoco.mjtGeom.mjGEOM_LINE, np.zeros(3), np.zeros(3), np.eye(3).ravel(),
-                            np.asarray(rgba, np.float32))
-        mujoco.mjv_connector(g, mujoco.mjtGeom.mjGEOM_LINE, width, np.asarray(a, float), np.asarray(b, float))
+        mujoco.mjv_initGeom(
+            g,
+            mujoco.mjtGeom.mjGEOM_LINE,
+            np.zeros(3),
+            np.zeros(3),
+            np.eye(3).ravel(),
+            np.asarray(rgba, np.float32),
+        )
+        mujoco.mjv_connector(
+            g, mujoco.mjtGeom.mjGEOM_LINE, width, np.asarray(a, float), np.asarray(b, float)
+        )
         scn.ngeom += 1
 
     def _add_sphere(self, c, r, rgba):
@@ -381,8 +457,14 @@ class Replay:
         if scn.ngeom >= scn.maxgeom:
             return
         g = scn.geoms[scn.ngeom]
-        mujoco.mjv_initGeom(g, mujoco.mjtGeom.mjGEOM_SPHERE, np.array([r, r, r]), np.asarray(c, float),
-                            np.eye(3).ravel(), np.asarray(rgba, np.float32))
+        mujoco.mjv_initGeom(
+            g,
+            mujoco.mjtGeom.mjGEOM_SPHERE,
+            np.array([r, r, r]),
+            np.asarray(c, float),
+            np.eye(3).ravel(),
+            np.asarray(rgba, np.float32),
+        )
         scn.ngeom += 1
 
     def state_at(self, t: float) -> tuple[float, bool]:
@@ -398,7 +480,7 @@ class Replay:
         """The RGB frame (height, width, 3) at time ``t`` [s] (joint angles interpolated)."""
         m, d = self.model, self.data
         q = np.array([np.interp(t, self._t, self._q[:, j]) for j in range(self._q.shape[1])])
-        d.qpos[:len(q)] = q
+        d.qpos[: len(q)] = q
         centres = self._obs_c + self._obs_v * t
         for i, mid in enumerate(self._mocap):
             if mid >= 0:
@@ -410,12 +492,13 @@ class Replay:
         else:
             d.ncon = 0
         mujoco.mj_camlight(m, d)  # camera and light poses (mj_kinematics leaves them at 0)
-        mujoco.mjv_updateScene(m, d, self._opt, self._pert, self.camera, mujoco.mjtCatBit.mjCAT_ALL,
-                               self.scene)
+        mujoco.mjv_updateScene(
+            m, d, self._opt, self._pert, self.camera, mujoco.mjtCatBit.mjCAT_ALL, self.scene
+        )
         for a, b in zip(self._path[:-1], self._path[1:]):
             self._add_line(a, b, (0.15, 0.35, 0.95, 1.0), 3.0)
         n = int(np.searchsorted(self._t[self._trail_idx], t, side="right"))
-        for a, b in zip(self._trail[:max(n - 1, 0)], self._trail[1:n]):
+        for a, b in zip(self._trail[: max(n - 1, 0)], self._trail[1:n]):
             self._add_line(a, b, (1.0, 0.5, 0.0, 1.0), 2.5)
         for c, r in zip(centres, self._obs_r):
             self._add_sphere(c, r + BOUNDARY, BOUNDARY_RGBA)
@@ -423,9 +506,14 @@ class Replay:
         if self.overlay:
             left = "t\nerror" + ("\ncontact" if contact else "")
             right = f"{t:.2f} s\n" + ("-" if not np.isfinite(err) else f"{err * 1e3:.1f} mm")
-            mujoco.mjr_overlay(mujoco.mjtFont.mjFONT_NORMAL, mujoco.mjtGridPos.mjGRID_TOPLEFT,
-                               self._rect, left, right + ("\nlink-obstacle" if contact else ""),
-                               self._mjr)
+            mujoco.mjr_overlay(
+                mujoco.mjtFont.mjFONT_NORMAL,
+                mujoco.mjtGridPos.mjGRID_TOPLEFT,
+                self._rect,
+                left,
+                right + ("\nlink-obstacle" if contact else ""),
+                self._mjr,
+            )
         mujoco.mjr_readPixels(self._rgb, None, self._rect, self._mjr)
         img = np.flipud(self._rgb)
         if contact:
@@ -443,8 +531,12 @@ def check_frames(sim_time: float, speed: float, fps: int, field: str = "--speed"
     """The number of frames of a video of ``sim_time`` [s]; `ConfigError` past MAX_FRAMES."""
     n = sim_time / speed * fps
     if not n <= MAX_FRAMES:
-        raise ConfigError(field, speed, f"a speed giving at most {MAX_FRAMES} frames (it gives "
-                          f"{n:.3g} for {sim_time:g} s at {fps} fps)")
+        raise ConfigError(
+            field,
+            speed,
+            f"a speed giving at most {MAX_FRAMES} frames (it gives "
+            f"{n:.3g} for {sim_time:g} s at {fps} fps)",
+        )
     return max(1, int(round(n)))
 
 
@@ -460,22 +552,46 @@ def _check(field, value, ok, allowed):
         raise ConfigError(field, value, allowed)
 
 
-def check_options(*, speed: float = 1.0, width: int = 640, height: int = 480, fps: int = 30,
-                  video: str | Path | None = None, video_field: str = "--video") -> None:
+def check_options(
+    *,
+    speed: float = 1.0,
+    width: int = 640,
+    height: int = 480,
+    fps: int = 30,
+    video: str | Path | None = None,
+    video_field: str = "--video",
+) -> None:
     """Validate video options before any work is done (`mjnmpc run --video` checks first)."""
-    _check("--speed", speed, isinstance(speed, (int, float)) and bool(np.isfinite(speed)) and speed > 0,
-           "a finite number > 0")
+    _check(
+        "--speed",
+        speed,
+        isinstance(speed, (int, float)) and bool(np.isfinite(speed)) and speed > 0,
+        "a finite number > 0",
+    )
     for name, v in (("--width", width), ("--height", height)):
-        _check(name, v, isinstance(v, int) and 16 <= v <= 4096 and v % 2 == 0,
-               "an even integer in [16, 4096] (H.264 with yuv420p needs even sizes)")
+        _check(
+            name,
+            v,
+            isinstance(v, int) and 16 <= v <= 4096 and v % 2 == 0,
+            "an even integer in [16, 4096] (H.264 with yuv420p needs even sizes)",
+        )
     _check("--fps", fps, isinstance(fps, int) and 1 <= fps <= 240, "an integer in [1, 240]")
     if video is not None and Path(video).suffix.lower() != ".mp4":
         raise ConfigError(video_field, str(video), "a path ending in .mp4")
 
 
-def render_log(log_dir: str | Path, video: str | Path | None = None, *, speed: float = 1.0,
-               width: int = 640, height: int = 480, fps: int = 30, progress=None,
-               camera: CameraSpec | str | None = None, overlay: bool = True) -> Path:
+def render_log(
+    log_dir: str | Path,
+    video: str | Path | None = None,
+    *,
+    speed: float = 1.0,
+    width: int = 640,
+    height: int = 480,
+    fps: int = 30,
+    progress=None,
+    camera: CameraSpec | str | None = None,
+    overlay: bool = True,
+) -> Path:
     """Render ``LOG_DIR/log.npz`` to an MP4 (default ``LOG_DIR/video.mp4``), written atomically
     (an existing file is replaced only once the new one is complete).
 
@@ -497,9 +613,14 @@ def render_log(log_dir: str | Path, video: str | Path | None = None, *, speed: f
     if len(log["t_fine"]) == 0:
         raise ConfigError("LOG_DIR", str(log_dir), "a run log with at least one sample")
     model = plant_model(log_dir, log)
-    camera = camera if isinstance(camera, (CameraSpec, type(None))) else \
-        parse_camera(camera, camera_names(model))  # before any frame is drawn
-    sim_time = float(log["t_fine"][-1] + (log["t_fine"][1] - log["t_fine"][0] if len(log["t_fine"]) > 1 else 0.0))
+    camera = (
+        camera
+        if isinstance(camera, (CameraSpec, type(None)))
+        else parse_camera(camera, camera_names(model))
+    )  # before any frame is drawn
+    sim_time = float(
+        log["t_fine"][-1] + (log["t_fine"][1] - log["t_fine"][0] if len(log["t_fine"]) > 1 else 0.0)
+    )
     check_frames(sim_time, speed, fps)
     times = frame_times(sim_time, speed, fps)
 
@@ -509,9 +630,12 @@ def render_log(log_dir: str | Path, video: str | Path | None = None, *, speed: f
     mediapy.set_ffmpeg(imageio_ffmpeg.get_ffmpeg_exe())
 
     def write(tmp):
-        with Replay(model, log, width, height, camera=camera, overlay=overlay) as rp, \
-                mediapy.VideoWriter(tmp, shape=(height, width), fps=fps, codec="h264", qp=20,
-                                    ffmpeg_args=ENCODER_ARGS) as w:
+        with (
+            Replay(model, log, width, height, camera=camera, overlay=overlay) as rp,
+            mediapy.VideoWriter(
+                tmp, shape=(height, width), fps=fps, codec="h264", qp=20, ffmpeg_args=ENCODER_ARGS
+            ) as w,
+        ):
             for i, t in enumerate(times):
                 w.add_image(rp.frame(float(t)))
                 if progress is not None:
@@ -521,13 +645,17 @@ def render_log(log_dir: str | Path, video: str | Path | None = None, *, speed: f
         atomic_write(video, write, suffix=".mp4")
     except OSError as exc:  # a full or read-only disk: the temp file is gone, an old video kept
         why = exc.strerror or type(exc).__name__
-        raise OutputError("video", str(video), f"a location that takes the video ({why}; "
-                          "nothing of it was kept)") from None
-    except RuntimeError as exc:  # ffmpeg stopped: say so in one line when the disk is full
+        raise OutputError(
+            "video", str(video), f"a location that takes the video ({why}; nothing of it was kept)"
+        ) from None
+    except RuntimeError:  # ffmpeg stopped: say so in one line when the disk is full
         import shutil
 
         if shutil.disk_usage(video.parent).free < (1 << 20):
-            raise OutputError("video", str(video), "a location that takes the video (the disk "
-                              "is full; nothing of it was kept)") from None
+            raise OutputError(
+                "video",
+                str(video),
+                "a location that takes the video (the disk is full; nothing of it was kept)",
+            ) from None
         raise
     return video

@@ -18,19 +18,27 @@ from __future__ import annotations
 
 import hashlib
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from functools import cached_property
 from importlib import resources
 from pathlib import Path
-from typing import Protocol, Sequence, runtime_checkable
+from typing import Protocol, runtime_checkable
 
 import numpy as np
 
 from mjnmpc.errors import ConfigError, first_line
 from mjnmpc.params import PAPER_ARM, ArmParams
 
-__all__ = ["RobotDescription", "RobotModel", "bundled_robots", "paper_robot", "mjcf_robot",
-           "robot_named", "DEFAULT_SITE"]
+__all__ = [
+    "RobotDescription",
+    "RobotModel",
+    "bundled_robots",
+    "paper_robot",
+    "mjcf_robot",
+    "robot_named",
+    "DEFAULT_SITE",
+]
 
 DEFAULT_SITE = "ee_site"
 BASE_RADIUS = 0.05  # [m] radius of the paper arm's link-1 column (the base), as drawn in its MJCF
@@ -97,10 +105,9 @@ class RobotDescription:
     # -- the scene -----------------------------------------------------------------------------
     def spec(self):
         """A fresh `mujoco.MjSpec` of the robot's scene (without obstacles)."""
+        from mjnmpc import mjcf as gen
         from mjnmpc._mujoco import mujoco
 
-        from mjnmpc import mjcf as gen
-        
         if self.mjcf is None:
             return mujoco.MjSpec.from_string(gen.standalone_scene_xml(self.plant_arm))
         field_ = "plant.mjcf" if self.arm is not None else "robot.mjcf"
@@ -109,8 +116,9 @@ class RobotDescription:
         try:
             return mujoco.MjSpec.from_file(str(self.mjcf))
         except Exception as exc:  # MuJoCo raises ValueError with a multi-line message
-            raise ConfigError(field_, str(self.mjcf),
-                              f"an MJCF that compiles ({first_line(exc)})") from None
+            raise ConfigError(
+                field_, str(self.mjcf), f"an MJCF that compiles ({first_line(exc)})"
+            ) from None
 
     def tune(self, model) -> None:
         """Apply the plant options an MJCF arm cannot carry in its file (friction, mass scale)
@@ -119,20 +127,26 @@ class RobotDescription:
             return
         from mjnmpc._mujoco import mujoco
 
-        dofs = [model.jnt_dofadr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, j)]
-                for j in self.joint_names]
+        dofs = [
+            model.jnt_dofadr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, j)]
+            for j in self.joint_names
+        ]
         if self.viscous_friction is not None:
             model.dof_damping[dofs] += np.asarray(self.viscous_friction)
         if self.dry_friction is not None:
             model.dof_frictionloss[dofs] += np.asarray(self.dry_friction)
         if self.mass_scale != 1.0:
-            bodies = sorted({int(model.jnt_bodyid[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, j)])
-                             for j in self.joint_names})
+            bodies = sorted(
+                {
+                    int(model.jnt_bodyid[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, j)])
+                    for j in self.joint_names
+                }
+            )
             arm = [b for b in range(model.nbody) if _has_ancestor(model, b, bodies)]
             model.body_mass[arm] *= self.mass_scale
             model.body_inertia[arm] *= self.mass_scale
 
-    def planner_view(self) -> "RobotDescription":
+    def planner_view(self) -> RobotDescription:
         """The description the planner models: the same arm without the plant-only mismatch."""
         return self if self.mass_scale == 1.0 else replace(self, mass_scale=1.0)
 
@@ -147,9 +161,24 @@ class RobotDescription:
     def key(self) -> str:
         """Identifies the planner's model (for caches): the file's content and every option."""
         h = hashlib.sha256(self._key.encode())
-        speeds = None if self.max_joint_speed is None else tuple(np.asarray(self.max_joint_speed).tolist())
-        h.update(repr((self.name, self.site, self.arm, self.viscous_friction, self.dry_friction,
-                       self.mass_scale, speeds)).encode())
+        speeds = (
+            None
+            if self.max_joint_speed is None
+            else tuple(np.asarray(self.max_joint_speed).tolist())
+        )
+        h.update(
+            repr(
+                (
+                    self.name,
+                    self.site,
+                    self.arm,
+                    self.viscous_friction,
+                    self.dry_friction,
+                    self.mass_scale,
+                    speeds,
+                )
+            ).encode()
+        )
         return h.hexdigest()[:20]
 
     @property
@@ -168,8 +197,10 @@ class RobotDescription:
         m = mujoco.MjModel.from_xml_path(str(self.mjcf))
         self.tune(m)
         ids = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, g) for g in self.capsule_geoms]
-        qadr = [m.jnt_qposadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, j)]
-                for j in self.joint_names]
+        qadr = [
+            m.jnt_qposadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, j)]
+            for j in self.joint_names
+        ]
         return m, mujoco.MjData(m), np.array(ids), np.array(qadr)
 
     @property
@@ -237,13 +268,20 @@ class RobotDescription:
         if p.shape != (3,) or not np.all(np.isfinite(p)):
             raise ConfigError(field_, p.tolist(), "a point [x, y, z] of finite numbers [m]")
         if np.linalg.norm(p - np.asarray(self.reach_centre)) >= self.reach:
-            where = "the shoulder (origin)" if self.arm is not None else \
-                f"its first joint at {list(self.reach_centre)}"
-            raise ConfigError(field_, p.tolist(),
-                              f"a point closer than the arm's reach {self.reach:.4g} m to {where}")
+            where = (
+                "the shoulder (origin)"
+                if self.arm is not None
+                else f"its first joint at {list(self.reach_centre)}"
+            )
+            raise ConfigError(
+                field_,
+                p.tolist(),
+                f"a point closer than the arm's reach {self.reach:.4g} m to {where}",
+            )
         if self.floor_z is not None and p[2] <= self.floor_z:
-            raise ConfigError(field_, p.tolist(),
-                              f"a point above the floor z = {self.floor_z} m (the base)")
+            raise ConfigError(
+                field_, p.tolist(), f"a point above the floor z = {self.floor_z} m (the base)"
+            )
 
     def check_clear_of_base(self, centre, radius: float, field_: str) -> None:
         """An obstacle must clear a base without a collision geom (the paper arm's column)."""
@@ -253,8 +291,11 @@ class RobotDescription:
         c = np.asarray(centre, dtype=float)
         zc = min(max(c[2], lo), hi)
         if np.linalg.norm(c - np.array([0.0, 0.0, zc])) - radius - rb <= 0:
-            raise ConfigError(field_, [float(x) for x in c],
-                              "an obstacle clear of the base (link 1's column and the shoulder)")
+            raise ConfigError(
+                field_,
+                [float(x) for x in c],
+                "an obstacle clear of the base (link 1's column and the shoulder)",
+            )
 
 
 def _has_ancestor(model, body: int, roots) -> bool:
@@ -269,9 +310,13 @@ def _floor(model) -> float | None:
     """The height of an upward plane geom of the world body (the floor), if there is one."""
     from mjnmpc._mujoco import mujoco
 
-    zs = [float(model.geom_pos[g][2]) for g in range(model.ngeom)
-          if model.geom_bodyid[g] == 0 and model.geom_type[g] == mujoco.mjtGeom.mjGEOM_PLANE
-          and np.allclose(model.geom_quat[g], [1, 0, 0, 0])]
+    zs = [
+        float(model.geom_pos[g][2])
+        for g in range(model.ngeom)
+        if model.geom_bodyid[g] == 0
+        and model.geom_type[g] == mujoco.mjtGeom.mjGEOM_PLANE
+        and np.allclose(model.geom_quat[g], [1, 0, 0, 0])
+    ]
     return max(zs) if zs else None
 
 
@@ -302,7 +347,9 @@ def _reach(model, twin) -> tuple[tuple[float, float, float], float]:
     return centre, total
 
 
-def robot_named(name: str, site: str = DEFAULT_SITE, *, field_: str = "--robot") -> RobotDescription:
+def robot_named(
+    name: str, site: str = DEFAULT_SITE, *, field_: str = "--robot"
+) -> RobotDescription:
     """A bundled robot by name (`bundled_robots`), or an MJCF file by path."""
     bundled = bundled_robots()
     if name in bundled:
@@ -310,34 +357,52 @@ def robot_named(name: str, site: str = DEFAULT_SITE, *, field_: str = "--robot")
     return mjcf_robot(name, site, field_=field_)
 
 
-def paper_robot(arm: ArmParams = PAPER_ARM, mjcf_path: str | Path | None = None, *,
-                mass_scale: float = 1.0) -> RobotDescription:
+def paper_robot(
+    arm: ArmParams = PAPER_ARM, mjcf_path: str | Path | None = None, *, mass_scale: float = 1.0
+) -> RobotDescription:
     """The paper's 4-DOF arm (closed form), optionally in a user scene that contains it;
     ``mass_scale`` multiplies the plant's link masses only."""
     from mjnmpc import mjcf as gen
 
-    key = (hashlib.sha256(Path(mjcf_path).read_bytes()).hexdigest()
-           if mjcf_path and Path(mjcf_path).is_file() else "")
+    key = (
+        hashlib.sha256(Path(mjcf_path).read_bytes()).hexdigest()
+        if mjcf_path and Path(mjcf_path).is_file()
+        else ""
+    )
     vmax = np.asarray(arm.motor.V_max)
     return RobotDescription(
-        name="arm4dof", nq=4, joint_names=gen.JOINT_NAMES, actuator_names=gen.ACTUATOR_NAMES,
-        site=gen.EE_SITE, capsule_geoms=gen.COLLISION_GEOMS,
-        ctrl_range=np.stack([-vmax, vmax], axis=1), reach=arm.reach,
-        floor_z=-arm.lengths[0], base_column=(BASE_RADIUS, -arm.lengths[0], 0.0), arm=arm,
-        mjcf=Path(mjcf_path) if mjcf_path else None, mass_scale=float(mass_scale), _key=key)
+        name="arm4dof",
+        nq=4,
+        joint_names=gen.JOINT_NAMES,
+        actuator_names=gen.ACTUATOR_NAMES,
+        site=gen.EE_SITE,
+        capsule_geoms=gen.COLLISION_GEOMS,
+        ctrl_range=np.stack([-vmax, vmax], axis=1),
+        reach=arm.reach,
+        floor_z=-arm.lengths[0],
+        base_column=(BASE_RADIUS, -arm.lengths[0], 0.0),
+        arm=arm,
+        mjcf=Path(mjcf_path) if mjcf_path else None,
+        mass_scale=float(mass_scale),
+        _key=key,
+    )
 
 
-def mjcf_robot(path: str | Path, site: str = DEFAULT_SITE, *, field_: str = "robot.mjcf",
-               max_joint_speed: Sequence[float] | None = None,
-               viscous_friction: Sequence[float] | None = None,
-               dry_friction: Sequence[float] | None = None,
-               mass_scale: float = 1.0) -> RobotDescription:
+def mjcf_robot(
+    path: str | Path,
+    site: str = DEFAULT_SITE,
+    *,
+    field_: str = "robot.mjcf",
+    max_joint_speed: Sequence[float] | None = None,
+    viscous_friction: Sequence[float] | None = None,
+    dry_friction: Sequence[float] | None = None,
+    mass_scale: float = 1.0,
+) -> RobotDescription:
     """Any MJCF arm within the derived twin's scope (`mjnmpc.model.mjcf_twin`): its structure is
     read from the compiled model, out-of-scope elements are refused in one line."""
     from mjnmpc._mujoco import mujoco
-
     from mjnmpc.model.mjcf_twin import _read_tree
-    
+
     path = Path(path)
     if not path.is_file():
         raise ConfigError(field_, str(path), "an existing MJCF file")
@@ -352,8 +417,12 @@ def mjcf_robot(path: str | Path, site: str = DEFAULT_SITE, *, field_: str = "rob
     # are built once, for the planner (mjnmpc.model.robot_model), not for every parse
     twin = _read_tree(model, site, field_)
     if not twin.capsule_geoms:
-        raise ConfigError(field_, str(path), "an arm with at least one named capsule collision "
-                          "geom (contype or conaffinity nonzero): the planner's collision model")
+        raise ConfigError(
+            field_,
+            str(path),
+            "an arm with at least one named capsule collision "
+            "geom (contype or conaffinity nonzero): the planner's collision model",
+        )
     n = len(twin.joint_names)
 
     def vec(name, v, lo=0.0):
@@ -363,22 +432,41 @@ def mjcf_robot(path: str | Path, site: str = DEFAULT_SITE, *, field_: str = "rob
             a = np.asarray(v, dtype=float)
         except (TypeError, ValueError):
             a = np.zeros(0)
-        if a.shape != (n,) or not np.all(np.isfinite(a)) or np.any(a < lo) or (name == "robot.max_joint_speed" and np.any(a <= 0)):
-            raise ConfigError(name, v, f"a list of {n} numbers >= {lo}" if name != "robot.max_joint_speed"
-                              else f"a list of {n} numbers > 0 [rad/s or m/s]")
+        if (
+            a.shape != (n,)
+            or not np.all(np.isfinite(a))
+            or np.any(a < lo)
+            or (name == "robot.max_joint_speed" and np.any(a <= 0))
+        ):
+            raise ConfigError(
+                name,
+                v,
+                f"a list of {n} numbers >= {lo}"
+                if name != "robot.max_joint_speed"
+                else f"a list of {n} numbers > 0 [rad/s or m/s]",
+            )
         return tuple(float(x) for x in a)
 
     ws = vec("robot.max_joint_speed", max_joint_speed)
     centre, reach = _reach(model, twin)
     return RobotDescription(
-        name=path.stem, nq=n, joint_names=tuple(twin.joint_names),
-        actuator_names=tuple(twin.actuator_names), site=site,
-        capsule_geoms=tuple(twin.capsule_geoms), ctrl_range=np.asarray(twin.ctrl_range, float),
-        max_joint_speed=None if ws is None else np.asarray(ws), reach=reach,
-        reach_centre=centre, floor_z=_floor(model), mjcf=path.resolve(),
+        name=path.stem,
+        nq=n,
+        joint_names=tuple(twin.joint_names),
+        actuator_names=tuple(twin.actuator_names),
+        site=site,
+        capsule_geoms=tuple(twin.capsule_geoms),
+        ctrl_range=np.asarray(twin.ctrl_range, float),
+        max_joint_speed=None if ws is None else np.asarray(ws),
+        reach=reach,
+        reach_centre=centre,
+        floor_z=_floor(model),
+        mjcf=path.resolve(),
         viscous_friction=vec("plant.viscous_friction", viscous_friction),
-        dry_friction=vec("plant.dry_friction", dry_friction), mass_scale=float(mass_scale),
-        _key=hashlib.sha256(path.read_bytes()).hexdigest())
+        dry_friction=vec("plant.dry_friction", dry_friction),
+        mass_scale=float(mass_scale),
+        _key=hashlib.sha256(path.read_bytes()).hexdigest(),
+    )
 
 
 @runtime_checkable
@@ -421,6 +509,7 @@ class RobotModel(Protocol):
     def clearance_np(self, q, centre, radius) -> float:
         """Minimum signed capsule-sphere distance at ``q`` [m]."""
 
-    def inverse_kinematics(self, target, q0=None, *, posture=None, iterations: int = 200,
-                           tol: float = 1e-10) -> np.ndarray:
+    def inverse_kinematics(
+        self, target, q0=None, *, posture=None, iterations: int = 200, tol: float = 1e-10
+    ) -> np.ndarray:
         """Joint positions that put the tool at ``target`` (`ModelBase.inverse_kinematics`)."""

@@ -36,15 +36,30 @@ else:  # pragma: no cover
 from mjnmpc.errors import ConfigError
 from mjnmpc.obstacles import SphereObstacle
 from mjnmpc.params import PAPER_ARM, ArmParams
-from mjnmpc.reference import (CircleReference, PathReference, Reference, SplineReference,
-                              read_trajectory_csv, rectangle)
+from mjnmpc.reference import (
+    CircleReference,
+    PathReference,
+    Reference,
+    SplineReference,
+    read_trajectory_csv,
+    rectangle,
+)
 from mjnmpc.robot import DEFAULT_SITE, RobotDescription, bundled_robots, mjcf_robot, paper_robot
 
 if TYPE_CHECKING:  # the schema and the controller import CasADi: loaded when a file is parsed
     from mjnmpc.control.problem import NmpcConfig
 
-__all__ = ["Scenario", "ScenarioWarning", "ToolCapacity", "load_scenario", "bundled_scenarios",
-           "parse_scenario", "apply_overrides", "path_warnings", "tool_capacity"]
+__all__ = [
+    "Scenario",
+    "ScenarioWarning",
+    "ToolCapacity",
+    "load_scenario",
+    "bundled_scenarios",
+    "parse_scenario",
+    "apply_overrides",
+    "path_warnings",
+    "tool_capacity",
+]
 
 DEFAULT_SPEED = 0.03  # [m/s] path.speed when neither it nor segment_times is given
 MAX_FILE_BYTES = 16 << 20  # [bytes] a scenario file: 10 000 waypoints take ~0.5 MB; a larger
@@ -107,12 +122,16 @@ def _read(source: str | Path) -> tuple[dict, Path]:
     else:
         path = Path(source)
         if not path.is_file():
-            raise ConfigError("scenario", str(source),
-                              f"a bundled name ({', '.join(sorted(bundled))}) or an existing .toml file")
+            raise ConfigError(
+                "scenario",
+                str(source),
+                f"a bundled name ({', '.join(sorted(bundled))}) or an existing .toml file",
+            )
     try:
         if path.stat().st_size > MAX_FILE_BYTES:
-            raise ConfigError("scenario", str(path), f"a TOML file of at most "
-                              f"{MAX_FILE_BYTES >> 20} MB")
+            raise ConfigError(
+                "scenario", str(path), f"a TOML file of at most {MAX_FILE_BYTES >> 20} MB"
+            )
         text = path.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as exc:
         raise ConfigError("scenario", str(path), f"a readable UTF-8 TOML file ({exc})") from None
@@ -123,8 +142,9 @@ def _read(source: str | Path) -> tuple[dict, Path]:
     return data, path
 
 
-def parse_scenario(data: dict, default_name: str = "scenario",
-                   base_dir: Path | None = None) -> Scenario:
+def parse_scenario(
+    data: dict, default_name: str = "scenario", base_dir: Path | None = None
+) -> Scenario:
     """Validate a scenario dictionary. Raises `ConfigError` naming the first bad field; warns
     (`ScenarioWarning`, one line each) about a path the arm will probably not follow.
 
@@ -136,25 +156,44 @@ def parse_scenario(data: dict, default_name: str = "scenario",
     robot = _parse_robot(doc.robot, doc.plant, base_dir)
     reference = _parse_path(doc.path, robot, base_dir)
     obstacles, shapes = _parse_obstacles(doc.obstacles, robot, base_dir, doc.duration)
-    q0, start_clearance = _initial_joints(doc.initial_joints, robot, reference,
-                                          obstacles + [s for sh in shapes for s in sh.planner_spheres()])
+    q0, start_clearance = _initial_joints(
+        doc.initial_joints,
+        robot,
+        reference,
+        obstacles + [s for sh in shapes for s in sh.planner_spheres()],
+    )
     ctrl, nmpc_config = _parse_controller(doc.controller, doc.plant.timestep)
     eq14 = None if nmpc_config is None else nmpc_config.max_joint_speed_deg
     notes = path_warnings(robot, reference, q0, doc.duration, max_joint_speed_deg=eq14)
     if doc.controller.period > doc.duration * (1 + 1e-12):  # a smoke test may mean it: warn
-        notes.append(f"controller.period: {doc.controller.period:g} s is longer than duration "
-                     f"{doc.duration:g} s: the run computes a single command")
+        notes.append(
+            f"controller.period: {doc.controller.period:g} s is longer than duration "
+            f"{doc.duration:g} s: the run computes a single command"
+        )
     notes = tuple(notes)
     for note in notes:
         warnings.warn(note, ScenarioWarning, stacklevel=2)
-    return Scenario(name=doc.name if doc.name is not None else default_name,
-                    description=doc.description, duration=doc.duration, initial_joints=q0,
-                    reference=reference, obstacles=tuple(obstacles), shapes=tuple(shapes),
-                    controller=ctrl, plant_arm=robot.plant_arm, planner_arm=robot.arm,
-                    timestep=doc.plant.timestep, mjcf=doc.plant.mjcf, raw=data, robot=robot,
-                    planner_robot=robot.planner_view(), start_clearance=start_clearance,
-                    nmpc_config=nmpc_config, warnings=notes,
-                    base_dir=None if base_dir is None else Path(base_dir))
+    return Scenario(
+        name=doc.name if doc.name is not None else default_name,
+        description=doc.description,
+        duration=doc.duration,
+        initial_joints=q0,
+        reference=reference,
+        obstacles=tuple(obstacles),
+        shapes=tuple(shapes),
+        controller=ctrl,
+        plant_arm=robot.plant_arm,
+        planner_arm=robot.arm,
+        timestep=doc.plant.timestep,
+        mjcf=doc.plant.mjcf,
+        raw=data,
+        robot=robot,
+        planner_robot=robot.planner_view(),
+        start_clearance=start_clearance,
+        nmpc_config=nmpc_config,
+        warnings=notes,
+        base_dir=None if base_dir is None else Path(base_dir),
+    )
 
 
 def _resolve(path: str, base_dir: Path | None) -> Path:
@@ -178,33 +217,49 @@ def _parse_robot(raw, plant, base_dir: Path | None) -> RobotDescription:
     if path is None:  # the paper's arm, closed form
         for key in ("site", "max_joint_speed"):
             if key in given and not (key == "site" and table.site == DEFAULT_SITE):
-                raise ConfigError(f"robot.{key}", getattr(table, key), "not set for robot "
-                                  "'arm4dof' (its tool is ee_site; bound joint speeds with "
-                                  "controller.max_joint_speed_deg)")
+                raise ConfigError(
+                    f"robot.{key}",
+                    getattr(table, key),
+                    "not set for robot "
+                    "'arm4dof' (its tool is ee_site; bound joint speeds with "
+                    "controller.max_joint_speed_deg)",
+                )
         arm = PAPER_ARM
         n = len(arm.lengths)
         for key, v, unit in (("viscous_friction", vf, "N m s/rad"), ("dry_friction", df, "N m")):
             if v is None:
                 continue
             if len(v) != n:
-                raise ConfigError(f"plant.{key}", v,
-                                  f"a list of {n} numbers >= 0, one per joint [{unit}]")
+                raise ConfigError(
+                    f"plant.{key}", v, f"a list of {n} numbers >= 0, one per joint [{unit}]"
+                )
             try:
                 arm = replace(arm, **{key: tuple(v)})
             except ConfigError as exc:
                 raise ConfigError(f"plant.{key}", v, exc.allowed) from None
         if plant.motor_inertia_scale != 1.0:  # a property of the arm: the planner knows it too
-            arm = replace(arm, motor=replace(arm.motor, J_m=tuple(
-                j * plant.motor_inertia_scale for j in arm.motor.J_m)))
+            arm = replace(
+                arm,
+                motor=replace(
+                    arm.motor, J_m=tuple(j * plant.motor_inertia_scale for j in arm.motor.J_m)
+                ),
+            )
         mjcf_path = None if plant.mjcf is None else str(_resolve(plant.mjcf, base_dir))
         if mjcf_path is not None:  # a user scene carries its own masses and friction
-            for key, bad in (("mass_scale", plant.mass_scale != 1.0),
-                             ("motor_inertia_scale", plant.motor_inertia_scale != 1.0),
-                             ("viscous_friction", vf is not None), ("dry_friction", df is not None)):
+            for key, bad in (
+                ("mass_scale", plant.mass_scale != 1.0),
+                ("motor_inertia_scale", plant.motor_inertia_scale != 1.0),
+                ("viscous_friction", vf is not None),
+                ("dry_friction", df is not None),
+            ):
                 if bad:
-                    raise ConfigError(f"plant.{key}", getattr(plant, key), "left out with "
-                                      "plant.mjcf (a user scene carries its own masses and "
-                                      "friction: set them in the file)")
+                    raise ConfigError(
+                        f"plant.{key}",
+                        getattr(plant, key),
+                        "left out with "
+                        "plant.mjcf (a user scene carries its own masses and "
+                        "friction: set them in the file)",
+                    )
         robot = paper_robot(arm, mjcf_path, mass_scale=plant.mass_scale)
         if mjcf_path is not None:  # a user scene: check it holds the arm, and only it, now
             from mjnmpc.plant import Plant
@@ -212,13 +267,23 @@ def _parse_robot(raw, plant, base_dir: Path | None) -> RobotDescription:
             Plant(robot)
         return robot
     if plant.mjcf is not None:
-        raise ConfigError("plant.mjcf", plant.mjcf, "not set with an MJCF robot (its scene is "
-                          "robot.mjcf)")
+        raise ConfigError(
+            "plant.mjcf", plant.mjcf, "not set with an MJCF robot (its scene is robot.mjcf)"
+        )
     if plant.motor_inertia_scale != 1.0:
-        raise ConfigError("plant.motor_inertia_scale", plant.motor_inertia_scale,
-                          "1 with an MJCF robot (its armature is in the file)")
-    return mjcf_robot(path, table.site, max_joint_speed=table.max_joint_speed,
-                      viscous_friction=vf, dry_friction=df, mass_scale=plant.mass_scale)
+        raise ConfigError(
+            "plant.motor_inertia_scale",
+            plant.motor_inertia_scale,
+            "1 with an MJCF robot (its armature is in the file)",
+        )
+    return mjcf_robot(
+        path,
+        table.site,
+        max_joint_speed=table.max_joint_speed,
+        viscous_friction=vf,
+        dry_friction=df,
+        mass_scale=plant.mass_scale,
+    )
 
 
 def _parse_path(pt, robot: RobotDescription, base_dir: Path | None) -> Reference:
@@ -235,17 +300,23 @@ def _parse_path(pt, robot: RobotDescription, base_dir: Path | None) -> Reference
         else:
             points = np.asarray(pt.waypoints, dtype=float)
             names = [f"path.waypoints[{i}]" for i in range(len(points))]
-        reference = PathReference(points, closed=pt.closed, speed=None if seg else speed,
-                                  segment_times=seg)
+        reference = PathReference(
+            points, closed=pt.closed, speed=None if seg else speed, segment_times=seg
+        )
     elif kind == "circle":
         c = pt.circle
-        reference = CircleReference(tuple(c.centre), c.radius, plane=c.plane,
-                                    normal=None if c.normal is None else tuple(c.normal),
-                                    speed=speed)
+        reference = CircleReference(
+            tuple(c.centre),
+            c.radius,
+            plane=c.plane,
+            normal=None if c.normal is None else tuple(c.normal),
+            speed=speed,
+        )
         points, names = reference.waypoints[:1], ["path.circle (its start)"]
     elif kind == "spline":
-        reference = SplineReference(np.asarray(pt.spline, dtype=float), closed=pt.closed,
-                                    speed=speed)
+        reference = SplineReference(
+            np.asarray(pt.spline, dtype=float), closed=pt.closed, speed=speed
+        )
         points, names = reference.points, [f"path.spline[{i}]" for i in range(len(pt.spline))]
     else:
         reference = read_trajectory_csv(_resolve(pt.csv, base_dir))
@@ -259,14 +330,18 @@ def _parse_path(pt, robot: RobotDescription, base_dir: Path | None) -> Reference
     # speed of their own, bounded the same (a 1 mm segment in 1 us asks for 1000 m/s)
     if kind not in ("circle", "spline") and reference.max_speed > MAX_SPEED * (1 + 1e-9):
         field_ = "path.csv" if kind == "csv" else "path.segment_times" if seg else "path.speed"
-        raise ConfigError(field_, pt.csv if kind == "csv" else list(seg) if seg else speed,
-                          f"times giving a tool speed of at most {MAX_SPEED:g} m/s (they ask for "
-                          f"{reference.max_speed:.3g} m/s)")
+        raise ConfigError(
+            field_,
+            pt.csv if kind == "csv" else list(seg) if seg else speed,
+            f"times giving a tool speed of at most {MAX_SPEED:g} m/s (they ask for "
+            f"{reference.max_speed:.3g} m/s)",
+        )
     return reference
 
 
-def _parse_obstacles(entries, robot: RobotDescription, base_dir: Path | None,
-                     duration: float = 0.0):
+def _parse_obstacles(
+    entries, robot: RobotDescription, base_dir: Path | None, duration: float = 0.0
+):
     """Spheres and shapes, each clear of the base and not wholly under the floor; a moving
     sphere stays clear of the base over the whole run (``duration`` [s])."""
     from mjnmpc.schema import Shape
@@ -280,18 +355,22 @@ def _parse_obstacles(entries, robot: RobotDescription, base_dir: Path | None,
 
             shape = parse_shape(ob.model_dump(exclude_unset=True), where, base_dir)
             if floor is not None and float(np.max(shape.vertices[:, 2])) <= floor:
-                raise ConfigError(f"{where}.pos", list(shape.pos),
-                                  f"a shape reaching above the floor z = {floor:g} m (it is "
-                                  "wholly below it)")
+                raise ConfigError(
+                    f"{where}.pos",
+                    list(shape.pos),
+                    f"a shape reaching above the floor z = {floor:g} m (it is wholly below it)",
+                )
             for sph in shape.planner_spheres():
                 robot.check_clear_of_base(sph.centre, sph.radius, where)
             shapes.append(shape)
             continue
         sphere = SphereObstacle(tuple(ob.centre), ob.radius, tuple(ob.velocity), name=where)
         if floor is not None and sphere.centre[2] + sphere.radius <= floor:
-            raise ConfigError(f"{where}.centre", list(sphere.centre),
-                              f"a sphere reaching above the floor z = {floor:g} m (it is wholly "
-                              "below it)")
+            raise ConfigError(
+                f"{where}.centre",
+                list(sphere.centre),
+                f"a sphere reaching above the floor z = {floor:g} m (it is wholly below it)",
+            )
         robot.check_clear_of_base(sphere.centre, sphere.radius, f"{where}.centre")
         if sphere.moving and duration > 0:
             _check_motion_clear_of_base(robot, sphere, duration, where)
@@ -299,8 +378,9 @@ def _parse_obstacles(entries, robot: RobotDescription, base_dir: Path | None,
     return obstacles, shapes
 
 
-def _check_motion_clear_of_base(robot: RobotDescription, sphere: SphereObstacle,
-                                duration: float, where: str) -> None:
+def _check_motion_clear_of_base(
+    robot: RobotDescription, sphere: SphereObstacle, duration: float, where: str
+) -> None:
     """A moving sphere must not drive through the base column during the run: its centre,
     sampled at most a quarter radius apart (a sphere cannot cross the column between two such
     samples unseen), stays clear of it."""
@@ -310,9 +390,12 @@ def _check_motion_clear_of_base(robot: RobotDescription, sphere: SphereObstacle,
         try:
             robot.check_clear_of_base(sphere.centre_at(t), sphere.radius, where)
         except ConfigError:
-            raise ConfigError(f"{where}.velocity", list(sphere.velocity),
-                              f"a motion clear of the base (the sphere reaches it at t = {t:.3g} s "
-                              f"of duration {duration:g} s)") from None
+            raise ConfigError(
+                f"{where}.velocity",
+                list(sphere.velocity),
+                f"a motion clear of the base (the sphere reaches it at t = {t:.3g} s "
+                f"of duration {duration:g} s)",
+            ) from None
 
 
 def _initial_joints(q0, robot: RobotDescription, reference: Reference, planner_spheres):
@@ -323,21 +406,27 @@ def _initial_joints(q0, robot: RobotDescription, reference: Reference, planner_s
         from mjnmpc.ik import choose_start
         from mjnmpc.model import robot_model
 
-        best = choose_start(robot, robot_model(robot.planner_view()), reference.waypoints[0],
-                            planner_spheres)
+        best = choose_start(
+            robot, robot_model(robot.planner_view()), reference.waypoints[0], planner_spheres
+        )
         q0, start_clearance = best.q.tolist(), best.clearance
     q0 = np.asarray(q0, dtype=float)
     if q0.shape != (nq,):
         raise ConfigError("initial_joints", q0.tolist(), f"a list of exactly {nq} numbers [rad]")
     caps = robot.capsule_points(q0)
-    if robot.floor_z is not None and np.any(caps[..., 2] <= robot.floor_z + robot.capsule_radii[:, None]):
+    if robot.floor_z is not None and np.any(
+        caps[..., 2] <= robot.floor_z + robot.capsule_radii[:, None]
+    ):
         raise ConfigError("initial_joints", q0.tolist(), "a posture with the arm above the floor")
     for ob in planner_spheres:
         if robot.clearance(q0, ob.centre, ob.radius) <= 0:
             what = ob.name.split(".cover")[0]
             extra = " (the planner's sphere cover of it)" if ".cover" in ob.name else ""
-            raise ConfigError("initial_joints", q0.tolist(),
-                              f"a posture that does not already penetrate {what}{extra}")
+            raise ConfigError(
+                "initial_joints",
+                q0.tolist(),
+                f"a posture that does not already penetrate {what}{extra}",
+            )
     return q0, start_clearance
 
 
@@ -350,8 +439,9 @@ def _parse_controller(model, timestep: float):
     period = model.period
     n_hold = period / timestep
     if abs(n_hold - round(n_hold)) > 1e-9 * n_hold or round(n_hold) < 1:
-        raise ConfigError("controller.period", period,
-                          f"a whole multiple of plant.timestep = {timestep} s")
+        raise ConfigError(
+            "controller.period", period, f"a whole multiple of plant.timestep = {timestep} s"
+        )
     if kind not in ("fixed", "fuzzy"):
         controller_class(kind)
         return ctrl, None
@@ -375,14 +465,21 @@ def controller_class(kind: str):
         try:
             cls = getattr(_import_from_cwd_too(mod), name)
         except (ImportError, AttributeError, ValueError) as exc:
-            raise ConfigError("controller.kind", kind, f"an importable module:Class ({exc})") from None
+            raise ConfigError(
+                "controller.kind", kind, f"an importable module:Class ({exc})"
+            ) from None
         except Exception as exc:  # the user's module itself fails to import
-            raise ConfigError("controller.kind", kind, "a module that imports without error "
-                              f"({type(exc).__name__}: {exc})") from None
+            raise ConfigError(
+                "controller.kind",
+                kind,
+                f"a module that imports without error ({type(exc).__name__}: {exc})",
+            ) from None
         return cls
     eps = {ep.name: ep for ep in entry_points(group="mjnmpc.controllers")}
     if kind not in eps:
-        raise ConfigError("controller.kind", kind, f"one of {sorted(eps)} or 'package.module:Class'")
+        raise ConfigError(
+            "controller.kind", kind, f"one of {sorted(eps)} or 'package.module:Class'"
+        )
     return eps[kind].load()
 
 
@@ -407,7 +504,9 @@ class ToolCapacity(NamedTuple):
     levers: np.ndarray
 
 
-def tool_capacity(robot: RobotDescription, q, max_joint_speed_deg: float | None = None) -> ToolCapacity:
+def tool_capacity(
+    robot: RobotDescription, q, max_joint_speed_deg: float | None = None
+) -> ToolCapacity:
     """`ToolCapacity` of the planner's arm (MuJoCo's model of it, friction included) at ``q``;
     ``max_joint_speed_deg`` caps the hinges' speeds (Eq. 14), the robot's own bounds (its
     ``max_joint_speed``) apply as well when it is given."""
@@ -423,8 +522,9 @@ def tool_capacity(robot: RobotDescription, q, max_joint_speed_deg: float | None 
     data.qpos[model.jnt_qposadr[jids]] = np.asarray(q, dtype=float)
     mujoco.mj_forward(model, data)
     jac = np.zeros((3, model.nv))
-    mujoco.mj_jacSite(model, data, jac, None,
-                      mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, view.site))
+    mujoco.mj_jacSite(
+        model, data, jac, None, mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, view.site)
+    )
     levers = np.linalg.norm(jac[:, dofs], axis=0)
     mass = np.zeros((model.nv, model.nv))
     mujoco.mj_fullM(model, data, mass)  # MuJoCo 4: (model, data, dst)
@@ -446,17 +546,26 @@ def tool_capacity(robot: RobotDescription, q, max_joint_speed_deg: float | None 
             speeds = np.minimum(speeds, np.asarray(view.max_joint_speed, dtype=float))
     acc = torque * inv_diag
     moving = levers > 0
-    return ToolCapacity(float(np.sum(speeds[moving] * levers[moving])), float(acc @ levers),
-                        speeds, acc, levers)
+    return ToolCapacity(
+        float(np.sum(speeds[moving] * levers[moving])), float(acc @ levers), speeds, acc, levers
+    )
 
 
 def _fmt(p) -> str:
     """A point to the millimetre: [1.25, 0, -0.3]."""
-    return "[" + ", ".join(f"{round(float(x), 3) + 0.0:g}" for x in np.asarray(p, dtype=float)) + "]"
+    return (
+        "[" + ", ".join(f"{round(float(x), 3) + 0.0:g}" for x in np.asarray(p, dtype=float)) + "]"
+    )
 
 
-def path_warnings(robot: RobotDescription, reference: Reference, q0, duration: float, *,
-                  max_joint_speed_deg: float | None = None) -> list[str]:
+def path_warnings(
+    robot: RobotDescription,
+    reference: Reference,
+    q0,
+    duration: float,
+    *,
+    max_joint_speed_deg: float | None = None,
+) -> list[str]:
     """One line for each way the path is probably not what was meant (empty if none):
 
     * a curve's sampled point (2000 per traversal) beyond the arm's reach or at/below the
@@ -474,29 +583,38 @@ def path_warnings(robot: RobotDescription, reference: Reference, q0, duration: f
         where = "the shoulder" if robot.arm is not None else "the first joint"
         if np.any(dist >= robot.reach):
             k = int(np.argmax(dist))
-            notes.append(f"path: leaves the reachable workspace: {_fmt(pts[k])} m is "
-                         f"{dist[k]:.3g} m from {where}, beyond the arm's reach "
-                         f"{robot.reach:.4g} m")
+            notes.append(
+                f"path: leaves the reachable workspace: {_fmt(pts[k])} m is "
+                f"{dist[k]:.3g} m from {where}, beyond the arm's reach "
+                f"{robot.reach:.4g} m"
+            )
         if robot.floor_z is not None and np.any(pts[:, 2] <= robot.floor_z):
             k = int(np.argmin(pts[:, 2]))
-            notes.append(f"path: goes below the floor z = {robot.floor_z:g} m (to "
-                         f"{_fmt(pts[k])} m)")
+            notes.append(
+                f"path: goes below the floor z = {robot.floor_z:g} m (to {_fmt(pts[k])} m)"
+            )
     cap = tool_capacity(robot, q0, max_joint_speed_deg)
     if reference.max_speed > cap.speed:
-        notes.append(f"path: asks for a tool speed of {reference.max_speed:.3g} m/s, more than "
-                     f"the motors give at the start posture (about {cap.speed:.3g} m/s: each "
-                     f"joint's no-load speed times its lever arm |J_i(q0)|)")
+        notes.append(
+            f"path: asks for a tool speed of {reference.max_speed:.3g} m/s, more than "
+            f"the motors give at the start posture (about {cap.speed:.3g} m/s: each "
+            f"joint's no-load speed times its lever arm |J_i(q0)|)"
+        )
     acc = reference.max_acceleration
     if acc is not None and acc > cap.acceleration:
-        notes.append(f"path: asks for a tool acceleration of {acc:.3g} m/s^2 (curvature x "
-                     f"speed^2), more than the motors give at the start posture (about "
-                     f"{cap.acceleration:.3g} m/s^2: each motor's full-voltage acceleration "
-                     f"from rest times its lever arm |J_i(q0)|)")
+        notes.append(
+            f"path: asks for a tool acceleration of {acc:.3g} m/s^2 (curvature x "
+            f"speed^2), more than the motors give at the start posture (about "
+            f"{cap.acceleration:.3g} m/s^2: each motor's full-voltage acceleration "
+            f"from rest times its lever arm |J_i(q0)|)"
+        )
     period = reference.period
     if reference.closed and duration > period * (1 + 1e-9):
-        notes.append(f"duration: {duration:g} s is longer than one traversal of the closed "
-                     f"path ({period:.4g} s): the path repeats ({duration / period:.3g} "
-                     f"traversals)")
+        notes.append(
+            f"duration: {duration:g} s is longer than one traversal of the closed "
+            f"path ({period:.4g} s): the path repeats ({duration / period:.3g} "
+            f"traversals)"
+        )
     return notes
 
 
@@ -523,8 +641,11 @@ def apply_overrides(data: dict, overrides: list[str]) -> dict:
             if isinstance(node, list):  # an array: the part is an index into it
                 where = ".".join(parts[:depth]) or "the scenario"
                 if not (p.isascii() and p.isdigit()) or int(p) >= len(node):
-                    allowed = (f"an index in [0, {len(node) - 1}] of {where}" if node
-                               else f"no index: {where} is an empty array (set the whole array)")
+                    allowed = (
+                        f"an index in [0, {len(node) - 1}] of {where}"
+                        if node
+                        else f"no index: {where} is an empty array (set the whole array)"
+                    )
                     raise ConfigError("--set", item, allowed)
                 if last:
                     node[int(p)] = _parse_value(text.strip())
@@ -532,8 +653,9 @@ def apply_overrides(data: dict, overrides: list[str]) -> dict:
                     node = node[int(p)]
                 continue
             if not isinstance(node, dict):
-                raise ConfigError("--set", item, f"a key below a table "
-                                  f"({'.'.join(parts[:depth])} is a value)")
+                raise ConfigError(
+                    "--set", item, f"a key below a table ({'.'.join(parts[:depth])} is a value)"
+                )
             if last:
                 node[p] = _parse_value(text.strip())
             else:

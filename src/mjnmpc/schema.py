@@ -36,8 +36,16 @@ import re
 import types
 from typing import Annotated, Any, Literal, Union, get_args, get_origin
 
-from pydantic import (BaseModel, BeforeValidator, ConfigDict, Discriminator, Field, Tag,
-                      ValidationError, model_validator)
+from pydantic import (
+    BaseModel,
+    BeforeValidator,
+    ConfigDict,
+    Discriminator,
+    Field,
+    Tag,
+    ValidationError,
+    model_validator,
+)
 from pydantic.json_schema import GenerateJsonSchema
 from pydantic.types import AllowInfNan, Strict
 from pydantic_core import PydanticCustomError
@@ -51,8 +59,16 @@ from mjnmpc.params import PLANT_TIMESTEP
 from mjnmpc.robot import DEFAULT_SITE, bundled_robots
 from mjnmpc.shapes import MAX_EXTENT as SHAPE_EXTENT
 
-__all__ = ["ScenarioFile", "SweepFile", "validate_scenario", "validate_sweep",
-           "scenario_json_schema", "sweep_json_schema", "PATH_KINDS", "ROBOT_NAMES"]
+__all__ = [
+    "ScenarioFile",
+    "SweepFile",
+    "validate_scenario",
+    "validate_sweep",
+    "scenario_json_schema",
+    "sweep_json_schema",
+    "PATH_KINDS",
+    "ROBOT_NAMES",
+]
 
 
 # -- upper bounds of the size-like fields, each with its reason ---------------------------------
@@ -122,8 +138,10 @@ Text = Annotated[Str, Field(max_length=MAX_TEXT, pattern=r"^[^\x00]*$")]
 FileName = Annotated[Str, Field(min_length=1, max_length=MAX_PATH_TEXT, pattern=r"^[^\x00]+$")]
 # A name: printable, no path separator, not starting with a dot (it names runs/NAME-KIND, which
 # must stay inside runs/: '../../x' or '/abs' would escape it)
-Name = Annotated[Str, Field(min_length=1, max_length=MAX_NAME,
-                            pattern=r"^[^\x00-\x1f\x7f/\\.][^\x00-\x1f\x7f/\\]*$")]
+Name = Annotated[
+    Str,
+    Field(min_length=1, max_length=MAX_NAME, pattern=r"^[^\x00-\x1f\x7f/\\.][^\x00-\x1f\x7f/\\]*$"),
+]
 _NAME = f"a string of 1 to {MAX_NAME} printable characters, no '/' or '\\', not starting with '.'"
 
 
@@ -161,8 +179,9 @@ class Table(BaseModel):
             valid = cls.model_fields
             for key in data:
                 if key not in valid:
-                    raise PydanticCustomError("unknown_key", "unknown key {key}",
-                                              {"key": key, "valid": sorted(valid)})
+                    raise PydanticCustomError(
+                        "unknown_key", "unknown key {key}", {"key": key, "valid": sorted(valid)}
+                    )
         return data
 
 
@@ -182,12 +201,13 @@ class RobotTable(Table):
     """``[robot]``: a bundled robot by name, or an MJCF arm."""
 
     name: RobotName | None = F(None, f"one of {_ROBOTS}")
-    mjcf: FileName | None = F(
-        None, "a path to an MJCF file (relative to the scenario file)")
+    mjcf: FileName | None = F(None, "a path to an MJCF file (relative to the scenario file)")
     site: Annotated[Str, Field(min_length=1, max_length=MAX_NAME, pattern=r"^[^\x00]+$")] = F(
-        DEFAULT_SITE, "a site name of the MJCF (the tool)")
+        DEFAULT_SITE, "a site name of the MJCF (the tool)"
+    )
     max_joint_speed: _list(Positive, max_length=MAX_JOINTS) | None = F(
-        None, "a list of numbers > 0, one per joint: Eq. (14)'s bounds [rad/s or m/s]")
+        None, "a list of numbers > 0, one per joint: Eq. (14)'s bounds [rad/s or m/s]"
+    )
 
     @model_validator(mode="after")
     def _one_source(self):
@@ -201,31 +221,43 @@ def _robot_tag(v):
 
 
 RobotField = Annotated[
-    Union[Annotated[RobotName, Tag("name")], Annotated[RobotTable, Tag("table")]],
-    Discriminator(_robot_tag, custom_error_type="config", custom_error_message="robot",
-                  custom_error_context={"expected": f"a bundled robot ({_ROBOTS}) or a table "
-                                                    "{mjcf, site, max_joint_speed}"})]
+    Annotated[RobotName, Tag("name")] | Annotated[RobotTable, Tag("table")],
+    Discriminator(
+        _robot_tag,
+        custom_error_type="config",
+        custom_error_message="robot",
+        custom_error_context={
+            "expected": f"a bundled robot ({_ROBOTS}) or a table {{mjcf, site, max_joint_speed}}"
+        },
+    ),
+]
 
 
 class PlantTable(Table):
     """``[plant]``: the simulated plant's options."""
 
     timestep: Annotated[Number, Field(ge=MIN_TIMESTEP, le=MAX_TIMESTEP)] = F(
-        PLANT_TIMESTEP, f"a number in [{MIN_TIMESTEP:g}, {MAX_TIMESTEP:g}] [s]")
-    viscous_friction: _list(Annotated[NonNegative, Field(le=MAX_FRICTION)],
-                            max_length=MAX_JOINTS) | None = F(
-        None, f"a list of numbers in [0, {MAX_FRICTION:g}], one per joint: D_v [N m s/rad]")
-    dry_friction: _list(Annotated[NonNegative, Field(le=MAX_FRICTION)],
-                        max_length=MAX_JOINTS) | None = F(
-        None, f"a list of numbers in [0, {MAX_FRICTION:g}], one per joint: D_d [N m]")
+        PLANT_TIMESTEP, f"a number in [{MIN_TIMESTEP:g}, {MAX_TIMESTEP:g}] [s]"
+    )
+    viscous_friction: (
+        _list(Annotated[NonNegative, Field(le=MAX_FRICTION)], max_length=MAX_JOINTS) | None
+    ) = F(None, f"a list of numbers in [0, {MAX_FRICTION:g}], one per joint: D_v [N m s/rad]")
+    dry_friction: (
+        _list(Annotated[NonNegative, Field(le=MAX_FRICTION)], max_length=MAX_JOINTS) | None
+    ) = F(None, f"a list of numbers in [0, {MAX_FRICTION:g}], one per joint: D_d [N m]")
     mass_scale: Annotated[Number, Field(ge=MIN_MASS_SCALE, le=MAX_MASS_SCALE)] = F(
-        1.0, f"a number in [{MIN_MASS_SCALE:g}, {MAX_MASS_SCALE:g}] (link masses and inertias "
-             "times this)")
+        1.0,
+        f"a number in [{MIN_MASS_SCALE:g}, {MAX_MASS_SCALE:g}] (link masses and inertias "
+        "times this)",
+    )
     motor_inertia_scale: Annotated[Number, Field(ge=1e-3, le=100.0)] = F(
-        1.0, "a number in [0.001, 100] (the paper arm's rotor inertia J_m times this, in the "
-             "plant and the planner: the motors' time constant, 3.3 s at 1)")
+        1.0,
+        "a number in [0.001, 100] (the paper arm's rotor inertia J_m times this, in the "
+        "plant and the planner: the motors' time constant, 3.3 s at 1)",
+    )
     mjcf: FileName | None = F(
-        None, "a path to a user scene holding the paper arm (relative to the scenario file)")
+        None, "a path to a user scene holding the paper arm (relative to the scenario file)"
+    )
 
 
 # -- scenario: path -------------------------------------------------------------------------------
@@ -234,7 +266,8 @@ class Rectangle(Table):
 
     centre: Vec3 = F(..., "[x, y, z] [m]")
     size: _vec(2, Annotated[Positive, Field(le=MAX_COORD)]) = F(
-        ..., f"[width, height], two numbers in (0, {MAX_COORD:g}] [m]")
+        ..., f"[width, height], two numbers in (0, {MAX_COORD:g}] [m]"
+    )
     plane: Plane = F("yz", "one of 'yz', 'xz', 'xy'")
 
 
@@ -257,31 +290,42 @@ class PathTable(Table):
     """``[path]``: exactly one of waypoints, rectangle, circle, spline, csv."""
 
     waypoints: _list(Point, min_length=2, max_length=MAX_POINTS) | None = F(
-        None, f"a list of 2 to {MAX_POINTS} points [x, y, z] [m]: a polyline")
+        None, f"a list of 2 to {MAX_POINTS} points [x, y, z] [m]: a polyline"
+    )
     rectangle: Rectangle | None = F(None, "a table {centre, size, plane}")
     circle: Circle | None = F(None, "a table {centre, radius, plane | normal}")
     spline: _list(Point, min_length=2, max_length=MAX_POINTS) | None = F(
-        None, f"a list of 2 to {MAX_POINTS} points [x, y, z] [m]: a smooth curve through them")
+        None, f"a list of 2 to {MAX_POINTS} points [x, y, z] [m]: a smooth curve through them"
+    )
     csv: FileName | None = F(
-        None, "a CSV file of t, x, y, z rows [s, m] (relative to the scenario file)")
+        None, "a CSV file of t, x, y, z rows [s, m] (relative to the scenario file)"
+    )
     closed: Bool = F(False, "true or false (the end joins the start)")
     speed: Annotated[Positive, Field(le=MAX_SPEED)] | None = F(
-        None, f"a number in (0, {MAX_SPEED:g}] [m/s]")
-    segment_times: _list(Annotated[Positive, Field(le=MAX_DURATION)], min_length=1,
-                         max_length=MAX_POINTS) | None = F(
-        None, f"a list of numbers in (0, {MAX_DURATION:g}], one per segment [s]")
+        None, f"a number in (0, {MAX_SPEED:g}] [m/s]"
+    )
+    segment_times: (
+        _list(Annotated[Positive, Field(le=MAX_DURATION)], min_length=1, max_length=MAX_POINTS)
+        | None
+    ) = F(None, f"a list of numbers in (0, {MAX_DURATION:g}], one per segment [s]")
 
     @model_validator(mode="after")
     def _one_kind(self):
         given = [k for k in PATH_KINDS if getattr(self, k) is not None]
         if len(given) != 1:
-            raise _fail(None, sorted(self.model_fields_set),
-                        f"exactly one of {', '.join(repr(k) for k in PATH_KINDS)}")
+            raise _fail(
+                None,
+                sorted(self.model_fields_set),
+                f"exactly one of {', '.join(repr(k) for k in PATH_KINDS)}",
+            )
         kind, set_ = given[0], self.model_fields_set
         if "segment_times" in set_:
             if kind not in ("waypoints", "rectangle"):
-                raise _fail("segment_times", self.segment_times,
-                            "no segment_times with a curve (its speed is path.speed)")
+                raise _fail(
+                    "segment_times",
+                    self.segment_times,
+                    "no segment_times with a curve (its speed is path.speed)",
+                )
             if "speed" in set_:
                 raise _fail("speed", self.speed, "no speed with segment_times (one or the other)")
         if kind == "csv" and "speed" in set_:
@@ -304,29 +348,34 @@ class Sphere(Table):
     centre: Vec3 = F(..., f"[x, y, z] [m], each in [-{MAX_COORD:g}, {MAX_COORD:g}]")
     radius: Annotated[Positive, Field(le=MAX_COORD)] = F(..., f"a number in (0, {MAX_COORD:g}] [m]")
     velocity: _vec(3, Annotated[Number, Field(ge=-MAX_SPEED, le=MAX_SPEED)]) = F(
-        [0.0, 0.0, 0.0], f"[vx, vy, vz] [m/s], each in [-{MAX_SPEED:g}, {MAX_SPEED:g}]")
+        [0.0, 0.0, 0.0], f"[vx, vy, vz] [m/s], each in [-{MAX_SPEED:g}, {MAX_SPEED:g}]"
+    )
 
 
 class Shape(Table):
     """``[[obstacles]]`` box or mesh (static)."""
 
     box: _vec(3, Annotated[Positive, Field(le=SHAPE_EXTENT / 2)]) | None = F(
-        None, f"half sizes [hx, hy, hz], numbers in (0, {SHAPE_EXTENT / 2:g}] [m] (a shape spans "
-              f"at most {SHAPE_EXTENT:g} m)")
-    mesh: FileName | None = F(
-        None, "an STL, OBJ or PLY file (relative to the scenario file)")
+        None,
+        f"half sizes [hx, hy, hz], numbers in (0, {SHAPE_EXTENT / 2:g}] [m] (a shape spans "
+        f"at most {SHAPE_EXTENT:g} m)",
+    )
+    mesh: FileName | None = F(None, "an STL, OBJ or PLY file (relative to the scenario file)")
     pos: Vec3 = F([0.0, 0.0, 0.0], "[x, y, z] [m]")
     quat: _vec(4) = F([1.0, 0.0, 0.0, 0.0], "[w, x, y, z], non-zero")
-    scale: Annotated[Positive, Field(le=1e3)] | _vec(3, Annotated[Positive, Field(le=1e3)]) = F(
-        1.0, "a number in (0, 1000] or [sx, sy, sz] in (0, 1000]")
-    max_spheres: Integer(ge=1, le=64) = F(
-        8, "an integer in [1, 64]: the planner's sphere cover")
+    scale: Annotated[Positive, Field(le=1e3)] | _vec(
+        3, Annotated[Positive, Field(le=1e3)]
+    ) = F(1.0, "a number in (0, 1000] or [sx, sy, sz] in (0, 1000]")
+    max_spheres: Integer(ge=1, le=64) = F(8, "an integer in [1, 64]: the planner's sphere cover")
 
     @model_validator(mode="after")
     def _one_shape(self):
         if (self.box is None) == (self.mesh is None):
-            raise _fail(None, sorted(self.model_fields_set),
-                        "exactly one of 'mesh' or 'box' (or a sphere: centre, radius)")
+            raise _fail(
+                None,
+                sorted(self.model_fields_set),
+                "exactly one of 'mesh' or 'box' (or a sphere: centre, radius)",
+            )
         return self
 
 
@@ -337,23 +386,35 @@ def _obstacle_tag(v):
 
 
 Obstacle = Annotated[
-    Union[Annotated[Sphere, Tag("sphere")], Annotated[Shape, Tag("shape")]],
-    Discriminator(_obstacle_tag, custom_error_type="config", custom_error_message="obstacle",
-                  custom_error_context={"expected": "a table {centre, radius, velocity} or "
-                                                    "{box|mesh, pos, quat, scale, max_spheres}"})]
+    Annotated[Sphere, Tag("sphere")] | Annotated[Shape, Tag("shape")],
+    Discriminator(
+        _obstacle_tag,
+        custom_error_type="config",
+        custom_error_message="obstacle",
+        custom_error_context={
+            "expected": "a table {centre, radius, velocity} or "
+            "{box|mesh, pos, quat, scale, max_spheres}"
+        },
+    ),
+]
 
 
 # -- scenario: controller -------------------------------------------------------------------------
-Range = Annotated[_vec(2, Annotated[NonNegative, Field(le=MAX_RANGE)]),
-                  Field(description=f"[min, max], 0 <= min < max <= {MAX_RANGE:g} [m]")]
+Range = Annotated[
+    _vec(2, Annotated[NonNegative, Field(le=MAX_RANGE)]),
+    Field(description=f"[min, max], 0 <= min < max <= {MAX_RANGE:g} [m]"),
+]
 
 
 class NmpcSettings(Table):
     """The `mjnmpc.control.NmpcConfig` fields (a test keeps the two in step)."""
 
     period: Annotated[Positive, Field(le=MAX_PERIOD)] = F(
-        0.5, f"a number in (0, {MAX_PERIOD:g}] [s], a whole multiple of plant.timestep")
-    Np: Integer(ge=1, le=MAX_HORIZON) = F(5, f"an integer in [1, {MAX_HORIZON}] (prediction horizon)")
+        0.5, f"a number in (0, {MAX_PERIOD:g}] [s], a whole multiple of plant.timestep"
+    )
+    Np: Integer(ge=1, le=MAX_HORIZON) = F(
+        5, f"an integer in [1, {MAX_HORIZON}] (prediction horizon)"
+    )
     Nc: Integer(ge=1, le=MAX_HORIZON) = F(1, "an integer >= 1 and <= Np (control horizon)")
     Q: NonNegative = F(10.0, "a number >= 0 (tracking weight)")
     R: NonNegative = F(0.8, "a number >= 0 (obstacle weight)")
@@ -361,30 +422,40 @@ class NmpcSettings(Table):
     Do_range: Range = F([0.0, 1.2], f"[min, max], 0 <= min < max <= {MAX_RANGE:g} [m]")
     max_joint_speed_deg: Positive = F(400.0, "a number > 0 [deg/s] (Eq. 14)")
     predictor: Literal[PREDICTORS] = F(  # type: ignore[valid-type]
-        "rk4", f"one of {', '.join(repr(p) for p in PREDICTORS)}")
+        "rk4", f"one of {', '.join(repr(p) for p in PREDICTORS)}"
+    )
     substeps: Integer(ge=1, le=MAX_SUBSTEPS) = F(
-        1, f"an integer in [1, {MAX_SUBSTEPS}] (RK4 steps per period)")
+        1, f"an integer in [1, {MAX_SUBSTEPS}] (RK4 steps per period)"
+    )
     Dp_smoothing: Annotated[Positive, Field(le=MAX_SMOOTHING)] = F(
-        2e-3, f"a number in (0, {MAX_SMOOTHING:g}] [m]")
+        2e-3, f"a number in (0, {MAX_SMOOTHING:g}] [m]"
+    )
     Do_sharpness: Annotated[Positive, Field(ge=MIN_SHARPNESS, le=MAX_SHARPNESS)] = F(
-        100.0, f"a number in [{MIN_SHARPNESS:g}, {MAX_SHARPNESS:g}] [1/m]")
+        100.0, f"a number in [{MIN_SHARPNESS:g}, {MAX_SHARPNESS:g}] [1/m]"
+    )
     min_clearance: NonNegative | None = F(None, "a number >= 0 [m]")
     solver: Literal[SOLVERS] = F(  # type: ignore[valid-type]
-        "sqp", f"one of {', '.join(repr(s) for s in SOLVERS)}")
+        "sqp", f"one of {', '.join(repr(s) for s in SOLVERS)}"
+    )
     codegen: Bool = F(True, "true or false")
     max_iter: Integer(ge=1, le=MAX_ITERATIONS) = F(50, f"an integer in [1, {MAX_ITERATIONS}]")
     tol: Positive = F(1e-6, "a number > 0")
     time_budget: Annotated[Positive, Field(le=MAX_PERIOD)] | None = F(
-        None, f"a number in (0, {MAX_PERIOD:g}] [s] per solve")
+        None, f"a number in (0, {MAX_PERIOD:g}] [s] per solve"
+    )
     rti: Bool = F(False, "true or false")
     speed_weight: NonNegative = F(0.0, "a number >= 0 [s^2/rad^2]")
-    obstacle_slots: Integer(ge=1, le=64) = F(8, "an integer from 1 to 64 (obstacle slots of the compiled NLP)")
+    obstacle_slots: Integer(ge=1, le=64) = F(
+        8, "an integer from 1 to 64 (obstacle slots of the compiled NLP)"
+    )
 
 
 class FixedController(NmpcSettings):
     """``[controller]`` of the fixed-weight NMPC (the default)."""
 
-    kind: Literal["fixed"] = F("fixed", "'fixed', 'fuzzy', an entry point or 'package.module:Class'")
+    kind: Literal["fixed"] = F(
+        "fixed", "'fixed', 'fuzzy', an entry point or 'package.module:Class'"
+    )
 
 
 class FuzzyController(NmpcSettings):
@@ -393,13 +464,17 @@ class FuzzyController(NmpcSettings):
     kind: Literal["fuzzy"] = F(..., "'fuzzy'")
     boundary: Annotated[Number, Field(gt=0, lt=1.2)] = F(0.2, "a distance in (0, 1.2) m")
     defuzzification: Literal[DEFUZZIFIERS] = F(  # type: ignore[valid-type]
-        "lom", f"one of {', '.join(repr(d) for d in DEFUZZIFIERS)}")
+        "lom", f"one of {', '.join(repr(d) for d in DEFUZZIFIERS)}"
+    )
     implication: Literal[IMPLICATIONS] = F(  # type: ignore[valid-type]
-        "prod", f"one of {', '.join(repr(i) for i in IMPLICATIONS)}")
+        "prod", f"one of {', '.join(repr(i) for i in IMPLICATIONS)}"
+    )
     fuzzy_iterations: Integer(ge=1, le=MAX_FUZZY_ITERATIONS) = F(
-        4, f"an integer in [1, {MAX_FUZZY_ITERATIONS}]")
+        4, f"an integer in [1, {MAX_FUZZY_ITERATIONS}]"
+    )
     fuzzy_update: Literal[FUZZY_UPDATES] = F(  # type: ignore[valid-type]
-        "fixed-point", f"one of {', '.join(repr(u) for u in FUZZY_UPDATES)}")
+        "fixed-point", f"one of {', '.join(repr(u) for u in FUZZY_UPDATES)}"
+    )
 
 
 def _finite_tree(value, where: str):
@@ -420,10 +495,13 @@ class PluginController(BaseModel):
     model_config = ConfigDict(extra="allow")
 
     kind: Annotated[Str, Field(min_length=1, max_length=MAX_NAME, pattern=r"^[^\x00]+$")] = Field(
-        ..., description="an entry point of mjnmpc.controllers or 'package.module:Class'",
-        json_schema_extra={"not": {"enum": ["fixed", "fuzzy"]}})
+        ...,
+        description="an entry point of mjnmpc.controllers or 'package.module:Class'",
+        json_schema_extra={"not": {"enum": ["fixed", "fuzzy"]}},
+    )
     period: Annotated[Positive, Field(le=MAX_PERIOD)] = F(
-        0.5, f"a number in (0, {MAX_PERIOD:g}] [s], a whole multiple of plant.timestep")
+        0.5, f"a number in (0, {MAX_PERIOD:g}] [s], a whole multiple of plant.timestep"
+    )
 
     @model_validator(mode="after")
     def _finite(self):
@@ -442,11 +520,19 @@ def _controller_tag(v):
 
 
 ControllerField = Annotated[
-    Union[Annotated[FixedController, Tag("fixed")], Annotated[FuzzyController, Tag("fuzzy")],
-          Annotated[PluginController, Tag("plug-in")]],
-    Discriminator(_controller_tag, custom_error_type="config", custom_error_message="kind",
-                  custom_error_context={"field": "kind", "expected": "'fixed', 'fuzzy', an entry "
-                                                                     "point or 'package.module:Class'"})]
+    Annotated[FixedController, Tag("fixed")]
+    | Annotated[FuzzyController, Tag("fuzzy")]
+    | Annotated[PluginController, Tag("plug-in")],
+    Discriminator(
+        _controller_tag,
+        custom_error_type="config",
+        custom_error_message="kind",
+        custom_error_context={
+            "field": "kind",
+            "expected": "'fixed', 'fuzzy', an entry point or 'package.module:Class'",
+        },
+    ),
+]
 
 
 class ScenarioFile(Table):
@@ -457,18 +543,25 @@ class ScenarioFile(Table):
     name: Name | None = F(None, _NAME)
     description: Text = F("", f"a string of at most {MAX_TEXT} characters, no NUL")
     duration: Annotated[Positive, Field(le=MAX_DURATION)] = F(
-        ..., f"a number in (0, {MAX_DURATION:g}] [s]")
-    initial_joints: _list(Annotated[Number, Field(ge=-MAX_JOINT_VALUE, le=MAX_JOINT_VALUE)],
-                          max_length=MAX_JOINTS) | None = F(
-        None, f"a list of numbers in [-4 pi, 4 pi], one per joint [rad or m]")
+        ..., f"a number in (0, {MAX_DURATION:g}] [s]"
+    )
+    initial_joints: (
+        _list(
+            Annotated[Number, Field(ge=-MAX_JOINT_VALUE, le=MAX_JOINT_VALUE)], max_length=MAX_JOINTS
+        )
+        | None
+    ) = F(None, "a list of numbers in [-4 pi, 4 pi], one per joint [rad or m]")
     robot: RobotField = F("arm4dof", f"a bundled robot ({_ROBOTS}) or a table {{mjcf, site}}")
     path: PathTable = F(..., "a table with one of waypoints, rectangle, circle, spline, csv")
     obstacles: _list(Obstacle, max_length=MAX_OBSTACLES) = F(
-        [], f"an array of at most {MAX_OBSTACLES} tables [[obstacles]]")
-    controller: ControllerField = Field(default_factory=FixedController,
-                                        description="a table (kind, period, Np, ...)")
-    plant: PlantTable = Field(default_factory=PlantTable,
-                              description="a table (timestep, friction, mass_scale, mjcf)")
+        [], f"an array of at most {MAX_OBSTACLES} tables [[obstacles]]"
+    )
+    controller: ControllerField = Field(
+        default_factory=FixedController, description="a table (kind, period, Np, ...)"
+    )
+    plant: PlantTable = Field(
+        default_factory=PlantTable, description="a table (timestep, friction, mass_scale, mjcf)"
+    )
 
 
 # -- sweep spec -----------------------------------------------------------------------------------
@@ -502,7 +595,8 @@ class Normal(Table):
 
 class Choice(Table):
     choice: _list(Any, min_length=1, max_length=MAX_LIST) = F(
-        ..., f"a list of 1 to {MAX_LIST} values")
+        ..., f"a list of 1 to {MAX_LIST} values"
+    )
 
 
 def _dist_tag(v):
@@ -512,14 +606,23 @@ def _dist_tag(v):
 
 
 Distribution = Annotated[
-    Union[Annotated[Uniform, Tag("uniform")], Annotated[Normal, Tag("normal")],
-          Annotated[Choice, Tag("choice")]],
-    Discriminator(_dist_tag, custom_error_type="config", custom_error_message="distribution",
-                  custom_error_context={"expected": _DISTS})]
-Values = Annotated[list[Any], Field(min_length=1, max_length=MAX_LIST,
-                                    description=f"a list of 1 to {MAX_LIST} values")]
-Override = Annotated[Str, Field(pattern=r"^\s*[^=\s][^=]*=", max_length=MAX_TEXT,
-                                description="'section.key=value'")]
+    Annotated[Uniform, Tag("uniform")]
+    | Annotated[Normal, Tag("normal")]
+    | Annotated[Choice, Tag("choice")],
+    Discriminator(
+        _dist_tag,
+        custom_error_type="config",
+        custom_error_message="distribution",
+        custom_error_context={"expected": _DISTS},
+    ),
+]
+Values = Annotated[
+    list[Any],
+    Field(min_length=1, max_length=MAX_LIST, description=f"a list of 1 to {MAX_LIST} values"),
+]
+Override = Annotated[
+    Str, Field(pattern=r"^\s*[^=\s][^=]*=", max_length=MAX_TEXT, description="'section.key=value'")
+]
 Overrides = _list(Override, max_length=MAX_LIST)
 
 
@@ -527,7 +630,8 @@ class Setting(Table):
     """``[[settings]]``: a labelled set of overrides."""
 
     label: Annotated[Str, Field(min_length=1, max_length=MAX_NAME, pattern=r"^[^\x00-\x1f]+$")] = F(
-        ..., f"a string of 1 to {MAX_NAME} printable characters")
+        ..., f"a string of 1 to {MAX_NAME} printable characters"
+    )
     set: Overrides = F([], "a list of 'section.key=value' strings (TOML values)")
 
 
@@ -543,14 +647,19 @@ class SweepFile(Table):
     draws: Integer(ge=0, le=100_000) = F(0, "an integer in [0, 100000]")
     set: Overrides = F([], "a list of 'section.key=value' strings, for every run")
     random: Annotated[dict[str, Distribution], Field(max_length=MAX_LIST)] = F(
-        {}, f"a table of field = {_DISTS}")
+        {}, f"a table of field = {_DISTS}"
+    )
     grid: Annotated[dict[str, Values], Field(max_length=MAX_LIST)] = F(
-        {}, "a table of field = [values...]")
+        {}, "a table of field = [values...]"
+    )
     settings: _list(Setting, min_length=1, max_length=MAX_LIST) = Field(
         default_factory=lambda: [Setting(label="base")],
-        description="an array of tables {label, set} (default: one, 'base', with no overrides)")
-    keep_logs: Bool = F(False, "true or false: write each run's log.npz, metrics.json and "
-                               "plant.mjb.gz to OUT/runs/RUN/")
+        description="an array of tables {label, set} (default: one, 'base', with no overrides)",
+    )
+    keep_logs: Bool = F(
+        False,
+        "true or false: write each run's log.npz, metrics.json and plant.mjb.gz to OUT/runs/RUN/",
+    )
 
     @model_validator(mode="after")
     def _consistent(self):
@@ -561,17 +670,27 @@ class SweepFile(Table):
             if s.label in seen:
                 raise _fail(f"settings[{i}].label", s.label, "a label no other setting has")
             seen.add(s.label)
-        runs = max(self.draws, 1) * len(self.settings) * math.prod(len(v) for v in self.grid.values())
+        runs = (
+            max(self.draws, 1) * len(self.settings) * math.prod(len(v) for v in self.grid.values())
+        )
         if runs > MAX_RUNS:
             raise _fail(None, runs, f"at most {MAX_RUNS} runs (draws x grid points x settings)")
         return self
 
 
 # -- errors as one line ---------------------------------------------------------------------------
-_FALLBACK = {"model_type": "a table", "dict_type": "a table", "model_attributes_type": "a table",
-             "list_type": "a list", "tuple_type": "a list", "float_type": "a number",
-             "int_type": "an integer", "bool_type": "true or false", "string_type": "a string",
-             "finite_number": "a finite number"}
+_FALLBACK = {
+    "model_type": "a table",
+    "dict_type": "a table",
+    "model_attributes_type": "a table",
+    "list_type": "a list",
+    "tuple_type": "a list",
+    "float_type": "a number",
+    "int_type": "an integer",
+    "bool_type": "true or false",
+    "string_type": "a string",
+    "finite_number": "a finite number",
+}
 
 
 def _unwrap(ann):
@@ -619,7 +738,8 @@ def _walk(model, loc):
             if f.description:
                 best = (len(shown), f.description)
             field_disc = f.discriminator is not None or any(
-                isinstance(m, Discriminator) for m in f.metadata)
+                isinstance(m, Discriminator) for m in f.metadata
+            )
             ann = f.annotation
             continue
         if origin in (Union, types.UnionType):
@@ -694,12 +814,17 @@ def config_error(exc: ValidationError, model, data, root: str) -> ConfigError:
     expected = desc or _FALLBACK.get(kind) or err["msg"][0].lower() + err["msg"][1:]
     value = _lookup(data, parts)
     if kind == "finite_number":
-        expected = expected.replace("a number", "a finite number", 1) \
-            if "a number" in expected else "a finite number"
+        expected = (
+            expected.replace("a number", "a finite number", 1)
+            if "a number" in expected
+            else "a finite number"
+        )
     if kind == "missing":
         expected += " (required)"
     if kind == "literal_error" and isinstance(err["input"], str):
-        close = difflib.get_close_matches(err["input"], re.findall(r"'([^']*)'", ctx["expected"]), n=1)
+        close = difflib.get_close_matches(
+            err["input"], re.findall(r"'([^']*)'", ctx["expected"]), n=1
+        )
         if close:
             expected += f"; did you mean {close[0]!r}?"
     return ConfigError(_dotted(parts) or root, value, expected)

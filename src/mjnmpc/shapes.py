@@ -103,6 +103,7 @@ class ShapeObstacle:
             except Exception:
                 pass  # a damaged cache file: recompute
         cov = sphere_cover(self.vertices, self.faces, self.max_spheres)
+
         def write(tmp):
             with open(tmp, "wb") as fh:
                 np.savez(fh, centres=cov.centres, radii=cov.radii, slack=cov.slack)
@@ -115,8 +116,10 @@ class ShapeObstacle:
 
     def planner_spheres(self) -> list[SphereObstacle]:
         cov = self.cover()
-        return [SphereObstacle(tuple(c), float(r), name=f"{self.name}.cover[{k}]")
-                for k, (c, r) in enumerate(zip(cov.centres, cov.radii))]
+        return [
+            SphereObstacle(tuple(c), float(r), name=f"{self.name}.cover[{k}]")
+            for k, (c, r) in enumerate(zip(cov.centres, cov.radii))
+        ]
 
     def add_to_spec(self, spec, geom_name: str) -> None:
         """Add the shape to a `mujoco.MjSpec` as a static geom named ``geom_name``."""
@@ -124,23 +127,39 @@ class ShapeObstacle:
 
         rgba = [0.75, 0.2, 0.15, 1.0]
         if self.kind == "box":
-            spec.worldbody.add_geom(name=geom_name, type=mujoco.mjtGeom.mjGEOM_BOX,
-                                    size=list(self.half_sizes), pos=list(self.pos),
-                                    quat=list(self.quat), rgba=rgba, contype=0, conaffinity=1)
+            spec.worldbody.add_geom(
+                name=geom_name,
+                type=mujoco.mjtGeom.mjGEOM_BOX,
+                size=list(self.half_sizes),
+                pos=list(self.pos),
+                quat=list(self.quat),
+                rgba=rgba,
+                contype=0,
+                conaffinity=1,
+            )
         else:
             mesh = spec.add_mesh(name=f"{geom_name}_mesh")
             mesh.uservert = self.vertices.ravel().tolist()
             mesh.userface = self.faces.ravel().astype(int).tolist()
-            spec.worldbody.add_geom(name=geom_name, type=mujoco.mjtGeom.mjGEOM_MESH,
-                                    meshname=f"{geom_name}_mesh", rgba=rgba, contype=0,
-                                    conaffinity=1)
+            spec.worldbody.add_geom(
+                name=geom_name,
+                type=mujoco.mjtGeom.mjGEOM_MESH,
+                meshname=f"{geom_name}_mesh",
+                rgba=rgba,
+                contype=0,
+                conaffinity=1,
+            )
 
 
 def _rotation(quat) -> np.ndarray:
     w, x, y, z = quat
-    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-                     [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-                     [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+        ]
+    )
 
 
 def sphere_cover(vertices, faces, max_spheres: int) -> SphereCover:
@@ -154,8 +173,9 @@ def sphere_cover(vertices, faces, max_spheres: int) -> SphereCover:
     offsets = np.einsum("ij,ij->i", normals, hull.vertices[hull.faces[:, 0]])
     # small surface triangles: a sphere holding a triangle's three vertices holds the triangle
     if len(hull.faces) <= MAX_COVER_TRIANGLES:
-        v, f = remesh.subdivide_to_size(hull.vertices, hull.faces, max_edge=extent / 10,
-                                        max_iter=20)
+        v, f = remesh.subdivide_to_size(
+            hull.vertices, hull.faces, max_edge=extent / 10, max_iter=20
+        )
         groups = v[f]  # (T, 3, 3): each triangle is a group of its three vertices
     else:  # a fine hull is already small triangles: group them by the cell of a 16^3 grid
         groups = _vertex_groups(hull.vertices[hull.faces], hull.bounds, 16)
@@ -166,8 +186,12 @@ def sphere_cover(vertices, faces, max_spheres: int) -> SphereCover:
     grid = np.vstack([grid, hull.centroid, hull.vertices.mean(axis=0)])
     # in chunks of grid points: a hull of 82k faces would make this one 480 MB array
     step = max(1, (1 << 20) // max(len(normals), 1))
-    depth = np.concatenate([np.min(offsets[None, :] - grid[a:a + step] @ normals.T, axis=1)
-                            for a in range(0, len(grid), step)])
+    depth = np.concatenate(
+        [
+            np.min(offsets[None, :] - grid[a : a + step] @ normals.T, axis=1)
+            for a in range(0, len(grid), step)
+        ]
+    )
     inside = depth > 1e-9 * extent
     cand, depth = grid[inside], depth[inside]
     # reach[c, t]: the radius candidate c needs to hold group t (a sphere holding a group's
@@ -225,8 +249,10 @@ def _vertex_groups(tri: np.ndarray, bounds, cells: int) -> list[np.ndarray]:
     ids, tri = ids[order], tri[order]
     starts = np.flatnonzero(np.r_[True, ids[1:] != ids[:-1]])
     # each group's distinct vertices (a vertex is shared by about six triangles)
-    return [np.unique(tri[a:b].reshape(-1, 3), axis=0)
-            for a, b in zip(starts, np.r_[starts[1:], len(ids)])]
+    return [
+        np.unique(tri[a:b].reshape(-1, 3), axis=0)
+        for a, b in zip(starts, np.r_[starts[1:], len(ids)])
+    ]
 
 
 def _reach(groups, cand: np.ndarray) -> np.ndarray:
@@ -242,8 +268,8 @@ def _reach(groups, cand: np.ndarray) -> np.ndarray:
     out = np.empty((len(cand), n))
     step = max(1, (1 << 20) // max(len(flat), 1))
     for a in range(0, len(cand), step):
-        d = np.linalg.norm(flat[None, :, :] - cand[a:a + step, None, :], axis=2)
-        out[a:a + step] = np.maximum.reduceat(d, starts, axis=1)
+        d = np.linalg.norm(flat[None, :, :] - cand[a : a + step, None, :], axis=2)
+        out[a : a + step] = np.maximum.reduceat(d, starts, axis=1)
     return out
 
 
@@ -256,12 +282,18 @@ def _read_mesh(p: Path, where: str):
 
     size = p.stat().st_size
     if size > MAX_MESH_BYTES:
-        raise ConfigError(f"{where}.mesh", str(p), f"a mesh file of at most {MAX_MESH_BYTES >> 20} "
-                          f"MB (it has {size / 2**20:.0f} MB)")
+        raise ConfigError(
+            f"{where}.mesh",
+            str(p),
+            f"a mesh file of at most {MAX_MESH_BYTES >> 20} MB (it has {size / 2**20:.0f} MB)",
+        )
     data = p.read_bytes()
     kind = p.suffix.lower()[1:]
-    binary_stl = kind == "stl" and len(data) >= 84 and \
-        84 + 50 * int.from_bytes(data[80:84], "little") == len(data)
+    binary_stl = (
+        kind == "stl"
+        and len(data) >= 84
+        and 84 + 50 * int.from_bytes(data[80:84], "little") == len(data)
+    )
     if kind == "obj" or (kind == "stl" and not binary_stl):
         # text formats: a name or comment in another encoding must not matter (trimesh then
         # needs charset_normalizer, and says so instead of reading the numbers)
@@ -272,13 +304,17 @@ def _read_mesh(p: Path, where: str):
         first = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
         if isinstance(exc, ImportError):  # trimesh guessing an encoding: the file is no mesh
             first = "it is not one"
-        raise ConfigError(f"{where}.mesh", str(p), f"a valid {kind.upper()} mesh file "
-                          f"({first})") from None
+        raise ConfigError(
+            f"{where}.mesh", str(p), f"a valid {kind.upper()} mesh file ({first})"
+        ) from None
     if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
         raise ConfigError(f"{where}.mesh", str(p), "a mesh with at least one triangle")
     if len(mesh.faces) > MAX_MESH_FACES:
-        raise ConfigError(f"{where}.mesh", str(p), f"a mesh of at most {MAX_MESH_FACES} triangles "
-                          f"(it has {len(mesh.faces)})")
+        raise ConfigError(
+            f"{where}.mesh",
+            str(p),
+            f"a mesh of at most {MAX_MESH_FACES} triangles (it has {len(mesh.faces)})",
+        )
     if not np.all(np.isfinite(mesh.vertices)):
         raise ConfigError(f"{where}.mesh", str(p), "finite vertex coordinates (it has NaN or inf)")
     faces = np.asarray(mesh.faces)
@@ -288,8 +324,12 @@ def _read_mesh(p: Path, where: str):
 
 
 def _num(field_, value, *, lo=0.0):
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) \
-            or value <= lo:
+    if (
+        isinstance(value, bool)
+        or not isinstance(value, (int, float))
+        or not math.isfinite(value)
+        or value <= lo
+    ):
         raise ConfigError(field_, value, f"a finite number > {lo}")
     return float(value)
 
@@ -299,7 +339,9 @@ def parse_shape(entry: dict, where: str, base_dir: Path | None) -> ShapeObstacle
     import trimesh
 
     if ("mesh" in entry) == ("box" in entry):
-        raise ConfigError(where, sorted(entry), "exactly one of 'mesh' or 'box' (or a sphere: centre, radius)")
+        raise ConfigError(
+            where, sorted(entry), "exactly one of 'mesh' or 'box' (or a sphere: centre, radius)"
+        )
     pos = _point(f"{where}.pos", entry.get("pos", (0.0, 0.0, 0.0)))
     q = np.asarray(_point(f"{where}.quat", entry.get("quat", (1.0, 0.0, 0.0, 0.0)), 4))
     if np.linalg.norm(q) < 1e-9:
@@ -334,7 +376,9 @@ def parse_shape(entry: dict, where: str, base_dir: Path | None) -> ShapeObstacle
         if not p.is_absolute() and base_dir is not None:
             p = base_dir / p
         if p.suffix.lower() not in MESH_SUFFIXES:
-            raise ConfigError(f"{where}.mesh", path, f"a file ending in one of {list(MESH_SUFFIXES)}")
+            raise ConfigError(
+                f"{where}.mesh", path, f"a file ending in one of {list(MESH_SUFFIXES)}"
+            )
         if not p.is_file():
             raise ConfigError(f"{where}.mesh", str(p), "an existing STL, OBJ or PLY file")
         data, mesh = _read_mesh(p, where)
@@ -343,8 +387,11 @@ def parse_shape(entry: dict, where: str, base_dir: Path | None) -> ShapeObstacle
         areas = mesh.area_faces
         bad = int(np.sum(areas <= 1e-12 * max(float(areas.max()), 1e-30)))
         if bad:
-            raise ConfigError(f"{where}.mesh", str(p),
-                              f"a mesh without degenerate (zero-area) faces (found {bad})")
+            raise ConfigError(
+                f"{where}.mesh",
+                str(p),
+                f"a mesh without degenerate (zero-area) faces (found {bad})",
+            )
         watertight = bool(mesh.is_watertight)
         h.update(b"mesh" + data)
         kind = "mesh"
@@ -354,21 +401,42 @@ def parse_shape(entry: dict, where: str, base_dir: Path | None) -> ShapeObstacle
     extent = float(np.max(v.max(axis=0) - v.min(axis=0)))
     if extent > MAX_EXTENT:
         if kind == "box":
-            raise ConfigError(f"{where}.box", list(entry["box"]), f"a box spanning at most "
-                              f"{MAX_EXTENT:g} m with its scale (it spans {extent:.3g} m)")
-        raise ConfigError(f"{where}.scale", entry.get("scale", 1.0),
-                          f"a scale giving metres (the shape spans {extent:.3g} m; a mesh in "
-                          f"millimetres needs scale = 0.001)")
+            raise ConfigError(
+                f"{where}.box",
+                list(entry["box"]),
+                f"a box spanning at most {MAX_EXTENT:g} m with its scale (it spans {extent:.3g} m)",
+            )
+        raise ConfigError(
+            f"{where}.scale",
+            entry.get("scale", 1.0),
+            f"a scale giving metres (the shape spans {extent:.3g} m; a mesh in "
+            f"millimetres needs scale = 0.001)",
+        )
     if extent < 1e-3:
-        raise ConfigError(f"{where}.scale", entry.get("scale", 1.0),
-                          f"a scale giving metres (the shape spans only {extent:.3g} m)")
+        raise ConfigError(
+            f"{where}.scale",
+            entry.get("scale", 1.0),
+            f"a scale giving metres (the shape spans only {extent:.3g} m)",
+        )
     try:
         hull = trimesh.Trimesh(v, mesh.faces, process=True).convex_hull
         if hull.volume <= 1e-12:
             raise ValueError("flat")
     except Exception:
-        raise ConfigError(f"{where}.mesh", source, "a mesh that encloses a volume (it is flat)") from None
+        raise ConfigError(
+            f"{where}.mesh", source, "a mesh that encloses a volume (it is flat)"
+        ) from None
     world = v @ _rotation(q).T + np.asarray(pos)
-    return ShapeObstacle(name=where, kind=kind, vertices=world, faces=np.asarray(mesh.faces),
-                         half_sizes=half, pos=pos, quat=tuple(float(x) for x in q), source=source,
-                         watertight=watertight, max_spheres=ms, key=h.hexdigest()[:24])
+    return ShapeObstacle(
+        name=where,
+        kind=kind,
+        vertices=world,
+        faces=np.asarray(mesh.faces),
+        half_sizes=half,
+        pos=pos,
+        quat=tuple(float(x) for x in q),
+        source=source,
+        watertight=watertight,
+        max_spheres=ms,
+        key=h.hexdigest()[:24],
+    )

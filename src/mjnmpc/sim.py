@@ -19,8 +19,15 @@ from mjnmpc.params import FUZZY_BOUNDARY  # [m] Section V
 from mjnmpc.plant import Plant
 from mjnmpc.scenario import Scenario
 
-__all__ = ["RunResult", "RunInterrupted", "simulate", "make_controller", "write_outputs",
-           "FINE_PERIOD", "FUZZY_BOUNDARY"]
+__all__ = [
+    "RunResult",
+    "RunInterrupted",
+    "simulate",
+    "make_controller",
+    "write_outputs",
+    "FINE_PERIOD",
+    "FUZZY_BOUNDARY",
+]
 
 FINE_PERIOD = 0.01  # [s] resolution of the fine log (tracking error between samples)
 
@@ -65,11 +72,15 @@ def make_controller(kind: str, settings: dict, *, config=None) -> Controller:
 
         cls = controller_class(kind)
     try:
-        ctrl = cls(settings, config=config) if kind in ("fixed", "fuzzy") and config else cls(settings)
+        ctrl = (
+            cls(settings, config=config) if kind in ("fixed", "fuzzy") and config else cls(settings)
+        )
     except MjnmpcError:
         raise
     except Exception as exc:
-        raise ConfigError("controller.kind", kind, f"a class constructible from the settings ({exc})") from None
+        raise ConfigError(
+            "controller.kind", kind, f"a class constructible from the settings ({exc})"
+        ) from None
     for attr in ("reset", "compute"):
         if not callable(getattr(ctrl, attr, None)):
             raise ConfigError("controller.kind", kind, f"a controller with a {attr}() method")
@@ -86,8 +97,13 @@ class _Interrupt(Exception):
 HOLD_CHUNK = 20_000  # physics steps per call into MuJoCo: Ctrl-C is seen between calls
 
 
-def simulate(scenario: Scenario, controller: Controller | None = None, *,
-             progress=None, max_failure_rate: float = 0.5) -> RunResult:
+def simulate(
+    scenario: Scenario,
+    controller: Controller | None = None,
+    *,
+    progress=None,
+    max_failure_rate: float = 0.5,
+) -> RunResult:
     """Run ``scenario`` in closed loop. Ctrl-C or SIGTERM end the run early with the log of the
     samples completed so far (status ``interrupted``; before the first sample they raise
     `RunInterrupted`); a solver failure rate above ``max_failure_rate`` after 10 samples, or a
@@ -125,36 +141,55 @@ def simulate(scenario: Scenario, controller: Controller | None = None, *,
 def _simulate(scenario, controller, progress, max_failure_rate) -> RunResult:
     settings = {k: v for k, v in scenario.controller.items() if k != "kind"}
     if controller is None:
-        controller = make_controller(scenario.controller["kind"], settings,
-                                     config=getattr(scenario, "nmpc_config", None))
-    plant = Plant(scenario.robot, scenario.obstacles, timestep=scenario.timestep,
-                  shapes=scenario.shapes)
+        controller = make_controller(
+            scenario.controller["kind"], settings, config=getattr(scenario, "nmpc_config", None)
+        )
+    plant = Plant(
+        scenario.robot, scenario.obstacles, timestep=scenario.timestep, shapes=scenario.shapes
+    )
     plant.reset(scenario.initial_joints)
     model = robot_model(scenario.planner_robot)
-    task = Task(arm=scenario.planner_arm, reference=scenario.reference,
-                obstacles=scenario.planner_obstacles, settings=dict(scenario.controller),
-                model=model, robot=scenario.planner_robot)
+    task = Task(
+        arm=scenario.planner_arm,
+        reference=scenario.reference,
+        obstacles=scenario.planner_obstacles,
+        settings=dict(scenario.controller),
+        model=model,
+        robot=scenario.planner_robot,
+    )
     controller.reset(task)
     period = float(controller.period)
     n_hold = round(period / plant.timestep)
     if n_hold < 1 or abs(n_hold * plant.timestep - period) > 1e-9:
-        raise ConfigError("controller.period", period,
-                          f"a whole multiple of plant.timestep = {plant.timestep} s")
+        raise ConfigError(
+            "controller.period", period, f"a whole multiple of plant.timestep = {plant.timestep} s"
+        )
     n_fine = max(1, round(FINE_PERIOD / plant.timestep))
     n_samples = int(np.ceil(scenario.duration / period - 1e-9))
     nq = scenario.robot.nq
     lo, hi = scenario.robot.ctrl_min, scenario.robot.ctrl_max
 
     # preallocated log: row k is written when sample k's hold is complete
-    rec = {"t": np.arange(n_samples) * period, "q": np.empty((n_samples, nq)),
-           "qd": np.empty((n_samples, nq)), "voltages": np.empty((n_samples, nq)),
-           "ee": np.empty((n_samples, 3)), "clearance": np.empty(n_samples),
-           "solve_time": np.empty(n_samples), "iterations": np.empty(n_samples, dtype=int),
-           "success": np.empty(n_samples, dtype=bool), "fallback": np.empty(n_samples, dtype=bool),
-           "Q": [], "R": []}
+    rec = {
+        "t": np.arange(n_samples) * period,
+        "q": np.empty((n_samples, nq)),
+        "qd": np.empty((n_samples, nq)),
+        "voltages": np.empty((n_samples, nq)),
+        "ee": np.empty((n_samples, 3)),
+        "clearance": np.empty(n_samples),
+        "solve_time": np.empty(n_samples),
+        "iterations": np.empty(n_samples, dtype=int),
+        "success": np.empty(n_samples, dtype=bool),
+        "fallback": np.empty(n_samples, dtype=bool),
+        "Q": [],
+        "R": [],
+    }
     n_per = -(-n_hold // n_fine)  # fine rows per sample (every n_fine-th physics step)
-    fine = {"t_fine": np.empty(n_samples * n_per), "q_fine": np.empty((n_samples * n_per, nq)),
-            "clearance_fine": np.empty(n_samples * n_per)}
+    fine = {
+        "t_fine": np.empty(n_samples * n_per),
+        "q_fine": np.empty((n_samples * n_per, nq)),
+        "clearance_fine": np.empty(n_samples * n_per),
+    }
     fine_at = np.arange(0, n_hold, n_fine)
     collision_steps = 0
     min_clear = np.inf
@@ -243,11 +278,25 @@ def _simulate(scenario, controller, progress, max_failure_rate) -> RunResult:
             collision_steps += int(np.sum(final_clear.min() <= 0))
 
     log = _pack(rec, fine, done, n_per, scenario, model)
-    metrics = _metrics(log, scenario, controller, status, collision_steps, (min_clear, min_clear_t),
-                       wall, warnings, invalid_commands, failures)
+    metrics = _metrics(
+        log,
+        scenario,
+        controller,
+        status,
+        collision_steps,
+        (min_clear, min_clear_t),
+        wall,
+        warnings,
+        invalid_commands,
+        failures,
+    )
     solver = float(np.sum(log["solve_time"]))
-    metrics["wall_time_split_s"] = {"solver": solver, "controller_glue": max(t_controller - solver, 0.0),
-                                    "mujoco": t_plant, "loop_glue": max(wall - t_controller - t_plant, 0.0)}
+    metrics["wall_time_split_s"] = {
+        "solver": solver,
+        "controller_glue": max(t_controller - solver, 0.0),
+        "mujoco": t_plant,
+        "loop_glue": max(wall - t_controller - t_plant, 0.0),
+    }
     return RunResult(log=log, metrics=metrics, status=status, plant_mjb=plant.to_mjb())
 
 
@@ -267,39 +316,53 @@ def _ragged(xs) -> np.ndarray:
     """Rows of different lengths (the weights per sample) as one array, NaN-padded."""
     out = np.full((len(xs), max((len(x) for x in xs), default=0)), np.nan)
     for i, x in enumerate(xs):
-        out[i, :len(x)] = x
+        out[i, : len(x)] = x
     return out
 
 
 def _pack(rec, fine, done: int, n_per: int, scenario: Scenario, model) -> dict:
     """The log of the ``done`` completed samples (every array covers the same samples)."""
     nq = scenario.robot.nq
-    log = {key: rec[key][:done].copy() for key in ("t", "q", "qd", "voltages", "ee", "clearance",
-                                                    "solve_time", "iterations", "success",
-                                                    "fallback")}
-    log["ref"] = (scenario.reference.position_at(log["t"]).reshape(-1, 3) if done
-                  else np.zeros((0, 3)))
+    log = {
+        key: rec[key][:done].copy()
+        for key in (
+            "t",
+            "q",
+            "qd",
+            "voltages",
+            "ee",
+            "clearance",
+            "solve_time",
+            "iterations",
+            "success",
+            "fallback",
+        )
+    }
+    log["ref"] = (
+        scenario.reference.position_at(log["t"]).reshape(-1, 3) if done else np.zeros((0, 3))
+    )
     log["Q"] = _ragged(rec["Q"][:done])
     log["R"] = _ragged(rec["R"][:done])
-    tf = fine["t_fine"][:done * n_per].copy()
-    qf = fine["q_fine"][:done * n_per].copy()
+    tf = fine["t_fine"][: done * n_per].copy()
+    qf = fine["q_fine"][: done * n_per].copy()
     log["t_fine"] = tf
     log["q_fine"] = qf
     # the planner model's tool point (the paper arm's Eq. 1; the MJCF twin's site)
     log["ee_fine"] = model.fk_np(qf) if len(qf) else np.zeros((0, 3))
     n_caps = len(scenario.robot.capsule_geoms)
-    log["capsules"] = (model.capsule_points(log["q"]) if len(log["q"])
-                       else np.zeros((0, n_caps, 2, 3)))  # per sample, for the posture plots
+    log["capsules"] = (
+        model.capsule_points(log["q"]) if len(log["q"]) else np.zeros((0, n_caps, 2, 3))
+    )  # per sample, for the posture plots
     log["capsule_radii"] = np.asarray(model.capsule_radii, dtype=float)
     log["joint_names"] = np.array(scenario.robot.joint_names)
     log["robot"] = np.array(scenario.robot.name)
     log["ref_fine"] = scenario.reference.position_at(tf) if len(tf) else np.zeros((0, 3))
-    log["clearance_fine"] = fine["clearance_fine"][:done * n_per].copy()
+    log["clearance_fine"] = fine["clearance_fine"][: done * n_per].copy()
     obs = scenario.obstacles
     log["obstacle_centres"] = np.array([o.centre for o in obs]).reshape(-1, 3)
     log["obstacle_velocities"] = np.array([o.velocity for o in obs]).reshape(-1, 3)
     log["obstacle_radii"] = np.array([o.radius for o in obs])
-    cover = scenario.planner_obstacles[len(obs):]  # the shapes' sphere covers
+    cover = scenario.planner_obstacles[len(obs) :]  # the shapes' sphere covers
     log["cover_centres"] = np.array([s.centre for s in cover]).reshape(-1, 3)  # the planner's view
     log["cover_radii"] = np.array([s.radius for s in cover])
     log["waypoints"] = scenario.reference.waypoints
@@ -312,8 +375,9 @@ def _percentile(x, p):
     return float(np.percentile(x, p)) if len(x) else float("nan")
 
 
-def _metrics(log, scenario, controller, status, collision_steps, min_clear, wall, warnings,
-             invalid, failures) -> dict:
+def _metrics(
+    log, scenario, controller, status, collision_steps, min_clear, wall, warnings, invalid, failures
+) -> dict:
     min_clear, min_clear_t = min_clear  # [m], and when [s] (its first physics step)
     err = np.linalg.norm(log["ee_fine"] - log["ref_fine"], axis=1)
     away = log["clearance_fine"] > FUZZY_BOUNDARY
@@ -326,15 +390,22 @@ def _metrics(log, scenario, controller, status, collision_steps, min_clear, wall
         "status": status,
         "rms_tracking_error_m": float(np.sqrt(np.mean(err**2))) if len(err) else float("nan"),
         "max_tracking_error_m": float(err.max()) if len(err) else float("nan"),
-        "rms_tracking_error_away_m": float(np.sqrt(np.mean(err[away] ** 2))) if away.any() else float("nan"),
-        "rms_tracking_error_near_m": float(np.sqrt(np.mean(err[~away] ** 2))) if (~away).any() else float("nan"),
+        "rms_tracking_error_away_m": float(np.sqrt(np.mean(err[away] ** 2)))
+        if away.any()
+        else float("nan"),
+        "rms_tracking_error_near_m": float(np.sqrt(np.mean(err[~away] ** 2)))
+        if (~away).any()
+        else float("nan"),
         "min_clearance_m": float(min_clear) if np.isfinite(min_clear) else None,
         "min_clearance_time_s": min_clear_t if np.isfinite(min_clear) else None,
         "collisions": int(collision_steps),
         # the same as a time (collisions counts physics steps, so it scales with the step)
         "contact_time_s": int(collision_steps) * float(scenario.timestep),
-        "solve_time_ms": {"median": _percentile(st, 50), "p95": _percentile(st, 95),
-                          "max": float(st.max()) if len(st) else float("nan")},
+        "solve_time_ms": {
+            "median": _percentile(st, 50),
+            "p95": _percentile(st, 95),
+            "max": float(st.max()) if len(st) else float("nan"),
+        },
         "solver_failures": int(failures),
         "invalid_commands": int(invalid),
         "samples": int(len(log["t"])),
@@ -345,4 +416,4 @@ def _metrics(log, scenario, controller, status, collision_steps, min_clear, wall
     }
 
 
-from mjnmpc.output import write_outputs, _json_safe  # noqa: F401,E402
+from mjnmpc.output import _json_safe, write_outputs  # noqa: F401,E402

@@ -51,8 +51,15 @@ import numpy as np
 from mjnmpc.errors import ConfigError, MjnmpcError, UnknownKeyError, unknown_key
 from mjnmpc.files import atomic_write
 
-__all__ = ["SweepSpec", "load_sweep", "expand", "check_sweep", "run_sweep", "summarize",
-           "TIMING_COLUMNS"]
+__all__ = [
+    "SweepSpec",
+    "load_sweep",
+    "expand",
+    "check_sweep",
+    "run_sweep",
+    "summarize",
+    "TIMING_COLUMNS",
+]
 
 # A run with one of these statuses did not finish for reasons of its own (a worker killed, the
 # sweep interrupted): a resumed sweep runs it again. Every other status is a result.
@@ -60,15 +67,38 @@ RETRY_STATUSES = ("crashed", "interrupted")
 # A run whose worker died (a BrokenProcessPool) is tried this many times in all, on a rebuilt
 # pool; a run that kills its worker every time is then recorded as crashed.
 MAX_ATTEMPTS = 3
-REQUIRED_COLUMNS = ("id", "draw", "setting", "status", "rms_tracking_error_m",
-                    "rms_tracking_error_away_m", "collisions", "min_clearance_m")
+REQUIRED_COLUMNS = (
+    "id",
+    "draw",
+    "setting",
+    "status",
+    "rms_tracking_error_m",
+    "rms_tracking_error_away_m",
+    "collisions",
+    "min_clearance_m",
+)
 
-TIMING_COLUMNS = ("wall_time_s", "realtime_factor", "solve_median_ms", "solve_p95_ms",
-                  "solve_max_ms")
-METRIC_COLUMNS = ("status", "rms_tracking_error_m", "max_tracking_error_m",
-                  "rms_tracking_error_away_m", "rms_tracking_error_near_m", "min_clearance_m",
-                  "min_clearance_time_s", "collisions", "solver_failures", "invalid_commands",
-                  "samples", "sim_time_s")
+TIMING_COLUMNS = (
+    "wall_time_s",
+    "realtime_factor",
+    "solve_median_ms",
+    "solve_p95_ms",
+    "solve_max_ms",
+)
+METRIC_COLUMNS = (
+    "status",
+    "rms_tracking_error_m",
+    "max_tracking_error_m",
+    "rms_tracking_error_away_m",
+    "rms_tracking_error_near_m",
+    "min_clearance_m",
+    "min_clearance_time_s",
+    "collisions",
+    "solver_failures",
+    "invalid_commands",
+    "samples",
+    "sim_time_s",
+)
 
 
 class SweepSpec:
@@ -135,7 +165,9 @@ def load_sweep(path: str | Path | SweepSpec) -> SweepSpec:
     try:
         data = tomllib.loads(p.read_text(encoding="utf-8"))
     except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
-        raise ConfigError("SPEC", str(p), f"a readable TOML file ({str(exc).splitlines()[0]})") from None
+        raise ConfigError(
+            "SPEC", str(p), f"a readable TOML file ({str(exc).splitlines()[0]})"
+        ) from None
     return SweepSpec(data, p.parent)
 
 
@@ -168,8 +200,10 @@ def _draw(rng, kind, arg):
 def expand(spec: SweepSpec) -> list[dict]:
     """Every run of the sweep: ``{"id", "setting", "params", "overrides"}``, in a fixed order."""
     rng = np.random.default_rng(spec.seed)
-    draws = [{f: _draw(rng, *next(iter(d.items()))) for f, d in spec.random.items()}
-             for _ in range(max(spec.draws, 1))]
+    draws = [
+        {f: _draw(rng, *next(iter(d.items()))) for f, d in spec.random.items()}
+        for _ in range(max(spec.draws, 1))
+    ]
     keys = list(spec.grid)
     points = [dict(zip(keys, vals)) for vals in itertools.product(*(spec.grid[k] for k in keys))]
     runs = []
@@ -177,10 +211,20 @@ def expand(spec: SweepSpec) -> list[dict]:
         for gi, point in enumerate(points):
             for si, setting in enumerate(spec.settings):
                 params = {**draw, **point}
-                over = list(spec.common) + [f"{k}={_toml(v)}" for k, v in params.items()] + \
-                    list(setting.get("set", []))
-                runs.append({"id": f"d{di:04d}-g{gi:02d}-s{si}", "draw": di, "setting": setting["label"],
-                             "params": params, "overrides": over})
+                over = (
+                    list(spec.common)
+                    + [f"{k}={_toml(v)}" for k, v in params.items()]
+                    + list(setting.get("set", []))
+                )
+                runs.append(
+                    {
+                        "id": f"d{di:04d}-g{gi:02d}-s{si}",
+                        "draw": di,
+                        "setting": setting["label"],
+                        "params": params,
+                        "overrides": over,
+                    }
+                )
     return runs
 
 
@@ -229,7 +273,9 @@ def check_sweep(spec: SweepSpec, runs: list[dict] | None = None) -> None:
     try:
         load(spec.common)
     except MjnmpcError as exc:
-        raise ConfigError("set", spec.common, f"overrides giving a valid scenario ({exc})") from None
+        raise ConfigError(
+            "set", spec.common, f"overrides giving a valid scenario ({exc})"
+        ) from None
     firsts = {}
     for r in runs:
         firsts.setdefault(r["setting"], r)
@@ -237,8 +283,11 @@ def check_sweep(spec: SweepSpec, runs: list[dict] | None = None) -> None:
         try:
             load(list(spec.common) + list(setting.get("set", [])))
         except MjnmpcError as exc:
-            raise ConfigError(f"settings[{i}].set", setting.get("set", []),
-                              f"overrides giving a valid scenario ({exc})") from None
+            raise ConfigError(
+                f"settings[{i}].set",
+                setting.get("set", []),
+                f"overrides giving a valid scenario ({exc})",
+            ) from None
         first = firsts.get(setting["label"])
         if first is None:
             continue
@@ -248,11 +297,18 @@ def check_sweep(spec: SweepSpec, runs: list[dict] | None = None) -> None:
             if not isinstance(exc, UnknownKeyError) and exc.field != "--set":
                 continue  # this draw's values: a result of the sweep, not a spec error
             # the grid or random field that brought the unknown key (the first that names it)
-            named = [(t, k) for t in ("grid", "random") for k in getattr(spec, t)
-                     if str(exc.value) in k.split(".") or str(exc.value) == k]
+            named = [
+                (t, k)
+                for t in ("grid", "random")
+                for k in getattr(spec, t)
+                if str(exc.value) in k.split(".") or str(exc.value) == k
+            ]
             table, key = named[0] if named else ("grid/random", [*spec.grid, *spec.random])
-            raise ConfigError(f'{table}."{key}"' if named else table, key if not named else
-                              exc.value, f"a field of the scenario ({exc})") from None
+            raise ConfigError(
+                f'{table}."{key}"' if named else table,
+                key if not named else exc.value,
+                f"a field of the scenario ({exc})",
+            ) from None
 
 
 def _worker_init(parent: int) -> None:
@@ -322,9 +378,16 @@ def _row(rec: dict) -> dict:
     for k in METRIC_COLUMNS:
         row[k] = m.get(k, "")
     st = m.get("solve_time_ms", {})
-    row.update({"wall_time_s": m.get("wall_time_s", ""), "realtime_factor": m.get("realtime_factor", ""),
-                "solve_median_ms": st.get("median", ""), "solve_p95_ms": st.get("p95", ""),
-                "solve_max_ms": st.get("max", ""), "error": rec.get("error", "")})
+    row.update(
+        {
+            "wall_time_s": m.get("wall_time_s", ""),
+            "realtime_factor": m.get("realtime_factor", ""),
+            "solve_median_ms": st.get("median", ""),
+            "solve_p95_ms": st.get("p95", ""),
+            "solve_max_ms": st.get("max", ""),
+            "error": rec.get("error", ""),
+        }
+    )
     return row
 
 
@@ -346,8 +409,11 @@ def write_table(out: Path, runs: list[dict] | None = None) -> Path:
     (with their current keys) when given, else every record."""
     recs = _records(out)
     if runs is not None:
-        recs = {r["id"]: recs[r["id"]] for r in runs
-                if r["id"] in recs and recs[r["id"]].get("key") == r.get("key")}
+        recs = {
+            r["id"]: recs[r["id"]]
+            for r in runs
+            if r["id"] in recs and recs[r["id"]].get("key") == r.get("key")
+        }
     rows = [_row(r) for _, r in sorted(recs.items())]
     cols = []
     for r in rows:
@@ -367,18 +433,27 @@ def _executor(workers: int, scheduler: str | None):
         try:
             from dask.distributed import Client
         except ImportError:
-            raise ConfigError("--scheduler", scheduler,
-                              "a Dask scheduler, with dask[distributed] installed (pip install 'mjnmpc[sweep]')") from None
+            raise ConfigError(
+                "--scheduler",
+                scheduler,
+                "a Dask scheduler, with dask[distributed] installed (pip install 'mjnmpc[sweep]')",
+            ) from None
         try:
             client = Client(scheduler, timeout="10s")
         except Exception as exc:
-            raise ConfigError("--scheduler", scheduler, f"a reachable Dask scheduler ({str(exc).splitlines()[0]})") from None
+            raise ConfigError(
+                "--scheduler", scheduler, f"a reachable Dask scheduler ({str(exc).splitlines()[0]})"
+            ) from None
         return client.get_executor(), client.close
-    from concurrent.futures import ProcessPoolExecutor
     import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor
 
-    ex = ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"),
-                             initializer=_worker_init, initargs=(os.getpid(),))
+    ex = ProcessPoolExecutor(
+        max_workers=workers,
+        mp_context=mp.get_context("spawn"),
+        initializer=_worker_init,
+        initargs=(os.getpid(),),
+    )
     return ex, lambda: ex.shutdown(wait=True, cancel_futures=True)
 
 
@@ -417,8 +492,11 @@ class _Lock:
             who = self.fh.read().strip() or "?"
             self.fh.close()
             self.fh = None
-            raise ConfigError("--out", str(self.path.parent), f"a directory no other sweep is "
-                              f"running in (pid {who} holds {self.path.name})") from None
+            raise ConfigError(
+                "--out",
+                str(self.path.parent),
+                f"a directory no other sweep is running in (pid {who} holds {self.path.name})",
+            ) from None
         self.fh.seek(0)
         self.fh.truncate()
         self.fh.write(str(os.getpid()))
@@ -430,9 +508,16 @@ class _Lock:
             self.fh.close()  # closing the file releases the lock
 
 
-def run_sweep(spec: SweepSpec, out: str | Path, *, workers: int | None = None,
-              scheduler: str | None = None, executor=None, progress=None,
-              keep_logs: bool | None = None) -> dict:
+def run_sweep(
+    spec: SweepSpec,
+    out: str | Path,
+    *,
+    workers: int | None = None,
+    scheduler: str | None = None,
+    executor=None,
+    progress=None,
+    keep_logs: bool | None = None,
+) -> dict:
     """Run the missing runs of ``spec`` into ``out``; returns a summary of this invocation.
 
     ``keep_logs`` (default: the spec's) also writes each run's ``log.npz``, ``metrics.json``
@@ -443,8 +528,9 @@ def run_sweep(spec: SweepSpec, out: str | Path, *, workers: int | None = None,
     try:
         data, path = _resolved(spec.base)
     except MjnmpcError as exc:
-        raise ConfigError("base", spec.base, f"a bundled scenario or a readable .toml file "
-                          f"({exc})") from None
+        raise ConfigError(
+            "base", spec.base, f"a bundled scenario or a readable .toml file ({exc})"
+        ) from None
     for r in runs:
         r["key"] = run_key(data, path, r["overrides"])
     check_sweep(spec, runs)  # a spec that cannot work fails here, in one line, before any run
@@ -453,8 +539,16 @@ def run_sweep(spec: SweepSpec, out: str | Path, *, workers: int | None = None,
     check_writable(out / "runs", "--out")
     with _Lock(out):
         try:
-            return _run_locked(spec, out, runs, workers=workers, scheduler=scheduler,
-                               executor=executor, progress=progress, keep_logs=keep_logs)
+            return _run_locked(
+                spec,
+                out,
+                runs,
+                workers=workers,
+                scheduler=scheduler,
+                executor=executor,
+                progress=progress,
+                keep_logs=keep_logs,
+            )
         except OSError as exc:  # a full or failing disk: each record is atomic, a rerun resumes
             import errno
 
@@ -463,9 +557,13 @@ def run_sweep(spec: SweepSpec, out: str | Path, *, workers: int | None = None,
             if exc.errno not in (errno.ENOSPC, errno.EDQUOT, errno.EROFS, errno.EIO, errno.EACCES):
                 raise
 
-            raise OutputError("--out", str(out), f"a location that takes the sweep's files "
-                              f"({exc.strerror or type(exc).__name__}; the runs recorded so far "
-                              "are kept: rerun to resume)") from None
+            raise OutputError(
+                "--out",
+                str(out),
+                f"a location that takes the sweep's files "
+                f"({exc.strerror or type(exc).__name__}; the runs recorded so far "
+                "are kept: rerun to resume)",
+            ) from None
 
 
 def _run_locked(spec, out, runs, *, workers, scheduler, executor, progress, keep_logs) -> dict:
@@ -480,12 +578,18 @@ def _run_locked(spec, out, runs, *, workers, scheduler, executor, progress, keep
             old = {}
         if not isinstance(old, dict) or old.get("name") != spec.name:
             name = old.get("name") if isinstance(old, dict) else None
-            raise ConfigError("--out", str(out), f"a new directory or one of this same sweep "
-                              f"({name!r} is there)")
+            raise ConfigError(
+                "--out", str(out), f"a new directory or one of this same sweep ({name!r} is there)"
+            )
     atomic_write(mpath, lambda tmp: Path(tmp).write_text(json.dumps(manifest, indent=2)))
     recs = _records(out)
-    done = {r["id"] for r in runs if r["id"] in recs and recs[r["id"]].get("key") == r["key"]
-            and recs[r["id"]].get("metrics", {}).get("status") not in RETRY_STATUSES}
+    done = {
+        r["id"]
+        for r in runs
+        if r["id"] in recs
+        and recs[r["id"]].get("key") == r["key"]
+        and recs[r["id"]].get("metrics", {}).get("status") not in RETRY_STATUSES
+    }
     todo = [r for r in runs if r["id"] not in done]
     say = progress or (lambda msg: None)
     say(f"{spec.name}: {len(runs)} runs, {len(done)} already done, {len(todo)} to run")
@@ -508,22 +612,35 @@ def _run_locked(spec, out, runs, *, workers, scheduler, executor, progress, keep
             run_dir.mkdir(parents=True, exist_ok=True)
             write_outputs(result, run_dir)
             rec["log_dir"] = str(run_dir.relative_to(out))
-        atomic_write(out / "runs" / f"{rec['id']}.json",
-                     lambda tmp, rec=rec: Path(tmp).write_text(json.dumps(rec, indent=1)))
+        atomic_write(
+            out / "runs" / f"{rec['id']}.json",
+            lambda tmp, rec=rec: Path(tmp).write_text(json.dumps(rec, indent=1)),
+        )
         finished += 1
         st = rec["metrics"].get("status", "?")
         counts[st] = counts.get(st, 0) + 1
         el = time.perf_counter() - t0
         eta = el / finished * (len(todo) - finished)
         m = rec["metrics"]
-        what = (f"rms {1e3 * m['rms_tracking_error_m']:.1f} mm, collisions {m['collisions']}"
-                if isinstance(m.get("rms_tracking_error_m"), (int, float)) else rec["error"][:70])
-        say(f"[{finished}/{len(todo)}] {rec['id']} {rec['setting']}: {st}, {what}  "
-            f"({el:.0f} s, eta {eta:.0f} s)")
+        what = (
+            f"rms {1e3 * m['rms_tracking_error_m']:.1f} mm, collisions {m['collisions']}"
+            if isinstance(m.get("rms_tracking_error_m"), (int, float))
+            else rec["error"][:70]
+        )
+        say(
+            f"[{finished}/{len(todo)}] {rec['id']} {rec['setting']}: {st}, {what}  "
+            f"({el:.0f} s, eta {eta:.0f} s)"
+        )
 
     def crashed(r, exc):
-        return {"id": r["id"], "draw": r["draw"], "setting": r["setting"], "params": r["params"],
-                "metrics": {"status": "crashed"}, "error": f"{type(exc).__name__}: {exc}"}
+        return {
+            "id": r["id"],
+            "draw": r["draw"],
+            "setting": r["setting"],
+            "params": r["params"],
+            "metrics": {"status": "crashed"},
+            "error": f"{type(exc).__name__}: {exc}",
+        }
 
     from concurrent.futures.process import BrokenProcessPool
 
@@ -564,8 +681,14 @@ def _run_locked(spec, out, runs, *, workers, scheduler, executor, progress, keep
             close()
     table = write_table(out, runs)
     wall = time.perf_counter() - t0
-    return {"runs": len(runs), "ran": len(todo), "skipped": len(done), "wall_s": wall,
-            "counts": counts, "table": str(table)}
+    return {
+        "runs": len(runs),
+        "ran": len(todo),
+        "skipped": len(done),
+        "wall_s": wall,
+        "counts": counts,
+        "table": str(table),
+    }
 
 
 def _read_table(out: Path) -> list[dict]:
@@ -583,13 +706,20 @@ def _read_table(out: Path) -> list[dict]:
         raise ConfigError("SWEEP_DIR", str(path), f"a readable results.csv ({exc})") from None
     missing = [c for c in REQUIRED_COLUMNS if c not in cols]
     if missing:
-        raise ConfigError("SWEEP_DIR", str(path), f"a results.csv written by mjnmpc sweep (no "
-                          f"column {missing[0]!r})")
+        raise ConfigError(
+            "SWEEP_DIR",
+            str(path),
+            f"a results.csv written by mjnmpc sweep (no column {missing[0]!r})",
+        )
     for i, r in enumerate(rows):
         d = r.get("draw")
         if not isinstance(d, str) or not d.strip().isdigit() or None in r:
-            raise ConfigError("SWEEP_DIR", str(path), f"a results.csv written by mjnmpc sweep "
-                              f"(row {i + 2}: draw {d!r} is not an integer)")
+            raise ConfigError(
+                "SWEEP_DIR",
+                str(path),
+                f"a results.csv written by mjnmpc sweep "
+                f"(row {i + 2}: draw {d!r} is not an integer)",
+            )
     return rows
 
 
@@ -613,15 +743,21 @@ def _summarize(out, baseline):
     rows = _read_table(Path(out))
     settings = list(dict.fromkeys(r["setting"] for r in rows))
     by = {s: {int(r["draw"]): r for r in rows if r["setting"] == s} for s in settings}
-    valid = [d for d in sorted({int(r["draw"]) for r in rows})
-             if all(d in by[s] and by[s][d]["status"] in ("completed", "failed") for s in settings)]
+    valid = [
+        d
+        for d in sorted({int(r["draw"]) for r in rows})
+        if all(d in by[s] and by[s][d]["status"] in ("completed", "failed") for s in settings)
+    ]
     stats = {}
-    lines = [f"{len(rows)} runs, {len(valid)} draws valid for every setting "
-             f"({len({int(r['draw']) for r in rows}) - len(valid)} invalid: e.g. the start penetrates "
-             "the obstacle)", "",
-             f"{'setting':<14} {'RMS median':>10} {'IQR':>15} {'RMS away':>9} {'collide':>8} "
-             f"{'clear med':>9} {'clear min':>9} {'at t':>6}   [mm, s; collide = runs with any contact; "
-             "at t: when the worst run's minimum occurs]"]
+    lines = [
+        f"{len(rows)} runs, {len(valid)} draws valid for every setting "
+        f"({len({int(r['draw']) for r in rows}) - len(valid)} invalid: e.g. the start penetrates "
+        "the obstacle)",
+        "",
+        f"{'setting':<14} {'RMS median':>10} {'IQR':>15} {'RMS away':>9} {'collide':>8} "
+        f"{'clear med':>9} {'clear min':>9} {'at t':>6}   [mm, s; collide = runs with any contact; "
+        "at t: when the worst run's minimum occurs]",
+    ]
     for s in settings:
         rms = np.array([_f(by[s][d]["rms_tracking_error_m"]) for d in valid]) * 1e3
         away = np.array([_f(by[s][d]["rms_tracking_error_away_m"]) for d in valid]) * 1e3
@@ -629,21 +765,27 @@ def _summarize(out, baseline):
         clr = np.array([_f(by[s][d]["min_clearance_m"]) for d in valid]) * 1e3
         clr_t = np.array([_f(by[s][d].get("min_clearance_time_s")) for d in valid])
         worst = int(np.nanargmin(clr)) if np.isfinite(clr).any() else None
-        q1, q3 = (np.nanpercentile(rms, [25, 75]) if len(rms) else (math.nan, math.nan))
-        stats[s] = {"rms_median_mm": float(np.nanmedian(rms)) if len(rms) else math.nan,
-                    "rms_iqr_mm": [float(q1), float(q3)],
-                    "rms_away_median_mm": float(np.nanmedian(away)) if len(away) else math.nan,
-                    "runs_with_collision": int(np.sum(col > 0)),
-                    "clearance_median_mm": float(np.nanmedian(clr)) if len(clr) else math.nan,
-                    "clearance_min_mm": float(np.nanmin(clr)) if len(clr) else math.nan,
-                    "clearance_min_time_s": float(clr_t[worst]) if worst is not None else math.nan,
-                    "clearance_time_median_s": float(np.nanmedian(clr_t)) if np.isfinite(clr_t).any() else math.nan,
-                    "n": len(valid)}
+        q1, q3 = np.nanpercentile(rms, [25, 75]) if len(rms) else (math.nan, math.nan)
+        stats[s] = {
+            "rms_median_mm": float(np.nanmedian(rms)) if len(rms) else math.nan,
+            "rms_iqr_mm": [float(q1), float(q3)],
+            "rms_away_median_mm": float(np.nanmedian(away)) if len(away) else math.nan,
+            "runs_with_collision": int(np.sum(col > 0)),
+            "clearance_median_mm": float(np.nanmedian(clr)) if len(clr) else math.nan,
+            "clearance_min_mm": float(np.nanmin(clr)) if len(clr) else math.nan,
+            "clearance_min_time_s": float(clr_t[worst]) if worst is not None else math.nan,
+            "clearance_time_median_s": float(np.nanmedian(clr_t))
+            if np.isfinite(clr_t).any()
+            else math.nan,
+            "n": len(valid),
+        }
         st = stats[s]
-        lines.append(f"{s:<14} {st['rms_median_mm']:>10.1f} {f'[{q1:.1f}, {q3:.1f}]':>15} "
-                     f"{st['rms_away_median_mm']:>9.1f} {st['runs_with_collision']:>4d}/{len(valid):<3d} "
-                     f"{st['clearance_median_mm']:>9.1f} {st['clearance_min_mm']:>9.1f} "
-                     f"{st['clearance_min_time_s']:>6.1f}")
+        lines.append(
+            f"{s:<14} {st['rms_median_mm']:>10.1f} {f'[{q1:.1f}, {q3:.1f}]':>15} "
+            f"{st['rms_away_median_mm']:>9.1f} {st['runs_with_collision']:>4d}/{len(valid):<3d} "
+            f"{st['clearance_median_mm']:>9.1f} {st['clearance_min_mm']:>9.1f} "
+            f"{st['clearance_min_time_s']:>6.1f}"
+        )
     if baseline is not None and baseline not in settings:
         raise unknown_key("--baseline", baseline, settings)
     base = baseline or next((s for s in settings if "fuzzy" in s.lower()), settings[0])
@@ -657,12 +799,19 @@ def _summarize(out, baseline):
         cb = np.array([_f(by[s][d]["collisions"]) > 0 for d in valid], dtype=bool)
         better = float(np.mean(a < b)) if len(a) else math.nan
         both_clear = ~ca & ~cb
-        better_clear = float(np.mean(a[both_clear] < b[both_clear])) if both_clear.any() else math.nan
-        stats[f"{base} vs {s}"] = {"share_lower_rms": better, "share_lower_rms_both_collision_free": better_clear,
-                                   "median_rms_difference_mm": float(np.nanmedian(a - b) * 1e3) if len(a) else math.nan}
-        lines.append(f"paired, {base} vs {s}: lower RMS in {100 * better:.0f} % of draws "
-                     f"({100 * better_clear:.0f} % of those where neither collides), "
-                     f"median difference {stats[f'{base} vs {s}']['median_rms_difference_mm']:+.1f} mm")
+        better_clear = (
+            float(np.mean(a[both_clear] < b[both_clear])) if both_clear.any() else math.nan
+        )
+        stats[f"{base} vs {s}"] = {
+            "share_lower_rms": better,
+            "share_lower_rms_both_collision_free": better_clear,
+            "median_rms_difference_mm": float(np.nanmedian(a - b) * 1e3) if len(a) else math.nan,
+        }
+        lines.append(
+            f"paired, {base} vs {s}: lower RMS in {100 * better:.0f} % of draws "
+            f"({100 * better_clear:.0f} % of those where neither collides), "
+            f"median difference {stats[f'{base} vs {s}']['median_rms_difference_mm']:+.1f} mm"
+        )
     return "\n".join(lines), stats
 
 
@@ -682,15 +831,18 @@ def plot_summary(out: str | Path) -> Path:
         v = np.array(values, dtype=float)
         return v[np.isfinite(v)]
 
-    data = [finite([_f(r["rms_tracking_error_m"]) * 1e3 for r in ok if r["setting"] == s])
-            for s in settings]
+    data = [
+        finite([_f(r["rms_tracking_error_m"]) * 1e3 for r in ok if r["setting"] == s])
+        for s in settings
+    ]
     ax[0].boxplot(data)
     ax[0].set_xticks(range(1, len(settings) + 1), settings)
     ax[0].set_ylabel("RMS tracking error [mm]")
     if any(len(d) and np.all(d > 0) for d in data):  # a log scale needs positive values
         ax[0].set_yscale("log")
-    clr = [finite([_f(r["min_clearance_m"]) * 1e3 for r in ok if r["setting"] == s])
-           for s in settings]
+    clr = [
+        finite([_f(r["min_clearance_m"]) * 1e3 for r in ok if r["setting"] == s]) for s in settings
+    ]
     ax[1].boxplot(clr)
     ax[1].set_xticks(range(1, len(settings) + 1), settings)
     ax[1].axhline(0, color="r", lw=0.8)

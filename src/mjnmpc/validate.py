@@ -10,10 +10,10 @@ from __future__ import annotations
 import math
 from dataclasses import asdict, dataclass
 
-from mjnmpc._mujoco import mujoco
 import numpy as np
 
 from mjnmpc import mjcf
+from mjnmpc._mujoco import mujoco
 from mjnmpc.model import ArmModel
 from mjnmpc.model.distance import capsule_sphere_distance
 from mjnmpc.obstacles import SphereObstacle
@@ -88,9 +88,16 @@ def _row(name, a, b, tol, *, relative, unit, note=""):
     return ValidationRow(name, len(a), ab, rel, tol, relative, unit, note)
 
 
-def cross_validate(arm: ArmParams = PAPER_ARM, *, samples: int = 100, seed: int = 0,
-                   period: float = 0.5, substeps: int = 4, robot=None,
-                   timestep_run: float | None = TIMESTEP_RUN_S) -> list[ValidationRow]:
+def cross_validate(
+    arm: ArmParams = PAPER_ARM,
+    *,
+    samples: int = 100,
+    seed: int = 0,
+    period: float = 0.5,
+    substeps: int = 4,
+    robot=None,
+    timestep_run: float | None = TIMESTEP_RUN_S,
+) -> list[ValidationRow]:
     """Run every comparison; returns the report rows.
 
     Args:
@@ -113,14 +120,41 @@ def cross_validate(arm: ArmParams = PAPER_ARM, *, samples: int = 100, seed: int 
     qs = rng.uniform(-math.pi, math.pi, (samples, 4))
     qds = rng.uniform(-1, 1, (samples, 4)) * wmax
     vs = rng.uniform(-1, 1, (samples, 4)) * np.asarray(arm.motor.V_max)
-    rows = _dynamics_rows(am, model, data, mjcf.EE_SITE, qs, qds, vs,
-                          fk_name="FK (Eq. 1) vs ee_site", mass_name="M + J_m/r^2 vs mj_fullM",
-                          qdd_name="qdd of Eq. 7 vs qacc")
+    rows = _dynamics_rows(
+        am,
+        model,
+        data,
+        mjcf.EE_SITE,
+        qs,
+        qds,
+        vs,
+        fk_name="FK (Eq. 1) vs ee_site",
+        mass_name="M + J_m/r^2 vs mj_fullM",
+        qdd_name="qdd of Eq. 7 vs qacc",
+    )
     rows.append(_no_load_row(arm))
-    rows.extend(_prediction_rows(am, model, data, rng, samples, period, substeps,
-                                 _sampler(am, np.full(4, math.pi), wmax, np.asarray(arm.motor.V_max))))
-    rows.append(_distance_row(am, arm, mjcf.COLLISION_GEOMS, rng, samples,
-                              lambda n: rng.uniform(-math.pi, math.pi, (n, 4))))
+    rows.extend(
+        _prediction_rows(
+            am,
+            model,
+            data,
+            rng,
+            samples,
+            period,
+            substeps,
+            _sampler(am, np.full(4, math.pi), wmax, np.asarray(arm.motor.V_max)),
+        )
+    )
+    rows.append(
+        _distance_row(
+            am,
+            arm,
+            mjcf.COLLISION_GEOMS,
+            rng,
+            samples,
+            lambda n: rng.uniform(-math.pi, math.pi, (n, 4)),
+        )
+    )
     rows.extend(_twin_rows(am, model, qs, qds, vs))
     rows.extend(_appendix_rows(am, qs, qds))
     if (timestep_run is None or timestep_run > 0) and arm == PAPER_ARM:
@@ -128,8 +162,12 @@ def cross_validate(arm: ArmParams = PAPER_ARM, *, samples: int = 100, seed: int 
     return rows
 
 
-def timestep_row(duration: float | None = TIMESTEP_RUN_S, scenario: str = TIMESTEP_SCENARIO,
-                 factor: int = 10, timestep: float | None = None) -> ValidationRow:
+def timestep_row(
+    duration: float | None = TIMESTEP_RUN_S,
+    scenario: str = TIMESTEP_SCENARIO,
+    factor: int = 10,
+    timestep: float | None = None,
+) -> ValidationRow:
     """The closed loop of ``scenario`` (its first ``duration`` s; None: all) at the default plant timestep
     and at one ``factor`` times finer: the max distance between the two tool paths (the fine
     logs, every 10 ms), against `TIMESTEP_TOL`. The note gives the clearance check's
@@ -141,7 +179,9 @@ def timestep_row(duration: float | None = TIMESTEP_RUN_S, scenario: str = TIMEST
     from mjnmpc.api import load_scenario, run  # the closed loop (CasADi): only for this row
 
     over = {} if duration is None else {"duration": duration}
-    base = load_scenario(scenario, over if timestep is None else {**over, "plant.timestep": timestep})
+    base = load_scenario(
+        scenario, over if timestep is None else {**over, "plant.timestep": timestep}
+    )
     duration = float(base.duration)
     dt = float(base.timestep)
     fine = load_scenario(scenario, {"duration": duration, "plant.timestep": dt / factor})
@@ -158,17 +198,28 @@ def timestep_row(duration: float | None = TIMESTEP_RUN_S, scenario: str = TIMEST
     scale = float(np.linalg.norm(ee_b[:n], axis=1).max())
     return ValidationRow(
         f"plant timestep {dt * 1e3:g} ms vs {dt * 1e3 / factor:g} ms: tool path",
-        n, float(err.max()), float(err.max() / scale), TIMESTEP_TOL, False, "m",
+        n,
+        float(err.max()),
+        float(err.max() / scale),
+        TIMESTEP_TOL,
+        False,
+        "m",
         note=f"closed loop, first {duration:g} s of {scenario}; clearance check resolution: "
-             f"links move <= {travel * 1e6:.3g} um and turn <= {turn * 1e3:.3g} mrad "
-             f"(x {radius * 1e3:.3g} mm = {turn * radius * 1e6:.2g} um) per step")
+        f"links move <= {travel * 1e6:.3g} um and turn <= {turn * 1e3:.3g} mrad "
+        f"(x {radius * 1e3:.3g} mm = {turn * radius * 1e6:.2g} um) per step",
+    )
 
 
 def _sampler(pm, q_half, speed, ctrl):
     """Random states: joints uniform in +-q_half around 0, speeds in +-speed, commands in +-ctrl."""
+
     def draw(rng):
-        return (rng.uniform(-1, 1, pm.nq) * q_half, rng.uniform(-1, 1, pm.nq) * speed,
-                rng.uniform(-1, 1, pm.nq) * ctrl)
+        return (
+            rng.uniform(-1, 1, pm.nq) * q_half,
+            rng.uniform(-1, 1, pm.nq) * speed,
+            rng.uniform(-1, 1, pm.nq) * ctrl,
+        )
+
     return draw
 
 
@@ -214,8 +265,9 @@ def _mjcf_rows(robot, rng, samples, period, substeps) -> list[ValidationRow]:
 
     pm = robot_model(robot.planner_view())
     model = build_model(robot.planner_view())
-    model.opt.disableflags |= (mujoco.mjtDisableBit.mjDSBL_CONTACT
-                               | mujoco.mjtDisableBit.mjDSBL_LIMIT)
+    model.opt.disableflags |= (
+        mujoco.mjtDisableBit.mjDSBL_CONTACT | mujoco.mjtDisableBit.mjDSBL_LIMIT
+    )
     model.opt.integrator = mujoco.mjtIntegrator.mjINT_RK4
     data = mujoco.MjData(model)
     tw = pm.twin
@@ -224,7 +276,9 @@ def _mjcf_rows(robot, rng, samples, period, substeps) -> list[ValidationRow]:
     hi = np.where(np.isfinite(ranges[:, 1]), ranges[:, 1], np.where(pm.hinge, math.pi, 0.2))
     ctrl = np.minimum(np.abs(pm.ctrl_range).min(axis=1), 1e3)
     damping = np.asarray(tw.damping, dtype=float)
-    speed = np.where(damping > 0, np.abs(np.asarray(tw.gear)) * ctrl / np.maximum(damping, 1e-300), 1.0)
+    speed = np.where(
+        damping > 0, np.abs(np.asarray(tw.gear)) * ctrl / np.maximum(damping, 1e-300), 1.0
+    )
     speed = np.minimum(speed, 3.0)  # [rad/s or m/s]: the steady speeds the motors reach
 
     def draw_q(n):
@@ -233,16 +287,28 @@ def _mjcf_rows(robot, rng, samples, period, substeps) -> list[ValidationRow]:
     qs = draw_q(samples)
     qds = rng.uniform(-1, 1, (samples, pm.nq)) * speed
     vs = rng.uniform(-1, 1, (samples, pm.nq)) * ctrl
-    rows = _dynamics_rows(pm, model, data, robot.site, qs, qds, vs,
-                          fk_name=f"FK vs {robot.site}", mass_name="M + armature vs mj_fullM",
-                          qdd_name="qdd of Eq. 7 vs qacc")
+    rows = _dynamics_rows(
+        pm,
+        model,
+        data,
+        robot.site,
+        qs,
+        qds,
+        vs,
+        fk_name=f"FK vs {robot.site}",
+        mass_name="M + armature vs mj_fullM",
+        qdd_name="qdd of Eq. 7 vs qacc",
+    )
 
     def draw(r):
         return draw_q(1)[0], rng.uniform(-1, 1, pm.nq) * speed, rng.uniform(-1, 1, pm.nq) * ctrl
 
     rows.extend(_prediction_rows(pm, model, data, rng, samples, period, substeps, draw))
-    rows.append(_distance_row(pm, None, robot.capsule_geoms, rng, samples, draw_q,
-                              robot=robot.planner_view()))
+    rows.append(
+        _distance_row(
+            pm, None, robot.capsule_geoms, rng, samples, draw_q, robot=robot.planner_view()
+        )
+    )
     return rows
 
 
@@ -263,10 +329,16 @@ def _no_load_row(arm: ArmParams) -> ValidationRow:
         mujoco.mj_step(model, data, 20000)  # 40 s; time constant ~3.3 s
         measured.append(data.qvel[j])
     rel = np.abs(np.array(measured) - expected) / expected
-    return ValidationRow("no-load speed at V_max vs r K_T V/R_a/(B_m+K_E K_T/R_a)", 4,
-                         float(np.abs(np.array(measured) - expected).max()), float(rel.max()),
-                         5e-3, True, "rad/s",
-                         note="speeds " + ", ".join(f"{w:.4f}" for w in measured))
+    return ValidationRow(
+        "no-load speed at V_max vs r K_T V/R_a/(B_m+K_E K_T/R_a)",
+        4,
+        float(np.abs(np.array(measured) - expected).max()),
+        float(rel.max()),
+        5e-3,
+        True,
+        "rad/s",
+        note="speeds " + ", ".join(f"{w:.4f}" for w in measured),
+    )
 
 
 def _prediction_rows(am, model, data, rng, samples, period, substeps, draw):
@@ -289,12 +361,24 @@ def _prediction_rows(am, model, data, rng, samples, period, substeps, draw):
         pred_eq12.append(np.asarray(eq12(x0, v)).ravel())
     truth = np.array(truth)
     return [
-        _row(f"RK4 predictor ({substeps} substeps) vs MuJoCo, T = {period} s", pred_rk4, truth,
-             PREDICTION_TOL, relative=False, unit="rad, rad/s",
-             note="integrator difference only"),
-        _row(f"Eq. 12 predictor vs MuJoCo, theta after T = {period} s",
-             np.array(pred_eq12)[:, :nq], truth[:, :nq], None, relative=False, unit="rad",
-             note="the paper's approximation (no inertia)"),
+        _row(
+            f"RK4 predictor ({substeps} substeps) vs MuJoCo, T = {period} s",
+            pred_rk4,
+            truth,
+            PREDICTION_TOL,
+            relative=False,
+            unit="rad, rad/s",
+            note="integrator difference only",
+        ),
+        _row(
+            f"Eq. 12 predictor vs MuJoCo, theta after T = {period} s",
+            np.array(pred_eq12)[:, :nq],
+            truth[:, :nq],
+            None,
+            relative=False,
+            unit="rad",
+            note="the paper's approximation (no inertia)",
+        ),
     ]
 
 
@@ -304,8 +388,10 @@ def _distance_row(am, arm, geom_names, rng, samples, draw_q, robot=None):
     a, b, c = ca.SX.sym("a", 3), ca.SX.sym("b", 3), ca.SX.sym("c", 3)
     r, rc = ca.SX.sym("r"), ca.SX.sym("rc")
     f = ca.Function("d", [a, b, c, rc, r], [capsule_sphere_distance(a, b, rc, c, r)])
-    spheres = [SphereObstacle(rng.uniform(-0.9, 0.9, 3), rng.uniform(0.03, 0.2), name=f"s{i}")
-               for i in range(3)]
+    spheres = [
+        SphereObstacle(rng.uniform(-0.9, 0.9, 3), rng.uniform(0.03, 0.2), name=f"s{i}")
+        for i in range(3)
+    ]
     m2 = build_model(robot if robot is not None else arm, spheres)
     d2 = mujoco.MjData(m2)
     ana, mj = [], []
@@ -320,13 +406,21 @@ def _distance_row(am, arm, geom_names, rng, samples, draw_q, robot=None):
         row_a, row_m = [], []
         for k, g in enumerate(geoms):
             for i, o in enumerate(obs):
-                row_a.append(float(f(caps[k, 0], caps[k, 1], spheres[i].centre, radii[k],
-                                     spheres[i].radius)))
+                row_a.append(
+                    float(f(caps[k, 0], caps[k, 1], spheres[i].centre, radii[k], spheres[i].radius))
+                )
                 row_m.append(mujoco.mj_geomDistance(m2, d2, g, o, 10.0, None))
         ana.append(row_a)
         mj.append(row_m)
-    return _row("capsule-sphere distance vs mj_geomDistance", ana, mj, 1e-10, relative=False,
-                unit="m", note=f"signed; {len(geoms) * 3} pairs per state")
+    return _row(
+        "capsule-sphere distance vs mj_geomDistance",
+        ana,
+        mj,
+        1e-10,
+        relative=False,
+        unit="m",
+        note=f"signed; {len(geoms) * 3} pairs per state",
+    )
 
 
 def _twin_rows(am, model, qs, qds, vs):
@@ -336,17 +430,43 @@ def _twin_rows(am, model, qs, qds, vs):
     from mjnmpc.model.mjcf_twin import derive_twin
 
     tw = MjcfModel(derive_twin(model, mjcf.EE_SITE, source="models/arm4dof.xml"))
-    pairs = [("FK", [am.fk(q) for q in qs], [tw.fk(q) for q in qs], False, "m"),
-             ("capsule end points", [am.capsule_points(q) for q in qs],
-              [tw.capsule_points(q) for q in qs], False, "m"),
-             ("M", [am.mass(q) for q in qs], [tw.mass(q) for q in qs], True, "kg m^2"),
-             ("C + G", [am.bias(q, qd) for q, qd in zip(qs, qds)],
-              [tw.bias(q, qd) for q, qd in zip(qs, qds)], True, "N m"),
-             ("qdd", [am.qdd(q, qd, v) for q, qd, v in zip(qs, qds, vs)],
-              [tw.qdd(q, qd, v) for q, qd, v in zip(qs, qds, vs)], True, "rad/s^2")]
-    return [_row(f"closed form vs twin derived from MJCF: {name}", a, b, 1e-12, relative=rel,
-                 unit=unit, note="RNEA/CRBA of the compiled models/arm4dof.xml" if name == "M" else "")
-            for name, a, b, rel, unit in pairs]
+    pairs = [
+        ("FK", [am.fk(q) for q in qs], [tw.fk(q) for q in qs], False, "m"),
+        (
+            "capsule end points",
+            [am.capsule_points(q) for q in qs],
+            [tw.capsule_points(q) for q in qs],
+            False,
+            "m",
+        ),
+        ("M", [am.mass(q) for q in qs], [tw.mass(q) for q in qs], True, "kg m^2"),
+        (
+            "C + G",
+            [am.bias(q, qd) for q, qd in zip(qs, qds)],
+            [tw.bias(q, qd) for q, qd in zip(qs, qds)],
+            True,
+            "N m",
+        ),
+        (
+            "qdd",
+            [am.qdd(q, qd, v) for q, qd, v in zip(qs, qds, vs)],
+            [tw.qdd(q, qd, v) for q, qd, v in zip(qs, qds, vs)],
+            True,
+            "rad/s^2",
+        ),
+    ]
+    return [
+        _row(
+            f"closed form vs twin derived from MJCF: {name}",
+            a,
+            b,
+            1e-12,
+            relative=rel,
+            unit=unit,
+            note="RNEA/CRBA of the compiled models/arm4dof.xml" if name == "M" else "",
+        )
+        for name, a, b, rel, unit in pairs
+    ]
 
 
 def _appendix_rows(am, qs, qds):
@@ -357,12 +477,33 @@ def _appendix_rows(am, qs, qds):
     c_d = [np.asarray(am.coriolis_fn(q, qd)).ravel() for q, qd in zip(qs, qds)]
     c_p = [np.asarray(am.appendix_coriolis_fn(q, qd)).ravel() for q, qd in zip(qs, qds)]
     return [
-        _row("appendix (A.2) M as printed vs derived", m_p, m_d, None, relative=True,
-             unit="kg m^2", note="typos in M(2,2), M(2,3), M(2,4): see README"),
-        _row("appendix (A.1) G as printed vs derived", g_p, g_d, None, relative=True,
-             unit="N m", note="matches: only G(1,2) is mislabelled"),
-        _row("appendix (A.3) C as printed vs derived", c_p, c_d, None, relative=True,
-             unit="N m", note="C(1) lacks theta_dot_1; C(2..4) garbled"),
+        _row(
+            "appendix (A.2) M as printed vs derived",
+            m_p,
+            m_d,
+            None,
+            relative=True,
+            unit="kg m^2",
+            note="typos in M(2,2), M(2,3), M(2,4): see README",
+        ),
+        _row(
+            "appendix (A.1) G as printed vs derived",
+            g_p,
+            g_d,
+            None,
+            relative=True,
+            unit="N m",
+            note="matches: only G(1,2) is mislabelled",
+        ),
+        _row(
+            "appendix (A.3) C as printed vs derived",
+            c_p,
+            c_d,
+            None,
+            relative=True,
+            unit="N m",
+            note="C(1) lacks theta_dot_1; C(2..4) garbled",
+        ),
     ]
 
 
@@ -372,8 +513,10 @@ def format_report(rows: list[ValidationRow]) -> str:
     lines = [head, "-" * len(head)]
     for r in rows:
         tol = "-" if r.tolerance is None else f"{r.tolerance:.0e}{'r' if r.relative else 'a'}"
-        lines.append(f"{r.quantity:<58} {r.samples:>4} {r.max_abs_error:>10.2e} "
-                     f"{r.max_rel_error:>10.2e} {tol:>9}  {r.verdict}")
+        lines.append(
+            f"{r.quantity:<58} {r.samples:>4} {r.max_abs_error:>10.2e} "
+            f"{r.max_rel_error:>10.2e} {tol:>9}  {r.verdict}"
+        )
         if r.note:
             lines.append(f"{'':<4}{r.note} [{r.unit}]")
     return "\n".join(lines)

@@ -13,15 +13,24 @@ universe are clipped to it (a penetrating arm, D_o < 0, is treated as D_o = 0).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-from typing import Mapping, Sequence
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 
 import numpy as np
 
 from mjnmpc.errors import ConfigError, unknown_key
 
-__all__ = ["MembershipFunction", "FuzzyVariable", "Rule", "FuzzySystem", "paper_fuzzy_system",
-           "AND_OPS", "IMPLICATIONS", "AGGREGATIONS", "DEFUZZIFIERS"]
+__all__ = [
+    "MembershipFunction",
+    "FuzzyVariable",
+    "Rule",
+    "FuzzySystem",
+    "paper_fuzzy_system",
+    "AND_OPS",
+    "IMPLICATIONS",
+    "AGGREGATIONS",
+    "DEFUZZIFIERS",
+]
 
 AND_OPS = ("min", "prod")
 IMPLICATIONS = ("prod", "min")
@@ -46,8 +55,11 @@ class MembershipFunction:
             raise ConfigError("membership.kind", self.kind, f"one of {sorted(MF_KINDS)}")
         p = tuple(float(x) for x in self.params)
         if len(p) != MF_KINDS[self.kind] or not all(np.isfinite(p)):
-            raise ConfigError(f"membership.{self.kind}", list(self.params),
-                              f"{MF_KINDS[self.kind]} finite numbers")
+            raise ConfigError(
+                f"membership.{self.kind}",
+                list(self.params),
+                f"{MF_KINDS[self.kind]} finite numbers",
+            )
         if self.kind in ("tri", "trap") and any(x > y for x, y in zip(p, p[1:])):
             raise ConfigError(f"membership.{self.kind}", list(p), "non-decreasing breakpoints")
         if self.kind == "gauss" and p[1] <= 0:
@@ -90,14 +102,24 @@ class FuzzyVariable:
         cover = np.max([mf(grid) for mf in self.terms.values()], axis=0)
         if np.any(cover <= 0):
             gap = grid[np.argmax(cover <= 0)]
-            raise ConfigError(f"{self.name}.terms", sorted(self.terms),
-                              f"terms that cover the universe [{lo}, {hi}] (none at {gap:.4g})")
+            raise ConfigError(
+                f"{self.name}.terms",
+                sorted(self.terms),
+                f"terms that cover the universe [{lo}, {hi}] (none at {gap:.4g})",
+            )
         for tname, mf in self.terms.items():
             p = mf.params
-            top = (p[0], p[0]) if mf.kind == "gauss" else ((p[1], p[1]) if mf.kind == "tri" else (p[1], p[2]))
+            top = (
+                (p[0], p[0])
+                if mf.kind == "gauss"
+                else ((p[1], p[1]) if mf.kind == "tri" else (p[1], p[2]))
+            )
             if top[1] < lo or top[0] > hi:
-                raise ConfigError(f"{self.name}.{tname}", list(mf.params),
-                                  f"a term that peaks inside the universe [{lo}, {hi}]")
+                raise ConfigError(
+                    f"{self.name}.{tname}",
+                    list(mf.params),
+                    f"a term that peaks inside the universe [{lo}, {hi}]",
+                )
 
 
 @dataclass(frozen=True)
@@ -122,34 +144,48 @@ class FuzzySystem:
         resolution: Samples of each output universe.
     """
 
-    def __init__(self, inputs: Sequence[FuzzyVariable], outputs: Sequence[FuzzyVariable],
-                 rules: Sequence[Rule], *, and_op: str = "min", implication: str = "prod",
-                 aggregation: str = "max", defuzzification: str = "lom",
-                 resolution: int = 1001) -> None:
-        for name, val, allowed in (("and_op", and_op, AND_OPS),
-                                   ("implication", implication, IMPLICATIONS),
-                                   ("aggregation", aggregation, AGGREGATIONS),
-                                   ("defuzzification", defuzzification, DEFUZZIFIERS)):
+    def __init__(
+        self,
+        inputs: Sequence[FuzzyVariable],
+        outputs: Sequence[FuzzyVariable],
+        rules: Sequence[Rule],
+        *,
+        and_op: str = "min",
+        implication: str = "prod",
+        aggregation: str = "max",
+        defuzzification: str = "lom",
+        resolution: int = 1001,
+    ) -> None:
+        for name, val, allowed in (
+            ("and_op", and_op, AND_OPS),
+            ("implication", implication, IMPLICATIONS),
+            ("aggregation", aggregation, AGGREGATIONS),
+            ("defuzzification", defuzzification, DEFUZZIFIERS),
+        ):
             if val not in allowed:
                 raise ConfigError(f"fuzzy.{name}", val, f"one of {list(allowed)}")
         self.inputs = {v.name: v for v in inputs}
         self.outputs = {v.name: v for v in outputs}
         if set(self.inputs) & set(self.outputs):
-            raise ConfigError("fuzzy.variables", sorted(set(self.inputs) & set(self.outputs)),
-                              "distinct input and output names")
+            raise ConfigError(
+                "fuzzy.variables",
+                sorted(set(self.inputs) & set(self.outputs)),
+                "distinct input and output names",
+            )
         if not rules:
             raise ConfigError("fuzzy.rules", [], "at least one rule")
         for i, r in enumerate(rules):
-            for side, table, names in (("antecedent", r.antecedent, self.inputs),
-                                       ("consequent", r.consequent, self.outputs)):
+            for side, table, names in (
+                ("antecedent", r.antecedent, self.inputs),
+                ("consequent", r.consequent, self.outputs),
+            ):
                 if not table:
                     raise ConfigError(f"fuzzy.rules[{i}].{side}", {}, "at least one clause")
                 for var, term in table.items():
                     if var not in names:
                         raise unknown_key(f"fuzzy.rules[{i}].{side}", var, names)
                     if term not in names[var].terms:
-                        raise unknown_key(f"fuzzy.rules[{i}].{side}.{var}", term,
-                                          names[var].terms)
+                        raise unknown_key(f"fuzzy.rules[{i}].{side}.{var}", term, names[var].terms)
         for v in self.outputs.values():
             if v.default is None:
                 raise ConfigError(f"{v.name}.default", None, "a value for when no rule fires")
@@ -157,8 +193,9 @@ class FuzzySystem:
         self.and_op, self.implication = and_op, implication
         self.aggregation, self.defuzzification = aggregation, defuzzification
         self._grid = {n: np.linspace(*v.universe, int(resolution)) for n, v in self.outputs.items()}
-        self._sets = {n: {t: mf(self._grid[n]) for t, mf in v.terms.items()}
-                      for n, v in self.outputs.items()}
+        self._sets = {
+            n: {t: mf(self._grid[n]) for t, mf in v.terms.items()} for n, v in self.outputs.items()
+        }
 
     def strengths(self, **inputs) -> np.ndarray:
         """Firing strength of every rule, shape (n_rules, *input_shape)."""
@@ -194,7 +231,11 @@ class FuzzySystem:
                 mf = self._sets[name][r.consequent[name]][None, :]
                 s = w[i][:, None]
                 imp = s * mf if self.implication == "prod" else np.minimum(s, mf)
-                agg = np.maximum(agg, imp) if self.aggregation == "max" else np.minimum(agg + imp, 1.0)
+                agg = (
+                    np.maximum(agg, imp)
+                    if self.aggregation == "max"
+                    else np.minimum(agg + imp, 1.0)
+                )
             result[name] = self._defuzzify(agg, grid, self.outputs[name].default).reshape(shape)
         return result
 
@@ -219,8 +260,9 @@ class FuzzySystem:
         return np.where(empty, default, val)
 
 
-def paper_fuzzy_system(*, boundary: float = 0.2, defuzzification: str = "lom",
-                       implication: str = "prod") -> FuzzySystem:
+def paper_fuzzy_system(
+    *, boundary: float = 0.2, defuzzification: str = "lom", implication: str = "prod"
+) -> FuzzySystem:
     """The fuzzy tuner of Section V: Table IV operators, Table V rules, our membership functions.
 
     Figs. 10-13 are lost; the membership functions honour what the text states:
@@ -240,26 +282,36 @@ def paper_fuzzy_system(*, boundary: float = 0.2, defuzzification: str = "lom",
     if not (0 < b < 1.2):
         raise ConfigError("fuzzy.boundary", boundary, "a distance in (0, 1.2) m")
     s = b / 4  # spacing of the inner terms
-    d_o = FuzzyVariable("Do", (0.0, 1.2), {
-        "VeryNear": MembershipFunction("trap", (0.0, 0.0, 0.25 * s, 1.25 * s)),
-        "Near": MembershipFunction("tri", (0.25 * s, 1.25 * s, 2.25 * s)),
-        "Medium": MembershipFunction("tri", (1.25 * s, 2.25 * s, 3.25 * s)),
-        "Far": MembershipFunction("tri", (2.25 * s, 3.25 * s, 4.75 * s)),
-        # crossover with Far: (4.75 s - d)/(1.5 s) = (d - 3.25 s)/(1.5 s)  ->  d = 4 s = boundary
-        "VeryFar": MembershipFunction("trap", (3.25 * s, 4.75 * s, 1.2, 1.2)),
-    })
-    d_dot = FuzzyVariable("dDo", (-0.1, 0.1), {
-        "Negative": MembershipFunction("trap", (-0.1, -0.1, -0.005, 0.0)),
-        "Zero": MembershipFunction("trap", (-0.01, -0.005, 0.005, 0.01)),
-        "Positive": MembershipFunction("trap", (0.0, 0.005, 0.1, 0.1)),
-    })
+    d_o = FuzzyVariable(
+        "Do",
+        (0.0, 1.2),
+        {
+            "VeryNear": MembershipFunction("trap", (0.0, 0.0, 0.25 * s, 1.25 * s)),
+            "Near": MembershipFunction("tri", (0.25 * s, 1.25 * s, 2.25 * s)),
+            "Medium": MembershipFunction("tri", (1.25 * s, 2.25 * s, 3.25 * s)),
+            "Far": MembershipFunction("tri", (2.25 * s, 3.25 * s, 4.75 * s)),
+            # crossover with Far: (4.75 s - d)/(1.5 s) = (d - 3.25 s)/(1.5 s)  ->  d = 4 s = boundary
+            "VeryFar": MembershipFunction("trap", (3.25 * s, 4.75 * s, 1.2, 1.2)),
+        },
+    )
+    d_dot = FuzzyVariable(
+        "dDo",
+        (-0.1, 0.1),
+        {
+            "Negative": MembershipFunction("trap", (-0.1, -0.1, -0.005, 0.0)),
+            "Zero": MembershipFunction("trap", (-0.01, -0.005, 0.005, 0.01)),
+            "Positive": MembershipFunction("trap", (0.0, 0.005, 0.1, 0.1)),
+        },
+    )
     labels = ("VSmall", "Small", "Medium", "Big", "VBig")
 
     def five(lo, hi):
         step = (hi - lo) / 4
         peaks = [lo + k * step for k in range(5)]
-        return {lab: MembershipFunction("tri", (max(lo, p - step), p, min(hi, p + step)))
-                for lab, p in zip(labels, peaks)}
+        return {
+            lab: MembershipFunction("tri", (max(lo, p - step), p, min(hi, p + step)))
+            for lab, p in zip(labels, peaks)
+        }
 
     q = FuzzyVariable("Q", (5.0, 10.0), five(5.0, 10.0), default=10.0)
     r = FuzzyVariable("R", (0.0, 5.0), five(0.0, 5.0), default=0.0)
@@ -270,7 +322,17 @@ def paper_fuzzy_system(*, boundary: float = 0.2, defuzzification: str = "lom",
         "Near": (("Big", "Small"), ("Medium", "Big"), ("Small", "Big")),
         "VeryNear": (("Medium", "Medium"), ("VSmall", "VBig"), ("VSmall", "VBig")),
     }
-    rules = [Rule({"Do": d, "dDo": rate}, {"Q": qr[0], "R": qr[1]})
-             for d, row in table.items() for rate, qr in zip(("Positive", "Zero", "Negative"), row)]
-    return FuzzySystem([d_o, d_dot], [q, r], rules, and_op="min", implication=implication,
-                       aggregation="max", defuzzification=defuzzification)
+    rules = [
+        Rule({"Do": d, "dDo": rate}, {"Q": qr[0], "R": qr[1]})
+        for d, row in table.items()
+        for rate, qr in zip(("Positive", "Zero", "Negative"), row)
+    ]
+    return FuzzySystem(
+        [d_o, d_dot],
+        [q, r],
+        rules,
+        and_op="min",
+        implication=implication,
+        aggregation="max",
+        defuzzification=defuzzification,
+    )

@@ -49,18 +49,30 @@ class FuzzyNmpcController(NmpcController):
             if exc.field == "controller" and exc.value not in FUZZY_KEYS:
                 from dataclasses import fields
 
-                raise unknown_key("controller", exc.value,
-                                  {f.name for f in fields(NmpcConfig)} | FUZZY_KEYS | {"kind"}) from None
+                raise unknown_key(
+                    "controller",
+                    exc.value,
+                    {f.name for f in fields(NmpcConfig)} | FUZZY_KEYS | {"kind"},
+                ) from None
             raise
         if settings.get("defuzzification", "lom") not in DEFUZZIFIERS:
-            raise ConfigError("controller.defuzzification", settings.get("defuzzification"),
-                              f"one of {list(DEFUZZIFIERS)}")
+            raise ConfigError(
+                "controller.defuzzification",
+                settings.get("defuzzification"),
+                f"one of {list(DEFUZZIFIERS)}",
+            )
         if settings.get("implication", "prod") not in IMPLICATIONS:
-            raise ConfigError("controller.implication", settings.get("implication"),
-                              f"one of {list(IMPLICATIONS)}")
+            raise ConfigError(
+                "controller.implication",
+                settings.get("implication"),
+                f"one of {list(IMPLICATIONS)}",
+            )
         if settings.get("fuzzy_update", "fixed-point") not in FUZZY_UPDATES:
-            raise ConfigError("controller.fuzzy_update", settings.get("fuzzy_update"),
-                              f"one of {list(FUZZY_UPDATES)}")
+            raise ConfigError(
+                "controller.fuzzy_update",
+                settings.get("fuzzy_update"),
+                f"one of {list(FUZZY_UPDATES)}",
+            )
         it = settings.get("fuzzy_iterations", 4)
         if isinstance(it, bool) or not isinstance(it, int) or it < 1:
             raise ConfigError("controller.fuzzy_iterations", it, "an integer >= 1")
@@ -73,9 +85,11 @@ class FuzzyNmpcController(NmpcController):
         self.check_settings(settings, nmpc_config=kw.get("config") is None)
         fuzzy = {k: settings.pop(k) for k in list(settings) if k in FUZZY_KEYS}
         super().__init__(settings, **kw)
-        self.fuzzy = paper_fuzzy_system(boundary=fuzzy.get("boundary", 0.2),
-                                        defuzzification=fuzzy.get("defuzzification", "lom"),
-                                        implication=fuzzy.get("implication", "prod"))
+        self.fuzzy = paper_fuzzy_system(
+            boundary=fuzzy.get("boundary", 0.2),
+            defuzzification=fuzzy.get("defuzzification", "lom"),
+            implication=fuzzy.get("implication", "prod"),
+        )
         self.fuzzy_iterations = int(fuzzy.get("fuzzy_iterations", 4))
         self.fuzzy_update = fuzzy.get("fuzzy_update", "fixed-point")
         self.unsettled = 0
@@ -84,7 +98,9 @@ class FuzzyNmpcController(NmpcController):
         super().reset(task)
         self.unsettled = 0
 
-    def weights_for(self, clearance_now: float, predicted: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def weights_for(
+        self, clearance_now: float, predicted: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
         """Q_j, R_j from predicted minimum distances D_o(k+j), j = 1..Np [m]."""
         if not np.all(np.isfinite(predicted)):  # no obstacles: the tuner's "very far"
             n = len(predicted)
@@ -126,5 +142,8 @@ class FuzzyNmpcController(NmpcController):
         if not self._obs.n:
             return np.inf
         segs = self._model.capsule_points(m.q)[None]
-        return float(pair_distances(segs, self._model.capsule_radii,
-                                    self._obs.centres_at([m.t]), self._obs.radii).min())
+        return float(
+            pair_distances(
+                segs, self._model.capsule_radii, self._obs.centres_at([m.t]), self._obs.radii
+            ).min()
+        )

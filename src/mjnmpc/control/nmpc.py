@@ -19,20 +19,33 @@ import numpy as np
 from mjnmpc.control.backends import make_backend
 from mjnmpc.control.base import Controller, Task
 from mjnmpc.control.problem import MAX_SLOTS, SOLVERS, NmpcConfig, NmpcNlp, eq11_stage
-from mjnmpc.control.slots import (DUMMY_CENTRE, EMPTY_RADIUS, ObstacleArrays, band_for,
-                                  pair_distances, select)
+from mjnmpc.control.slots import (
+    DUMMY_CENTRE,
+    EMPTY_RADIUS,
+    ObstacleArrays,
+    band_for,
+    pair_distances,
+    select,
+)
 from mjnmpc.robot import RobotModel
 from mjnmpc.types import ControlInfo, Measurement
 
-__all__ = ["NmpcConfig", "NmpcProblem", "NmpcSolution", "NmpcController", "SOLVERS",
-           "eq11_stage", "SlotWarning"]
+__all__ = [
+    "NmpcConfig",
+    "NmpcProblem",
+    "NmpcSolution",
+    "NmpcController",
+    "SOLVERS",
+    "eq11_stage",
+    "SlotWarning",
+]
 
 SLOT_ROUNDS = 3  # re-solves a sample when the solution brings an omitted obstacle into the band
 _PROBLEMS: OrderedDict = OrderedDict()  # (thread, model, config, slots) -> NmpcProblem
 _PROBLEMS_MAX = 8
 
 
-def shared_problem(model: RobotModel, config: NmpcConfig, slots: int) -> "NmpcProblem":
+def shared_problem(model: RobotModel, config: NmpcConfig, slots: int) -> NmpcProblem:
     """The `NmpcProblem` for this shape, built once per thread and kept for the next run (a
     sweep's runs, a compare's rows): building costs ~0.3 s even from the compile cache (CasADi
     writes the C source to find the cached library). Solves keep no state between calls, so a
@@ -96,8 +109,9 @@ class NmpcProblem:
 
     solve_hooks: list = []
 
-    def __init__(self, model: RobotModel, config: NmpcConfig, n_obstacles: int,
-                 solver: str | None = None) -> None:
+    def __init__(
+        self, model: RobotModel, config: NmpcConfig, n_obstacles: int, solver: str | None = None
+    ) -> None:
         self.model = model
         self.config = config
         self.n_obstacles = int(n_obstacles)
@@ -110,8 +124,9 @@ class NmpcProblem:
         s = self.shape
         self._lbx, self._ubx, self._lbg, self._ubg = s.lbx, s.ubx, s.lbg, s.ubg
 
-    def parameters(self, x0, refs, obstacle_centres, obstacle_radii, Q, R,
-                   floor=None) -> np.ndarray:
+    def parameters(
+        self, x0, refs, obstacle_centres, obstacle_radii, Q, R, floor=None
+    ) -> np.ndarray:
         """Pack the parameter vector (see `NmpcNlp.parameters`)."""
         return self.shape.parameters(x0, refs, obstacle_centres, obstacle_radii, Q, R, floor)
 
@@ -140,8 +155,16 @@ class NmpcProblem:
         if self.config.time_budget is not None and elapsed > self.config.time_budget:
             found, status = False, f"time budget exceeded ({elapsed * 1e3:.1f} ms)"
         states, clear, cost = self.predict(u, p)
-        sol = NmpcSolution(u=u, found=found, solve_time=elapsed, iterations=iters,
-                           status=status, cost=cost, states=states, clearance=clear)
+        sol = NmpcSolution(
+            u=u,
+            found=found,
+            solve_time=elapsed,
+            iterations=iters,
+            status=status,
+            cost=cost,
+            states=states,
+            clearance=clear,
+        )
         for hook in self.solve_hooks:
             hook(self, p, u_init, sol)
         return sol
@@ -157,8 +180,13 @@ class NmpcController(Controller):
 
     kind = "fixed"
 
-    def __init__(self, settings: dict | None = None, *, model: RobotModel | None = None,
-                 config: NmpcConfig | None = None) -> None:
+    def __init__(
+        self,
+        settings: dict | None = None,
+        *,
+        model: RobotModel | None = None,
+        config: NmpcConfig | None = None,
+    ) -> None:
         super().__init__(settings)
         # a scenario has built and validated its NmpcConfig already: use it, not a second one
         self.config = config if config is not None else NmpcConfig.from_settings(self.settings)
@@ -213,7 +241,7 @@ class NmpcController(Controller):
 
     def _needed(self, states, centres, radii) -> np.ndarray:
         """The obstacles that can matter on ``states`` (`mjnmpc.control.slots.select`)."""
-        segs = self._model.capsule_points(states[1:, :self._model.nq])
+        segs = self._model.capsule_points(states[1:, : self._model.nq])
         return select(pair_distances(segs, self._model.capsule_radii, centres, radii), self._band)
 
     def _fill(self, x0, refs, centres, radii, Q, R, idx, floor=None) -> np.ndarray:
@@ -225,8 +253,8 @@ class NmpcController(Controller):
         k = pb.n_obstacles
         c = np.full((self.config.Np, k, 3), DUMMY_CENTRE)
         r = np.full(k, EMPTY_RADIUS)
-        c[:, :len(idx)] = centres[:, idx]
-        r[:len(idx)] = radii[idx]
+        c[:, : len(idx)] = centres[:, idx]
+        r[: len(idx)] = radii[idx]
         return pb.parameters(x0, refs, c, r, Q, R, floor)
 
     def _slot_choice(self, x0, centres, radii) -> np.ndarray | None:
@@ -250,11 +278,16 @@ class NmpcController(Controller):
             return
         new = min(max(2 * k, 1 << (n_needed - 1).bit_length()), MAX_SLOTS)
         if n_needed > new:
-            raise RuntimeError(f"controller.obstacle_slots: {n_needed} obstacles can matter, "
-                               f"more than the maximum {MAX_SLOTS} slots")
-        warnings.warn(f"controller.obstacle_slots: {n_needed} obstacles can matter at "
-                      f"t = {self._t:.2f} s, more than {k} slots: recompiling with {new}",
-                      SlotWarning, stacklevel=2)
+            raise RuntimeError(
+                f"controller.obstacle_slots: {n_needed} obstacles can matter, "
+                f"more than the maximum {MAX_SLOTS} slots"
+            )
+        warnings.warn(
+            f"controller.obstacle_slots: {n_needed} obstacles can matter at "
+            f"t = {self._t:.2f} s, more than {k} slots: recompiling with {new}",
+            SlotWarning,
+            stacklevel=2,
+        )
         self._use_slots(new)
 
     def _solve_params(self, x0, refs, centres, radii, Q, R, u_init):
@@ -279,9 +312,12 @@ class NmpcController(Controller):
                 p = self._fill(x0, refs, centres, radii, Q, R, idx, floor)
                 again = self.problem.solve(p, u_init)
                 self.restorations += 1
-                sol = replace(again, solve_time=sol.solve_time + again.solve_time,
-                              iterations=sol.iterations + again.iterations,
-                              extras={**again.extras, "restored": True})
+                sol = replace(
+                    again,
+                    solve_time=sol.solve_time + again.solve_time,
+                    iterations=sol.iterations + again.iterations,
+                    extras={**again.extras, "restored": True},
+                )
         self.last_slots = idx
         if idx is None or self._obs.n <= self.problem.n_obstacles:
             return sol, p
@@ -331,12 +367,21 @@ class NmpcController(Controller):
                 v = self.safe_hold(m)
         lim = np.asarray(self._model.ctrl_range)
         v = np.clip(np.asarray(v, dtype=float), lim[:, 0], lim[:, 1])
-        self.last_info = ControlInfo(solve_time=sol.solve_time, iterations=sol.iterations,
-                                     status=sol.status, success=sol.found, fallback=fallback,
-                                     Q=q_w, R=r_w,
-                                     extras={"predicted_clearance": sol.clearance,
-                                             "cost": sol.cost, "slots": self.last_slots,
-                                             "states": sol.states})
+        self.last_info = ControlInfo(
+            solve_time=sol.solve_time,
+            iterations=sol.iterations,
+            status=sol.status,
+            success=sol.found,
+            fallback=fallback,
+            Q=q_w,
+            R=r_w,
+            extras={
+                "predicted_clearance": sol.clearance,
+                "cost": sol.cost,
+                "slots": self.last_slots,
+                "states": sol.states,
+            },
+        )
         return v
 
     def safe_hold(self, m: Measurement) -> np.ndarray:

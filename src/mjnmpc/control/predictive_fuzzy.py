@@ -47,27 +47,61 @@ from mjnmpc.types import Measurement
 __all__ = ["PredictiveFuzzyNmpcController", "predictive_fuzzy_system", "TUNER_DEFAULTS"]
 
 # The chosen values (training seed 2, see the module docstring); one place.
-TUNER_DEFAULTS = {"boundary_base": 0.10, "near_R": 0.8, "inner": 0.02, "stop_gain": 1.0,
-                  "Q_far": 10.0, "min_clearance": 0.01, "fuzzy_iterations": 4}
+TUNER_DEFAULTS = {
+    "boundary_base": 0.10,
+    "near_R": 0.8,
+    "inner": 0.02,
+    "stop_gain": 1.0,
+    "Q_far": 10.0,
+    "min_clearance": 0.01,
+    "fuzzy_iterations": 4,
+}
 TUNER_KEYS = set(TUNER_DEFAULTS) - {"min_clearance", "fuzzy_iterations"}
 
 
 def predictive_fuzzy_system(near_R: float) -> FuzzySystem:
     """The rule base on the normalised closeness c in [0, 1] and the clearance rate [m/s]."""
-    c = FuzzyVariable("c", (0.0, 1.0), {"Far": MembershipFunction("tri", (0.0, 0.0, 1.0)),
-                                        "Near": MembershipFunction("tri", (0.0, 1.0, 1.0))})
-    rate = FuzzyVariable("rate", (-0.1, 0.1), {
-        "Closing": MembershipFunction("trap", (-0.1, -0.1, 0.0, 0.005)),
-        "Opening": MembershipFunction("trap", (0.0, 0.005, 0.1, 0.1))})
-    r = FuzzyVariable("R", (0.0, near_R), {
-        "Zero": MembershipFunction("tri", (0.0, 0.0, 0.5 * near_R)),
-        "Half": MembershipFunction("tri", (0.0, 0.5 * near_R, near_R)),
-        "Full": MembershipFunction("tri", (0.5 * near_R, near_R, near_R))}, default=0.0)
-    rules = [Rule({"c": "Far"}, {"R": "Zero"}),
-             Rule({"c": "Near", "rate": "Closing"}, {"R": "Full"}),
-             Rule({"c": "Near", "rate": "Opening"}, {"R": "Half"})]
-    return FuzzySystem([c, rate], [r], rules, and_op="min", implication="prod",
-                       aggregation="max", defuzzification="centroid", resolution=201)
+    c = FuzzyVariable(
+        "c",
+        (0.0, 1.0),
+        {
+            "Far": MembershipFunction("tri", (0.0, 0.0, 1.0)),
+            "Near": MembershipFunction("tri", (0.0, 1.0, 1.0)),
+        },
+    )
+    rate = FuzzyVariable(
+        "rate",
+        (-0.1, 0.1),
+        {
+            "Closing": MembershipFunction("trap", (-0.1, -0.1, 0.0, 0.005)),
+            "Opening": MembershipFunction("trap", (0.0, 0.005, 0.1, 0.1)),
+        },
+    )
+    r = FuzzyVariable(
+        "R",
+        (0.0, near_R),
+        {
+            "Zero": MembershipFunction("tri", (0.0, 0.0, 0.5 * near_R)),
+            "Half": MembershipFunction("tri", (0.0, 0.5 * near_R, near_R)),
+            "Full": MembershipFunction("tri", (0.5 * near_R, near_R, near_R)),
+        },
+        default=0.0,
+    )
+    rules = [
+        Rule({"c": "Far"}, {"R": "Zero"}),
+        Rule({"c": "Near", "rate": "Closing"}, {"R": "Full"}),
+        Rule({"c": "Near", "rate": "Opening"}, {"R": "Half"}),
+    ]
+    return FuzzySystem(
+        [c, rate],
+        [r],
+        rules,
+        and_op="min",
+        implication="prod",
+        aggregation="max",
+        defuzzification="centroid",
+        resolution=201,
+    )
 
 
 class PredictiveFuzzyNmpcController(FuzzyNmpcController):
@@ -89,11 +123,19 @@ class PredictiveFuzzyNmpcController(FuzzyNmpcController):
         settings["fuzzy_update"] = "monotone"  # within a sample only towards caution: settles
         for k in ("boundary_base", "near_R", "inner", "stop_gain", "Q_far"):
             v = own[k]
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v) or v < 0:
+            if (
+                isinstance(v, bool)
+                or not isinstance(v, (int, float))
+                or not np.isfinite(v)
+                or v < 0
+            ):
                 raise ConfigError(f"controller.{k}", v, "a number >= 0")
         if not own["boundary_base"] > own["inner"]:
-            raise ConfigError("controller.boundary_base", own["boundary_base"],
-                              f"a distance > inner = {own['inner']} m")
+            raise ConfigError(
+                "controller.boundary_base",
+                own["boundary_base"],
+                f"a distance > inner = {own['inner']} m",
+            )
         if not own["near_R"] > 0:
             raise ConfigError("controller.near_R", own["near_R"], "a number > 0")
         super().__init__(settings, **kw)
@@ -128,7 +170,9 @@ class PredictiveFuzzyNmpcController(FuzzyNmpcController):
     def weights_for(self, clearance_now: float, predicted: np.ndarray):
         d_min = float(np.min(predicted)) if len(predicted) else np.inf
         prev = self._d_prev if self._d_prev is not None else d_min
-        rate = (d_min - prev) / self.config.period if np.isfinite(d_min) and np.isfinite(prev) else 0.0
+        rate = (
+            (d_min - prev) / self.config.period if np.isfinite(d_min) and np.isfinite(prev) else 0.0
+        )
         return self._weights(d_min, rate)
 
     def _solve(self, m: Measurement) -> tuple[NmpcSolution, np.ndarray, np.ndarray]:

@@ -22,8 +22,16 @@ from mjnmpc.model.distance import capsule_sphere_distance, soft_min
 from mjnmpc.model.predictors import PREDICTORS
 from mjnmpc.robot import RobotModel
 
-__all__ = ["NmpcConfig", "NmpcNlp", "eq11_stage", "speed_stage", "split_parameters", "SOLVERS",
-           "MAX_SLOTS", "MIN_SHARPNESS"]
+__all__ = [
+    "NmpcConfig",
+    "NmpcNlp",
+    "eq11_stage",
+    "speed_stage",
+    "split_parameters",
+    "SOLVERS",
+    "MAX_SLOTS",
+    "MIN_SHARPNESS",
+]
 
 MAX_SLOTS = 64  # obstacle slots: the generated code grows with them (NmpcConfig.obstacle_slots)
 # [1/m] the least Do_sharpness: an empty obstacle slot (`mjnmpc.control.slots.EMPTY_RADIUS`) then
@@ -33,8 +41,9 @@ MIN_SHARPNESS = 1.0
 SOLVERS = ("sqp", "exact-sqp", "ipopt")  # the backends, chosen by name (mjnmpc.control.backends)
 
 
-def eq11_stage(model: RobotModel, cfg: "NmpcConfig", q, ref, centres, radii, wq, wr,
-               in_cost: int | None = None):
+def eq11_stage(
+    model: RobotModel, cfg: NmpcConfig, q, ref, centres, radii, wq, wr, in_cost: int | None = None
+):
     """Eq. (11) at one prediction step, as SX: the cost and the capsule-obstacle pair distances.
 
     The one definition every backend uses (the flat NLP of `NmpcNlp.flat`, the condensed stages of
@@ -53,11 +62,14 @@ def eq11_stage(model: RobotModel, cfg: "NmpcConfig", q, ref, centres, radii, wq,
     # Eq. (11), tracking term
     cost = wq * (ca.exp(d_p) - math.exp(dp_lo)) / (math.exp(dp_hi) - math.exp(dp_lo))
     radii_c = [float(x) for x in model.capsule_radii]
-    ds = [capsule_sphere_distance(a, b, rc, c, r)
-          for c, r in zip(centres, radii) for (a, b), rc in zip(capsules, radii_c)]
+    ds = [
+        capsule_sphere_distance(a, b, rc, c, r)
+        for c, r in zip(centres, radii)
+        for (a, b), rc in zip(capsules, radii_c)
+    ]
     if ds:
         # Eq. (11), obstacle term
-        d_o = soft_min(ds if in_cost is None else ds[:len(radii_c) * in_cost], cfg.Do_sharpness)
+        d_o = soft_min(ds if in_cost is None else ds[: len(radii_c) * in_cost], cfg.Do_sharpness)
         cost = cost + wr * (ca.exp(-d_o) - math.exp(-do_hi)) / (math.exp(-do_lo) - math.exp(-do_hi))
     return cost, ds
 
@@ -146,7 +158,9 @@ class NmpcConfig:
             if not math.isfinite(v):
                 raise ConfigError(f"controller.{name}", v, "a finite number")
             if lo is not None and (v <= lo if strict else v < lo):
-                raise ConfigError(f"controller.{name}", v, f"a number {'>' if strict else '>='} {lo}")
+                raise ConfigError(
+                    f"controller.{name}", v, f"a number {'>' if strict else '>='} {lo}"
+                )
             object.__setattr__(self, name, int(v) if integer else float(v))
 
         num("period", 0)
@@ -163,8 +177,11 @@ class NmpcConfig:
         num("speed_weight", 0, strict=False)
         num("obstacle_slots", 0, integer=True)
         if self.obstacle_slots > MAX_SLOTS:
-            raise ConfigError("controller.obstacle_slots", self.obstacle_slots,
-                              f"an integer from 1 to {MAX_SLOTS}")
+            raise ConfigError(
+                "controller.obstacle_slots",
+                self.obstacle_slots,
+                f"an integer from 1 to {MAX_SLOTS}",
+            )
         if self.Nc > self.Np:
             raise ConfigError("controller.Nc", self.Nc, f"an integer <= Np = {self.Np}")
         for name in ("Dp_range", "Do_range"):
@@ -192,7 +209,7 @@ class NmpcConfig:
             raise ConfigError("controller.rti", self.rti, 'false unless controller.solver = "sqp"')
 
     @classmethod
-    def from_settings(cls, settings: dict, *, ignore=("kind",)) -> "NmpcConfig":
+    def from_settings(cls, settings: dict, *, ignore=("kind",)) -> NmpcConfig:
         """Build from a ``[controller]`` table; unknown keys name the nearest valid one."""
         valid = {f.name for f in fields(cls)}
         kw = {}
@@ -205,7 +222,7 @@ class NmpcConfig:
         return cls(**kw)
 
 
-def speed_stage(cfg: "NmpcConfig", qd):
+def speed_stage(cfg: NmpcConfig, qd):
     """The optional joint-speed penalty at one prediction step (``speed_weight``), or None
     when it is 0 (the paper's Eq. 11 exactly)."""
     if not cfg.speed_weight:
@@ -217,7 +234,7 @@ def split_parameters(p, sizes: dict) -> dict:
     """The pieces of a parameter vector ``p`` (numpy, SX or MX), by `NmpcNlp.sizes`, flat."""
     out, o = {}, 0
     for key, n in sizes.items():
-        out[key] = p[o:o + n]
+        out[key] = p[o : o + n]
         o += n
     return out
 
@@ -257,8 +274,9 @@ class NmpcNlp:
         self.lbx = np.tile(crange[:, 0], cfg.Nc)  # Eq. (13)
         self.ubx = np.tile(crange[:, 1], cfg.Nc)
         no = max(n_obs, 1)
-        self.sizes = dict(x0=self.nx, ref=3 * cfg.Np, obs_c=3 * no * cfg.Np, obs_r=no, Q=cfg.Np,
-                          R=cfg.Np)
+        self.sizes = dict(
+            x0=self.nx, ref=3 * cfg.Np, obs_c=3 * no * cfg.Np, obs_r=no, Q=cfg.Np, R=cfg.Np
+        )
         if self.with_clearance:
             self.sizes["floor"] = cfg.Np  # [m] the clearance floor per prediction step
         self.n_p = sum(self.sizes.values())
@@ -273,8 +291,9 @@ class NmpcNlp:
         hinge = np.asarray(getattr(self.model, "hinge", np.ones(self.nq, bool)), dtype=bool)
         return np.where(hinge, w, np.inf)
 
-    def parameters(self, x0, refs, obstacle_centres, obstacle_radii, Q, R,
-                   floor=None) -> np.ndarray:
+    def parameters(
+        self, x0, refs, obstacle_centres, obstacle_radii, Q, R, floor=None
+    ) -> np.ndarray:
         """Pack the parameter vector.
 
         Args:
@@ -298,8 +317,12 @@ class NmpcNlp:
         r = np.broadcast_to(np.asarray(R, dtype=float), (Np,))
         parts = [np.asarray(x0, dtype=float).ravel(), refs.ravel(), oc.ravel(), orad, q, r]
         if self.with_clearance:
-            parts.append(np.broadcast_to(np.asarray(
-                self.config.min_clearance if floor is None else floor, dtype=float), (Np,)))
+            parts.append(
+                np.broadcast_to(
+                    np.asarray(self.config.min_clearance if floor is None else floor, dtype=float),
+                    (Np,),
+                )
+            )
         return np.concatenate(parts)
 
     def flat(self):
@@ -323,9 +346,16 @@ class NmpcNlp:
         for j in range(Np):
             x = step(x, u[:, min(j, Nc - 1)])
             states.append(x)
-            lj, ds = eq11_stage(am, cfg, x[:nq], ref[:, j],
-                                [obs_c[:, j * n_obs + i] for i in range(n_obs)],
-                                [obs_r[i] for i in range(n_obs)], w_q[j], w_r[j])
+            lj, ds = eq11_stage(
+                am,
+                cfg,
+                x[:nq],
+                ref[:, j],
+                [obs_c[:, j * n_obs + i] for i in range(n_obs)],
+                [obs_r[i] for i in range(n_obs)],
+                w_q[j],
+                w_r[j],
+            )
             cost = cost + lj
             ls = speed_stage(cfg, x[nq:])
             if ls is not None:
@@ -338,7 +368,12 @@ class NmpcNlp:
         p = ca.vertcat(x0, ca.vec(ref), ca.vec(obs_c), obs_r, w_q, w_r, floor)
         nlp = {"x": ca.vec(u), "p": p, "f": cost, "g": ca.vertcat(*g)}
         predict = ca.Function(
-            "predict", [ca.vec(u), p],
-            [ca.horzcat(*states).T, ca.vertcat(*clearances) if clearances else ca.DM.zeros(0, 1),
-             cost])
+            "predict",
+            [ca.vec(u), p],
+            [
+                ca.horzcat(*states).T,
+                ca.vertcat(*clearances) if clearances else ca.DM.zeros(0, 1),
+                cost,
+            ],
+        )
         return nlp, predict

@@ -25,14 +25,22 @@ says so in one line and recompiles with more slots; it never drops one.
 from __future__ import annotations
 
 import math
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 
 from mjnmpc.model.kinematics_np import point_segment_distance_np
 
-__all__ = ["ObstacleArrays", "SLOT_TOLERANCE", "band_for", "pair_distances", "select",
-           "DUMMY_CENTRE", "EMPTY_RADIUS", "stage_variants"]
+__all__ = [
+    "ObstacleArrays",
+    "SLOT_TOLERANCE",
+    "band_for",
+    "pair_distances",
+    "select",
+    "DUMMY_CENTRE",
+    "EMPTY_RADIUS",
+    "stage_variants",
+]
 
 SLOT_TOLERANCE = 1e-4  # [m] bound on the change of every D_o(k+j) from the omitted obstacles
 # An empty slot holds a sphere 1 km away (every coordinate 1e3 m; a scene's are at most 100 m)
@@ -79,8 +87,11 @@ def pair_distances(segments, capsule_radii, centres, radii) -> np.ndarray:
     ``centres`` (S, n, 3) sphere centres at the same steps -> (S, K, n). The models' own
     point-segment distance (`clearance_np`'s), broadcast over steps, capsules and spheres."""
     segments = np.asarray(segments, dtype=float)
-    d = point_segment_distance_np(np.asarray(centres, dtype=float)[:, None, :, :],
-                                  segments[:, :, None, 0, :], segments[:, :, None, 1, :])
+    d = point_segment_distance_np(
+        np.asarray(centres, dtype=float)[:, None, :, :],
+        segments[:, :, None, 0, :],
+        segments[:, :, None, 1, :],
+    )
     return d - np.asarray(capsule_radii)[None, :, None] - np.asarray(radii)[None, None, :]
 
 

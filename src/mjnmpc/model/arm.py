@@ -45,14 +45,17 @@ class ArmModel(ModelBase):
         qd = ca.SX.sym("qd", 4)
         v = ca.SX.sym("v", 4)
         self.fk_fn = ca.Function("fk", [q], [kinematics.end_effector(arm, q)], ["q"], ["p"])
-        self.points_fn = ca.Function("points", [q], [kinematics.joint_points(arm, q)],
-                                     ["q"], ["points"])
+        self.points_fn = ca.Function(
+            "points", [q], [kinematics.joint_points(arm, q)], ["q"], ["points"]
+        )
         self.jacobian_fn = ca.Function(
-            "ee_jacobian", [q], [ca.jacobian(kinematics.end_effector(arm, q), q)], ["q"], ["J"])
+            "ee_jacobian", [q], [ca.jacobian(kinematics.end_effector(arm, q), q)], ["q"], ["J"]
+        )
         # The reference derivation (kinetic and potential energy of every rigid body)...
         self.lagrangian_mass_fn = ca.Function("M_lagrange", [q], [dynamics.mass_matrix(arm, q)])
-        self.lagrangian_bias_fn = ca.Function("bias_lagrange", [q, qd],
-                                              [dynamics.bias_forces(arm, q, qd)])
+        self.lagrangian_bias_fn = ca.Function(
+            "bias_lagrange", [q, qd], [dynamics.bias_forces(arm, q, qd)]
+        )
         # ...and the closed form used everywhere else (equal to it, tested; ~10x cheaper).
         m = ca.cse(dynamics.mass_matrix_closed_form(arm, q))
         self.mass_fn = ca.Function("M", [q], [m], ["q"], ["M"])
@@ -65,12 +68,15 @@ class ArmModel(ModelBase):
         self.qdd_fn = ca.Function("qdd", [q, qd, v], [qdd], ["q", "qd", "v"], ["qdd"])
         x = ca.vertcat(q, qd)
         self.ode_fn = ca.Function("ode", [x, v], [ca.vertcat(qd, qdd)], ["x", "v"], ["xdot"])
-        self.appendix_mass_fn = ca.Function("M_appendix", [q],
-                                            [dynamics.appendix_mass_matrix(arm, q)])
-        self.appendix_gravity_fn = ca.Function("G_appendix", [q],
-                                               [dynamics.appendix_gravity(arm, q)])
-        self.appendix_coriolis_fn = ca.Function("C_appendix", [q, qd],
-                                                [dynamics.appendix_coriolis(arm, q, qd)])
+        self.appendix_mass_fn = ca.Function(
+            "M_appendix", [q], [dynamics.appendix_mass_matrix(arm, q)]
+        )
+        self.appendix_gravity_fn = ca.Function(
+            "G_appendix", [q], [dynamics.appendix_gravity(arm, q)]
+        )
+        self.appendix_coriolis_fn = ca.Function(
+            "C_appendix", [q, qd], [dynamics.appendix_coriolis(arm, q, qd)]
+        )
 
     # -- the robot seam -----------------------------------------------------------------------
     def tool_and_capsules(self, q):

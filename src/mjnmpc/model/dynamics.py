@@ -13,8 +13,19 @@ import casadi as ca
 from mjnmpc.model.kinematics import link_frames
 from mjnmpc.params import ArmParams
 
-__all__ = ["mass_matrix", "mass_matrix_closed_form", "gravity_forces_closed_form", "bias_forces", "gravity_forces", "coriolis_forces", "friction_forces",
-           "joint_acceleration", "appendix_mass_matrix", "appendix_gravity", "appendix_coriolis"]
+__all__ = [
+    "mass_matrix",
+    "mass_matrix_closed_form",
+    "gravity_forces_closed_form",
+    "bias_forces",
+    "gravity_forces",
+    "coriolis_forces",
+    "friction_forces",
+    "joint_acceleration",
+    "appendix_mass_matrix",
+    "appendix_gravity",
+    "appendix_coriolis",
+]
 
 DRY_FRICTION_SMOOTHING = 1e-3  # [rad/s] sgn(qd) of Eq. (3) is replaced by tanh(qd / this).
 
@@ -61,20 +72,29 @@ def mass_matrix_closed_form(arm: ArmParams, q):
     c2, c23, c234 = ca.cos(t2), ca.cos(t2 + t3), ca.cos(t2 + t3 + t4)
     s2, s23, s234 = ca.sin(t2), ca.sin(t2 + t3), ca.sin(t2 + t3 + t4)
     c3, c4, c34 = ca.cos(t3), ca.cos(t4), ca.cos(t3 + t4)
-    m11 = (2 / 3 * m1 * l1**2 + (m2 / 3 + m3 + m4) * a**2 * c2**2 + (m3 / 3 + m4) * b**2 * c23**2
-           + m4 * c**2 / 3 * c234**2 + (m3 + 2 * m4) * a * b * c23 * c2
-           + m4 * b * c * c234 * c23 + m4 * a * c * c234 * c2
-           + ia * (s2**2 + s23**2 + s234**2))
+    m11 = (
+        2 / 3 * m1 * l1**2
+        + (m2 / 3 + m3 + m4) * a**2 * c2**2
+        + (m3 / 3 + m4) * b**2 * c23**2
+        + m4 * c**2 / 3 * c234**2
+        + (m3 + 2 * m4) * a * b * c23 * c2
+        + m4 * b * c * c234 * c23
+        + m4 * a * c * c234 * c2
+        + ia * (s2**2 + s23**2 + s234**2)
+    )
     m44 = m4 * c**2 / 3
     m34 = m44 + m4 * b * c / 2 * c4
     m33 = (m3 / 3 + m4) * b**2 + m44 + m4 * b * c * c4
     m24 = m34 + m4 * a * c / 2 * c34
     m23 = m33 + (m3 / 2 + m4) * a * b * c3 + m4 * a * c / 2 * c34
-    m22 = ((m2 / 3 + m3 + m4) * a**2 + (m3 + 2 * m4) * a * b * c3 + m4 * a * c * c34
-           + m33 + 0 * t2)
+    m22 = (m2 / 3 + m3 + m4) * a**2 + (m3 + 2 * m4) * a * b * c3 + m4 * a * c * c34 + m33 + 0 * t2
     z = 0 * q[0]
-    return ca.vertcat(ca.horzcat(m11, z, z, z), ca.horzcat(z, m22, m23, m24),
-                      ca.horzcat(z, m23, m33, m34), ca.horzcat(z, m24, m34, m44))
+    return ca.vertcat(
+        ca.horzcat(m11, z, z, z),
+        ca.horzcat(z, m22, m23, m24),
+        ca.horzcat(z, m23, m33, m34),
+        ca.horzcat(z, m24, m34, m44),
+    )
 
 
 def gravity_forces_closed_form(arm: ArmParams, q):
@@ -120,7 +140,7 @@ def joint_acceleration(arm: ArmParams, q, qd, v, *, m=None, bias=None):
     if bias is None:
         bias = bias_forces(arm, q, qd)
     lhs = m + ca.diag(ca.DM(mot.armature))
-    rhs = (ca.DM(mot.gain) * v - ca.DM(mot.damping) * qd - bias - friction_forces(arm, qd))
+    rhs = ca.DM(mot.gain) * v - ca.DM(mot.damping) * qd - bias - friction_forces(arm, qd)
     return ca.solve(lhs, rhs)
 
 
@@ -128,15 +148,28 @@ def joint_acceleration(arm: ArmParams, q, qd, v, *, m=None, bias=None):
 # The appendix exactly as printed (A.1-A.3). Kept for comparison only; see README for its typos.
 # ---------------------------------------------------------------------------------------------
 
+
 def _trig(q):
     t1, t2, t3, t4 = q[0], q[1], q[2], q[3]
     c = ca.cos
     s = ca.sin
     return dict(
-        c2=c(t2), c3=c(t3), c4=c(t4), c23=c(t2 + t3), c234=c(t2 + t3 + t4),
-        s3=s(t3), s4=s(t4), s22=s(2 * t2), s223=s(2 * t2 + t3), s2233=s(2 * t2 + 2 * t3),
-        s22334=s(2 * t2 + 2 * t3 + t4), s2234=s(2 * t2 + t3 + t4),
-        s223344=s(2 * t2 + 2 * t3 + 2 * t4), s23=s(t2 + t3), s234=s(t2 + t3 + t4))
+        c2=c(t2),
+        c3=c(t3),
+        c4=c(t4),
+        c23=c(t2 + t3),
+        c234=c(t2 + t3 + t4),
+        s3=s(t3),
+        s4=s(t4),
+        s22=s(2 * t2),
+        s223=s(2 * t2 + t3),
+        s2233=s(2 * t2 + 2 * t3),
+        s22334=s(2 * t2 + 2 * t3 + t4),
+        s2234=s(2 * t2 + t3 + t4),
+        s223344=s(2 * t2 + 2 * t3 + 2 * t4),
+        s23=s(t2 + t3),
+        s234=s(t2 + t3 + t4),
+    )
 
 
 def appendix_mass_matrix(arm: ArmParams, q):
@@ -144,21 +177,45 @@ def appendix_mass_matrix(arm: ArmParams, q):
     l1, l2, l3, l4 = arm.lengths
     m1, m2, m3, m4 = arm.masses
     t = _trig(q)
-    m11 = (2 / 3 * m1 * l1**2 + (m2 * l2**2 / 3 + m3 * l2**2 + m4 * l2**2) * t["c2"] ** 2
-           + (m3 * l3**2 / 3 + m4 * l3**2) * t["c23"] ** 2 + m4 * l4**2 / 3 * t["c234"] ** 2
-           + (m3 * l3 * l2 + 2 * m4 * l3 * l2) * t["c23"] * t["c2"]
-           + m4 * l4 * l3 * t["c234"] * t["c23"] + m4 * l4 * l2 * t["c234"] * t["c2"])
-    m22 = (m2 * l2**2 / 3 + m3 * l2**2 + m3 * l3**2 / 3 + m4 * l3**2 + m4 * l2**2 + m4 * l4**2 / 3
-           + m4 * l4 * l2 + m4 * l3 * l4 * t["c4"] + (m3 * l3 * l2 + 2 * m4 * l3 * l2) * t["c3"])
+    m11 = (
+        2 / 3 * m1 * l1**2
+        + (m2 * l2**2 / 3 + m3 * l2**2 + m4 * l2**2) * t["c2"] ** 2
+        + (m3 * l3**2 / 3 + m4 * l3**2) * t["c23"] ** 2
+        + m4 * l4**2 / 3 * t["c234"] ** 2
+        + (m3 * l3 * l2 + 2 * m4 * l3 * l2) * t["c23"] * t["c2"]
+        + m4 * l4 * l3 * t["c234"] * t["c23"]
+        + m4 * l4 * l2 * t["c234"] * t["c2"]
+    )
+    m22 = (
+        m2 * l2**2 / 3
+        + m3 * l2**2
+        + m3 * l3**2 / 3
+        + m4 * l3**2
+        + m4 * l2**2
+        + m4 * l4**2 / 3
+        + m4 * l4 * l2
+        + m4 * l3 * l4 * t["c4"]
+        + (m3 * l3 * l2 + 2 * m4 * l3 * l2) * t["c3"]
+    )
     m33 = m3 * l3**2 / 3 + m4 * l3**2 + m4 * l4**2 / 3 + m4 * l3 * l4 * t["c4"]
     m44 = m4 * l4**2 / 3
-    m23 = (m3 * l3**2 / 3 + m4 * l3**2 + m4 * l4 * l2 / 2 + m4 * l4**2 / 3
-           + (m3 * l3 * l2 / 2 + m4 * l3 * l3) * t["c3"] + m4 * l4 * l3 * t["c4"])
+    m23 = (
+        m3 * l3**2 / 3
+        + m4 * l3**2
+        + m4 * l4 * l2 / 2
+        + m4 * l4**2 / 3
+        + (m3 * l3 * l2 / 2 + m4 * l3 * l3) * t["c3"]
+        + m4 * l4 * l3 * t["c4"]
+    )
     m24 = m4 * l4 * l2 / 2 + m4 * l4**2 / 3 + m4 * l4 * l3 / 2 * t["c4"]
     m34 = m4 * l4**2 / 3 + m4 * l3 * l4 / 2 * t["c4"]
     z = 0 * q[0]
-    return ca.vertcat(ca.horzcat(m11, z, z, z), ca.horzcat(z, m22, m23, m24),
-                      ca.horzcat(z, m23, m33, m34), ca.horzcat(z, m24, m34, m44))
+    return ca.vertcat(
+        ca.horzcat(m11, z, z, z),
+        ca.horzcat(z, m22, m23, m24),
+        ca.horzcat(z, m23, m33, m34),
+        ca.horzcat(z, m24, m34, m44),
+    )
 
 
 def appendix_gravity(arm: ArmParams, q):
@@ -169,8 +226,11 @@ def appendix_gravity(arm: ArmParams, q):
     t = _trig(q)
     g4 = m4 * g * l4 / 2 * t["c234"]
     g3 = (m3 * g * l3 / 2 + m4 * g * l3) * t["c23"] + g4
-    g2 = (m2 * g * l2 / 2 + m3 * g * l2 + m4 * g * l2) * t["c2"] + (
-        m3 * g * l3 / 2 + m4 * g * l3) * t["c23"] + g4
+    g2 = (
+        (m2 * g * l2 / 2 + m3 * g * l2 + m4 * g * l2) * t["c2"]
+        + (m3 * g * l3 / 2 + m4 * g * l3) * t["c23"]
+        + g4
+    )
     return ca.vertcat(0 * q[0], g2, g3, g4)
 
 
@@ -185,33 +245,73 @@ def appendix_coriolis(arm: ArmParams, q, qd):
     _, m2, m3, m4 = arm.masses
     t = _trig(q)
     d1, d2, d3, d4 = qd[0], qd[1], qd[2], qd[3]
-    a2 = (-m2 * l2**2 / 3 * t["s22"] - m3 * l2**2 * t["s22"] - m3 * l3 * l2 * t["s223"]
-          - m3 * l3**2 / 3 * t["s2233"] - m4 * l3**2 * t["s2233"] - m4 * l2**2 * t["s22"]
-          - 2 * m4 * l2 * l3 * t["s223"] - m4 * l3 * l4 * t["s22334"] - m4 * l4 * l2 * t["s2234"]
-          - m4 * l4**2 / 3 * t["s223344"])
-    a3 = (-m3 * l2 * l3 * t["s23"] * t["c2"] - m3 * l3**2 / 3 * t["s2233"]
-          - m4 * l3**2 * t["s2233"] - 2 * m4 * l3 * l2 * t["s23"] * t["c2"]
-          - m4 * l3 * l4 * t["s22334"] - m4 * l2 * l4 * t["s234"] * t["c2"]
-          - m4 * l4**2 / 3 * t["s223344"])
-    a4 = (-m4 * l4 * l3 * t["s234"] * t["c23"] - m4 * l4 * l2 * t["s234"] * t["c2"]
-          - m4 * l4**2 / 3 * t["s223344"])
+    a2 = (
+        -m2 * l2**2 / 3 * t["s22"]
+        - m3 * l2**2 * t["s22"]
+        - m3 * l3 * l2 * t["s223"]
+        - m3 * l3**2 / 3 * t["s2233"]
+        - m4 * l3**2 * t["s2233"]
+        - m4 * l2**2 * t["s22"]
+        - 2 * m4 * l2 * l3 * t["s223"]
+        - m4 * l3 * l4 * t["s22334"]
+        - m4 * l4 * l2 * t["s2234"]
+        - m4 * l4**2 / 3 * t["s223344"]
+    )
+    a3 = (
+        -m3 * l2 * l3 * t["s23"] * t["c2"]
+        - m3 * l3**2 / 3 * t["s2233"]
+        - m4 * l3**2 * t["s2233"]
+        - 2 * m4 * l3 * l2 * t["s23"] * t["c2"]
+        - m4 * l3 * l4 * t["s22334"]
+        - m4 * l2 * l4 * t["s234"] * t["c2"]
+        - m4 * l4**2 / 3 * t["s223344"]
+    )
+    a4 = (
+        -m4 * l4 * l3 * t["s234"] * t["c23"]
+        - m4 * l4 * l2 * t["s234"] * t["c2"]
+        - m4 * l4**2 / 3 * t["s223344"]
+    )
     c1 = a2 * d2 + a3 * d3 + a4 * d4
-    b2 = (m2 * l2**2 / 6 * t["s22"] + m3 * l2**2 / 2 * t["s22"] + m3 * l3 * l2 / 2 * t["s223"]
-          + m3 * l3**2 / 6 * t["s2233"] + m4 * l2**2 / 2 * t["s22"]
-          + m4 * l2**2 / 2 * t["s22"] + m4 * l2 * l3 * t["s223"] + m4 * l3 * l4 / 2 * t["s22334"]
-          + m4 * l2 * l4 / 2 * t["s2234"] + m4 * l4**2 / 6 * t["s223344"])
-    c2 = (b2 * d1**2 + (-m3 * l2 * l3 / 2 * t["s3"] - m4 * l3 * l2 * t["s3"]) * d3**2
-          + (-m4 * l3 * l4 / 2 * t["s4"]) * d4**2 + (-m4 * l3 * l4 * t["s4"]) * d2 * d4
-          + (-m3 * l2 * l3 * t["s3"] - 2 * m4 * l3 * l2 * t["s3"]) * d2 * d3
-          + (-m4 * l3 * l4 * t["s4"]) * d3 * d4)
-    b3 = (m3 * l3 * l2 / 2 * t["s23"] * t["c2"] + m3 * l3**2 / 6 * t["s2233"]
-          + m4 * l3**2 / 2 * t["s2233"] + m4 * l2 * l3 * t["s23"] * t["c2"]
-          + m4 * l3 * l4 / 2 * t["s22334"] + m4 * l4 * l2 / 2 * t["s234"] * t["c2"]
-          + m4 * l4**2 / 6 * t["s223344"])
-    c3 = (b3 * d1**2 + (m3 * l2 * l3 / 2 * t["s3"] + m4 * l3 * l2 * t["s3"]) * d2**2
-          + (-m4 * l3 * l4 * t["s4"]) * d2 * d4 + (-m4 * l3 * l4 / 2 * t["s4"]) * d4**2
-          + (-m4 * l3 * l4 * t["s4"]) * d3 * d4)
-    b4 = (m4 * l4 * l3 / 2 * t["s234"] * t["c23"] + m4 * l4 * l2 / 2 * t["s234"] * t["c2"]
-          + m4 * l4**2 / 6 * t["s223344"])
+    b2 = (
+        m2 * l2**2 / 6 * t["s22"]
+        + m3 * l2**2 / 2 * t["s22"]
+        + m3 * l3 * l2 / 2 * t["s223"]
+        + m3 * l3**2 / 6 * t["s2233"]
+        + m4 * l2**2 / 2 * t["s22"]
+        + m4 * l2**2 / 2 * t["s22"]
+        + m4 * l2 * l3 * t["s223"]
+        + m4 * l3 * l4 / 2 * t["s22334"]
+        + m4 * l2 * l4 / 2 * t["s2234"]
+        + m4 * l4**2 / 6 * t["s223344"]
+    )
+    c2 = (
+        b2 * d1**2
+        + (-m3 * l2 * l3 / 2 * t["s3"] - m4 * l3 * l2 * t["s3"]) * d3**2
+        + (-m4 * l3 * l4 / 2 * t["s4"]) * d4**2
+        + (-m4 * l3 * l4 * t["s4"]) * d2 * d4
+        + (-m3 * l2 * l3 * t["s3"] - 2 * m4 * l3 * l2 * t["s3"]) * d2 * d3
+        + (-m4 * l3 * l4 * t["s4"]) * d3 * d4
+    )
+    b3 = (
+        m3 * l3 * l2 / 2 * t["s23"] * t["c2"]
+        + m3 * l3**2 / 6 * t["s2233"]
+        + m4 * l3**2 / 2 * t["s2233"]
+        + m4 * l2 * l3 * t["s23"] * t["c2"]
+        + m4 * l3 * l4 / 2 * t["s22334"]
+        + m4 * l4 * l2 / 2 * t["s234"] * t["c2"]
+        + m4 * l4**2 / 6 * t["s223344"]
+    )
+    c3 = (
+        b3 * d1**2
+        + (m3 * l2 * l3 / 2 * t["s3"] + m4 * l3 * l2 * t["s3"]) * d2**2
+        + (-m4 * l3 * l4 * t["s4"]) * d2 * d4
+        + (-m4 * l3 * l4 / 2 * t["s4"]) * d4**2
+        + (-m4 * l3 * l4 * t["s4"]) * d3 * d4
+    )
+    b4 = (
+        m4 * l4 * l3 / 2 * t["s234"] * t["c23"]
+        + m4 * l4 * l2 / 2 * t["s234"] * t["c2"]
+        + m4 * l4**2 / 6 * t["s223344"]
+    )
     c4 = (b4 + m4 * l4 * l3 / 2 * t["s4"] * d3**2 + m4 * l4 * l3 * t["s4"] * d3 * d4) * d1**2
     return ca.vertcat(c1, c2, c3, c4)

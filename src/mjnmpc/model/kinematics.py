@@ -63,6 +63,6 @@ def end_effector(arm: ArmParams, q):
     """Eq. (1): end-effector position [m] from joint angles ``q`` [rad]."""
     l2, l3, l4 = arm.lengths[1:]
     c1, s1 = ca.cos(q[0]), ca.sin(q[0])
-    reach = (l4 * ca.cos(q[1] + q[2] + q[3]) + l3 * ca.cos(q[1] + q[2]) + l2 * ca.cos(q[1]))
+    reach = l4 * ca.cos(q[1] + q[2] + q[3]) + l3 * ca.cos(q[1] + q[2]) + l2 * ca.cos(q[1])
     z = l4 * ca.sin(q[1] + q[2] + q[3]) + l3 * ca.sin(q[1] + q[2]) + l2 * ca.sin(q[1])
     return ca.vertcat(c1 * reach, s1 * reach, z)

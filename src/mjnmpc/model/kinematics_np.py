@@ -6,8 +6,12 @@ import numpy as np
 
 from mjnmpc.params import ArmParams
 
-__all__ = ["joint_points_np", "capsule_clearance", "point_segment_distance_np",
-           "segments_clearance"]
+__all__ = [
+    "joint_points_np",
+    "capsule_clearance",
+    "point_segment_distance_np",
+    "segments_clearance",
+]
 
 
 def joint_points_np(arm: ArmParams, q) -> np.ndarray:
@@ -17,10 +21,24 @@ def joint_points_np(arm: ArmParams, q) -> np.ndarray:
     a2 = q[..., 1]
     a3 = a2 + q[..., 2]
     a4 = a3 + q[..., 3]
-    r = np.stack([np.zeros_like(a2), l2 * np.cos(a2), l2 * np.cos(a2) + l3 * np.cos(a3),
-                  l2 * np.cos(a2) + l3 * np.cos(a3) + l4 * np.cos(a4)], axis=-1)
-    z = np.stack([np.zeros_like(a2), l2 * np.sin(a2), l2 * np.sin(a2) + l3 * np.sin(a3),
-                  l2 * np.sin(a2) + l3 * np.sin(a3) + l4 * np.sin(a4)], axis=-1)
+    r = np.stack(
+        [
+            np.zeros_like(a2),
+            l2 * np.cos(a2),
+            l2 * np.cos(a2) + l3 * np.cos(a3),
+            l2 * np.cos(a2) + l3 * np.cos(a3) + l4 * np.cos(a4),
+        ],
+        axis=-1,
+    )
+    z = np.stack(
+        [
+            np.zeros_like(a2),
+            l2 * np.sin(a2),
+            l2 * np.sin(a2) + l3 * np.sin(a3),
+            l2 * np.sin(a2) + l3 * np.sin(a3) + l4 * np.sin(a4),
+        ],
+        axis=-1,
+    )
     c1 = np.cos(q[..., 0])[..., None]
     s1 = np.sin(q[..., 0])[..., None]
     return np.stack([c1 * r, s1 * r, z], axis=-1)

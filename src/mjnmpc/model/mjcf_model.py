@@ -22,32 +22,45 @@ class MjcfModel(ModelBase):
         key: Identifies the model for caches.
     """
 
-    def __init__(self, twin: MjcfTwin, *, max_joint_speed=None, key: str = "",
-                 home=None) -> None:
+    def __init__(self, twin: MjcfTwin, *, max_joint_speed=None, key: str = "", home=None) -> None:
         self.twin = twin
         self.nq = twin.nq
         self.hinge = np.array([t == "hinge" for t in twin.joint_types])
         self.capsule_radii = np.asarray(twin.capsule_radii, dtype=float)
         self.ctrl_range = np.asarray(twin.ctrl_range, dtype=float)
-        self.max_joint_speed = None if max_joint_speed is None else np.asarray(max_joint_speed, float)
+        self.max_joint_speed = (
+            None if max_joint_speed is None else np.asarray(max_joint_speed, float)
+        )
         self.armature = np.asarray(twin.armature, dtype=float)
         self.key = key or f"mjcf-{id(twin)}"
         self.home = np.zeros(self.nq) if home is None else np.asarray(home, dtype=float)
-        for name in ("fk_fn", "jacobian_fn", "capsules_fn", "mass_fn", "bias_fn", "gravity_fn",
-                     "qdd_fn", "ode_fn"):
+        for name in (
+            "fk_fn",
+            "jacobian_fn",
+            "capsules_fn",
+            "mass_fn",
+            "bias_fn",
+            "gravity_fn",
+            "qdd_fn",
+            "ode_fn",
+        ):
             setattr(self, name, getattr(twin, name))
         self._batch: dict = {}
 
     @classmethod
-    def from_description(cls, robot) -> "MjcfModel":
+    def from_description(cls, robot) -> MjcfModel:
         """The planner's twin of ``robot`` (a `RobotDescription`): its scene compiled with the
         friction the planner knows, without the plant-only mass mismatch."""
         from mjnmpc.plant import build_model
 
         view = robot.planner_view()
         model = build_model(view)
-        return cls(derive_twin(model, view.site, source="robot.mjcf"),
-                   max_joint_speed=view.max_joint_speed, key=view.key, home=view.home)
+        return cls(
+            derive_twin(model, view.site, source="robot.mjcf"),
+            max_joint_speed=view.max_joint_speed,
+            key=view.key,
+            home=view.home,
+        )
 
     # -- the robot seam -----------------------------------------------------------------------
     def tool_and_capsules(self, q):

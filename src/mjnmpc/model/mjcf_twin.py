@@ -49,20 +49,21 @@ __all__ = ["MjcfTwin", "derive_twin"]
 # Constant rigid transforms (numpy)
 # ---------------------------------------------------------------------------------------------
 
+
 class _Pose(NamedTuple):
     """A frame inside another: its axes (columns of ``rot``) and origin ``pos`` in the outer one."""
 
     rot: np.ndarray
     pos: np.ndarray
 
-    def __matmul__(self, inner: "_Pose") -> "_Pose":
+    def __matmul__(self, inner: _Pose) -> _Pose:
         return _Pose(self.rot @ inner.rot, self.pos + self.rot @ inner.pos)
 
     def apply(self, x) -> np.ndarray:
         """A point given in this frame, in the outer frame."""
         return self.pos + self.rot @ np.asarray(x, dtype=float)
 
-    def inverse(self) -> "_Pose":
+    def inverse(self) -> _Pose:
         return _Pose(self.rot.T, -self.rot.T @ self.pos)
 
 
@@ -72,9 +73,13 @@ _IDENTITY = _Pose(np.eye(3), np.zeros(3))
 def _quat_to_mat(quat) -> np.ndarray:
     """Rotation matrix of MuJoCo's unit quaternion (w, x, y, z)."""
     w, x, y, z = (float(c) for c in quat)
-    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-                     [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-                     [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+        ]
+    )
 
 
 def _pose(quat, pos) -> _Pose:
@@ -95,17 +100,18 @@ def _z_to_axis(axis) -> np.ndarray:
 # The tree, as data
 # ---------------------------------------------------------------------------------------------
 
+
 @dataclass(frozen=True)
 class _Dof:
     """One joint: its frame, and the rigid inertia that moves with it (in its own frame)."""
 
-    kind: str            # "hinge" (rotation about z) or "slide" (translation along z)
-    parent: int          # index of the parent DOF, -1 for the world
-    tree: _Pose          # parent DOF's frame after its motion (or world) -> this frame before
-    offset: float        # the joint motion is q - offset: MuJoCo's qpos0 (a hinge's `ref`),
-                         # less the turn the frame placement moved into the hinge
-    mass: float          # [kg]
-    moment: np.ndarray   # h = m c [kg m], c the centre of mass in this frame
+    kind: str  # "hinge" (rotation about z) or "slide" (translation along z)
+    parent: int  # index of the parent DOF, -1 for the world
+    tree: _Pose  # parent DOF's frame after its motion (or world) -> this frame before
+    offset: float  # the joint motion is q - offset: MuJoCo's qpos0 (a hinge's `ref`),
+    # less the turn the frame placement moved into the hinge
+    mass: float  # [kg]
+    moment: np.ndarray  # h = m c [kg m], c the centre of mass in this frame
     inertia: np.ndarray  # rotational inertia about this frame's origin [kg m^2], (3, 3)
 
 
@@ -127,7 +133,7 @@ class _Tree:
     frictionloss: np.ndarray
     gravity: np.ndarray
     site: str
-    site_frame: tuple[int, np.ndarray]   # (DOF or -1, position in that DOF's frame)
+    site_frame: tuple[int, np.ndarray]  # (DOF or -1, position in that DOF's frame)
     capsule_geoms: tuple[str, ...]
     capsule_radii: np.ndarray
     capsule_frames: tuple[tuple[int, np.ndarray, np.ndarray], ...]  # (DOF, end a, end b)
@@ -146,8 +152,11 @@ def _names(model, kind: str, indices) -> list[str]:
 
 def _actuator_kind(mj, model, a: int) -> str:
     """The MJCF element an actuator most likely came from (for the error message)."""
-    dyn, gain, bias = (int(model.actuator_dyntype[a]), int(model.actuator_gaintype[a]),
-                       int(model.actuator_biastype[a]))
+    dyn, gain, bias = (
+        int(model.actuator_dyntype[a]),
+        int(model.actuator_gaintype[a]),
+        int(model.actuator_biastype[a]),
+    )
     g, b = model.actuator_gainprm[a], model.actuator_biasprm[a]
     if gain == mj.mjtGain.mjGAIN_DCMOTOR:
         return "<dcmotor>"
@@ -170,9 +179,12 @@ def _actuator_kind(mj, model, a: int) -> str:
 def _check_force_limit(field: str, limited: bool, force_range, span) -> None:
     """A force clamp is accepted only where it can never act (it is not modelled)."""
     if limited and not (force_range[0] <= min(span) and max(span) <= force_range[1]):
-        raise ConfigError(field, [float(x) for x in force_range],
-                          f"a range covering gear * ctrlrange = {[float(x) for x in span]}"
-                          " (force clamping is not modelled)")
+        raise ConfigError(
+            field,
+            [float(x) for x in force_range],
+            f"a range covering gear * ctrlrange = {[float(x) for x in span]}"
+            " (force clamping is not modelled)",
+        )
 
 
 def _rx(c: float, s: float) -> np.ndarray:
@@ -236,7 +248,7 @@ def _place_frames(parents: list[int], kinds: list[str], plain: list[_Pose]):
     for i, p in enumerate(parents):
         first_child.setdefault(p, i)
     origin = [f.pos for f in world0]  # each frame's origin on its axis
-    normal_in = [None] * n            # (foot on the parent's axis, direction) of the DH normal
+    normal_in = [None] * n  # (foot on the parent's axis, direction) of the DH normal
     after, trees, angles = [], [], [0.0] * n
     for i in range(n):
         z = world0[i].rot[:, 2]
@@ -260,9 +272,9 @@ def _place_frames(parents: list[int], kinds: list[str], plain: list[_Pose]):
             foot, xn = normal_in[i]
             xp, zp, op = after[p].rot[:, 0], after[p].rot[:, 2], after[p].pos
             turn = np.eye(3) if xp is xn else _rz(xp @ xn, np.cross(xp, xn) @ zp)
-            tree = (_Pose(turn, np.array([0.0, 0.0, (foot - op) @ zp]))
-                    @ _Pose(_rx(zp @ z, np.cross(zp, z) @ xn),
-                            np.array([(origin[i] - foot) @ xn, 0.0, 0.0])))
+            tree = _Pose(turn, np.array([0.0, 0.0, (foot - op) @ zp])) @ _Pose(
+                _rx(zp @ z, np.cross(zp, z) @ xn), np.array([(origin[i] - foot) @ xn, 0.0, 0.0])
+            )
             if kinds[i] == "hinge" and x_out is not x_in:
                 angles[i] = float(np.arctan2(np.cross(xn, x_out) @ z, xn @ x_out))
         else:
@@ -275,27 +287,40 @@ def _place_frames(parents: list[int], kinds: list[str], plain: list[_Pose]):
 def _check_scope(mj, model, source: str, kinds: dict[int, str]) -> None:
     """Refuse, in one line naming the element, what the twin does not model."""
     if model.ntendon > 0:
-        raise ConfigError(f"{source}: tendons", _names(model, "tendon", range(model.ntendon)),
-                          "none (only joints driven by <motor> are supported)")
+        raise ConfigError(
+            f"{source}: tendons",
+            _names(model, "tendon", range(model.ntendon)),
+            "none (only joints driven by <motor> are supported)",
+        )
     if model.neq > 0:
-        raise ConfigError(f"{source}: equality constraints",
-                          _names(model, "equality", range(model.neq)),
-                          "none (the twin models an open kinematic tree)")
+        raise ConfigError(
+            f"{source}: equality constraints",
+            _names(model, "equality", range(model.neq)),
+            "none (the twin models an open kinematic tree)",
+        )
     if model.njnt == 0:
         raise ConfigError(f"{source}: joints", 0, "at least one hinge or slide joint")
     for j in range(model.njnt):
         jtype = int(model.jnt_type[j])
         if jtype not in kinds:
-            raise ConfigError(f"{source}: {_name(model, 'joint', j)}",
-                              mj.mjtJoint(jtype).name.removeprefix("mjJNT_").lower(),
-                              "hinge or slide joints only (a fixed-base arm)")
+            raise ConfigError(
+                f"{source}: {_name(model, 'joint', j)}",
+                mj.mjtJoint(jtype).name.removeprefix("mjJNT_").lower(),
+                "hinge or slide joints only (a fixed-base arm)",
+            )
         if model.jnt_stiffness[j] != 0:
-            raise ConfigError(f"{source}: {_name(model, 'joint', j)} stiffness",
-                              float(model.jnt_stiffness[j]), "0 (joint springs are not modelled)")
+            raise ConfigError(
+                f"{source}: {_name(model, 'joint', j)} stiffness",
+                float(model.jnt_stiffness[j]),
+                "0 (joint springs are not modelled)",
+            )
     for opt in ("density", "viscosity"):
         if getattr(model.opt, opt) != 0:
-            raise ConfigError(f"{source}: option {opt}", float(getattr(model.opt, opt)),
-                              "0 (fluid forces are not modelled)")
+            raise ConfigError(
+                f"{source}: option {opt}",
+                float(getattr(model.opt, opt)),
+                "0 (fluid forces are not modelled)",
+            )
 
 
 def _read_actuators(mj, model, source: str):
@@ -304,27 +329,47 @@ def _read_actuators(mj, model, source: str):
     for a in range(model.nu):
         if int(model.actuator_trntype[a]) != mj.mjtTrn.mjTRN_JOINT:
             trn = mj.mjtTrn(int(model.actuator_trntype[a])).name.removeprefix("mjTRN_").lower()
-            raise ConfigError(f"{source}: {_name(model, 'actuator', a)} transmission", trn,
-                              "a joint (<motor joint=...>)")
+            raise ConfigError(
+                f"{source}: {_name(model, 'actuator', a)} transmission",
+                trn,
+                "a joint (<motor joint=...>)",
+            )
         kind = _actuator_kind(mj, model, a)
         if kind != "<motor>":
-            raise ConfigError(f"{source}: {_name(model, 'actuator', a)}", kind,
-                              "a <motor> (only <motor> actuators are supported)")
+            raise ConfigError(
+                f"{source}: {_name(model, 'actuator', a)}",
+                kind,
+                "a <motor> (only <motor> actuators are supported)",
+            )
         drivers[int(model.actuator_trnid[a, 0])].append(a)
     for j, acts in enumerate(drivers):
         if len(acts) != 1:
-            raise ConfigError(f"{source}: {_name(model, 'joint', j)} actuators",
-                              _names(model, "actuator", acts), "exactly one <motor> per joint")
+            raise ConfigError(
+                f"{source}: {_name(model, 'joint', j)} actuators",
+                _names(model, "actuator", acts),
+                "exactly one <motor> per joint",
+            )
     ids = np.array([acts[0] for acts in drivers], dtype=int)
     gear = model.actuator_gear[ids, 0].copy()
-    ctrl_range = np.where(model.actuator_ctrllimited[ids, None].astype(bool),
-                          model.actuator_ctrlrange[ids], [-np.inf, np.inf])
+    ctrl_range = np.where(
+        model.actuator_ctrllimited[ids, None].astype(bool),
+        model.actuator_ctrlrange[ids],
+        [-np.inf, np.inf],
+    )
     for j, a in enumerate(ids):
         span = gear[j] * ctrl_range[j]
-        _check_force_limit(f"{source}: {_name(model, 'actuator', a)} forcerange",
-                           bool(model.actuator_forcelimited[a]), model.actuator_forcerange[a], span)
-        _check_force_limit(f"{source}: {_name(model, 'joint', j)} actuatorfrcrange",
-                           bool(model.jnt_actfrclimited[j]), model.jnt_actfrcrange[j], span)
+        _check_force_limit(
+            f"{source}: {_name(model, 'actuator', a)} forcerange",
+            bool(model.actuator_forcelimited[a]),
+            model.actuator_forcerange[a],
+            span,
+        )
+        _check_force_limit(
+            f"{source}: {_name(model, 'joint', j)} actuatorfrcrange",
+            bool(model.jnt_actfrclimited[j]),
+            model.jnt_actfrcrange[j],
+            span,
+        )
     return ids, gear, ctrl_range
 
 
@@ -357,13 +402,20 @@ def _read_bodies(model, source: str, kinds: list[str]):
             frame = pre.inverse()  # the body frame seen from the joint frame (after its motion)
         attach.append((node, frame))
         if in_arm[b] and model.body_gravcomp[b] != 0:
-            raise ConfigError(f"{source}: {_name(model, 'body', b)} gravcomp",
-                              float(model.body_gravcomp[b]),
-                              "0 (gravity compensation is not modelled)")
+            raise ConfigError(
+                f"{source}: {_name(model, 'body', b)} gravcomp",
+                float(model.body_gravcomp[b]),
+                "0 (gravity compensation is not modelled)",
+            )
         if in_arm[b] and model.body_mass[b] > 0:
-            bodies.append((node, float(model.body_mass[b]),
-                           frame @ _pose(model.body_iquat[b], model.body_ipos[b]),
-                           model.body_inertia[b].copy()))
+            bodies.append(
+                (
+                    node,
+                    float(model.body_mass[b]),
+                    frame @ _pose(model.body_iquat[b], model.body_ipos[b]),
+                    model.body_inertia[b].copy(),
+                )
+            )
     return parents, plain, attach, in_arm, bodies
 
 
@@ -372,13 +424,19 @@ def _read_capsules(mj, model, source: str, in_arm: list[bool], point):
     names, radii, frames = [], [], []
     for g in range(model.ngeom):
         b = int(model.geom_bodyid[g])
-        if (not in_arm[b] or int(model.geom_type[g]) != mj.mjtGeom.mjGEOM_CAPSULE
-                or model.geom_contype[g] == 0 and model.geom_conaffinity[g] == 0):
+        if (
+            not in_arm[b]
+            or int(model.geom_type[g]) != mj.mjtGeom.mjGEOM_CAPSULE
+            or model.geom_contype[g] == 0
+            and model.geom_conaffinity[g] == 0
+        ):
             continue
         if not model.geom(g).name:
-            raise ConfigError(f"{source}: geom #{g} (a collision capsule on "
-                              f"{_name(model, 'body', b)}) name", "",
-                              "a name (the plant's distance sensors need one)")
+            raise ConfigError(
+                f"{source}: geom #{g} (a collision capsule on {_name(model, 'body', b)}) name",
+                "",
+                "a name (the plant's distance sensors need one)",
+            )
         geom = _pose(model.geom_quat[g], model.geom_pos[g])
         half = float(model.geom_size[g, 1])
         # MuJoCo's compiler aligns a fromto geom's z axis with from - to, so `from` is at +z.
@@ -391,7 +449,9 @@ def _read_capsules(mj, model, source: str, in_arm: list[bool], point):
 
 
 def _read_tree(model, site: str, source: str) -> _Tree:
-    from mjnmpc._mujoco import mujoco as mj  # here, not at the top: the caller holds an MjModel, so it is loaded
+    from mjnmpc._mujoco import (
+        mujoco as mj,  # here, not at the top: the caller holds an MjModel, so it is loaded
+    )
 
     kind_of = {int(mj.mjtJoint.mjJNT_HINGE): "hinge", int(mj.mjtJoint.mjJNT_SLIDE): "slide"}
     _check_scope(mj, model, source, kind_of)
@@ -411,10 +471,21 @@ def _read_tree(model, site: str, source: str) -> _Tree:
         c = frame.pos
         mass[node] += m
         moment[node] += m * c
-        inertia[node] += (frame.rot @ np.diag(moments) @ frame.rot.T
-                          + m * (c @ c * np.eye(3) - np.outer(c, c)))
-    dofs = tuple(_Dof(kinds[i], parents[i], trees[i], float(model.qpos0[i]) - angles[i],
-                      float(mass[i]), moment[i], inertia[i]) for i in range(nq))
+        inertia[node] += frame.rot @ np.diag(moments) @ frame.rot.T + m * (
+            c @ c * np.eye(3) - np.outer(c, c)
+        )
+    dofs = tuple(
+        _Dof(
+            kinds[i],
+            parents[i],
+            trees[i],
+            float(model.qpos0[i]) - angles[i],
+            float(mass[i]),
+            moment[i],
+            inertia[i],
+        )
+        for i in range(nq)
+    )
 
     def point(b: int, x) -> tuple[int, np.ndarray]:
         """A point given in body b's frame: (DOF or -1, the point in the placed DOF frame)."""
@@ -427,18 +498,27 @@ def _read_tree(model, site: str, source: str) -> _Tree:
     off = mj.mjtDisableBit
     no_friction = flags & (off.mjDSBL_FRICTIONLOSS | off.mjDSBL_CONSTRAINT)
     return _Tree(
-        source=source, dofs=dofs,
-        joint_names=tuple(model.joint(j).name for j in range(nq)), joint_types=tuple(kinds),
-        joint_ranges=np.where(model.jnt_limited[:, None].astype(bool), model.jnt_range,
-                              [-np.inf, np.inf]),
+        source=source,
+        dofs=dofs,
+        joint_names=tuple(model.joint(j).name for j in range(nq)),
+        joint_types=tuple(kinds),
+        joint_ranges=np.where(
+            model.jnt_limited[:, None].astype(bool), model.jnt_range, [-np.inf, np.inf]
+        ),
         actuator_names=tuple(model.actuator(a).name for a in actuator_ids),
-        actuator_ids=actuator_ids, gear=gear, ctrl_range=ctrl_range,
+        actuator_ids=actuator_ids,
+        gear=gear,
+        ctrl_range=ctrl_range,
         armature=model.dof_armature.copy(),
         damping=np.zeros(nq) if flags & off.mjDSBL_DAMPER else model.dof_damping.copy(),
         frictionloss=np.zeros(nq) if no_friction else model.dof_frictionloss.copy(),
         gravity=np.zeros(3) if flags & off.mjDSBL_GRAVITY else model.opt.gravity.copy(),
-        site=site, site_frame=point(int(model.site_bodyid[s]), model.site_pos[s]),
-        capsule_geoms=capsule_geoms, capsule_radii=capsule_radii, capsule_frames=capsule_frames)
+        site=site,
+        site_frame=point(int(model.site_bodyid[s]), model.site_pos[s]),
+        capsule_geoms=capsule_geoms,
+        capsule_radii=capsule_radii,
+        capsule_frames=capsule_frames,
+    )
 
 
 # ---------------------------------------------------------------------------------------------
@@ -447,8 +527,9 @@ def _read_tree(model, site: str, source: str) -> _Tree:
 # A transform is the pose (R, p) of an inner frame in an outer one; R None means identity and p
 # None means zero, so constant parts cost nothing where they are trivial.
 
+
 class _Inertia(NamedTuple):
-    m: float   # [kg] (always a number: masses are constant)
+    m: float  # [kg] (always a number: masses are constant)
     h: object  # first moment m c, 3x1 [kg m]
     rot: object  # rotational inertia about the frame origin, symmetric 3x3 [kg m^2]
 
@@ -491,8 +572,10 @@ def _cross_force(w, v, n, f):
 
 def _apply_inertia(inertia: _Inertia, w, v):
     """I (w, v): the momentum (n, f) of a rigid inertia moving with (w, v)."""
-    return (ca.mtimes(inertia.rot, w) + ca.cross(inertia.h, v),
-            inertia.m * v - ca.cross(inertia.h, w))
+    return (
+        ca.mtimes(inertia.rot, w) + ca.cross(inertia.h, v),
+        inertia.m * v - ca.cross(inertia.h, w),
+    )
 
 
 def _symmetric(entries) -> ca.SX:
@@ -514,8 +597,15 @@ def _inertia_out(inertia: _Inertia, R, p) -> _Inertia:
     if p is not None:
         # About the outer origin: R I R' + 2 (p.h) 1 - (p h' + h p') + m (|p|^2 1 - p p').
         ph, pp = ca.dot(p, h), ca.dot(p, p)
-        rot = _symmetric({(i, j): rot[i, j] + (2 * ph + m * pp if i == j else 0)
-                          - (p[i] * h[j] + h[i] * p[j]) - m * p[i] * p[j] for i, j in _UPPER})
+        rot = _symmetric(
+            {
+                (i, j): rot[i, j]
+                + (2 * ph + m * pp if i == j else 0)
+                - (p[i] * h[j] + h[i] * p[j])
+                - m * p[i] * p[j]
+                for i, j in _UPPER
+            }
+        )
         h = h + m * p
     return _Inertia(m, h, rot)
 
@@ -564,6 +654,7 @@ def _ltdl_solve(h: list[list], parent: tuple[int, ...], b: list) -> ca.SX:
 # The twin
 # ---------------------------------------------------------------------------------------------
 
+
 class MjcfTwin:
     """An MJCF arm as CasADi Functions over SX, callable with numpy. Build it with `derive_twin`.
 
@@ -594,7 +685,10 @@ class MjcfTwin:
         self.source = t.source
         self.nq = len(t.dofs)
         self.joint_names, self.joint_types, self.joint_ranges = (
-            t.joint_names, t.joint_types, t.joint_ranges)
+            t.joint_names,
+            t.joint_types,
+            t.joint_ranges,
+        )
         self.actuator_names, self.actuator_ids = t.actuator_names, t.actuator_ids
         self.gear, self.ctrl_range = t.gear, t.ctrl_range
         self.armature, self.damping, self.frictionloss = t.armature, t.damping, t.frictionloss
@@ -610,20 +704,21 @@ class MjcfTwin:
         self.fk_fn = ca.Function("fk", [q], [p], ["q"], ["p"])
         self.jacobian_fn = ca.Function("site_jacobian", [q], [ca.jacobian(p, q)], ["q"], ["J"])
         ends = [e for seg in self.capsule_segments(q) for e in seg]
-        self.capsules_fn = ca.Function("capsules", [q], [ca.horzcat(*ends) if ends else
-                                                         ca.SX(3, 0)], ["q"], ["ends"])
+        self.capsules_fn = ca.Function(
+            "capsules", [q], [ca.horzcat(*ends) if ends else ca.SX(3, 0)], ["q"], ["ends"]
+        )
         # ca.cse, measured on the 7-joint chain of tests/test_mjcf_twin.py (CasADi 3.8.2): M
         # 1378 -> 1258 instructions, bias 1483 -> 1483, ode 2978 -> 2858; compiled with gcc -O2
         # the times do not change (gcc eliminates the same subexpressions). Kept: it never costs.
         self.mass_fn = ca.Function("M", [q], [ca.cse(self.mass_matrix(q))], ["q"], ["M"])
-        self.bias_fn = ca.Function("bias", [q, qd], [ca.cse(self.bias_forces(q, qd))],
-                                   ["q", "qd"], ["bias"])
+        self.bias_fn = ca.Function(
+            "bias", [q, qd], [ca.cse(self.bias_forces(q, qd))], ["q", "qd"], ["bias"]
+        )
         self.gravity_fn = ca.Function("G", [q], [ca.cse(self.gravity_forces(q))], ["q"], ["G"])
         qdd = ca.cse(self.joint_acceleration(q, qd, ctrl))
         self.qdd_fn = ca.Function("qdd", [q, qd, ctrl], [qdd], ["q", "qd", "ctrl"], ["qdd"])
         x = ca.vertcat(q, qd)
-        self.ode_fn = ca.Function("ode", [x, ctrl], [ca.vertcat(qd, qdd)], ["x", "ctrl"],
-                                  ["xdot"])
+        self.ode_fn = ca.Function("ode", [x, ctrl], [ca.vertcat(qd, qdd)], ["x", "ctrl"], ["xdot"])
 
     # -- kinematics ------------------------------------------------------------------------------
     def _joint_motions(self, q) -> list[tuple]:
@@ -680,8 +775,10 @@ class MjcfTwin:
         a is MJCF ``fromto``'s `from`, b its `to`; a capsule given by pos/quat/size has a at +z.
         """
         frames = self._world_frames(q)
-        return [(self._point(frames, node, a), self._point(frames, node, b))
-                for node, a, b in self._tree.capsule_frames]
+        return [
+            (self._point(frames, node, a), self._point(frames, node, b))
+            for node, a, b in self._tree.capsule_frames
+        ]
 
     # -- dynamics --------------------------------------------------------------------------------
     def _axis(self, i: int):
@@ -776,7 +873,7 @@ class MjcfTwin:
         h = self._crba(motions)
         for i in range(self.nq):
             h[i][i] = h[i][i] + self.armature[i]
-        tau = (ca.DM(self.gear) * ctrl - ca.DM(self.damping) * qd - self._rnea(motions, qd))
+        tau = ca.DM(self.gear) * ctrl - ca.DM(self.damping) * qd - self._rnea(motions, qd)
         if np.any(self.frictionloss):
             tau = tau - ca.DM(self.frictionloss) * ca.tanh(qd / DRY_FRICTION_SMOOTHING)
         return _ltdl_solve(h, self._parent, [tau[i] for i in range(self.nq)])

@@ -57,12 +57,14 @@ class Predictors:
             else:
                 qn = self.eq12_step_expr(x[:n], v, dt)
                 xn = ca.vertcat(qn, (qn - x[:n]) / dt)
-            self._step_cache[key] = ca.Function(f"step_{predictor}", [x, v], [xn],
-                                                ["x", "v"], ["x_next"])
+            self._step_cache[key] = ca.Function(
+                f"step_{predictor}", [x, v], [xn], ["x", "v"], ["x_next"]
+            )
         return self._step_cache[key]
 
-    def predict(self, x0, voltages, dt: float, predictor: str = "rk4",
-                substeps: int = 4) -> np.ndarray:
+    def predict(
+        self, x0, voltages, dt: float, predictor: str = "rk4", substeps: int = 4
+    ) -> np.ndarray:
         """Roll the predictor over a (N, nq) command sequence; returns (N+1, 2 nq) states."""
         f = self.step_fn(predictor, dt, substeps)
         xs = [np.asarray(x0, dtype=float).ravel()]
@@ -94,8 +96,9 @@ class ModelBase(Predictors):
         """Joint accelerations of Eq. (7) for commands ``v``, (nq,)."""
         return np.asarray(self.qdd_fn(q, qd, v)).ravel()
 
-    def inverse_kinematics(self, target, q0=None, *, posture=None, iterations: int = 200,
-                           tol: float = 1e-10) -> np.ndarray:
+    def inverse_kinematics(
+        self, target, q0=None, *, posture=None, iterations: int = 200, tol: float = 1e-10
+    ) -> np.ndarray:
         """Joint positions that put the tool at ``target`` [m].
 
         Damped least squares from ``q0`` (default: the model's ``home``); the redundant

@@ -19,9 +19,11 @@ from mjnmpc.errors import ConfigError
 
 __all__ = ["make_backend", "BACKENDS", "BASELINES"]
 
-BACKENDS = {"sqp": "mjnmpc.control.backends.condensed:CondensedSqp",
-            "exact-sqp": "mjnmpc.control.backends.exact_sqp:ExactSqpBackend",
-            "ipopt": "mjnmpc.control.backends.ipopt:IpoptBackend"}
+BACKENDS = {
+    "sqp": "mjnmpc.control.backends.condensed:CondensedSqp",
+    "exact-sqp": "mjnmpc.control.backends.exact_sqp:ExactSqpBackend",
+    "ipopt": "mjnmpc.control.backends.ipopt:IpoptBackend",
+}
 assert tuple(BACKENDS) == SOLVERS
 BASELINES = {"fatrop": "mjnmpc.control.backends.fatrop:FatropBackend"}  # benchmark only
 

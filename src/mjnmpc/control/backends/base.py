@@ -34,8 +34,6 @@ class SqpResult:
     f: float
 
 
-
-
 class FlatBackend:
     """A backend on the flat SX NLP of `NmpcNlp.flat` (dynamics inlined): subclasses set
     ``self.solver`` in `_build` and implement ``solve``."""

@@ -111,7 +111,10 @@ def cache_dir() -> Path:
             return path
     except OSError:
         pass
-    fallback = Path(tempfile.gettempdir()) / f"mjnmpc-cache-{os.getuid() if hasattr(os, 'getuid') else 'user'}"
+    fallback = (
+        Path(tempfile.gettempdir())
+        / f"mjnmpc-cache-{os.getuid() if hasattr(os, 'getuid') else 'user'}"
+    )
     fallback.mkdir(parents=True, exist_ok=True)
     return fallback
 
@@ -169,10 +172,16 @@ def _newton_step(n: int, m: int) -> ca.Function:
 CSQP_SOURCE = Path(__file__).with_name("csqp.c")
 RTI_STATUS = "RTI_ITERATION_LIMIT"  # a feasible iterate at the limit, accepted (rti = True)
 # csqp.c's return codes
-C_STATUS = {0: "Solve_Succeeded", 1: "Solve_Succeeded (no further decrease)",
-            2: "Maximum_Iterations_Exceeded", 3: "non-finite function value",
-            4: "QP failed (dual active set)", 5: "line search failed",
-            6: "bad problem size", 7: "out of memory"}
+C_STATUS = {
+    0: "Solve_Succeeded",
+    1: "Solve_Succeeded (no further decrease)",
+    2: "Maximum_Iterations_Exceeded",
+    3: "non-finite function value",
+    4: "QP failed (dual active set)",
+    5: "line search failed",
+    6: "bad problem size",
+    7: "out of memory",
+}
 
 
 def _load_c_sqp(lib: Path):
@@ -195,7 +204,9 @@ def _c_maxn(n: int) -> int:
 
 
 def _compiler() -> str | None:
-    return os.environ.get("CC") or shutil.which("gcc") or shutil.which("cc") or shutil.which("clang")
+    return (
+        os.environ.get("CC") or shutil.which("gcc") or shutil.which("cc") or shutil.which("clang")
+    )
 
 
 class CondensedSqp:
@@ -215,8 +226,16 @@ class CondensedSqp:
             and the QP's predicted decrease is below ``tol * (1 + |f|)``.
     """
 
-    def __init__(self, nlp: NmpcNlp, *, compile: bool = True, max_iter: int = 50,
-                 tol: float = 1e-6, c_loop: bool = True, rti: bool = False) -> None:
+    def __init__(
+        self,
+        nlp: NmpcNlp,
+        *,
+        compile: bool = True,
+        max_iter: int = 50,
+        tol: float = 1e-6,
+        c_loop: bool = True,
+        rti: bool = False,
+    ) -> None:
         self.config = nlp.config
         self._bounds_x = (nlp.lbx, nlp.ubx)
         self._bounds_g = (nlp.lbg, nlp.ubg)
@@ -260,7 +279,9 @@ class CondensedSqp:
             return "fwd", fwd
         # the first step's A_0 multiplies S_0 = 0 (x0 is a parameter): nmpc_step_b leaves it out
         self._step_b = ca.Function("nmpc_step_b", [x, v], [xn, ca.jacobian(xn, v)])
-        return "ab", ca.Function("nmpc_step_ab", [x, v], [xn, ca.jacobian(xn, x), ca.jacobian(xn, v)])
+        return "ab", ca.Function(
+            "nmpc_step_ab", [x, v], [xn, ca.jacobian(xn, x), ca.jacobian(xn, v)]
+        )
 
     def _rk4_fwd_called(self, model) -> ca.Function:
         """The step with its forward sensitivities for large models: RK4 applied to the ODE and
@@ -273,8 +294,11 @@ class CondensedSqp:
         x, v = ca.SX.sym("x", nx), ca.SX.sym("v", nq)
         dx, dv = ca.SX.sym("dx", nx, nd), ca.SX.sym("dv", nq, nd)
         xdot = model.ode_fn(x, v)
-        ode_fwd = ca.Function("nmpc_ode_fwd", [x, v, dx, dv],
-                              [xdot, ca.jtimes(xdot, ca.vertcat(x, v), ca.vertcat(dx, dv))])
+        ode_fwd = ca.Function(
+            "nmpc_ode_fwd",
+            [x, v, dx, dv],
+            [xdot, ca.jtimes(xdot, ca.vertcat(x, v), ca.vertcat(dx, dv))],
+        )
         X, V = ca.MX.sym("x", nx), ca.MX.sym("v", nq)
         S, SU = ca.MX.sym("Sx", nx, nd), ca.MX.sym("Su", nq, nd)
         h = cfg.period / cfg.substeps
@@ -326,8 +350,10 @@ class CondensedSqp:
                     jac = ca.project(jac, jac_sparsity)
                 outs_d = [ds, jac, ca.mmin(ds)]
             hess, grad = ca.hessian(cost, q)
-            return (ca.Function(name, ins, [cost, grad, hess, *outs_d]),
-                    ca.Function(name + "_cost", ins, [cost, outs_d[0], outs_d[2]]))
+            return (
+                ca.Function(name, ins, [cost, grad, hess, *outs_d]),
+                ca.Function(name + "_cost", ins, [cost, outs_d[0], outs_d[2]]),
+            )
 
         full, cheap = stage(None, "nmpc_stage")
         # (exact for Do_sharpness >= MIN_SHARPNESS, which NmpcConfig enforces)
@@ -336,8 +362,9 @@ class CondensedSqp:
             sp = full.sparsity_out(4)
             fewer = [stage(v, f"nmpc_stage_{v}", sp) for v in self.stage_variants[:-1]]
             full = ca.Function.conditional("nmpc_stage_occupied", [f for f, _ in fewer], full)
-            cheap = ca.Function.conditional("nmpc_stage_cost_occupied", [c for _, c in fewer],
-                                            cheap)
+            cheap = ca.Function.conditional(
+                "nmpc_stage_cost_occupied", [c for _, c in fewer], cheap
+            )
         return full, cheap
 
     def _occupied(self, radii) -> ca.MX:
@@ -370,7 +397,7 @@ class CondensedSqp:
         variant = self._occupied(obs_r) if len(self.stage_variants) > 1 else None
 
         def stage_at(j, q, fn=stage):
-            args = (q, ref[:, j], obs_c[:, j * no:(j + 1) * no], obs_r, w_q[j], w_r[j])
+            args = (q, ref[:, j], obs_c[:, j * no : (j + 1) * no], obs_r, w_q[j], w_r[j])
             return fn(*args) if variant is None else fn(variant, *args)
 
         # with sensitivities: f, grad, g, dg/du, and per stage S_q,j = dq_j/du and d2 l_j/dq2
@@ -381,9 +408,10 @@ class CondensedSqp:
         with_clear = self.with_clearance
         for j in range(Np):
             c = min(j, Nc - 1)
-            uj = U[nq * c:nq * c + nq]
-            E = ca.DM(ca.Sparsity.triplet(nq, nd, list(range(nq)),
-                                          list(range(nq * c, nq * c + nq))), 1.0)
+            uj = U[nq * c : nq * c + nq]
+            E = ca.DM(
+                ca.Sparsity.triplet(nq, nd, list(range(nq)), list(range(nq * c, nq * c + nq))), 1.0
+            )
             if kind == "fwd":
                 x, S = step(x, uj, S, E)
             elif j == 0:
@@ -445,7 +473,7 @@ class CondensedSqp:
         x, f, g2, xs, clear = x0, 0, [], [x0], []
         for j in range(Np):
             c = min(j, Nc - 1)
-            x = step_plain(x, U[nq * c:nq * c + nq])
+            x = step_plain(x, U[nq * c : nq * c + nq])
             xs.append(x)
             lj, dj, cl = stage_at(j, x[:nq], stage_cost)
             f = f + lj
@@ -464,8 +492,11 @@ class CondensedSqp:
     def _compile(self) -> None:
         cc = _compiler()
         if cc is None:
-            warnings.warn("no C compiler found: the NMPC runs in CasADi's virtual machine (slow)",
-                          RuntimeWarning, stacklevel=3)
+            warnings.warn(
+                "no C compiler found: the NMPC runs in CasADi's virtual machine (slow)",
+                RuntimeWarning,
+                stacklevel=3,
+            )
             return
         with tempfile.TemporaryDirectory() as tmp:
             cg = ca.CodeGenerator("nmpc_solver.c", {"with_header": False})
@@ -476,21 +507,30 @@ class CondensedSqp:
             if self.n <= C_LOOP_MAXN and CSQP_SOURCE.is_file() and self._dense_outputs():
                 sources.append(CSQP_SOURCE)  # the loop in C too
             src = b"".join(f.read_bytes() for f in sources)
-            flags = (*(CFLAGS if len(src) <= LARGE_SOURCE else CFLAGS_LARGE),
-                     f"-DMJNMPC_MAXN={_c_maxn(self.n)}")
-            key = hashlib.sha256(src + " ".join(flags).encode() + ca.__version__.encode()
-                                 + _cpu_model().encode()).hexdigest()[:20]
+            flags = (
+                *(CFLAGS if len(src) <= LARGE_SOURCE else CFLAGS_LARGE),
+                f"-DMJNMPC_MAXN={_c_maxn(self.n)}",
+            )
+            key = hashlib.sha256(
+                src + " ".join(flags).encode() + ca.__version__.encode() + _cpu_model().encode()
+            ).hexdigest()[:20]
             lib = cache_dir() / f"nmpc_{key}.so"
             if lib.is_file():
                 self.cache_hit = True
             else:
                 out = Path(tmp, "lib.so")
-                p = subprocess.run([cc, *flags, "-o", str(out), *map(str, sources), "-lm"],
-                                   capture_output=True, text=True)
+                p = subprocess.run(
+                    [cc, *flags, "-o", str(out), *map(str, sources), "-lm"],
+                    capture_output=True,
+                    text=True,
+                )
                 if p.returncode != 0:
                     first = (p.stderr.strip().splitlines() or ["?"])[0]
-                    warnings.warn(f"compiling the NMPC failed ({first}); running in CasADi's VM",
-                                  RuntimeWarning, stacklevel=3)
+                    warnings.warn(
+                        f"compiling the NMPC failed ({first}); running in CasADi's VM",
+                        RuntimeWarning,
+                        stacklevel=3,
+                    )
                     return
                 # another process may be compiling the same key: rename is atomic
                 fd, part = tempfile.mkstemp(dir=lib.parent, suffix=".so.part")
@@ -508,15 +548,20 @@ class CondensedSqp:
 
     def _dense_outputs(self) -> bool:
         """The C loop reads nmpc_eval's outputs as dense arrays."""
-        return all(f.nnz_out(i) == f.numel_out(i) for f in (self._eval, self._fg)
-                   for i in range(f.n_out()))
+        return all(
+            f.nnz_out(i) == f.numel_out(i) for f in (self._eval, self._fg) for i in range(f.n_out())
+        )
 
     # -- evaluation ----------------------------------------------------------------------------
     def _bind(self) -> None:
         """Zero-copy calls: CasADi function buffers read and write these numpy arrays. ``eval``
         has two output sets, so a trial point's outputs do not overwrite the current ones."""
         self._calls = {}
-        for name, fn, copies in (("eval", self._eval, 2), ("fg", self._fg, 1), ("traj", self._traj, 1)):
+        for name, fn, copies in (
+            ("eval", self._eval, 2),
+            ("fg", self._fg, 1),
+            ("traj", self._traj, 1),
+        ):
             sets = []
             for _ in range(copies):
                 buf, trigger = fn.buffer()
@@ -529,9 +574,13 @@ class CondensedSqp:
                 sets.append((buf, trigger, ins, outs))
             self._calls[name] = sets
         if self._c_sqp is not None:  # persistent, contiguous arguments of mjnmpc_sqp
-            c = {"u": np.zeros(self.n), "p": np.zeros(self._eval.numel_in(1)), "info": np.zeros(4),
-                 "lo": np.ascontiguousarray(self._bounds_x[0]),
-                 "hi": np.ascontiguousarray(self._bounds_x[1])}
+            c = {
+                "u": np.zeros(self.n),
+                "p": np.zeros(self._eval.numel_in(1)),
+                "info": np.zeros(4),
+                "lo": np.ascontiguousarray(self._bounds_x[0]),
+                "hi": np.ascontiguousarray(self._bounds_x[1]),
+            }
             c.update({f"{k}_ptr": c[k].ctypes.data for k in ("u", "p", "info", "lo", "hi")})
             self._c_args = c
 
@@ -683,9 +732,20 @@ class CondensedSqp:
         c["p"][:] = np.asarray(p, dtype=float).ravel()
         # the eval outputs' layout: small (nq = 0) or per stage (nq joints, Np stages)
         nq, ns = (0, 0) if self.small else (self.nq, self.config.Np)
-        code = self._c_sqp(self.n, self.m, nq, ns, int(self._speed_hessian and not self.small),
-                           c["p_ptr"], c["u_ptr"], c["lo_ptr"], c["hi_ptr"], self.tol,
-                           self.max_iter, c["info_ptr"])
+        code = self._c_sqp(
+            self.n,
+            self.m,
+            nq,
+            ns,
+            int(self._speed_hessian and not self.small),
+            c["p_ptr"],
+            c["u_ptr"],
+            c["lo_ptr"],
+            c["hi_ptr"],
+            self.tol,
+            self.max_iter,
+            c["info_ptr"],
+        )
         f, iters = float(c["info"][0]), int(c["info"][1])
         if code == 2 and self.rti and c["info"][3] <= self.tol:
             return SqpResult(c["u"].copy(), True, iters, RTI_STATUS, f)

@@ -33,8 +33,9 @@ class SqpSolver:
             eigenvalue.
     """
 
-    def __init__(self, f, g, x, p, *, max_iter: int = 50, tol: float = 1e-8,
-                 hessian_floor: float = 1e-8) -> None:
+    def __init__(
+        self, f, g, x, p, *, max_iter: int = 50, tol: float = 1e-8, hessian_floor: float = 1e-8
+    ) -> None:
         self.n = x.numel()
         self.m = g.numel()
         hess, grad = ca.hessian(f, x)
@@ -63,8 +64,7 @@ class SqpSolver:
             grad = grad.ravel()
             g = g.ravel()
             hc = clip_eigenvalues(0.5 * (hess + hess.T), self.floor)
-            res = self._qp(h=hc, g=grad, a=jg, lba=lbg - g, uba=ubg - g, lbx=lbx - x,
-                           ubx=ubx - x)
+            res = self._qp(h=hc, g=grad, a=jg, lba=lbg - g, uba=ubg - g, lbx=lbx - x, ubx=ubx - x)
             d = np.asarray(res["x"]).ravel()
             if not np.all(np.isfinite(d)):
                 return SqpResult(x, False, it, "QP failed", f)
@@ -75,8 +75,9 @@ class SqpSolver:
             # Stop on the QP's predicted decrease, not on the step: with R = 0 the redundant
             # direction is flat, and the step along it need not vanish at the optimum.
             predicted = -(float(grad @ d) + 0.5 * float(d @ hc @ d))
-            if viol <= self.tol and (predicted <= self.tol * (1.0 + abs(f))
-                                     or np.abs(d).max() <= self.tol):
+            if viol <= self.tol and (
+                predicted <= self.tol * (1.0 + abs(f)) or np.abs(d).max() <= self.tol
+            ):
                 status = "Solve_Succeeded"
                 return SqpResult(x, True, it, status, f)
             merit = f + mu * viol
@@ -103,8 +104,14 @@ class ExactSqpBackend(FlatBackend):
 
     def _build(self, nlp: NmpcNlp) -> None:
         self._bounds = (nlp.lbx, nlp.ubx, nlp.lbg, nlp.ubg)
-        self.solver = SqpSolver(self.nlp["f"], self.nlp["g"], self.nlp["x"], self.nlp["p"],
-                                max_iter=nlp.config.max_iter, tol=nlp.config.tol)
+        self.solver = SqpSolver(
+            self.nlp["f"],
+            self.nlp["g"],
+            self.nlp["x"],
+            self.nlp["p"],
+            max_iter=nlp.config.max_iter,
+            tol=nlp.config.tol,
+        )
 
     def solve(self, u0, p) -> SqpResult:
         return self.solver.solve(u0, p, *self._bounds)

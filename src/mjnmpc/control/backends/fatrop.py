@@ -48,8 +48,9 @@ class FatropBackend:
     compiled = False
     cache_hit = False
 
-    def __init__(self, nlp: NmpcNlp, *, tol: float | None = None,
-                 max_iter: int | None = None) -> None:
+    def __init__(
+        self, nlp: NmpcNlp, *, tol: float | None = None, max_iter: int | None = None
+    ) -> None:
         t0 = time.perf_counter()
         self.config = cfg = nlp.config
         self.shape = nlp
@@ -84,8 +85,8 @@ class FatropBackend:
                 ubw += [0.0] * ns
             else:  # Eq. (14) on the joint speeds of x_k
                 blk = (k - 1) * (nq + ncl)
-                lbw += [-np.inf] * nq + list(nlp.lbg[blk:blk + nq]) + [-np.inf] * nq
-                ubw += [np.inf] * nq + list(nlp.ubg[blk:blk + nq]) + [np.inf] * nq
+                lbw += [-np.inf] * nq + list(nlp.lbg[blk : blk + nq]) + [-np.inf] * nq
+                ubw += [np.inf] * nq + list(nlp.ubg[blk : blk + nq]) + [np.inf] * nq
             off += ns
             nx_l.append(ns)
             if k < Np:
@@ -110,9 +111,16 @@ class FatropBackend:
                 n_path += nq
             if k > 0:
                 j = k - 1  # prediction step j + 1 of Eq. (11)
-                lj, ds = eq11_stage(model, cfg, xk[:nq], ref[:, j],
-                                    [obs_c[:, j * no + i] for i in range(n_obs)],
-                                    [obs_r[i] for i in range(n_obs)], w_q[j], w_r[j])
+                lj, ds = eq11_stage(
+                    model,
+                    cfg,
+                    xk[:nq],
+                    ref[:, j],
+                    [obs_c[:, j * no + i] for i in range(n_obs)],
+                    [obs_r[i] for i in range(n_obs)],
+                    w_q[j],
+                    w_r[j],
+                )
                 cost = cost + lj
                 ls = speed_stage(cfg, xk[nq:])
                 if ls is not None:
@@ -121,18 +129,27 @@ class FatropBackend:
                     d = ca.vertcat(*ds)
                     base = j * (nq + ncl) + nq
                     g.append(d - floor[j] if floor is not None else d)
-                    lbg += list(nlp.lbg[base:base + ncl])
-                    ubg += list(nlp.ubg[base:base + ncl])
+                    lbg += list(nlp.lbg[base : base + ncl])
+                    ubg += list(nlp.ubg[base : base + ncl])
                     eq += [False] * ncl
                     n_path += ncl
             ng_l.append(n_path)
         self._nw = off
-        self._bounds = dict(lbx=np.array(lbw), ubx=np.array(ubw), lbg=np.array(lbg),
-                            ubg=np.array(ubg))
+        self._bounds = dict(
+            lbx=np.array(lbw), ubx=np.array(ubw), lbg=np.array(lbg), ubg=np.array(ubg)
+        )
         prob = {"x": ca.vertcat(*w), "p": P, "f": cost, "g": ca.vertcat(*g)}
-        opts = {"structure_detection": "manual", "N": Np, "nx": nx_l, "nu": nu_l, "ng": ng_l,
-                "equality": eq, "expand": True, "print_time": False,
-                "fatrop": {"print_level": 0}}
+        opts = {
+            "structure_detection": "manual",
+            "N": Np,
+            "nx": nx_l,
+            "nu": nu_l,
+            "ng": ng_l,
+            "equality": eq,
+            "expand": True,
+            "print_time": False,
+            "fatrop": {"print_level": 0},
+        }
         if tol is not None:
             opts["fatrop"]["tol"] = float(tol)
         if max_iter is not None:
@@ -144,7 +161,7 @@ class FatropBackend:
         for k in range(Np + 1):
             parts.append(ca.vertcat(x, v))
             if k < Np:
-                uk = U[nq * min(k, Nc - 1):nq * min(k, Nc - 1) + nq]
+                uk = U[nq * min(k, Nc - 1) : nq * min(k, Nc - 1) + nq]
                 parts.append(uk)
                 x, v = step(x, uk), uk
         self._rollout = ca.Function("rollout", [U, P], [ca.vertcat(*parts)])
@@ -159,9 +176,14 @@ class FatropBackend:
         res = self.solver(x0=w0, p=p, **b)
         stats = self.solver.stats()
         wopt = np.asarray(res["x"]).ravel()
-        u = np.concatenate([wopt[i:i + self.shape.nq] for i in self._u_index])
-        return SqpResult(u, bool(stats.get("success", False)), int(stats.get("iter_count", 0)),
-                         str(stats.get("return_status", "")), float(res["f"]))
+        u = np.concatenate([wopt[i : i + self.shape.nq] for i in self._u_index])
+        return SqpResult(
+            u,
+            bool(stats.get("success", False)),
+            int(stats.get("iter_count", 0)),
+            str(stats.get("return_status", "")),
+            float(res["f"]),
+        )
 
     def trajectory(self, u, p):
         """Predicted states (Np+1, 2 nq), clearance per step and cost for moves ``u``."""

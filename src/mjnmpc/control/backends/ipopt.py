@@ -16,13 +16,22 @@ class IpoptBackend(FlatBackend):
 
     def _build(self, nlp: NmpcNlp) -> None:
         self._bounds = dict(lbx=nlp.lbx, ubx=nlp.ubx, lbg=nlp.lbg, ubg=nlp.ubg)
-        opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
-                "ipopt.max_iter": nlp.config.max_iter, "ipopt.tol": nlp.config.tol}
+        opts = {
+            "ipopt.print_level": 0,
+            "print_time": False,
+            "ipopt.sb": "yes",
+            "ipopt.max_iter": nlp.config.max_iter,
+            "ipopt.tol": nlp.config.tol,
+        }
         self.solver = ca.nlpsol("nmpc_ipopt", "ipopt", self.nlp, opts)
 
     def solve(self, u0, p) -> SqpResult:
         res = self.solver(x0=u0, p=p, **self._bounds)
         stats = self.solver.stats()
-        return SqpResult(np.asarray(res["x"]).ravel(), bool(stats.get("success", False)),
-                         int(stats.get("iter_count", 0)), str(stats.get("return_status", "")),
-                         float(res["f"]))
+        return SqpResult(
+            np.asarray(res["x"]).ravel(),
+            bool(stats.get("success", False)),
+            int(stats.get("iter_count", 0)),
+            str(stats.get("return_status", "")),
+            float(res["f"]),
+        )
