@@ -14,7 +14,7 @@ and compare the medians (``replay_median_ms``, ``solve_median_ms``) of the runs 
 import json
 
 import mjnmpc
-from mjnmpc.bench import PAPER, _closed_loop, _solver_section
+from mjnmpc.studies.bench.suite import PAPER, _closed_loop, _solver_section
 
 if __name__ == "__main__":
     res, recs = _closed_loop(PAPER, [])

@@ -12,8 +12,8 @@ from dataclasses import replace
 
 import numpy as np
 
-from mjnmpc.bench import _closed_loop
-from mjnmpc.control.nmpc import NmpcProblem
+from mjnmpc.control.controllers.nmpc import NmpcProblem
+from mjnmpc.studies.bench.suite import _closed_loop
 
 sets = sys.argv[1].split(",") if len(sys.argv) > 1 else ["controller.Nc=5"]
 scen = sys.argv[2] if len(sys.argv) > 2 else "paper-workspace"
@@ -43,12 +43,12 @@ for b in range(0, len(items), 16):
     blk = items[b : b + 16]
     for mode in ("c", "python"):
         pb.solver.loop = mode
-        for _, pbx, p, u0, sol in blk:
+        for _, _pbx, p, u0, _sol in blk:
             r = pb.solve(p, u0)
             T[mode].append(r.solve_time)
             if mode == "c":
                 cc = r.cost
-    for _, pbx, p, u0, sol in blk:
+    for _, _pbx, p, u0, _sol in blk:
         r = ip.solve(p, u0)
         T["ipopt"].append(r.solve_time)
 pb.solver.loop = "c"

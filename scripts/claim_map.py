@@ -230,7 +230,7 @@ def tuner(train, heldout, plot=None) -> dict:
         "acceptance": accept,
         "met": all(accept.values()),
     }
-    for name, d, table in (
+    for name, d, _table in (
         ("training (seed 2)", out["train"], tr),
         ("held-out (seed 3)", out["heldout"], ho),
     ):

@@ -16,10 +16,12 @@ import argparse
 import json
 import sys
 
-from mjnmpc.scenario import load_scenario
-from mjnmpc.sim import simulate
+from mjnmpc.scenario.parse import load_scenario
+from mjnmpc.sim.loop import simulate
 
-TUNER = 'controller.kind="mjnmpc.control.predictive_fuzzy:PredictiveFuzzyNmpcController"'
+TUNER = (
+    'controller.kind="mjnmpc.control.controllers.predictive_fuzzy:PredictiveFuzzyNmpcController"'
+)
 SETTINGS = (
     ("fixed R=0.8", ['controller.kind="fixed"', "controller.R=0.8"]),
     ("fixed R=1.3", ['controller.kind="fixed"', "controller.R=1.3"]),

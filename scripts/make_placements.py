@@ -18,14 +18,14 @@ from pathlib import Path
 
 import numpy as np
 
-from mjnmpc.params import FUZZY_BOUNDARY
-from mjnmpc.plant import Plant
-from mjnmpc.scenario import load_scenario
+from mjnmpc.robot.params import FUZZY_BOUNDARY
+from mjnmpc.scenario.parse import load_scenario
+from mjnmpc.sim.plant import Plant
 
 BOX = ([0.55, -0.30, -0.25], [0.85, 0.30, 0.25])  # [m], as the fuzzy-vs-fixed sweep
 RADIUS = 0.05  # [m]
 BASE = "paper-on-path"
-SWEEPS = Path(__file__).resolve().parents[1] / "src" / "mjnmpc" / "sweeps"
+SWEEPS = Path(__file__).resolve().parents[1] / "src" / "mjnmpc" / "studies" / "sweeps"
 # spec file -> (seed, placements): the map, the tuner's training set and its held-out set
 SPECS = {"claim-map.toml": (1, 100), "tuner-train.toml": (2, 100), "tuner-heldout.toml": (3, 100)}
 MARK = "# -- placements: written by scripts/make_placements.py (seed {seed}, {n} draws) --"

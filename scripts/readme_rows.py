@@ -53,7 +53,7 @@ OTHER = ("min_clearance_time_s", "collisions", "contact_time_s", "solver_failure
 
 def run(out: str, extra: list[str]) -> None:
     from mjnmpc.api import load_scenario
-    from mjnmpc.sim import simulate
+    from mjnmpc.sim.loop import simulate
 
     rows = {}
     for name, sets in ROWS:

@@ -32,8 +32,8 @@ def still(run_dir: Path, t: float) -> Path:
     """One frame of the run at time ``t`` [s] as ``still.png``."""
     import mediapy
 
-    from mjnmpc.plot import load_log
-    from mjnmpc.render import Replay, plant_model
+    from mjnmpc.runlog.read import load_log, plant_model
+    from mjnmpc.viz.render import Replay
 
     log = load_log(run_dir)
     with Replay(plant_model(run_dir, log), log) as rp:
@@ -54,12 +54,13 @@ def main(argv=None) -> int:
     )
     args = ap.parse_args(argv)
 
-    from mjnmpc.commands import _frames_progress, _progress  # the CLI's own progress lines
+    from mjnmpc.cli.commands import _frames_progress, _progress  # the CLI's own progress lines
     from mjnmpc.errors import MjnmpcError
-    from mjnmpc.plot import plot_log
-    from mjnmpc.render import render_log
-    from mjnmpc.scenario import load_scenario
-    from mjnmpc.sim import simulate, write_outputs
+    from mjnmpc.runlog.write import write_outputs
+    from mjnmpc.scenario.parse import load_scenario
+    from mjnmpc.sim.loop import simulate
+    from mjnmpc.viz.plot import plot_log
+    from mjnmpc.viz.render import render_log
 
     out = Path(args.out)
     rows = []

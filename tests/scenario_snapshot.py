@@ -116,7 +116,7 @@ def snapshot(sc) -> dict:
 def cases() -> dict[str, tuple[dict, Path]]:
     """The inputs: each bundled file's dictionary (frozen in the baseline, so that later edits
     of the files do not move it) and variants."""
-    from mjnmpc.scenario import _read
+    from mjnmpc.scenario.parse import _read
 
     out = {}
     for n in NAMES:
@@ -150,7 +150,7 @@ def cases() -> dict[str, tuple[dict, Path]]:
 
 
 def parse_case(data: dict):
-    from mjnmpc.scenario import bundled_scenarios, parse_scenario
+    from mjnmpc.scenario.parse import bundled_scenarios, parse_scenario
 
     folder = Path(bundled_scenarios()["free"]).parent
     return parse_scenario(copy.deepcopy(data), default_name="x", base_dir=folder)

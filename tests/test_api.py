@@ -23,20 +23,20 @@ EXAMPLES = ROOT / "examples"
 TIMINGS = {"wall_time_s", "realtime_factor", "solve_time_ms", "wall_time_split_s"}
 OLD_EXPORTS = {  # what `mjnmpc` exported before the API, and where each lives
     "ArmModel": "mjnmpc.model",
-    "ArmParams": "mjnmpc.params",
+    "ArmParams": "mjnmpc.robot.params",
     "ConfigError": "mjnmpc.errors",
-    "Measurement": "mjnmpc.plant",
+    "Measurement": "mjnmpc.sim.plant",
     "MjnmpcError": "mjnmpc.errors",
-    "MotorParams": "mjnmpc.params",
-    "PAPER_ARM": "mjnmpc.params",
-    "Plant": "mjnmpc.plant",
+    "MotorParams": "mjnmpc.robot.params",
+    "PAPER_ARM": "mjnmpc.robot.params",
+    "Plant": "mjnmpc.sim.plant",
     "RenderError": "mjnmpc.errors",
-    "RobotDescription": "mjnmpc.robot",
-    "RobotModel": "mjnmpc.robot",
+    "RobotDescription": "mjnmpc.robot.description",
+    "RobotModel": "mjnmpc.model.base",
     "SolverError": "mjnmpc.errors",
-    "SphereObstacle": "mjnmpc.obstacles",
-    "mjcf_robot": "mjnmpc.robot",
-    "paper_robot": "mjnmpc.robot",
+    "SphereObstacle": "mjnmpc.world.obstacles",
+    "mjcf_robot": "mjnmpc.robot.catalog",
+    "paper_robot": "mjnmpc.robot.catalog",
 }
 
 
@@ -70,8 +70,8 @@ def test_import_is_light_and_changes_no_environment(gl):
     ``os.environ`` is unchanged, whatever MUJOCO_GL says."""
     code = (
         "import os, sys; env = dict(os.environ); import mjnmpc; "
-        "print([m for m in ('mujoco', 'casadi', 'matplotlib', 'mjnmpc.render', 'mjnmpc.plot',"
-        " 'mjnmpc.sim') if m in sys.modules], dict(os.environ) == env)"
+        "print([m for m in ('mujoco', 'casadi', 'matplotlib', 'mjnmpc.viz.render', 'mjnmpc.viz.plot',"
+        " 'mjnmpc.sim.loop') if m in sys.modules], dict(os.environ) == env)"
     )
     p = subprocess.run(
         [sys.executable, "-c", code],
@@ -85,7 +85,7 @@ def test_import_is_light_and_changes_no_environment(gl):
 
 def test_every_exported_name_resolves_and_the_old_ones_are_the_same_objects():
     """Each name of ``mjnmpc.__all__`` loads on first use; the names exported before the API
-    are the very objects of their modules; submodules still import (`from mjnmpc import mjcf`)."""
+    are the very objects of their modules; submodules still import (`from mjnmpc.robot import arm4dof as mjcf`)."""
     import importlib
 
     for name in mjnmpc.__all__:
@@ -94,9 +94,9 @@ def test_every_exported_name_resolves_and_the_old_ones_are_the_same_objects():
         assert name in mjnmpc.__all__
         assert getattr(mjnmpc, name) is getattr(importlib.import_module(module), name), name
     assert mjnmpc.__version__ == "0.1.0"
-    from mjnmpc import mjcf  # a submodule, not a lazy name
+    from mjnmpc.robot import arm4dof as mjcf  # a submodule, not a lazy name
 
-    assert mjcf.__name__ == "mjnmpc.mjcf"
+    assert mjcf.__name__ == "mjnmpc.robot.arm4dof"
     with pytest.raises(AttributeError, match="did you mean 'simulate'"):
         mjnmpc.simulat  # noqa: B018
 
@@ -219,7 +219,7 @@ def test_module_docstring_example_runs(module, tmp_path):
             break  # the end of the indented literal block
         block.append(line[4:])
     code = "\n".join(block)
-    from mjnmpc import render
+    from mjnmpc.viz import render
 
     try:
         render.choose_backend()

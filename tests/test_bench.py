@@ -51,7 +51,7 @@ def test_bench_only_names_the_allowed_sections():
 def test_bench_horizon_cell_has_every_key(tmp_path):
     """The horizon section (#15) on its smallest cell, quick: ours, IPOPT and fatrop replayed on
     the same recorded instances; the keys the README and issue name, and its figure."""
-    from mjnmpc.bench import _horizon_section, horizon_cells, plot_horizon
+    from mjnmpc.studies.bench.suite import _horizon_section, horizon_cells, plot_horizon
 
     cells = horizon_cells()
     assert len(cells) == 11 and (5, 5) in cells and (40, 40) in cells  # Nc = 5 = Np once

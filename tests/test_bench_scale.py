@@ -1,8 +1,8 @@
-"""The bench's scale scene (`mjnmpc.bench_scale`): far spheres cost slots, not the tracking."""
+"""The bench's scale scene (`mjnmpc.studies.bench.scale`): far spheres cost slots, not the tracking."""
 
 import numpy as np
 
-from mjnmpc.bench_scale import _worker, far_spheres
+from mjnmpc.studies.bench.scale import _worker, far_spheres
 
 
 def test_the_far_spheres_fit_the_default_slots_and_leave_the_tracking_alone():

@@ -9,9 +9,10 @@ import numpy as np
 import pytest
 
 from mjnmpc.control.base import Controller
-from mjnmpc.params import PAPER_ARM
-from mjnmpc.scenario import load_scenario
-from mjnmpc.sim import simulate, write_outputs
+from mjnmpc.robot.params import PAPER_ARM
+from mjnmpc.runlog.write import write_outputs
+from mjnmpc.scenario.parse import load_scenario
+from mjnmpc.sim.loop import simulate
 
 
 @pytest.fixture(scope="module")
@@ -102,7 +103,7 @@ def test_links_avoid_not_only_the_tip(runs):
     ws = runs["paper-workspace"].log
     free = runs["free"].log
     # same path, different posture: the elbow moves by centimetres while the tip error is small
-    from mjnmpc.model.kinematics_np import joint_points_np
+    from mjnmpc.robot.geometry import joint_points_np
 
     elbow_ws = joint_points_np(PAPER_ARM, ws["q"])[:, 1]
     elbow_free = joint_points_np(PAPER_ARM, free["q"])[:, 1]

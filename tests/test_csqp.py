@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 from mjnmpc.control.backends.base import clip_eigenvalues
-from mjnmpc.control.nmpc import NmpcConfig, NmpcProblem
+from mjnmpc.control.controllers.nmpc import NmpcConfig, NmpcProblem
 from mjnmpc.model import ArmModel
-from mjnmpc.model.kinematics_np import capsule_clearance, joint_points_np
+from mjnmpc.robot.geometry import capsule_clearance, joint_points_np
 
 QP_OK, QP_NONCONVEX, QP_INFEASIBLE = 0, 1, 2
 

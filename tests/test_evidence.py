@@ -5,9 +5,9 @@ distances (the real shapes, not the planner's sphere covers)."""
 import numpy as np
 import pytest
 
-from mjnmpc.params import FUZZY_BOUNDARY
-from mjnmpc.plant import Plant
-from mjnmpc.scenario import bundled_scenarios, load_scenario
+from mjnmpc.robot.params import FUZZY_BOUNDARY
+from mjnmpc.scenario.parse import bundled_scenarios, load_scenario
+from mjnmpc.sim.plant import Plant
 
 _ALL = {n: load_scenario(n) for n in sorted(bundled_scenarios())}
 WITH_OBSTACLES = [n for n, sc in _ALL.items() if sc.obstacles or sc.shapes]  # spheres or shapes

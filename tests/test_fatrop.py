@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from mjnmpc.control.backends.fatrop import available
-from mjnmpc.control.nmpc import NmpcConfig, NmpcProblem
+from mjnmpc.control.controllers.nmpc import NmpcConfig, NmpcProblem
 from mjnmpc.model import ArmModel
 
 pytestmark = pytest.mark.skipif(not available(), reason="CasADi without the fatrop plugin")

@@ -167,7 +167,7 @@ def test_full_disk_fails_before_running(mounts, capsys):
 def test_disk_filling_up_while_writing_keeps_complete_files(mounts, capsys, monkeypatch):
     """A disk that fills up during the write (the space check passed, then another process took
     the room): one line naming what was kept, each kept file complete, no temp file."""
-    import mjnmpc.output as output
+    import mjnmpc.runlog.write as output
 
     disk = mounts("small", "size=4m")
     monkeypatch.setattr(output, "HEADROOM", 0)  # let the run start on the small disk
@@ -273,7 +273,7 @@ def test_double_sigint_still_writes_the_files(tmp_path):
 def test_sigint_mid_write_completes_the_files(tmp_path, capsys, monkeypatch):
     """Ctrl-C while log.npz is being written (sent from inside the write): the write, and the
     files after it, complete first; then the command ends as interrupted (130)."""
-    import mjnmpc.output as output
+    import mjnmpc.runlog.write as output
 
     real = output.np.savez
 
@@ -316,7 +316,7 @@ class _InProcess:
 @pytest.fixture(scope="module")
 def reference(tmp_path_factory):
     """The uninterrupted sweep, in this process: the table the faulted ones must reproduce."""
-    from mjnmpc.sweep import load_sweep, run_sweep
+    from mjnmpc.studies.sweep import load_sweep, run_sweep
 
     d = tmp_path_factory.mktemp("ref")
     (d / "faults.toml").write_text(SPEC)
@@ -361,7 +361,7 @@ def test_killing_the_sweep_parent_kills_its_workers_and_resumes(reference, tmp_p
     """SIGKILL or SIGTERM the sweep's main process mid-sweep: its workers and the resource
     tracker are gone within seconds (they used to run on for ten minutes); a rerun finishes
     with the table of an uninterrupted sweep."""
-    from mjnmpc.sweep import load_sweep, run_sweep
+    from mjnmpc.studies.sweep import load_sweep, run_sweep
 
     spec_path, table = reference
     out = tmp_path / "out"
@@ -418,7 +418,7 @@ def test_sigkill_of_one_worker_is_retried(reference, tmp_path):
 def test_rerun_after_a_crashed_record_retries_it(reference, tmp_path):
     """A result recorded as crashed (a worker lost on another machine) is run again on resume,
     to the uninterrupted result."""
-    from mjnmpc.sweep import load_sweep, run_sweep
+    from mjnmpc.studies.sweep import load_sweep, run_sweep
 
     spec_path, table = reference
     out = tmp_path / "out"

@@ -14,7 +14,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from mjnmpc.cli import main
-from mjnmpc.scenario import bundled_scenarios
+from mjnmpc.scenario.parse import bundled_scenarios
 
 try:
     import tomllib
@@ -357,7 +357,7 @@ def test_mutated_meshes_load_or_fail_cleanly(data):
     test_shapes; here the loading and checks that guard it)."""
     from mjnmpc._mujoco import mujoco
     from mjnmpc.errors import ConfigError
-    from mjnmpc.shapes import parse_shape
+    from mjnmpc.world.shapes import parse_shape
 
     raw, ext = _mesh_bytes(data)
     scale = data.draw(st.sampled_from([1.0, 0.001, 10.0, [1.0, 2.0, 0.5]]))
@@ -446,7 +446,7 @@ def test_mutated_sweep_specs_are_checked_cleanly(data):
     """Mutated sweep specs: load_sweep, expand and the up-front check give one ConfigError line
     or a sweep whose runs all have distinct ids and keys -- never another exception."""
     from mjnmpc.errors import ConfigError
-    from mjnmpc.sweep import check_sweep, expand, load_sweep, run_key
+    from mjnmpc.studies.sweep import check_sweep, expand, load_sweep, run_key
 
     doc = _mutate(SWEEP_BASE, data, SWEEP_PATHS, SWEEP_ODD, SWEEP_KEYS)
     with tempfile.TemporaryDirectory() as tmp:
@@ -459,7 +459,7 @@ def test_mutated_sweep_specs_are_checked_cleanly(data):
         except ConfigError as exc:
             assert "\n" not in str(exc) and ": got " in str(exc), str(exc)
             return
-    from mjnmpc.sweep import _resolved
+    from mjnmpc.studies.sweep import _resolved
 
     data_, path_ = _resolved(spec.base)
     keys = [run_key(data_, path_, r["overrides"]) for r in runs]

@@ -181,8 +181,8 @@ def test_overlapping_input_and_output_names_are_rejected():
 
 def test_fuzzy_nmpc_logs_weights_it_used():
     """The fuzzy controller logs per-step Q and R within the output ranges, R = 0 when far."""
-    from mjnmpc.scenario import load_scenario
-    from mjnmpc.sim import simulate
+    from mjnmpc.scenario.parse import load_scenario
+    from mjnmpc.sim.loop import simulate
 
     r = simulate(load_scenario("paper-fuzzy", ["duration=20.0"]))
     q, rr = r.log["Q"], r.log["R"]
@@ -199,14 +199,15 @@ def test_fuzzy_weight_iteration_settles_or_is_counted(update):
     (weights move only towards caution within a sample) settles in every sample, by
     construction: lom's outputs are finitely many; the plain fixed point may cycle and is then
     counted as unsettled."""
-    from mjnmpc.scenario import load_scenario
-    from mjnmpc.sim import make_controller, simulate
+    from mjnmpc.control.registry import make_controller
+    from mjnmpc.scenario.parse import load_scenario
+    from mjnmpc.sim.loop import simulate
 
     sc = load_scenario(
         "paper-on-path",
         ['controller.kind="fuzzy"', "duration=25.0", f'controller.fuzzy_update="{update}"'],
     )
-    from mjnmpc.bench import _recording
+    from mjnmpc.studies.bench.suite import _recording
 
     c = make_controller("fuzzy", {k: v for k, v in sc.controller.items() if k != "kind"})
     with _recording() as (rec, sample_done):
@@ -228,7 +229,7 @@ def test_fuzzy_weight_iteration_settles_or_is_counted(update):
 
 
 def test_fuzzy_update_is_validated():
-    from mjnmpc.control.fuzzy_nmpc import FuzzyNmpcController
+    from mjnmpc.control.controllers.fuzzy_nmpc import FuzzyNmpcController
     from mjnmpc.errors import ConfigError
 
     with pytest.raises(ConfigError, match=r"controller\.fuzzy_update"):

@@ -1,4 +1,4 @@
-"""Start postures by inverse kinematics (`mjnmpc.ik`): a scenario may leave out initial_joints."""
+"""Start postures by inverse kinematics (`mjnmpc.robot.ik`): a scenario may leave out initial_joints."""
 
 import json
 
@@ -7,10 +7,10 @@ import pytest
 
 from mjnmpc.cli import main
 from mjnmpc.errors import ConfigError
-from mjnmpc.ik import ik_candidates
 from mjnmpc.model import robot_model
-from mjnmpc.scenario import bundled_scenarios, load_scenario, parse_scenario
-from mjnmpc.sim import simulate
+from mjnmpc.robot.ik import ik_candidates
+from mjnmpc.scenario.parse import bundled_scenarios, load_scenario, parse_scenario
+from mjnmpc.sim.loop import simulate
 
 
 @pytest.mark.parametrize("name", ["paper-workspace", "arm7-workcell"])
@@ -39,7 +39,7 @@ def test_candidates_reach_the_point_and_rank_by_clearance(name):
 
 
 def _without_start(name):
-    from mjnmpc.scenario import _read
+    from mjnmpc.scenario.parse import _read
 
     data, path = _read(name)
     data = dict(data)

@@ -6,16 +6,18 @@ import mujoco
 import numpy as np
 import pytest
 
-from mjnmpc import PAPER_ARM, ArmParams, mjcf
+from mjnmpc import PAPER_ARM, ArmParams
+from mjnmpc.robot import arm4dof as mjcf
+from mjnmpc.robot.catalog import model_files
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
 def test_committed_models_match_generator():
-    """models/*.xml are exactly what mjnmpc.mjcf generates from mjnmpc.params."""
+    """models/*.xml are exactly what mjnmpc.robot.arm4dof generates from mjnmpc.robot.params."""
     assert (ROOT / "models" / "arm4dof.xml").read_text() == mjcf.robot_xml()
     assert (ROOT / "models" / "scene.xml").read_text() == mjcf.scene_xml()
-    files = mjcf.model_files()
+    files = model_files()
     assert "arm7dof.xml" in files  # the bundled 7-DOF arm, copied from mjnmpc/robots
     for name, text in files.items():
         assert (ROOT / "models" / name).read_text() == text, name

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from mjnmpc import ArmModel
-from mjnmpc.validate import PREDICTION_TOL, cross_validate
+from mjnmpc.studies.validate import PREDICTION_TOL, cross_validate
 
 
 @pytest.fixture(scope="module")

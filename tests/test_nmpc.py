@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from mjnmpc.control.nmpc import NmpcConfig, NmpcProblem
+from mjnmpc.control.controllers.nmpc import NmpcConfig, NmpcProblem
 from mjnmpc.errors import ConfigError
 from mjnmpc.model import ArmModel
 
@@ -120,8 +120,8 @@ def test_compiled_solver_is_cached(tmp_path, monkeypatch):
 
 def test_planner_distance_matches_plant(problems):
     """The planner's predicted clearance at x0 equals MuJoCo's distance sensors."""
-    from mjnmpc.obstacles import SphereObstacle
-    from mjnmpc.plant import Plant
+    from mjnmpc.sim.plant import Plant
+    from mjnmpc.world.obstacles import SphereObstacle
 
     sqp, _, am = problems
     obs = [
@@ -141,7 +141,7 @@ def test_planner_distance_matches_plant(problems):
         0.8,
     )
     _, clear, _ = sqp.predict(np.zeros((1, 4)), p)
-    from mjnmpc.model.kinematics_np import capsule_clearance, joint_points_np
+    from mjnmpc.robot.geometry import capsule_clearance, joint_points_np
 
     pts = joint_points_np(am.arm, q)
     analytic = min(capsule_clearance(am.arm, pts, o.centre, o.radius) for o in obs)
@@ -188,8 +188,8 @@ def test_real_time_iteration_applies_one_feasible_iterate(problems, c_loop):
 def test_real_time_iteration_tracks_in_closed_loop():
     """One SQP iteration per sample on the obstacle-free path: no failure, RMS error within
     6 mm (converged: 3.6 mm)."""
-    from mjnmpc.scenario import load_scenario
-    from mjnmpc.sim import simulate
+    from mjnmpc.scenario.parse import load_scenario
+    from mjnmpc.sim.loop import simulate
 
     r = simulate(load_scenario("free", ["controller.rti=true", "controller.max_iter=1"]))
     assert r.metrics["solver_failures"] == 0
@@ -199,7 +199,7 @@ def test_real_time_iteration_tracks_in_closed_loop():
 
 def test_unwritable_cache_falls_back_to_temp(tmp_path, monkeypatch):
     """A cache folder that cannot be created (read-only home) falls back to the temp directory."""
-    from mjnmpc.control.backends.condensed import cache_dir
+    from mjnmpc.cache import cache_dir
 
     blocker = tmp_path / "file"
     blocker.write_text("not a directory")
@@ -216,7 +216,7 @@ def test_arm7_speed_weight_same_optimum_as_ipopt(Nc):
     the same warm start (the same cost; the same predicted motion): the penalty is the same term
     in every backend, with an exact Hessian."""
     from mjnmpc.model import robot_model
-    from mjnmpc.scenario import load_scenario
+    from mjnmpc.scenario.parse import load_scenario
 
     sc = load_scenario("arm7-workcell")
     model = robot_model(sc.planner_robot)
@@ -272,7 +272,8 @@ def test_control_has_no_import_cycle():
     for m in graph:
         if m.startswith("mjnmpc.control.backends"):
             assert not any(
-                d in ("mjnmpc.control.nmpc", "mjnmpc.control.fuzzy_nmpc") for d in graph[m]
+                d in ("mjnmpc.control.controllers.nmpc", "mjnmpc.control.controllers.fuzzy_nmpc")
+                for d in graph[m]
             )
         assert not reaches(m, m), f"import cycle through {m}"
 
@@ -282,9 +283,9 @@ def test_a_reused_problem_gives_the_results_of_a_new_one():
     run's problem and reproduces its log exactly; another thread gets its own problem."""
     import threading
 
-    from mjnmpc.control import nmpc
-    from mjnmpc.scenario import load_scenario
-    from mjnmpc.sim import simulate
+    from mjnmpc.control.controllers import nmpc
+    from mjnmpc.scenario.parse import load_scenario
+    from mjnmpc.sim.loop import simulate
 
     nmpc._PROBLEMS.clear()
     sc = load_scenario("paper-on-path", ["duration=5"])

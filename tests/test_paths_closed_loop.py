@@ -10,9 +10,9 @@ constant 3.3 s) spin up from rest.
 import numpy as np
 import pytest
 
-from mjnmpc.reference import CircleReference, SplineReference, TrajectoryReference
-from mjnmpc.scenario import load_scenario
-from mjnmpc.sim import simulate
+from mjnmpc.scenario.parse import load_scenario
+from mjnmpc.sim.loop import simulate
+from mjnmpc.world.paths import CircleReference, SplineReference, TrajectoryReference
 
 RMS_BOUND = 0.005  # [m]
 

@@ -9,11 +9,11 @@ import pytest
 import tomllib
 
 from mjnmpc._mujoco import mujoco
-from mjnmpc.obstacles import SphereObstacle
-from mjnmpc.plant import EXACT_BELOW, Plant, _far_bound, capsule_bounds
-from mjnmpc.robot import bundled_robots, robot_named
-from mjnmpc.scenario import bundled_scenarios, load_scenario
-from mjnmpc.shapes import parse_shape
+from mjnmpc.robot.catalog import bundled_robots, robot_named
+from mjnmpc.scenario.parse import bundled_scenarios, load_scenario
+from mjnmpc.sim.plant import EXACT_BELOW, Plant, _far_bound, capsule_bounds
+from mjnmpc.world.obstacles import SphereObstacle
+from mjnmpc.world.shapes import parse_shape
 
 Q0 = [-0.27829966, 0.92523900, -1.74167937, -0.21815811]  # paper-workspace's start
 MESHES = bundled_scenarios()["workcell"].parent
@@ -173,7 +173,7 @@ def test_no_bundled_scenario_leaves_anything_out():
 def test_validate_timestep_row():
     """`mjnmpc validate`'s timestep row (a short run here: 1 s): the default step's tool path is
     within 0.1 mm of the 10x finer step's, and the row states the clearance check's resolution."""
-    from mjnmpc.validate import TIMESTEP_TOL, timestep_row
+    from mjnmpc.studies.validate import TIMESTEP_TOL, timestep_row
 
     row = timestep_row(1.0)
     assert row.tolerance == TIMESTEP_TOL == 1e-4 and row.passed, row

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from mjnmpc.errors import ConfigError
-from mjnmpc.reference import PathReference, rectangle
+from mjnmpc.world.paths import PathReference, rectangle
 
 
 def test_constant_speed_along_open_polyline():
@@ -64,7 +64,7 @@ def test_bad_paths_name_the_field(kwargs, field):
 
 
 # -- circles, splines, CSV trajectories ---------------------------------------------------------
-from mjnmpc.reference import (  # noqa: E402
+from mjnmpc.world.paths import (  # noqa: E402
     CircleReference,
     SplineReference,
     TrajectoryReference,

@@ -9,12 +9,13 @@ import sys
 import numpy as np
 import pytest
 
-from mjnmpc import render
 from mjnmpc.cli import main
 from mjnmpc.errors import RenderError
-from mjnmpc.params import PLANT_TIMESTEP
-from mjnmpc.scenario import load_scenario
-from mjnmpc.sim import simulate, write_outputs
+from mjnmpc.robot.params import PLANT_TIMESTEP
+from mjnmpc.runlog.write import write_outputs
+from mjnmpc.scenario.parse import load_scenario
+from mjnmpc.sim.loop import simulate
+from mjnmpc.viz import render
 
 
 def _backend_or_skip():
@@ -136,13 +137,13 @@ def test_render_cli_bad_options(run_dir, args, field):
 
 
 def test_simulation_never_imports_the_renderer():
-    """The loop (scenario -> simulate -> write) loads neither mjnmpc.render nor mediapy nor
+    """The loop (scenario -> simulate -> write) loads neither mjnmpc.viz.render nor mediapy nor
     matplotlib."""
     code = (
-        "import sys, tempfile; from mjnmpc.scenario import load_scenario; "
-        "from mjnmpc.sim import simulate, write_outputs; "
+        "import sys, tempfile; from mjnmpc.scenario.parse import load_scenario; "
+        "from mjnmpc.sim.loop import simulate; from mjnmpc.runlog.write import write_outputs; "
         "write_outputs(simulate(load_scenario('free', ['duration=1.0'])), tempfile.mkdtemp()); "
-        "bad = [m for m in ('mjnmpc.render', 'mjnmpc.plot', 'mediapy', 'matplotlib') if m in sys.modules]; "
+        "bad = [m for m in ('mjnmpc.viz.render', 'mjnmpc.viz.plot', 'mediapy', 'matplotlib') if m in sys.modules]; "
         "assert not bad, bad"
     )
     p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
@@ -183,9 +184,9 @@ def test_replay_uses_the_saved_plant(run_dir, recwarn):
     """The replay loads the run's own compiled plant (plant.mjb.gz), not a rebuilt default."""
     import mujoco
 
-    from mjnmpc.plot import load_log
+    from mjnmpc.runlog.read import load_log
 
-    m = render._model_for(run_dir, load_log(run_dir))
+    m = render.plant_model(run_dir, load_log(run_dir))
     assert not [w for w in recwarn if issubclass(w.category, RuntimeWarning)]
     names = {m.geom(i).name for i in range(m.ngeom)}
     assert {"obstacle_0", "obstacle_1", "hand_collision"} <= names
@@ -234,7 +235,7 @@ def test_missing_gl_library_is_one_line(run_dir):
 def test_links_grey_obstacles_red(run_dir):
     """The replay recolours: the arm's geoms grey (r = g = b), every obstacle geom red, the
     floor unchanged."""
-    from mjnmpc.plot import load_log
+    from mjnmpc.runlog.read import load_log
 
     m = render.plant_model(run_dir, load_log(run_dir))
     floor = m.geom("floor").rgba.copy()
@@ -250,7 +251,7 @@ def test_links_grey_obstacles_red(run_dir):
 
 def _frames(run_dir, t, **kw):
     """The 320 x 240 frame at time t [s] of the run (``patch``: a change to the log first)."""
-    from mjnmpc.plot import load_log
+    from mjnmpc.runlog.read import load_log
 
     log = load_log(run_dir)
     log = kw.pop("patch", lambda x: x)(log)
@@ -391,7 +392,7 @@ class _Stream:
 def test_progress_off_a_terminal_is_lines_every_ten_percent():
     """Off a terminal: one line per 10 % (simulating ... (21 %)); on a terminal: one line
     rewritten in place, as before."""
-    from mjnmpc.commands import _frames_progress, _progress
+    from mjnmpc.cli.commands import _frames_progress, _progress
 
     s = _Stream(False)
     show = _progress(s)

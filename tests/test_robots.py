@@ -12,15 +12,16 @@ import pytest
 from mjnmpc.cli import main
 from mjnmpc.errors import ConfigError
 from mjnmpc.model import robot_model
-from mjnmpc.params import PAPER_ARM
-from mjnmpc.plant import Plant
-from mjnmpc.robot import bundled_robots, mjcf_robot
-from mjnmpc.scenario import load_scenario
-from mjnmpc.sim import simulate, write_outputs
-from mjnmpc.validate import cross_validate
+from mjnmpc.robot.catalog import bundled_robots, mjcf_robot
+from mjnmpc.robot.params import PAPER_ARM
+from mjnmpc.runlog.write import write_outputs
+from mjnmpc.scenario.parse import load_scenario
+from mjnmpc.sim.loop import simulate
+from mjnmpc.sim.plant import Plant
+from mjnmpc.studies.validate import cross_validate
 
 # -- a test-built arm ----------------------------------------------------------------------------
-# The paper's DC motor (Table III, `mjnmpc.params.MotorParams`) on every joint, reflected to the
+# The paper's DC motor (Table III, `mjnmpc.robot.params.MotorParams`) on every joint, reflected to the
 # joint side as models/arm4dof.xml does: armature J_m/r^2, damping (B_m + K_E K_T/R_a)/r^2,
 # gear K_T/(r R_a) [N m/V, or N/V for the slide]. The time constant J_m/(B_m + K_E K_T/R_a) is
 # 3.3 s whatever r, so the arm is well damped and the RK4 predictor row holds at 1e-6. Smaller
@@ -267,7 +268,8 @@ def test_arm5_closed_loop(arm5, arm5_run):
 def test_arm5_outputs_write_and_plot(arm5_run, tmp_path):
     """write_outputs then plot_log of the arm's run give the figures (postures from the logged
     capsules), and log.npz keeps the capsules."""
-    from mjnmpc.plot import load_log, plot_log
+    from mjnmpc.runlog.read import load_log
+    from mjnmpc.viz.plot import plot_log
 
     _, result = arm5_run
     log_path, metrics_path = write_outputs(result, tmp_path)
@@ -538,8 +540,8 @@ def test_review_fixes(tmp_path, capsys):
     """Found in review: an arm without collision capsules, a NaN target, the reach bound, a
     mass scale with a user scene, a replay without the saved plant, a scenario's base folder."""
     import mjnmpc
-    from mjnmpc.render import plant_model
-    from mjnmpc.robot import mjcf_robot
+    from mjnmpc.robot.catalog import mjcf_robot
+    from mjnmpc.runlog.read import plant_model
 
     bare = tmp_path / "bare.xml"
     bare.write_text("""<mujoco><worldbody><body name="l1"><joint name="j1" axis="0 0 1"
@@ -564,9 +566,9 @@ def test_review_fixes(tmp_path, capsys):
     run = simulate(load_scenario("arm7-workcell", ["duration=1.0"]))
     write_outputs(run, tmp_path / "a7")
     (tmp_path / "a7" / "plant.mjb.gz").unlink()
-    from mjnmpc.plot import load_log
+    from mjnmpc.runlog.read import load_log
 
     assert plant_model(tmp_path / "a7", load_log(tmp_path / "a7")).nq == 7
-    # a scenario from mjnmpc.scenario keeps its folder: override finds its relative CSV
+    # a scenario from mjnmpc.scenario.parse keeps its folder: override finds its relative CSV
     sc = load_scenario("trajectory")
     assert mjnmpc.override(sc, {"duration": 2.0}).duration == 2.0

@@ -189,7 +189,7 @@ def test_period_longer_than_duration_warns_in_one_line(tmp_path, capsys):
 
 def test_schema_gives_every_size_like_field_an_upper_bound():
     """Every integer and list of the scenario schema that sizes work has a maximum."""
-    from mjnmpc.schema import scenario_json_schema
+    from mjnmpc.scenario.schema import scenario_json_schema
 
     s = scenario_json_schema()
     ctrl = s["$defs"]["FixedController"]["properties"]
@@ -230,7 +230,7 @@ def test_plant_scene_with_other_joints_is_one_line(capsys, tmp_path, extra):
 def test_plant_scene_resolves_against_the_scenario_file(tmp_path, monkeypatch):
     """plant.mjcf is relative to the scenario file, as meshes are (it used to resolve against
     the working directory)."""
-    from mjnmpc.scenario import load_scenario
+    from mjnmpc.scenario.parse import load_scenario
 
     models = Path(__file__).resolve().parents[1] / "models"
     (tmp_path / "case").mkdir()
@@ -292,7 +292,7 @@ def test_bad_mesh_files_are_one_line(capsys, tmp_path, name):
 def test_ascii_stl_with_a_non_ascii_name_loads(tmp_path):
     """A valid ASCII STL whose solid name has a non-ASCII byte is read (was refused with
     "No module named 'charset_normalizer'")."""
-    from mjnmpc.shapes import parse_shape
+    from mjnmpc.world.shapes import parse_shape
 
     path = _mesh_files(tmp_path)["nonascii"]
     shape = parse_shape({"mesh": str(path), "pos": [0.5, -0.6, 0.4]}, "obstacles[0]", None)
@@ -309,7 +309,7 @@ def test_mesh_cover_memory_does_not_grow_with_triangles(subdivisions, faces):
 
     import trimesh
 
-    from mjnmpc.shapes import sphere_cover
+    from mjnmpc.world.shapes import sphere_cover
 
     sphere = trimesh.creation.icosphere(subdivisions=subdivisions, radius=0.05)
     assert len(sphere.faces) == faces
@@ -324,7 +324,7 @@ def test_mesh_cover_memory_does_not_grow_with_triangles(subdivisions, faces):
 
 def test_mesh_file_size_has_a_bound(tmp_path, monkeypatch, capsys):
     """A mesh file past MAX_MESH_BYTES is refused before trimesh reads it."""
-    import mjnmpc.shapes as shapes
+    import mjnmpc.world.shapes as shapes
 
     path = _mesh_files(tmp_path)["nonascii"]
     monkeypatch.setattr(shapes, "MAX_MESH_BYTES", 100)
@@ -356,7 +356,7 @@ def test_out_without_room_is_refused_before_running(capsys, tmp_path, monkeypatc
     """An output location without room for the estimated log: one line before simulating."""
     import shutil as sh
 
-    import mjnmpc.output as output
+    import mjnmpc.runlog.write as output
 
     monkeypatch.setattr(
         output.shutil, "disk_usage", lambda p: sh._ntuple_diskusage(100 << 20, 100 << 20, 1000)
@@ -370,7 +370,7 @@ def test_enospc_while_writing_keeps_complete_files(capsys, tmp_path, monkeypatch
     kept; those are complete (log.npz loads), no temp file is left."""
     import errno
 
-    import mjnmpc.output as output
+    import mjnmpc.runlog.write as output
 
     real = output.atomic_write
 
@@ -613,7 +613,7 @@ def test_sweep_summary_unknown_baseline_is_one_line(capsys, tmp_path):
 
 def test_sweep_on_a_locked_directory_is_refused(capsys, tmp_path):
     """A second sweep on a directory a running sweep holds: one line, nothing done twice."""
-    from mjnmpc.sweep import _Lock
+    from mjnmpc.studies.sweep import _Lock
 
     (tmp_path / "s.toml").write_text('base = "free"\nset = ["duration=0.5"]\n')
     out = tmp_path / "o"
@@ -628,7 +628,7 @@ def test_sweep_on_a_locked_directory_is_refused(capsys, tmp_path):
 def test_sweep_reruns_crashed_runs_and_edited_specs(tmp_path):
     """Resume keys each run by its resolved scenario: a crashed run is retried, a run whose
     overrides changed (another ``set``) is rerun, an unchanged one is kept."""
-    from mjnmpc.sweep import load_sweep, run_sweep
+    from mjnmpc.studies.sweep import load_sweep, run_sweep
 
     class InProcess:
         def submit(self, fn, *args):
@@ -690,8 +690,8 @@ def test_render_speed_bound(capsys, tmp_path, run_dir):
 
 def test_oversized_scenario_and_csv_files(capsys, tmp_path, monkeypatch):
     """A scenario file or a CSV trajectory past its size bound: one line naming it."""
-    import mjnmpc.reference as reference
-    import mjnmpc.scenario as scenario
+    import mjnmpc.scenario.parse as scenario
+    import mjnmpc.world.paths as reference
 
     monkeypatch.setattr(scenario, "MAX_FILE_BYTES", 10)
     one_line_error(capsys, ["run", "free", *FAST, "--out", str(tmp_path / "o")], "scenario")

@@ -3,7 +3,13 @@
 import pytest
 
 from mjnmpc.errors import ConfigError
-from mjnmpc.scenario import _read, apply_overrides, bundled_scenarios, load_scenario, parse_scenario
+from mjnmpc.scenario.parse import (
+    _read,
+    apply_overrides,
+    bundled_scenarios,
+    load_scenario,
+    parse_scenario,
+)
 
 
 @pytest.fixture()
@@ -17,7 +23,7 @@ def test_bundled_scenarios_load():
     outruns the motors or repeats its path."""
     import warnings
 
-    from mjnmpc.scenario import ScenarioWarning
+    from mjnmpc.scenario.parse import ScenarioWarning
 
     names = set(bundled_scenarios())
     assert {
@@ -131,7 +137,7 @@ import warnings  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-from mjnmpc.scenario import ScenarioWarning, path_warnings, tool_capacity  # noqa: E402
+from mjnmpc.scenario.parse import ScenarioWarning, path_warnings, tool_capacity  # noqa: E402
 
 
 @pytest.fixture()
@@ -254,7 +260,7 @@ def test_integral_floats_are_integers_everywhere(base):
     assert sc.controller["Np"] == 5 and type(sc.controller["Np"]) is int
     assert sc.controller["fuzzy_iterations"] == 2 and type(sc.controller["fuzzy_iterations"]) is int
     assert sc.nmpc_config.Np == 5
-    from mjnmpc.control.fuzzy_nmpc import FuzzyNmpcController
+    from mjnmpc.control.controllers.fuzzy_nmpc import FuzzyNmpcController
 
     FuzzyNmpcController.check_settings(sc.controller)  # what the controller itself accepts
     d = apply_overrides(
@@ -308,9 +314,9 @@ def test_schema_controller_fields_match_nmpc_config():
     """The schema's controller table and NmpcConfig have the same fields (no drift)."""
     from dataclasses import fields
 
-    from mjnmpc.control.fuzzy_nmpc import FUZZY_KEYS
+    from mjnmpc.control.controllers.fuzzy_nmpc import FUZZY_KEYS
     from mjnmpc.control.problem import NmpcConfig
-    from mjnmpc.schema import FixedController, FuzzyController
+    from mjnmpc.scenario.schema import FixedController, FuzzyController
 
     nmpc = {f.name for f in fields(NmpcConfig)}
     assert set(FixedController.model_fields) == nmpc | {"kind"}
@@ -324,7 +330,7 @@ def test_schema_controller_fields_match_nmpc_config():
 def test_circle_spline_and_csv_paths(free, tmp_path):
     """[path] takes a circle, a spline or a CSV file (relative to the scenario's folder); IK
     puts the tool on the first point."""
-    from mjnmpc.reference import CircleReference, SplineReference, TrajectoryReference
+    from mjnmpc.world.paths import CircleReference, SplineReference, TrajectoryReference
 
     free["duration"] = 15.0
     d = dict(

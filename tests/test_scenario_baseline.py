@@ -8,7 +8,7 @@ import math
 
 import pytest
 
-from mjnmpc.params import PLANT_TIMESTEP
+from mjnmpc.robot.params import PLANT_TIMESTEP
 from scenario_snapshot import BASELINE, parse_case, snapshot
 
 CASES = json.loads(BASELINE.read_text())

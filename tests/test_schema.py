@@ -11,8 +11,8 @@ import jsonschema
 import pytest
 
 from mjnmpc.cli import main
-from mjnmpc.scenario import _read, bundled_scenarios
-from mjnmpc.schema import scenario_json_schema, sweep_json_schema
+from mjnmpc.scenario.parse import _read, bundled_scenarios
+from mjnmpc.scenario.schema import scenario_json_schema, sweep_json_schema
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -42,7 +42,7 @@ def test_every_bundled_sweep_validates():
     schema = sweep_json_schema()
     jsonschema.Draft202012Validator.check_schema(schema)
     validator = jsonschema.Draft202012Validator(schema)
-    root = Path(__file__).resolve().parents[1] / "src" / "mjnmpc" / "sweeps"
+    root = Path(__file__).resolve().parents[1] / "src" / "mjnmpc" / "studies" / "sweeps"
     specs = sorted(root.glob("*.toml"))
     assert specs
     for p in specs:

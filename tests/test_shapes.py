@@ -10,11 +10,11 @@ import pytest
 import trimesh
 
 from mjnmpc.errors import ConfigError
-from mjnmpc.model.kinematics_np import joint_points_np
-from mjnmpc.params import PAPER_ARM
-from mjnmpc.plant import Plant
-from mjnmpc.scenario import bundled_scenarios, load_scenario
-from mjnmpc.shapes import parse_shape
+from mjnmpc.robot.geometry import joint_points_np
+from mjnmpc.robot.params import PAPER_ARM
+from mjnmpc.scenario.parse import bundled_scenarios, load_scenario
+from mjnmpc.sim.plant import Plant
+from mjnmpc.world.shapes import parse_shape
 
 MESHES = Path(bundled_scenarios()["workcell"]).parent
 
@@ -166,7 +166,7 @@ def test_shape_validation_messages():
 
 def test_cover_is_cached_by_content(tmp_path, _private_cache):
     """The second cover of the same file and settings is read from the cache, not recomputed."""
-    import mjnmpc.shapes as shapes
+    import mjnmpc.world.shapes as shapes
 
     sh = parse_shape({"mesh": "meshes/fixture.stl", "pos": [0.1, -0.12, 0.32]}, "o", MESHES)
     first = sh.cover()
@@ -184,14 +184,14 @@ def test_cover_is_cached_by_content(tmp_path, _private_cache):
 
 def test_workcell_runs_without_collision():
     """The bundled box-and-mesh scenario: 0 collisions measured by MuJoCo on the real shapes."""
-    from mjnmpc.sim import simulate
+    from mjnmpc.sim.loop import simulate
 
     r = simulate(load_scenario("workcell"))
     m = r.metrics
     assert m["status"] == "completed" and m["collisions"] == 0 and m["min_clearance_m"] > 0
     assert m["solver_failures"] == 0
     # and the shapes matter: without the obstacle term and the clearance constraint the links hit
-    from mjnmpc.scenario import parse_scenario
+    from mjnmpc.scenario.parse import parse_scenario
 
     raw = dict(r_raw := load_scenario("workcell").raw)
     raw["controller"] = {k: v for k, v in r_raw["controller"].items() if k != "min_clearance"}

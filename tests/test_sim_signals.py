@@ -1,4 +1,4 @@
-"""Signals around a run (`mjnmpc.sim.simulate`, `mjnmpc.cli`): one line, exit 130, and a log
+"""Signals around a run (`mjnmpc.sim.loop.simulate`, `mjnmpc.cli`): one line, exit 130, and a log
 that is complete and consistent or absent."""
 
 import os
@@ -81,9 +81,9 @@ def test_sigint_mid_run_keeps_a_consistent_log(tmp_path):
 def test_a_mujoco_warning_fails_the_run(monkeypatch):
     """A MuJoCo warning during a hold (an unstable simulation MuJoCo reset, a full contact
     buffer) ends the run with status failed, its log consistent up to that sample."""
-    from mjnmpc.plant import Plant
-    from mjnmpc.scenario import load_scenario
-    from mjnmpc.sim import simulate
+    from mjnmpc.scenario.parse import load_scenario
+    from mjnmpc.sim.loop import simulate
+    from mjnmpc.sim.plant import Plant
 
     real = Plant.hold
     calls = []

@@ -7,11 +7,11 @@ import numpy as np
 import pytest
 
 from mjnmpc.api import load_scenario
-from mjnmpc.control.nmpc import NmpcController, SlotWarning
+from mjnmpc.control.controllers.nmpc import NmpcController, SlotWarning
 from mjnmpc.control.slots import SLOT_TOLERANCE, ObstacleArrays, band_for, pair_distances, select
 from mjnmpc.model import ArmModel
-from mjnmpc.obstacles import SphereObstacle
-from mjnmpc.sim import simulate
+from mjnmpc.sim.loop import simulate
+from mjnmpc.world.obstacles import SphereObstacle
 
 
 def _soft_min(d, k):

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from mjnmpc.sweep import TIMING_COLUMNS, expand, load_sweep, run_sweep, summarize
+from mjnmpc.studies.sweep import TIMING_COLUMNS, expand, load_sweep, run_sweep, summarize
 
 SPEC = """
 name = "tiny"

@@ -1,18 +1,18 @@
-"""The predictive tuner (#17, mjnmpc.control.predictive_fuzzy): properties of its weights and
+"""The predictive tuner (#17, mjnmpc.control.controllers.predictive_fuzzy): properties of its weights and
 boundary, its registration as a plug-in kind, and a short closed loop."""
 
 import numpy as np
 import pytest
 
-from mjnmpc.control.predictive_fuzzy import (
+from mjnmpc.control.controllers.predictive_fuzzy import (
     TUNER_DEFAULTS,
     PredictiveFuzzyNmpcController,
     predictive_fuzzy_system,
 )
 from mjnmpc.errors import ConfigError
-from mjnmpc.params import PAPER_ARM
+from mjnmpc.robot.params import PAPER_ARM
 
-KIND = "mjnmpc.control.predictive_fuzzy:PredictiveFuzzyNmpcController"
+KIND = "mjnmpc.control.controllers.predictive_fuzzy:PredictiveFuzzyNmpcController"
 
 
 class _Task:  # what reset() reads of a task: the planner arm's motors
@@ -85,8 +85,8 @@ def test_the_rule_base_covers_its_universes():
 
 
 def test_a_short_closed_loop_runs_as_a_plug_in_kind():
-    from mjnmpc.scenario import load_scenario
-    from mjnmpc.sim import simulate
+    from mjnmpc.scenario.parse import load_scenario
+    from mjnmpc.sim.loop import simulate
 
     sc = load_scenario("paper-on-path", [f'controller.kind="{KIND}"', "duration=6.0"])
     r = simulate(sc)
@@ -97,8 +97,9 @@ def test_a_short_closed_loop_runs_as_a_plug_in_kind():
 def test_the_short_kind_name_is_the_same_controller():
     """``controller.kind = "predictive-fuzzy"`` (the package's entry point) runs the same class
     as the module:Class form, to the same log; a kind that is neither says which exist."""
-    from mjnmpc.scenario import controller_class, load_scenario
-    from mjnmpc.sim import simulate
+    from mjnmpc.control.registry import controller_class
+    from mjnmpc.scenario.parse import load_scenario
+    from mjnmpc.sim.loop import simulate
 
     assert controller_class("predictive-fuzzy") is PredictiveFuzzyNmpcController
     runs = [

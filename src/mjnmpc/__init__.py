@@ -36,34 +36,63 @@ _LAZY = {
     "Metrics": "mjnmpc.api",
     "Log": "mjnmpc.api",
     "Fields": "mjnmpc.api",
-    "bundled_scenarios": "mjnmpc.scenario",
-    "bundled_robots": "mjnmpc.robot",
-    "Scenario": "mjnmpc.scenario",
+    "bundled_scenarios": "mjnmpc.scenario.parse",
+    "bundled_robots": "mjnmpc.robot.catalog",
+    "Scenario": "mjnmpc.scenario.parse",
     # writing controllers
     "Controller": "mjnmpc.control.base",
     "Task": "mjnmpc.control.base",
     "Measurement": "mjnmpc.types",
     "ControlInfo": "mjnmpc.types",
     # the loop, one level down
-    "simulate": "mjnmpc.sim",
-    "RunResult": "mjnmpc.sim",
+    "simulate": "mjnmpc.sim.loop",
+    "RunResult": "mjnmpc.sim.loop",
     # the arm, the robots, the plant, the planner's model
-    "ArmParams": "mjnmpc.params",
-    "MotorParams": "mjnmpc.params",
-    "PAPER_ARM": "mjnmpc.params",
-    "RobotDescription": "mjnmpc.robot",
-    "RobotModel": "mjnmpc.robot",
-    "mjcf_robot": "mjnmpc.robot",
-    "paper_robot": "mjnmpc.robot",
-    "SphereObstacle": "mjnmpc.obstacles",
-    "Plant": "mjnmpc.plant",
+    "ArmParams": "mjnmpc.robot.params",
+    "MotorParams": "mjnmpc.robot.params",
+    "PAPER_ARM": "mjnmpc.robot.params",
+    "RobotDescription": "mjnmpc.robot.description",
+    "RobotModel": "mjnmpc.model.base",
+    "mjcf_robot": "mjnmpc.robot.catalog",
+    "paper_robot": "mjnmpc.robot.catalog",
+    "SphereObstacle": "mjnmpc.world.obstacles",
+    "Plant": "mjnmpc.sim.plant",
     "ArmModel": "mjnmpc.model",
 }
 
-__all__ = sorted(
-    ["ConfigError", "MjnmpcError", "RenderError", "SolverError", "__version__", *_LAZY],
-    key=str.lower,
-)
+__all__ = [
+    "__version__",
+    "ArmModel",
+    "ArmParams",
+    "bundled_robots",
+    "bundled_scenarios",
+    "ConfigError",
+    "ControlInfo",
+    "Controller",
+    "Fields",
+    "load_scenario",
+    "Log",
+    "Measurement",
+    "Metrics",
+    "mjcf_robot",
+    "MjnmpcError",
+    "MotorParams",
+    "override",
+    "PAPER_ARM",
+    "paper_robot",
+    "Plant",
+    "RenderError",
+    "RobotDescription",
+    "RobotModel",
+    "run",
+    "Run",
+    "RunResult",
+    "Scenario",
+    "simulate",
+    "SolverError",
+    "SphereObstacle",
+    "Task",
+]
 
 
 def __getattr__(name: str):
@@ -87,10 +116,12 @@ if TYPE_CHECKING:  # what type checkers and IDEs see; nothing is imported at run
     from mjnmpc.api import Fields, Log, Metrics, Run, load_scenario, override, run
     from mjnmpc.control.base import Controller, Task
     from mjnmpc.model import ArmModel
-    from mjnmpc.obstacles import SphereObstacle
-    from mjnmpc.params import PAPER_ARM, ArmParams, MotorParams
-    from mjnmpc.plant import Plant
-    from mjnmpc.robot import RobotDescription, RobotModel, bundled_robots, mjcf_robot, paper_robot
-    from mjnmpc.scenario import Scenario, bundled_scenarios
-    from mjnmpc.sim import RunResult, simulate
+    from mjnmpc.model.base import RobotModel
+    from mjnmpc.robot.catalog import bundled_robots, mjcf_robot, paper_robot
+    from mjnmpc.robot.description import RobotDescription
+    from mjnmpc.robot.params import PAPER_ARM, ArmParams, MotorParams
+    from mjnmpc.scenario.parse import Scenario, bundled_scenarios
+    from mjnmpc.sim.loop import RunResult, simulate
+    from mjnmpc.sim.plant import Plant
     from mjnmpc.types import ControlInfo, Measurement
+    from mjnmpc.world.obstacles import SphereObstacle

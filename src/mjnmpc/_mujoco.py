@@ -4,7 +4,7 @@
 is missing (``osmesa`` without libOSMesa) or is not a backend at all. So, right before MuJoCo is
 first imported, and only then, this module checks ``MUJOCO_GL``; if it cannot work, it sets
 ``MUJOCO_GL=disable`` (simulation needs no OpenGL) and records the problem in
-``MJNMPC_GL_PROBLEM``, which `mjnmpc.render` reports in one line when asked to render.
+``MJNMPC_GL_PROBLEM``, which `mjnmpc.viz.render` reports in one line when asked to render.
 ``import mjnmpc`` alone changes nothing in the environment.
 """
 
@@ -56,4 +56,3 @@ guard_gl_env()
 
 import mujoco  # noqa: E402  (after the guard, on purpose)
 from mujoco import rollout  # noqa: E402
-

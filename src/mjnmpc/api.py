@@ -20,7 +20,7 @@ Everything here is re-exported from `mjnmpc` (``mjnmpc.run``, ``mjnmpc.load_scen
 `run` does what ``mjnmpc run NAME --set KEY=VALUE`` does: for the same scenario and overrides
 the metrics are the same (the timings aside), and `Run.write` writes the same files.
 
-Scenarios are frozen (`mjnmpc.scenario.Scenario`); `override` re-validates ``scenario.raw`` with
+Scenarios are frozen (`mjnmpc.scenario.parse.Scenario`); `override` re-validates ``scenario.raw`` with
 the changes and returns a new one. Overrides are ``"section.key=value"`` strings (the value in
 TOML syntax, as the CLI's ``--set``) or a mapping ``{"section.key": python_value}``.
 
@@ -40,14 +40,14 @@ from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import replace
 from os import PathLike
 from pathlib import Path
-from typing import Any, Union
+from typing import Any
 
 import numpy as np
 
 from mjnmpc.errors import ConfigError, MjnmpcError, unknown_key
-from mjnmpc.robot import bundled_robots
-from mjnmpc.scenario import Scenario, apply_overrides, bundled_scenarios, parse_scenario
-from mjnmpc.scenario import load_scenario as _load_file
+from mjnmpc.robot.catalog import bundled_robots
+from mjnmpc.scenario.parse import Scenario, apply_overrides, bundled_scenarios, parse_scenario
+from mjnmpc.scenario.parse import load_scenario as _load_file
 
 __all__ = [
     "Fields",
@@ -61,7 +61,7 @@ __all__ = [
     "run",
 ]
 
-Overrides = Union[Sequence[str], Mapping[str, Any], None]
+Overrides = Sequence[str] | Mapping[str, Any] | None
 """``["section.key=value", ...]`` (TOML values, as ``--set``) or ``{"section.key": value}``."""
 
 
@@ -155,7 +155,7 @@ def load_scenario(
             are relative to (default: the working directory). A file's are relative to the file.
 
     Returns:
-        The validated, frozen `mjnmpc.scenario.Scenario`.
+        The validated, frozen `mjnmpc.scenario.parse.Scenario`.
 
     Raises:
         ConfigError: Naming the first bad field, the value and what is allowed, in one line.
@@ -185,7 +185,7 @@ def load_scenario(
     scenario = _load_file(source, items)
     bundled = bundled_scenarios()
     path = bundled[source] if isinstance(source, str) and source in bundled else Path(source)
-    return _remember(scenario, path.parent)  # the folder `mjnmpc.scenario.load_scenario` used
+    return _remember(scenario, path.parent)  # the folder `mjnmpc.scenario.parse.load_scenario` used
 
 
 def override(
@@ -200,7 +200,7 @@ def override(
             loaded with by `load_scenario` (else the working directory).
 
     Returns:
-        The new `mjnmpc.scenario.Scenario`.
+        The new `mjnmpc.scenario.parse.Scenario`.
 
     Example:
         >>> sc = load_scenario("paper-workspace")
@@ -315,10 +315,10 @@ class Run:
     """One finished closed-loop run: what `run` returns.
 
     Attributes:
-        scenario: The `mjnmpc.scenario.Scenario` that ran.
+        scenario: The `mjnmpc.scenario.parse.Scenario` that ran.
         metrics: `Metrics`, the content of ``metrics.json``.
         log: `Log`, the arrays of ``log.npz``.
-        result: The `mjnmpc.sim.RunResult` underneath (for `mjnmpc.sim.write_outputs`).
+        result: The `mjnmpc.sim.loop.RunResult` underneath (for `mjnmpc.sim.loop.write_outputs`).
         out_dir: Where `write` last wrote the run (None before).
     """
 
@@ -354,8 +354,7 @@ class Run:
         Returns:
             ``out_dir``, also kept as `out_dir` for `plot` and `render`.
         """
-        from mjnmpc.output import prepare_out_dir
-        from mjnmpc.sim import write_outputs
+        from mjnmpc.runlog.write import prepare_out_dir, write_outputs
 
         out = Path(out_dir)
         if out.is_dir() and any(out.iterdir()) and not overwrite:
@@ -371,14 +370,14 @@ class Run:
         if self.out_dir is not None:
             return self.out_dir
         if self._tmp is None:
-            from mjnmpc.sim import write_outputs
+            from mjnmpc.runlog.write import write_outputs
 
             self._tmp = tempfile.TemporaryDirectory(prefix="mjnmpc-run-")
             write_outputs(self.result, self._tmp.name)
         return Path(self._tmp.name)
 
     def plot(self, out_dir: str | PathLike | None = None) -> list[Path]:
-        """The paper's figures as PNGs (`mjnmpc.plot.plot_log`, as ``mjnmpc plot``).
+        """The paper's figures as PNGs (`mjnmpc.viz.plot.plot_log`, as ``mjnmpc plot``).
 
         Args:
             out_dir: Where to write them; default next to the log, in `out_dir` (then `write`
@@ -387,7 +386,7 @@ class Run:
         Returns:
             The paths of the figures.
         """
-        from mjnmpc.plot import plot_log
+        from mjnmpc.viz.plot import plot_log
 
         if out_dir is None:
             if self.out_dir is None:
@@ -401,14 +400,14 @@ class Run:
         return plot_log(self._log_dir(), out_dir)
 
     def render(self, video_path: str | PathLike | None = None, **video_options) -> Path:
-        """An MP4 of the run, replayed in the plant's own model (`mjnmpc.render.render_log`).
+        """An MP4 of the run, replayed in the plant's own model (`mjnmpc.viz.render.render_log`).
 
         Needs an offscreen OpenGL backend (EGL or OSMesa); without one, `RenderError` in one line.
 
         Args:
             video_path: The file to write (replaced if it exists); default ``video.mp4`` in
                 `out_dir` (then `write` must have been called).
-            **video_options: The keyword options of `mjnmpc.render.render_log` (as ``mjnmpc
+            **video_options: The keyword options of `mjnmpc.viz.render.render_log` (as ``mjnmpc
                 render``'s): ``speed`` (playback speed, 1 = real time), ``width``, ``height``
                 [px] (even), ``fps``, ``progress`` (a callable ``(frame, n_frames)``), ...
 
@@ -417,7 +416,7 @@ class Run:
         """
         import inspect
 
-        from mjnmpc.render import render_log
+        from mjnmpc.viz.render import render_log
 
         allowed = [
             p.name
@@ -440,7 +439,7 @@ class Run:
 
 # -- running ----------------------------------------------------------------------------------
 def _checked(controller, label: str):
-    """``controller`` if it has what the loop calls (as `mjnmpc.sim.make_controller` checks)."""
+    """``controller`` if it has what the loop calls (as `mjnmpc.control.registry.make_controller` checks)."""
     for attr in ("reset", "compute"):
         if not callable(getattr(controller, attr, None)):
             raise ConfigError("controller", label, f"a controller with a {attr}() method")
@@ -456,10 +455,10 @@ def run(
     *,
     progress: Callable[[float, float], None] | None = None,
 ) -> Run:
-    """Run a scenario in closed loop (`mjnmpc.sim.simulate`), as ``mjnmpc run`` does.
+    """Run a scenario in closed loop (`mjnmpc.sim.loop.simulate`), as ``mjnmpc run`` does.
 
     Args:
-        scenario: A `mjnmpc.scenario.Scenario`, or anything `load_scenario` takes.
+        scenario: A `mjnmpc.scenario.parse.Scenario`, or anything `load_scenario` takes.
         controller: None for the scenario's ``controller.kind``; a name (``"fixed"``,
             ``"fuzzy"``, an entry point, ``"package.module:Class"``: the scenario with
             ``controller.kind`` set to it, as ``--controller``); a controller class (built
@@ -479,7 +478,7 @@ def run(
         >>> r.status, r.metrics.samples
         ('completed', 4)
     """
-    from mjnmpc.sim import simulate
+    from mjnmpc.sim.loop import simulate
 
     if not isinstance(scenario, Scenario):
         scenario = load_scenario(scenario)

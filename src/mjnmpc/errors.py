@@ -44,7 +44,7 @@ class ConfigError(MjnmpcError, ValueError):
 
 class UnknownKeyError(ConfigError):
     """A key that the schema does not know (a typo): the spec of a sweep, not one of its draws,
-    is wrong when a sweep's override meets it (`mjnmpc.sweep` checks for it up front)."""
+    is wrong when a sweep's override meets it (`mjnmpc.studies.sweep` checks for it up front)."""
 
 
 class OutputError(ConfigError):

@@ -1,6 +1,43 @@
-"""Controllers: the interface, fixed-weight NMPC and fuzzy NMPC."""
+"""The control layer: the controller interface (`Controller`, `Task`), the NMPC problem of
+Eqs. (8)-(14) (`mjnmpc.control.config`, `mjnmpc.control.problem`), its solver backends, the
+obstacle slots, the controllers (`mjnmpc.control.controllers`) and the one plug-in registry
+(`mjnmpc.control.registry`). Knows the model and the robot, never the scenario."""
 
-from mjnmpc.control.base import Controller, Task
-from mjnmpc.control.nmpc import NmpcConfig, NmpcController, NmpcProblem, NmpcSolution
+from __future__ import annotations
 
-__all__ = ["Controller", "NmpcConfig", "NmpcController", "NmpcProblem", "NmpcSolution", "Task"]
+from typing import TYPE_CHECKING
+
+from mjnmpc._lazy import lazy_exports
+
+_NAMES = {
+    "Controller": "mjnmpc.control.base",
+    "Task": "mjnmpc.control.base",
+    "NmpcConfig": "mjnmpc.control.controllers.nmpc",
+    "NmpcController": "mjnmpc.control.controllers.nmpc",
+    "NmpcProblem": "mjnmpc.control.controllers.nmpc",
+    "NmpcSolution": "mjnmpc.control.controllers.nmpc",
+    "FuzzyNmpcController": "mjnmpc.control.controllers.fuzzy_nmpc",
+    "PredictiveFuzzyNmpcController": "mjnmpc.control.controllers.predictive_fuzzy",
+    "controller_class": "mjnmpc.control.registry",
+    "make_controller": "mjnmpc.control.registry",
+}
+__all__ = [
+    "Controller",
+    "FuzzyNmpcController",
+    "NmpcConfig",
+    "NmpcController",
+    "NmpcProblem",
+    "NmpcSolution",
+    "PredictiveFuzzyNmpcController",
+    "Task",
+    "controller_class",
+    "make_controller",
+]
+__getattr__, __dir__ = lazy_exports(__name__, _NAMES)
+
+if TYPE_CHECKING:
+    from mjnmpc.control.base import Controller, Task
+    from mjnmpc.control.controllers.fuzzy_nmpc import FuzzyNmpcController
+    from mjnmpc.control.controllers.nmpc import NmpcConfig, NmpcController, NmpcProblem, NmpcSolution
+    from mjnmpc.control.controllers.predictive_fuzzy import PredictiveFuzzyNmpcController
+    from mjnmpc.control.registry import controller_class, make_controller

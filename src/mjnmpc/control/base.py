@@ -12,11 +12,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mjnmpc.obstacles import SphereObstacle
-from mjnmpc.params import ArmParams
-from mjnmpc.reference import Reference
-from mjnmpc.robot import RobotDescription, RobotModel
+from mjnmpc.model.base import RobotModel
+from mjnmpc.robot.description import RobotDescription
+from mjnmpc.robot.params import ArmParams
 from mjnmpc.types import ControlInfo, Measurement
+from mjnmpc.world.obstacles import SphereObstacle
+from mjnmpc.world.paths import Reference
 
 __all__ = ["Controller", "Task"]
 
@@ -31,9 +32,9 @@ class Task:
         reference: The path and its timing.
         obstacles: Sphere obstacles (the planner's view).
         settings: The scenario's ``[controller]`` table, for controllers that read options.
-        model: The planner's model of the robot (`mjnmpc.robot.RobotModel`: dimensions,
+        model: The planner's model of the robot (`mjnmpc.robot.description.RobotModel`: dimensions,
             CasADi kinematics and dynamics); built from ``arm`` when not given.
-        robot: The robot as the planner knows it (`mjnmpc.robot.RobotDescription`).
+        robot: The robot as the planner knows it (`mjnmpc.robot.description.RobotDescription`).
     """
 
     arm: ArmParams | None
@@ -48,7 +49,7 @@ class Task:
         if self.model is not None:
             return self.model
         from mjnmpc.model import robot_model
-        from mjnmpc.robot import paper_robot
+        from mjnmpc.robot.catalog import paper_robot
 
         return robot_model(paper_robot(self.arm))  # memoised: not rebuilt at every reset
 

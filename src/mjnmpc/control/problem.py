@@ -18,9 +18,9 @@ import casadi as ca
 import numpy as np
 
 from mjnmpc.errors import ConfigError, unknown_key
+from mjnmpc.model.base import RobotModel
 from mjnmpc.model.distance import capsule_sphere_distance, soft_min
 from mjnmpc.model.predictors import PREDICTORS
-from mjnmpc.robot import RobotModel
 
 __all__ = [
     "NmpcConfig",
@@ -244,7 +244,7 @@ class NmpcNlp:
     obstacle slots; `flat` builds it as one SX expression.
 
     Args:
-        model: The planner's model (`mjnmpc.robot.RobotModel`).
+        model: The planner's model (`mjnmpc.robot.description.RobotModel`).
         config: NMPC settings.
         n_obstacles: Number of sphere obstacles (their data are parameters).
     """

@@ -29,7 +29,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from mjnmpc.model.kinematics_np import point_segment_distance_np
+from mjnmpc.robot.geometry import point_segment_distance_np
 
 __all__ = [
     "ObstacleArrays",
@@ -64,7 +64,7 @@ class ObstacleArrays:
     """The spheres of a task as arrays, for vectorised centres and distances.
 
     Args:
-        obstacles: `mjnmpc.obstacles.SphereObstacle`s (constant velocity).
+        obstacles: `mjnmpc.world.obstacles.SphereObstacle`s (constant velocity).
     """
 
     def __init__(self, obstacles: Sequence) -> None:

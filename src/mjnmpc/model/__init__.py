@@ -1,17 +1,18 @@
-"""The planner's models of the robot (CasADi), behind the `mjnmpc.robot.RobotModel` seam:
+"""The planner's models of the robot (CasADi), behind the `mjnmpc.model.base.RobotModel` seam:
 the paper arm's closed form (`ArmModel`) and the twin derived from any MJCF arm
 (`mjnmpc.model.mjcf_twin`). `robot_model` builds the one a `RobotDescription` calls for."""
 
-from mjnmpc.model.arm import ArmModel
+from mjnmpc.model.arm4dof import ArmModel
+from mjnmpc.model.base import RobotModel
 from mjnmpc.model.predictors import PREDICTORS
 
-__all__ = ["ArmModel", "PREDICTORS", "robot_model"]
+__all__ = ["ArmModel", "PREDICTORS", "RobotModel", "robot_model"]
 
 _MODELS: dict = {}  # built models by description key: sweeps and compare reuse them
 
 
 def robot_model(robot):
-    """The planner's model of ``robot`` (a `mjnmpc.robot.RobotDescription`), memoised."""
+    """The planner's model of ``robot`` (a `mjnmpc.robot.description.RobotDescription`), memoised."""
     key = robot.key
     if key not in _MODELS:
         if robot.arm is not None:

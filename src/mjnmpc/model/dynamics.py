@@ -11,7 +11,7 @@ from __future__ import annotations
 import casadi as ca
 
 from mjnmpc.model.kinematics import link_frames
-from mjnmpc.params import ArmParams
+from mjnmpc.robot.params import ArmParams
 
 __all__ = [
     "mass_matrix",
@@ -150,7 +150,7 @@ def joint_acceleration(arm: ArmParams, q, qd, v, *, m=None, bias=None):
 
 
 def _trig(q):
-    t1, t2, t3, t4 = q[0], q[1], q[2], q[3]
+    t2, t3, t4 = q[1], q[2], q[3]
     c = ca.cos
     s = ca.sin
     return dict(

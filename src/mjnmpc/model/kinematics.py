@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import casadi as ca
 
-from mjnmpc.params import ArmParams
+from mjnmpc.robot.params import ArmParams
 
 __all__ = ["joint_points", "end_effector", "link_frames"]
 

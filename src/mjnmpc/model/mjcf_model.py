@@ -1,5 +1,5 @@
 """The planner's model of an MJCF arm: the derived twin (`mjnmpc.model.mjcf_twin`) behind the
-`mjnmpc.robot.RobotModel` seam, with the predictors of Eq. (7) and the safe hold."""
+`mjnmpc.robot.description.RobotModel` seam, with the predictors of Eq. (7) and the safe hold."""
 
 from __future__ import annotations
 
@@ -51,10 +51,8 @@ class MjcfModel(ModelBase):
     def from_description(cls, robot) -> MjcfModel:
         """The planner's twin of ``robot`` (a `RobotDescription`): its scene compiled with the
         friction the planner knows, without the plant-only mass mismatch."""
-        from mjnmpc.plant import build_model
-
         view = robot.planner_view()
-        model = build_model(view)
+        model = view.compiled()  # the scene read once, with the planner's friction
         return cls(
             derive_twin(model, view.site, source="robot.mjcf"),
             max_joint_speed=view.max_joint_speed,
@@ -103,6 +101,6 @@ class MjcfModel(ModelBase):
 
     def clearance_np(self, q, centre, radius) -> float:
         """Minimum signed capsule-sphere distance at ``q`` [m]."""
-        from mjnmpc.model.kinematics_np import segments_clearance
+        from mjnmpc.robot.geometry import segments_clearance
 
         return segments_clearance(self.capsule_points(q), self.capsule_radii, centre, radius)

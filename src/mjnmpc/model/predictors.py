@@ -1,4 +1,4 @@
-"""What every planner model (`mjnmpc.robot.RobotModel`) shares: the one-period predictors of
+"""What every planner model (`mjnmpc.robot.description.RobotModel`) shares: the one-period predictors of
 Eq. (7) (`Predictors`) and numpy views of its CasADi functions (`ModelBase`).
 
 A model provides ``nq``, ``ode_fn(x, u) -> xdot`` (x = (q, qd)), ``eq12_step_expr(q, u, dt)`` and

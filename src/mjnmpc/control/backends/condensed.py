@@ -60,11 +60,12 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
+from mjnmpc.cache import cache_dir, cpu_model
 from mjnmpc.control.backends.base import SqpResult, clip_eigenvalues
 from mjnmpc.control.problem import NmpcNlp, eq11_stage, speed_stage, split_parameters
 from mjnmpc.control.slots import stage_variants
 
-__all__ = ["CondensedSqp", "cache_dir", "CFLAGS", "SMALL", "C_LOOP_MAXN"]
+__all__ = ["CondensedSqp", "CFLAGS", "SMALL", "C_LOOP_MAXN"]
 
 # -O3 -march=native against -O1, measured side by side on one closed loop's own instances
 # (cold builds; the sources with the 8 obstacle slots and the stage variants, csqp.c included):
@@ -94,42 +95,6 @@ C_LOOP_MAXN = 64
 # derivative instead of one expansion (`_rk4_fwd_called`). The paper's arm (10 951) stays
 # expanded, so its generated code and results are those of before.
 EXPANDED_STEP_LIMIT = 30_000
-
-
-def cache_dir() -> Path:
-    """Where compiled solvers and sphere covers are kept: ``$MJNMPC_CACHE``, else
-    ``$XDG_CACHE_HOME/mjnmpc``, else ``~/.cache/mjnmpc``; if that cannot be written (a read-only
-    home on a cluster node), a per-user folder in the system's temp directory."""
-    if os.environ.get("MJNMPC_CACHE"):
-        path = Path(os.environ["MJNMPC_CACHE"])
-    else:
-        base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
-        path = Path(base) / "mjnmpc"
-    try:
-        path.mkdir(parents=True, exist_ok=True)
-        if os.access(path, os.W_OK):
-            return path
-    except OSError:
-        pass
-    fallback = (
-        Path(tempfile.gettempdir())
-        / f"mjnmpc-cache-{os.getuid() if hasattr(os, 'getuid') else 'user'}"
-    )
-    fallback.mkdir(parents=True, exist_ok=True)
-    return fallback
-
-
-def _cpu_model() -> str:
-    import platform
-
-    try:
-        with open("/proc/cpuinfo") as fh:
-            for line in fh:
-                if line.startswith("model name") or line.startswith("flags"):
-                    return line + platform.machine()
-    except OSError:
-        pass
-    return platform.processor() + platform.machine()
 
 
 def _newton_step(n: int, m: int) -> ca.Function:
@@ -512,7 +477,7 @@ class CondensedSqp:
                 f"-DMJNMPC_MAXN={_c_maxn(self.n)}",
             )
             key = hashlib.sha256(
-                src + " ".join(flags).encode() + ca.__version__.encode() + _cpu_model().encode()
+                src + " ".join(flags).encode() + ca.__version__.encode() + cpu_model().encode()
             ).hexdigest()[:20]
             lib = cache_dir() / f"nmpc_{key}.so"
             if lib.is_file():

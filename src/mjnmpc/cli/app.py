@@ -1,0 +1,253 @@
+"""The ``mjnmpc`` command line. Every user error exits 2 with one line on stderr, no traceback."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import warnings
+from pathlib import Path
+
+from mjnmpc.errors import MjnmpcError, RunInterrupted
+
+__all__ = ["main"]
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # one line, exit 2 (argparse prints usage too)
+        sys.stderr.write(f"mjnmpc: error: {message} (see '{self.prog} --help')\n")
+        raise SystemExit(2)
+
+
+def _cmd_validate(args) -> int:
+    from mjnmpc.studies.validate import cross_validate, format_report
+
+    if not 1 <= args.samples <= 100_000:  # each sample is several MuJoCo and CasADi
+        # evaluations per row: 100 000 take minutes, 1e9 would never end
+        raise _usage("--samples", args.samples, "an integer in [1, 100000]")
+    robot = None
+    if args.robot:
+        from mjnmpc.robot.catalog import robot_named
+
+        robot = robot_named(args.robot, args.site)
+        robot = None if robot.arm is not None else robot  # the paper arm: its own report
+    rows = cross_validate(samples=args.samples, seed=args.seed, robot=robot)
+    ok = all(r.passed for r in rows)
+    if args.json:
+        print(json.dumps({"passed": ok, "rows": [r.to_dict() for r in rows]}, indent=2))
+    else:
+        print(format_report(rows))
+        print(f"\n{'all rows with a tolerance hold' if ok else 'SOME ROWS FAIL'}")
+    return 0 if ok else 1
+
+
+def _cmd_models(args) -> int:
+    from mjnmpc.robot import catalog
+
+    out = Path(args.out)
+    if args.check:
+        files = catalog.model_files()
+        stale = [
+            name
+            for name, text in files.items()
+            if not (out / name).is_file() or (out / name).read_text() != text
+        ]
+        if stale:
+            print(f"out of date in {out}: {', '.join(stale)} (run 'mjnmpc models')")
+            return 1
+        print(f"{out}/{', '.join(files)} match mjnmpc.robot.params and mjnmpc/robots")
+        return 0
+    for p in catalog.write_models(out):
+        print(f"wrote {p}")
+    return 0
+
+
+def _cmd_schema(args) -> int:
+    from mjnmpc.scenario.schema import scenario_json_schema, sweep_json_schema
+
+    print(json.dumps(sweep_json_schema() if args.sweep else scenario_json_schema(), indent=2))
+    return 0
+
+
+def _version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("mjnmpc")
+    except PackageNotFoundError:  # pragma: no cover - a source tree without metadata
+        return "unknown"
+
+
+def _usage(field, value, allowed):
+    from mjnmpc.errors import ConfigError
+
+    return ConfigError(field, value, allowed)
+
+
+def _global_options(parser, top: bool) -> None:
+    """``--debug`` and ``--version``, accepted before and after the subcommand (a subcommand's
+    parser leaves ``debug`` alone unless given, so ``mjnmpc --debug run X`` keeps it)."""
+    parser.add_argument(
+        "--debug",
+        action="store_true",
+        default=False if top else argparse.SUPPRESS,
+        help="show tracebacks on errors",
+    )
+    parser.add_argument(
+        "--version",
+        action="version",
+        version=f"mjnmpc {_version()}",
+        help="print the version and exit",
+    )
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="mjnmpc", description=__doc__)
+    _global_options(parser, top=True)
+    sub = parser.add_subparsers(dest="command", parser_class=_Parser)
+
+    p = sub.add_parser("validate", help="cross-validate the planner's model against MuJoCo")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--samples", type=int, default=100, help="random states per row (default 100)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument(
+        "--robot",
+        metavar="MJCF",
+        help="an MJCF arm (a path or a bundled robot name): "
+        "cross-validate its derived twin instead of the paper arm's closed form",
+    )
+    p.add_argument("--site", default="ee_site", help="the tool site with --robot (default ee_site)")
+    p.set_defaults(func=_cmd_validate)
+
+    p = sub.add_parser(
+        "models",
+        help="write models/: arm4dof.xml and scene.xml from the "
+        "parameters, and the bundled robots' MJCF",
+    )
+    p.add_argument("--out", default="models", help="directory (default: models)")
+    p.add_argument("--check", action="store_true", help="only check that the files are current")
+    p.set_defaults(func=_cmd_models)
+
+    p = sub.add_parser(
+        "schema",
+        help="print the JSON Schema of a scenario file (or a sweep "
+        "spec): editor completion and checks for TOML files",
+    )
+    p.add_argument("--sweep", action="store_true", help="the sweep spec's schema instead")
+    p.set_defaults(func=_cmd_schema)
+
+    from mjnmpc.cli import commands  # the simulation commands, registered in their own module
+
+    commands.register(sub)
+    for p in {id(p): p for p in sub.choices.values()}.values():
+        _global_options(p, top=False)
+    return parser
+
+
+def _warning_line(message, category) -> str:
+    """A warning as one line (Python's default format takes two)."""
+    from mjnmpc.scenario.parse import ScenarioWarning
+
+    what = "" if issubclass(category, ScenarioWarning) else f"{category.__name__}: "
+    return f"mjnmpc: warning: {what}{' '.join(str(message).split())}\n"
+
+
+class _HeldWarnings:
+    """Warnings are held back until the command starts its work (``args.ready()``), then shown
+    as they come: bad input must leave exactly one line, the error, so a warning issued while
+    the input was still being checked (a path too fast, then a bad ``--out``) is dropped with
+    the error instead of preceding it. A command that succeeds shows what is still held."""
+
+    def __init__(self, stream=None) -> None:
+        self.held: list[str] = []
+        self.live = False
+        self.stream = stream
+
+    def show(self, message, category, filename, lineno, file=None, line=None) -> None:
+        text = _warning_line(message, category)
+        if self.live:
+            (file or self.stream or sys.stderr).write(text)
+        else:
+            self.held.append(text)
+
+    def release(self) -> None:
+        self.live = True
+        for text in self.held:
+            (self.stream or sys.stderr).write(text)
+        self.held.clear()
+
+
+def _term_as_interrupt() -> dict:
+    """Ctrl-C and SIGTERM end a command once: the first stops it (one line, exit 130, what is
+    complete is kept), later ones are ignored, so a second Ctrl-C cannot break the writing of
+    what the first one kept. SIGTERM behaves as Ctrl-C in every phase (Python's default would
+    kill the process without a word). The run loop installs its own SIGTERM handler for its
+    duration (`mjnmpc.sim.loop.simulate`), with the same once-only rule."""
+    import signal
+
+    fired = []
+
+    def once(signum, frame):
+        if not fired:
+            fired.append(signum)
+            raise KeyboardInterrupt
+
+    old = {}
+    try:
+        for sig in (signal.SIGTERM, signal.SIGINT):
+            old[sig] = signal.signal(sig, once)
+    except ValueError:  # not the main thread (main() called from a thread)
+        pass
+    return old  # main() puts them back when the command ends (an in-process caller's)
+
+
+def main(argv: list[str] | None = None) -> int:
+    try:
+        parser = build_parser()
+    except KeyboardInterrupt:  # Ctrl-C while the commands' modules are imported (start-up)
+        sys.stderr.write("mjnmpc: interrupted\n")
+        return 130
+    args = parser.parse_args(argv)
+    if not getattr(args, "command", None):
+        parser.print_help()
+        return 2
+    held = _HeldWarnings()
+    args.ready = held.release  # a command calls it once its input is checked
+    previous = _term_as_interrupt()
+    try:
+        with warnings.catch_warnings():
+            warnings.showwarning = held.show
+            rc = int(args.func(args) or 0)
+            held.release()
+            return rc
+    except RunInterrupted as exc:  # Ctrl-C or SIGTERM during start-up (a cold compile)
+        sys.stderr.write(f"mjnmpc: {exc}\n")
+        return 130
+    except MjnmpcError as exc:
+        if args.debug:
+            raise
+        # one line whatever the message holds (a solver's or MuJoCo's text spans several)
+        sys.stderr.write(f"mjnmpc: error: {' '.join(str(exc).split())}\n")
+        return 2
+    except KeyboardInterrupt:
+        sys.stderr.write("mjnmpc: interrupted\n")
+        return 130
+    except BrokenPipeError:  # the reader of our output left (mjnmpc schema | head)
+        import os
+
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
+    finally:
+        # an in-process caller (argv given: a test, a program) gets its handlers back; the
+        # command-line process keeps the once-only rule until it exits, or a second Ctrl-C
+        # after main() returned would kill it by the signal, without a word
+        import signal
+
+        for sig, handler in previous.items():
+            # the command-line process ignores them from here: Python's finalization resets
+            # handlers it set, so a late Ctrl-C would kill it by the signal (exit -2, not 130)
+            signal.signal(sig, handler if argv is not None else signal.SIG_IGN)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

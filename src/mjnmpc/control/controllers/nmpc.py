@@ -1,0 +1,389 @@
+"""NMPC for path tracking and obstacle avoidance (Sections III-IV, Eqs. 8-14): the problem with
+its backend (`NmpcProblem`) and the fixed-weight controller (`NmpcController`).
+
+The problem (`mjnmpc.control.problem`) is built once per shape (robot, horizons, predictor,
+number of obstacles); everything that changes between samples is a parameter. The backends
+(`mjnmpc.control.backends`) solve it; this module chooses one by name.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+import warnings
+from collections import OrderedDict
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from mjnmpc.control.backends import make_backend
+from mjnmpc.control.base import Controller, Task
+from mjnmpc.control.problem import MAX_SLOTS, SOLVERS, NmpcConfig, NmpcNlp, eq11_stage
+from mjnmpc.control.slots import (
+    DUMMY_CENTRE,
+    EMPTY_RADIUS,
+    ObstacleArrays,
+    band_for,
+    pair_distances,
+    select,
+)
+from mjnmpc.model.base import RobotModel
+from mjnmpc.types import ControlInfo, Measurement
+
+__all__ = [
+    "NmpcConfig",
+    "NmpcProblem",
+    "NmpcSolution",
+    "NmpcController",
+    "SOLVERS",
+    "eq11_stage",
+    "SlotWarning",
+]
+
+SLOT_ROUNDS = 3  # re-solves a sample when the solution brings an omitted obstacle into the band
+_PROBLEMS: OrderedDict = OrderedDict()  # (thread, model, config, slots) -> NmpcProblem
+_PROBLEMS_MAX = 8
+
+
+def shared_problem(model: RobotModel, config: NmpcConfig, slots: int) -> NmpcProblem:
+    """The `NmpcProblem` for this shape, built once per thread and kept for the next run (a
+    sweep's runs, a compare's rows): building costs ~0.3 s even from the compile cache (CasADi
+    writes the C source to find the cached library). Solves keep no state between calls, so a
+    reused problem gives the results of a new one; the solver's buffers are not thread-safe,
+    hence one per thread. At most `_PROBLEMS_MAX` are kept (least recently used first out)."""
+    key = (threading.get_ident(), model.key, config, int(slots))
+    pb = _PROBLEMS.get(key)
+    if pb is None:
+        pb = NmpcProblem(model, config, slots)
+        _PROBLEMS[key] = pb
+        while len(_PROBLEMS) > _PROBLEMS_MAX:
+            _PROBLEMS.popitem(last=False)
+    else:
+        _PROBLEMS.move_to_end(key)
+    return pb
+
+
+class SlotWarning(UserWarning):
+    """More obstacles can matter than the NLP has slots: it is recompiled with more."""
+
+
+@dataclass
+class NmpcSolution:
+    """Result of one solve (after pink/qpsolvers' ``Solution``).
+
+    Attributes:
+        u: (Nc, nq) command moves [V for the paper's motors].
+        found: Whether the solver reports success.
+        solve_time: Wall time [s].
+        iterations: Solver iterations.
+        status: Solver status text.
+        cost: Objective value.
+        states: (Np+1, 2 nq) predicted states, the first being x0.
+        clearance: (Np,) predicted minimum link-obstacle distance [m] (inf without obstacles).
+        extras: Anything else.
+    """
+
+    u: np.ndarray
+    found: bool
+    solve_time: float
+    iterations: int
+    status: str
+    cost: float
+    states: np.ndarray
+    clearance: np.ndarray
+    extras: dict = field(default_factory=dict)
+
+
+class NmpcProblem:
+    """The NLP of Eqs. (8)-(14) for one problem shape (`NmpcNlp`) with its solver backend.
+
+    Args:
+        model: The planner's model (`mjnmpc.robot.description.RobotModel`).
+        config: NMPC settings.
+        n_obstacles: Number of sphere obstacles (their data are parameters).
+        solver: Override ``config.solver`` (a name of `mjnmpc.control.backends.BACKENDS`).
+
+    ``solve_hooks`` (class level) are called as ``hook(problem, p, u_init, solution)`` after
+    every solve: the benchmark records the instances it replays through one.
+    """
+
+    solve_hooks: list = []
+
+    def __init__(
+        self, model: RobotModel, config: NmpcConfig, n_obstacles: int, solver: str | None = None
+    ) -> None:
+        self.model = model
+        self.config = config
+        self.n_obstacles = int(n_obstacles)
+        self.solver_name = solver or config.solver
+        t0 = time.perf_counter()
+        self.shape = NmpcNlp(model, config, self.n_obstacles)
+        self.solver = make_backend(self.solver_name, self.shape)
+        self.nlp = getattr(self.solver, "nlp", None)  # the flat backends' SX NLP
+        self.build_time = time.perf_counter() - t0
+        s = self.shape
+        self._lbx, self._ubx, self._lbg, self._ubg = s.lbx, s.ubx, s.lbg, s.ubg
+
+    def parameters(
+        self, x0, refs, obstacle_centres, obstacle_radii, Q, R, floor=None
+    ) -> np.ndarray:
+        """Pack the parameter vector (see `NmpcNlp.parameters`)."""
+        return self.shape.parameters(x0, refs, obstacle_centres, obstacle_radii, Q, R, floor)
+
+    def predict(self, u, p) -> tuple[np.ndarray, np.ndarray, float]:
+        """Predicted states (Np+1, 2 nq), clearances (Np,) and cost for moves ``u`` (Nc, nq)."""
+        states, clear, cost = self.solver.trajectory(u, p)
+        if not self.n_obstacles:
+            clear = np.full(self.config.Np, np.inf)
+        return states, clear, cost
+
+    def solve(self, p: np.ndarray, u_init) -> NmpcSolution:
+        """Solve from the initial guess ``u_init`` (Nc, nq) with parameters ``p``."""
+        u0 = np.clip(np.asarray(u_init, dtype=float).ravel(), self._lbx, self._ubx)
+        shape = (self.config.Nc, self.shape.nq)
+        t0 = time.perf_counter()
+        try:
+            r = self.solver.solve(u0, p)
+            u, found, status, iters = r.x, r.success, r.status, r.iterations
+        except RuntimeError as exc:  # CasADi raises on NaN in evaluation etc.
+            u, found, status, iters = u0, False, f"error: {str(exc).splitlines()[0]}", 0
+        elapsed = time.perf_counter() - t0
+        u = u.reshape(shape)
+        if not np.all(np.isfinite(u)):
+            found, status = False, "non-finite solution"
+            u = u0.reshape(shape)
+        if self.config.time_budget is not None and elapsed > self.config.time_budget:
+            found, status = False, f"time budget exceeded ({elapsed * 1e3:.1f} ms)"
+        states, clear, cost = self.predict(u, p)
+        sol = NmpcSolution(
+            u=u,
+            found=found,
+            solve_time=elapsed,
+            iterations=iters,
+            status=status,
+            cost=cost,
+            states=states,
+            clearance=clear,
+        )
+        for hook in self.solve_hooks:
+            hook(self, p, u_init, sol)
+        return sol
+
+
+class NmpcController(Controller):
+    """Fixed-weight NMPC (Section IV) driving the plant with motor voltages.
+
+    Fallback when a solve fails: the previous plan shifted by one sample if it has a move left,
+    else a safe hold -- gravity compensation (the model's ``hold``; for the paper's motors
+    V = G(theta)/(K_T/(r R_a))), which lets the back-EMF damping bring the arm to rest.
+    """
+
+    kind = "fixed"
+
+    def __init__(
+        self,
+        settings: dict | None = None,
+        *,
+        model: RobotModel | None = None,
+        config: NmpcConfig | None = None,
+    ) -> None:
+        super().__init__(settings)
+        # a scenario has built and validated its NmpcConfig already: use it, not a second one
+        self.config = config if config is not None else NmpcConfig.from_settings(self.settings)
+        self.period = self.config.period
+        self._model = model
+        self.problem: NmpcProblem | None = None
+        self.failures = 0
+
+    def reset(self, task: Task) -> None:
+        self.task = task
+        model = task.planner_model()
+        if self._model is None or self._model.key != model.key:
+            self._model = model
+        self._obs = ObstacleArrays(task.obstacles)
+        n_caps = len(self._model.capsule_radii)
+        self._band = band_for(self.config.Do_sharpness, n_caps * self._obs.n)
+        # every run starts with the configured slots, so its result does not depend on history
+        self._use_slots(self.config.obstacle_slots if self._obs.n else 0)
+        self._u_prev = np.zeros((self.config.Nc, self._model.nq))
+        self._plan_states = None
+        self._plan_age = 0
+        self.failures = 0
+        self.slot_resolves = 0
+        self.restorations = 0  # solves with the clearance floor lowered (_solve_params)
+        self._t = 0.0
+        self.last_slots = None  # the obstacles (task indices) in the slots of the last solve
+        self.last_info = ControlInfo()
+
+    def _use_slots(self, k: int) -> None:
+        """The problem with ``k`` obstacle slots (built once per shape: `shared_problem`)."""
+        self.problem = shared_problem(self._model, self.config, k)
+
+    def _problem_data(self, m: Measurement):
+        """x0, the references (Np, 3) and *all* obstacles' centres (Np, n, 3) and radii (n,)
+        at k+1..k+Np (None without obstacles)."""
+        cfg = self.config
+        ts = m.t + cfg.period * np.arange(1, cfg.Np + 1)
+        refs = self.task.reference.position_at(ts)
+        obs = self._obs
+        centres = obs.centres_at(ts) if obs.n else None
+        radii = obs.radii if obs.n else None
+        x0 = np.concatenate([m.q, m.qd])
+        return x0, refs, centres, radii
+
+    def _guess_states(self, x0) -> np.ndarray:
+        """Predicted states (Np+1, 2 nq) to choose the slots on: the last plan shifted by one
+        sample, or the present state held."""
+        if self._plan_states is None:
+            return np.tile(x0, (self.config.Np + 1, 1))
+        s = self._plan_states
+        return np.vstack([x0[None], s[2:], s[-1:]])
+
+    def _needed(self, states, centres, radii) -> np.ndarray:
+        """The obstacles that can matter on ``states`` (`mjnmpc.control.slots.select`)."""
+        segs = self._model.capsule_points(states[1:, : self._model.nq])
+        return select(pair_distances(segs, self._model.capsule_radii, centres, radii), self._band)
+
+    def _fill(self, x0, refs, centres, radii, Q, R, idx, floor=None) -> np.ndarray:
+        """The parameter vector with obstacles ``idx`` in the slots (unused: 1 km away) and
+        the clearance ``floor`` (default ``min_clearance``)."""
+        pb = self.problem
+        if centres is None:
+            return pb.parameters(x0, refs, None, None, Q, R)
+        k = pb.n_obstacles
+        c = np.full((self.config.Np, k, 3), DUMMY_CENTRE)
+        r = np.full(k, EMPTY_RADIUS)
+        c[:, : len(idx)] = centres[:, idx]
+        r[: len(idx)] = radii[idx]
+        return pb.parameters(x0, refs, c, r, Q, R, floor)
+
+    def _slot_choice(self, x0, centres, radii) -> np.ndarray | None:
+        """Obstacles for the slots, growing the slots if more can matter (None: no obstacles)."""
+        if centres is None:
+            return None
+        n = self._obs.n
+        if n <= self.problem.n_obstacles:  # all fit, in scene order
+            return np.arange(n)
+        if self.last_slots is not None:
+            # the set checked on the last plan: the solution is checked again (_solve_params),
+            # so one distance evaluation a sample suffices where the set holds
+            return self.last_slots
+        need = self._needed(self._guess_states(x0), centres, radii)
+        self._ensure_slots(len(need))
+        return need
+
+    def _ensure_slots(self, n_needed: int) -> None:
+        k = self.problem.n_obstacles
+        if n_needed <= k:
+            return
+        new = min(max(2 * k, 1 << (n_needed - 1).bit_length()), MAX_SLOTS)
+        if n_needed > new:
+            raise RuntimeError(
+                f"controller.obstacle_slots: {n_needed} obstacles can matter, "
+                f"more than the maximum {MAX_SLOTS} slots"
+            )
+        warnings.warn(
+            f"controller.obstacle_slots: {n_needed} obstacles can matter at "
+            f"t = {self._t:.2f} s, more than {k} slots: recompiling with {new}",
+            SlotWarning,
+            stacklevel=2,
+        )
+        self._use_slots(new)
+
+    def _solve_params(self, x0, refs, centres, radii, Q, R, u_init):
+        """Solve with the slots filled, and again while the solution brings an omitted
+        obstacle into the band (the bound of `mjnmpc.control.slots`). Returns (solution, p);
+        the solution's time and iterations are the sum over its solves.
+
+        Feasibility restoration of the hard clearance (``min_clearance``): when the solve
+        fails, the NLP is solved again with the floor of each prediction step lowered to the
+        clearance the warm start predicts there, if that is smaller -- the warm start is then
+        feasible for the clearance rows, and the solution never plans closer to an obstacle
+        than it: a start inside the margin, or a disturbance that pushes the arm into it,
+        moves the arm out instead of failing the run."""
+        idx = self._slot_choice(x0, centres, radii)
+        floor = None
+        p = self._fill(x0, refs, centres, radii, Q, R, idx)
+        sol = self.problem.solve(p, u_init)
+        if not sol.found and self.problem.shape.with_clearance:
+            _, warm, _ = self.problem.predict(u_init, p)
+            floor = np.minimum(self.config.min_clearance, warm)
+            if np.any(floor < self.config.min_clearance):
+                p = self._fill(x0, refs, centres, radii, Q, R, idx, floor)
+                again = self.problem.solve(p, u_init)
+                self.restorations += 1
+                sol = replace(
+                    again,
+                    solve_time=sol.solve_time + again.solve_time,
+                    iterations=sol.iterations + again.iterations,
+                    extras={**again.extras, "restored": True},
+                )
+        self.last_slots = idx
+        if idx is None or self._obs.n <= self.problem.n_obstacles:
+            return sol, p
+        total, iters = sol.solve_time, sol.iterations
+        for _ in range(SLOT_ROUNDS):
+            need = self._needed(sol.states, centres, radii)
+            if np.isin(need, idx).all():
+                break
+            self.slot_resolves += 1
+            self._ensure_slots(len(need))
+            k = self.problem.n_obstacles
+            keep = idx[~np.isin(idx, need)][: k - len(need)]  # the rest stay while slots allow
+            idx = np.concatenate([need, keep])
+            p = self._fill(x0, refs, centres, radii, Q, R, idx, floor)
+            sol = self.problem.solve(p, sol.u if sol.found else u_init)
+            self.last_slots = idx
+            total, iters = total + sol.solve_time, iters + sol.iterations
+        return replace(sol, solve_time=total, iterations=iters), p
+
+    def _warm_start(self) -> np.ndarray:
+        u = self._u_prev
+        return np.vstack([u[1:], u[-1:]]) if len(u) > 1 else u.copy()
+
+    def _solve(self, m: Measurement) -> tuple[NmpcSolution, np.ndarray, np.ndarray]:
+        x0, refs, centres, radii = self._problem_data(m)
+        q_w, r_w = np.full(self.config.Np, self.config.Q), np.full(self.config.Np, self.config.R)
+        sol, _ = self._solve_params(x0, refs, centres, radii, q_w, r_w, self._warm_start())
+        return sol, q_w, r_w
+
+    def compute(self, m: Measurement) -> np.ndarray:
+        self._t = m.t
+        sol, q_w, r_w = self._solve(m)
+        if sol.found:
+            v = sol.u[0]
+            self._u_prev = sol.u
+            self._plan_states = sol.states
+            self._plan_age = 0
+            fallback = False
+        else:
+            self.failures += 1
+            fallback = True
+            self._plan_states = None
+            if self._plan_age + 1 < len(self._u_prev):
+                self._plan_age += 1
+                v = self._u_prev[self._plan_age]
+            else:
+                v = self.safe_hold(m)
+        lim = np.asarray(self._model.ctrl_range)
+        v = np.clip(np.asarray(v, dtype=float), lim[:, 0], lim[:, 1])
+        self.last_info = ControlInfo(
+            solve_time=sol.solve_time,
+            iterations=sol.iterations,
+            status=sol.status,
+            success=sol.found,
+            fallback=fallback,
+            Q=q_w,
+            R=r_w,
+            extras={
+                "predicted_clearance": sol.clearance,
+                "cost": sol.cost,
+                "slots": self.last_slots,
+                "states": sol.states,
+            },
+        )
+        return v
+
+    def safe_hold(self, m: Measurement) -> np.ndarray:
+        """Gravity-compensating commands for the measured posture."""
+        return self._model.hold(m.q)

@@ -1,0 +1,92 @@
+"""The one plug-in registry: a controller ``kind`` to its class and an instance of it.
+
+``kind`` is ``fixed``, ``fuzzy``, ``predictive-fuzzy`` (entry points of this package), any other
+entry point of the ``mjnmpc.controllers`` group, or ``package.module:Class`` (found on
+``sys.path`` or in the working directory)."""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+from mjnmpc.errors import ConfigError, MjnmpcError
+
+if TYPE_CHECKING:
+    from mjnmpc.control.base import Controller
+
+__all__ = ["controller_class", "make_controller"]
+
+
+def _import_from_cwd_too(module: str):
+    """Import ``module``, also from the working directory: the ``mjnmpc`` console script does
+    not put it on ``sys.path`` as ``python -m`` does, and a user's controller usually sits there."""
+    import os
+    import sys
+    from importlib import import_module
+
+    cwd = os.getcwd()
+    if cwd in sys.path or "" in sys.path:
+        return import_module(module)
+    sys.path.insert(0, cwd)
+    try:
+        return import_module(module)
+    finally:
+        sys.path.remove(cwd)
+
+
+def make_controller(kind: str, settings: dict, *, config=None) -> Controller:
+    """A controller by kind: ``fixed``, ``fuzzy``, an entry point of ``mjnmpc.controllers``,
+    or ``package.module:Class`` (found on ``sys.path`` or in the working directory).
+    ``config``: the scenario's `NmpcConfig`, already built, for ``fixed`` and ``fuzzy``."""
+    if kind == "fixed":
+        from mjnmpc.control.controllers.nmpc import NmpcController as cls
+    elif kind == "fuzzy":
+        from mjnmpc.control.controllers.fuzzy_nmpc import FuzzyNmpcController as cls
+    else:  # the scenario parser's own lookup (the same one-line errors)
+        cls = controller_class(kind)
+    try:
+        ctrl = (
+            cls(settings, config=config) if kind in ("fixed", "fuzzy") and config else cls(settings)
+        )
+    except MjnmpcError:
+        raise
+    except Exception as exc:
+        raise ConfigError(
+            "controller.kind", kind, f"a class constructible from the settings ({exc})"
+        ) from None
+    for attr in ("reset", "compute"):
+        if not callable(getattr(ctrl, attr, None)):
+            raise ConfigError("controller.kind", kind, f"a controller with a {attr}() method")
+    period = getattr(ctrl, "period", None)
+    if not isinstance(period, (int, float)) or not period > 0:
+        raise ConfigError("controller.kind", kind, "a controller with a period > 0 [s]")
+    return ctrl
+
+
+def controller_class(kind: str):
+    """The class of a plug-in controller ``kind`` (an entry point of ``mjnmpc.controllers`` or
+    ``package.module:Class``, also found in the working directory), without building it: the
+    lookup `mjnmpc.sim.loop.make_controller` does, done at parse time so that a wrong kind is a
+    one-line error before the run starts."""
+    from importlib.metadata import entry_points
+
+    if ":" in kind:
+        mod, _, name = kind.partition(":")
+        try:
+            cls = getattr(_import_from_cwd_too(mod), name)
+        except (ImportError, AttributeError, ValueError) as exc:
+            raise ConfigError(
+                "controller.kind", kind, f"an importable module:Class ({exc})"
+            ) from None
+        except Exception as exc:  # the user's module itself fails to import
+            raise ConfigError(
+                "controller.kind",
+                kind,
+                f"a module that imports without error ({type(exc).__name__}: {exc})",
+            ) from None
+        return cls
+    eps = {ep.name: ep for ep in entry_points(group="mjnmpc.controllers")}
+    if kind not in eps:
+        raise ConfigError(
+            "controller.kind", kind, f"one of {sorted(eps)} or 'package.module:Class'"
+        )
+    return eps[kind].load()

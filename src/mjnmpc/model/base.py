@@ -1,0 +1,58 @@
+"""The seam between the planner and its model of the robot: `RobotModel`, what the NMPC needs
+of it. `mjnmpc.model.ArmModel` (the paper arm's closed form) and `mjnmpc.model.mjcf_model.MjcfModel`
+(the twin derived from any MJCF arm) implement it; `mjnmpc.model.robot_model` picks the one a
+description calls for."""
+
+from __future__ import annotations
+
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+__all__ = ["RobotModel"]
+
+
+@runtime_checkable
+class RobotModel(Protocol):
+    """What the NMPC needs of the planner's model (CasADi SX inside, numpy outside).
+
+    Attributes:
+        nq: Joints (= actuators); the state is x = (q, qd), 2 nq long.
+        capsule_radii: (K,) radii of the planner's capsules [m].
+        ctrl_range: (nq, 2) actuator bounds (Eq. 13).
+        max_joint_speed: (nq,) or None: the robot's own Eq. (14) bounds.
+        hinge: (nq,) bool: which joints turn (deg/s bounds apply to them).
+        key: Identifies the model for caches.
+        home: (nq,) where inverse kinematics starts by default.
+    """
+
+    nq: int
+    capsule_radii: np.ndarray
+    ctrl_range: np.ndarray
+    max_joint_speed: np.ndarray | None
+    hinge: np.ndarray
+    key: str
+    home: np.ndarray
+
+    def tool_and_capsules(self, q):
+        """The tool point (3x1 SX) and the capsule axes [(a, b), ...] (3x1 SX each) at ``q``."""
+
+    def step_fn(self, predictor: str, dt: float, substeps: int = 1):
+        """``(x, u) -> x_next`` over one period ``dt`` (Eq. 7 by RK4, or Eq. 12)."""
+
+    def hold(self, q) -> np.ndarray:
+        """Actuator commands that hold the arm against gravity at ``q`` (the safe fallback)."""
+
+    def fk_np(self, q) -> np.ndarray:
+        """Tool positions (..., 3) for joint positions (..., nq)."""
+
+    def capsule_points(self, q) -> np.ndarray:
+        """Capsule axis end points (..., K, 2, 3) for joint positions (..., nq)."""
+
+    def clearance_np(self, q, centre, radius) -> float:
+        """Minimum signed capsule-sphere distance at ``q`` [m]."""
+
+    def inverse_kinematics(
+        self, target, q0=None, *, posture=None, iterations: int = 200, tol: float = 1e-10
+    ) -> np.ndarray:
+        """Joint positions that put the tool at ``target`` (`ModelBase.inverse_kinematics`)."""

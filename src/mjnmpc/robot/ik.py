@@ -1,0 +1,111 @@
+"""Start postures by inverse kinematics: every joint configuration that puts the tool on a point,
+found from several starts, ranked by how far the arm stays from the obstacles.
+
+A redundant arm reaches a point in a family of postures (elbow up or down, turned about its base,
+and along its self-motions); the scenario's start posture is the one of them whose capsules are
+farthest from every obstacle, which is what a collision-free start needs most.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from mjnmpc.errors import ConfigError, MjnmpcError
+
+__all__ = ["Candidate", "ik_candidates", "choose_start"]
+
+N_STARTS = 24  # random starts besides the robot's home posture
+DISTINCT = 1e-3  # [rad or m] solutions closer than this (max norm) are one
+
+
+@dataclass(frozen=True)
+class Candidate:
+    """One IK solution.
+
+    Attributes:
+        q: Joint positions [rad or m].
+        clearance: Minimum signed distance from the capsules to every obstacle [m] (inf without
+            obstacles).
+        floor: Lowest capsule surface above the floor [m] (inf without a floor).
+        start: Index of the start it came from (0: the home posture).
+    """
+
+    q: np.ndarray
+    clearance: float
+    floor: float
+    start: int
+
+    @property
+    def feasible(self) -> bool:
+        return self.clearance > 0 and self.floor > 0
+
+
+def _starts(robot, n: int, seed: int) -> list[np.ndarray]:
+    rng = np.random.default_rng(seed)
+    ranges = np.asarray(robot.joint_ranges, dtype=float)
+    lo = np.where(np.isfinite(ranges[:, 0]), ranges[:, 0], -np.pi)
+    hi = np.where(np.isfinite(ranges[:, 1]), ranges[:, 1], np.pi)
+    return [np.asarray(robot.home, dtype=float)] + [
+        lo + (hi - lo) * rng.uniform(0, 1, robot.nq) for _ in range(n)
+    ]
+
+
+def ik_candidates(
+    robot, model, target, obstacles=(), *, starts: int = N_STARTS, seed: int = 0
+) -> list[Candidate]:
+    """Distinct IK solutions for the tool at ``target`` within the joint ranges, best first
+    (largest clearance, then nearest the home posture).
+
+    Args:
+        robot: The `mjnmpc.robot.description.RobotDescription` (joint ranges, home, capsules, floor).
+        model: Its planner model (`mjnmpc.robot.description.RobotModel` with ``inverse_kinematics``).
+        target: Tool position [m].
+        obstacles: `SphereObstacle`s (the planner's: spheres and shape covers) at t = 0.
+        starts: Random starts besides the home posture (seeded: the same answer every time).
+    """
+    ranges = np.asarray(robot.joint_ranges, dtype=float)
+    radii = np.asarray(robot.capsule_radii, dtype=float)
+    home = np.asarray(robot.home, dtype=float)
+    found: list[Candidate] = []
+    for i, q0 in enumerate(_starts(robot, starts, seed)):
+        try:
+            q = model.inverse_kinematics(target, q0)
+        except MjnmpcError:
+            continue
+        hinge = np.asarray(getattr(model, "hinge", np.ones(robot.nq, bool)), dtype=bool)
+        wrapped = np.where(hinge & ~np.isfinite(ranges[:, 0]), np.angle(np.exp(1j * q)), q)
+        q = wrapped
+        if np.any(q < ranges[:, 0] - 1e-9) or np.any(q > ranges[:, 1] + 1e-9):
+            continue
+        if any(np.abs(q - c.q).max() < DISTINCT for c in found):
+            continue
+        clear = min((robot.clearance(q, ob.centre, ob.radius) for ob in obstacles), default=np.inf)
+        floor = np.inf
+        if robot.floor_z is not None:
+            caps = robot.capsule_points(q)
+            floor = float(np.min(caps[..., 2] - radii[:, None]) - robot.floor_z)
+        found.append(Candidate(q, float(clear), floor, i))
+    return sorted(found, key=lambda c: (not c.feasible, -c.clearance, np.abs(c.q - home).sum()))
+
+
+def choose_start(
+    robot, model, target, obstacles=(), *, field_: str = "initial_joints"
+) -> Candidate:
+    """The best `ik_candidates` solution; `ConfigError` if none is above the floor and clear of
+    every obstacle."""
+    cands = ik_candidates(robot, model, target, obstacles)
+    if not cands or not cands[0].feasible:
+        why = (
+            "no IK solution within the joint ranges"
+            if not cands
+            else "every IK solution touches an obstacle or the floor"
+        )
+        raise ConfigError(
+            field_,
+            None,
+            f"joint positions for the path's first point "
+            f"{np.round(np.asarray(target, float), 4).tolist()} ({why}): give them",
+        )
+    return cands[0]
