@@ -38,6 +38,11 @@ __getattr__, __dir__ = lazy_exports(__name__, _NAMES)
 if TYPE_CHECKING:
     from mjnmpc.control.base import Controller, Task
     from mjnmpc.control.controllers.fuzzy_nmpc import FuzzyNmpcController
-    from mjnmpc.control.controllers.nmpc import NmpcConfig, NmpcController, NmpcProblem, NmpcSolution
+    from mjnmpc.control.controllers.nmpc import (
+        NmpcConfig,
+        NmpcController,
+        NmpcProblem,
+        NmpcSolution,
+    )
     from mjnmpc.control.controllers.predictive_fuzzy import PredictiveFuzzyNmpcController
     from mjnmpc.control.registry import controller_class, make_controller
