@@ -12,7 +12,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from mjnmpc.control.controllers.nmpc import NmpcProblem
+from mjnmpc.control.solver import NmpcProblem
 from mjnmpc.studies.bench.suite import _closed_loop
 
 sets = sys.argv[1].split(",") if len(sys.argv) > 1 else ["controller.Nc=5"]

@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 from mjnmpc.control.backends.base import clip_eigenvalues
-from mjnmpc.control.controllers.nmpc import NmpcConfig, NmpcProblem
+from mjnmpc.control.config import NmpcConfig
+from mjnmpc.control.solver import NmpcProblem
 from mjnmpc.model import ArmModel
 from mjnmpc.robot.geometry import capsule_clearance, joint_points_np
 

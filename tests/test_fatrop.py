@@ -5,7 +5,8 @@ import numpy as np
 import pytest
 
 from mjnmpc.control.backends.fatrop import available
-from mjnmpc.control.controllers.nmpc import NmpcConfig, NmpcProblem
+from mjnmpc.control.config import NmpcConfig
+from mjnmpc.control.solver import NmpcProblem
 from mjnmpc.model import ArmModel
 
 pytestmark = pytest.mark.skipif(not available(), reason="CasADi without the fatrop plugin")

@@ -3,7 +3,8 @@
 import numpy as np
 import pytest
 
-from mjnmpc.control.controllers.nmpc import NmpcConfig, NmpcProblem
+from mjnmpc.control.config import NmpcConfig
+from mjnmpc.control.solver import NmpcProblem
 from mjnmpc.errors import ConfigError
 from mjnmpc.model import ArmModel
 
@@ -241,8 +242,8 @@ def test_arm7_speed_weight_same_optimum_as_ipopt(Nc):
 
 
 def test_control_has_no_import_cycle():
-    """control/ is layered: the problem imports no backend or controller, the backends import
-    the problem and nothing of the controllers (module-level imports, read from the source)."""
+    """control/ is layered: the problem imports only its settings, no backend or controller; the
+    backends import the problem and nothing of the controllers (module-level imports, read from the source)."""
     import ast
     from pathlib import Path
 
@@ -268,7 +269,8 @@ def test_control_has_no_import_cycle():
             d == b or (d not in seen and reaches(d, b, (*seen, d))) for d in graph.get(a, ())
         )
 
-    assert not graph["mjnmpc.control.problem"] & {m for m in graph if m != "mjnmpc.control.problem"}
+    # the problem imports only the settings it is built from (no backend, no controller)
+    assert graph["mjnmpc.control.problem"] <= {"mjnmpc.control.config"}
     for m in graph:
         if m.startswith("mjnmpc.control.backends"):
             assert not any(
@@ -283,22 +285,22 @@ def test_a_reused_problem_gives_the_results_of_a_new_one():
     run's problem and reproduces its log exactly; another thread gets its own problem."""
     import threading
 
-    from mjnmpc.control.controllers import nmpc
+    from mjnmpc.control import solver
     from mjnmpc.scenario.parse import load_scenario
     from mjnmpc.sim.loop import simulate
 
-    nmpc._PROBLEMS.clear()
+    solver._PROBLEMS.clear()
     sc = load_scenario("paper-on-path", ["duration=5"])
     first = simulate(sc)
-    assert len(nmpc._PROBLEMS) == 1
-    (pb,) = nmpc._PROBLEMS.values()
+    assert len(solver._PROBLEMS) == 1
+    (pb,) = solver._PROBLEMS.values()
     second = simulate(sc)
-    assert len(nmpc._PROBLEMS) == 1 and next(iter(nmpc._PROBLEMS.values())) is pb
+    assert len(solver._PROBLEMS) == 1 and next(iter(solver._PROBLEMS.values())) is pb
     for key in ("q", "qd", "voltages", "q_fine", "clearance_fine"):
         assert np.array_equal(first.log[key], second.log[key])
     other = []
     t = threading.Thread(
-        target=lambda: other.append(nmpc.shared_problem(pb.model, pb.config, pb.n_obstacles))
+        target=lambda: other.append(solver.shared_problem(pb.model, pb.config, pb.n_obstacles))
     )
     t.start()
     t.join()

@@ -272,7 +272,7 @@ def test_integral_floats_are_integers_everywhere(base):
 def test_nmpc_config_is_built_once(base, monkeypatch):
     """Parsing builds the NmpcConfig once and keeps it on the scenario; controller stays the
     dict the controllers get; a plug-in has none."""
-    from mjnmpc.control.problem import NmpcConfig
+    from mjnmpc.control.config import NmpcConfig
 
     calls = []
     real = NmpcConfig.__post_init__
@@ -314,8 +314,8 @@ def test_schema_controller_fields_match_nmpc_config():
     """The schema's controller table and NmpcConfig have the same fields (no drift)."""
     from dataclasses import fields
 
+    from mjnmpc.control.config import NmpcConfig
     from mjnmpc.control.controllers.fuzzy_nmpc import FUZZY_KEYS
-    from mjnmpc.control.problem import NmpcConfig
     from mjnmpc.scenario.schema import FixedController, FuzzyController
 
     nmpc = {f.name for f in fields(NmpcConfig)}

@@ -7,8 +7,9 @@ import numpy as np
 import pytest
 
 from mjnmpc.api import load_scenario
-from mjnmpc.control.controllers.nmpc import NmpcController, SlotWarning
+from mjnmpc.control.controllers.nmpc import NmpcController
 from mjnmpc.control.slots import SLOT_TOLERANCE, ObstacleArrays, band_for, pair_distances, select
+from mjnmpc.control.solver import SlotWarning
 from mjnmpc.model import ArmModel
 from mjnmpc.sim.loop import simulate
 from mjnmpc.world.obstacles import SphereObstacle
@@ -208,7 +209,8 @@ def test_the_stage_for_the_occupied_slots_equals_the_full_stage_bit_for_bit(clea
     import casadi as ca
 
     import mjnmpc.control.backends.condensed as condensed
-    from mjnmpc.control.problem import NmpcConfig, NmpcNlp
+    from mjnmpc.control.config import NmpcConfig
+    from mjnmpc.control.problem import NmpcNlp
     from mjnmpc.control.slots import DUMMY_CENTRE, EMPTY_RADIUS, stage_variants
 
     am = ArmModel()

@@ -12,10 +12,10 @@ from mjnmpc._lazy import lazy_exports
 _NAMES = {
     "Controller": "mjnmpc.control.base",
     "Task": "mjnmpc.control.base",
-    "NmpcConfig": "mjnmpc.control.controllers.nmpc",
+    "NmpcConfig": "mjnmpc.control.config",
     "NmpcController": "mjnmpc.control.controllers.nmpc",
-    "NmpcProblem": "mjnmpc.control.controllers.nmpc",
-    "NmpcSolution": "mjnmpc.control.controllers.nmpc",
+    "NmpcProblem": "mjnmpc.control.solver",
+    "NmpcSolution": "mjnmpc.control.solver",
     "FuzzyNmpcController": "mjnmpc.control.controllers.fuzzy_nmpc",
     "PredictiveFuzzyNmpcController": "mjnmpc.control.controllers.predictive_fuzzy",
     "controller_class": "mjnmpc.control.registry",
@@ -37,12 +37,9 @@ __getattr__, __dir__ = lazy_exports(__name__, _NAMES)
 
 if TYPE_CHECKING:
     from mjnmpc.control.base import Controller, Task
+    from mjnmpc.control.config import NmpcConfig
     from mjnmpc.control.controllers.fuzzy_nmpc import FuzzyNmpcController
-    from mjnmpc.control.controllers.nmpc import (
-        NmpcConfig,
-        NmpcController,
-        NmpcProblem,
-        NmpcSolution,
-    )
+    from mjnmpc.control.controllers.nmpc import NmpcController
     from mjnmpc.control.controllers.predictive_fuzzy import PredictiveFuzzyNmpcController
     from mjnmpc.control.registry import controller_class, make_controller
+    from mjnmpc.control.solver import NmpcProblem, NmpcSolution

@@ -3,8 +3,7 @@ the paper arm's closed form (`ArmModel`) and the twin derived from any MJCF arm
 (`mjnmpc.model.mjcf_twin`). `robot_model` builds the one a `RobotDescription` calls for."""
 
 from mjnmpc.model.arm4dof import ArmModel
-from mjnmpc.model.base import RobotModel
-from mjnmpc.model.predictors import PREDICTORS
+from mjnmpc.model.base import PREDICTORS, RobotModel
 
 __all__ = ["ArmModel", "PREDICTORS", "RobotModel", "robot_model"]
 

@@ -9,7 +9,8 @@ import numpy as np
 
 from mjnmpc.errors import ConfigError
 from mjnmpc.model import dynamics, kinematics
-from mjnmpc.model.predictors import PREDICTORS, ModelBase
+from mjnmpc.model.base import PREDICTORS
+from mjnmpc.model.predictors import ModelBase
 from mjnmpc.robot.geometry import capsule_clearance, joint_points_np
 from mjnmpc.robot.params import PAPER_ARM, ArmParams
 

@@ -9,7 +9,9 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-__all__ = ["RobotModel"]
+__all__ = ["RobotModel", "PREDICTORS"]
+
+PREDICTORS = ("rk4", "eq12")  # the one-period predictors of Eq. (7): RK4, or the paper's Eq. (12)
 
 
 @runtime_checkable

@@ -14,10 +14,9 @@ import casadi as ca
 import numpy as np
 
 from mjnmpc.errors import ConfigError
+from mjnmpc.model.base import PREDICTORS
 
 __all__ = ["PREDICTORS", "Predictors", "ModelBase"]
-
-PREDICTORS = ("rk4", "eq12")
 
 
 class Predictors:

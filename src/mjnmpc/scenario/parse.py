@@ -48,7 +48,7 @@ from mjnmpc.world.paths import (
 )
 
 if TYPE_CHECKING:  # the schema and the controller import CasADi: loaded when a file is parsed
-    from mjnmpc.control.problem import NmpcConfig
+    from mjnmpc.control.config import NmpcConfig
 
 __all__ = [
     "Scenario",
@@ -446,8 +446,8 @@ def _parse_controller(model, timestep: float):
 
         controller_class(kind)
         return ctrl, None
+    from mjnmpc.control.config import NmpcConfig
     from mjnmpc.control.controllers.fuzzy_nmpc import FUZZY_KEYS
-    from mjnmpc.control.problem import NmpcConfig
 
     return ctrl, NmpcConfig.from_settings({k: v for k, v in ctrl.items() if k not in FUZZY_KEYS})
 

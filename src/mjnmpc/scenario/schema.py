@@ -50,11 +50,11 @@ from pydantic.json_schema import GenerateJsonSchema
 from pydantic.types import AllowInfNan, Strict
 from pydantic_core import PydanticCustomError
 
+from mjnmpc.control.config import MIN_SHARPNESS, SOLVERS
 from mjnmpc.control.controllers.fuzzy_nmpc import FUZZY_UPDATES
 from mjnmpc.control.fuzzy import DEFUZZIFIERS, IMPLICATIONS
-from mjnmpc.control.problem import MIN_SHARPNESS, SOLVERS
 from mjnmpc.errors import ConfigError, unknown_key
-from mjnmpc.model.predictors import PREDICTORS
+from mjnmpc.model.base import PREDICTORS
 from mjnmpc.robot.catalog import bundled_robots
 from mjnmpc.robot.description import DEFAULT_SITE
 from mjnmpc.robot.params import PLANT_TIMESTEP

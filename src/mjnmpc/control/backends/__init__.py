@@ -14,7 +14,8 @@ from __future__ import annotations
 
 from importlib import import_module
 
-from mjnmpc.control.problem import SOLVERS, NmpcNlp
+from mjnmpc.control.config import SOLVERS
+from mjnmpc.control.problem import NmpcNlp
 from mjnmpc.errors import ConfigError
 
 __all__ = ["make_backend", "BACKENDS", "BASELINES"]

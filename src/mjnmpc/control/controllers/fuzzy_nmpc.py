@@ -16,9 +16,11 @@ from dataclasses import replace
 
 import numpy as np
 
-from mjnmpc.control.controllers.nmpc import NmpcConfig, NmpcController, NmpcSolution
+from mjnmpc.control.config import NmpcConfig
+from mjnmpc.control.controllers.nmpc import NmpcController
 from mjnmpc.control.fuzzy import DEFUZZIFIERS, IMPLICATIONS, paper_fuzzy_system
 from mjnmpc.control.slots import pair_distances
+from mjnmpc.control.solver import NmpcSolution
 from mjnmpc.errors import ConfigError, unknown_key
 from mjnmpc.types import Measurement
 

@@ -39,8 +39,8 @@ from __future__ import annotations
 import numpy as np
 
 from mjnmpc.control.controllers.fuzzy_nmpc import FuzzyNmpcController
-from mjnmpc.control.controllers.nmpc import NmpcSolution
 from mjnmpc.control.fuzzy import FuzzySystem, FuzzyVariable, MembershipFunction, Rule
+from mjnmpc.control.solver import NmpcSolution
 from mjnmpc.errors import ConfigError
 from mjnmpc.types import Measurement
 

@@ -46,7 +46,7 @@ def _stats(ms) -> dict:
 def _recording():
     """Record every NmpcProblem.solve through its hook: (sample index, problem, p, u_init,
     solution). The sample index counts the loop's samples (`sample_done` after each)."""
-    from mjnmpc.control.controllers.nmpc import NmpcProblem
+    from mjnmpc.control.solver import NmpcProblem
 
     rec, sample = [], {"k": 0}
 
@@ -86,7 +86,7 @@ def _replay(records, every: int = 1) -> dict:
     same conditions. Per-sample times [ms] are sums over a sample's solves."""
     from dataclasses import replace
 
-    from mjnmpc.control.controllers.nmpc import NmpcProblem
+    from mjnmpc.control.solver import NmpcProblem
 
     ipopt: dict = {}
     out = {
