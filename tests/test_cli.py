@@ -193,3 +193,24 @@ def test_sweep_keep_logs_flag(tmp_path, monkeypatch):
     for extra in (["--keep-logs"], []):
         assert main(["sweep", "robustness", "--out", str(tmp_path), *extra]) == 0
     assert seen == [True, None]
+
+
+def test_compile_notice_is_shown_live_as_one_line(tmp_path, capsys, monkeypatch):
+    """A `CompileNotice` warned while the input is still being checked (a cold compile starts)
+    reaches stderr at once, as one line, before the command goes quiet; every notice shows."""
+    import warnings
+
+    from mjnmpc.cli import commands
+    from mjnmpc.errors import CompileNotice
+
+    seen = []
+
+    def fake_run(args):
+        for _ in range(2):
+            warnings.warn("compiling the solver: first run only", CompileNotice, stacklevel=1)
+        seen.append(capsys.readouterr().err)  # already out, before the command ends
+        return 0
+
+    monkeypatch.setattr(commands, "_cmd_run", fake_run)
+    assert main(["run", "free"]) == 0
+    assert seen == ["mjnmpc: compiling the solver: first run only\n" * 2]

@@ -65,6 +65,11 @@ class RunInterrupted(MjnmpcError):
     no log to keep, and nothing is written."""
 
 
+class CompileNotice(UserWarning):
+    """A one-line notice that a slow step is starting (a cold compile of the solver): the CLI
+    shows every warning of this category at once, on one line, before the work goes quiet."""
+
+
 def first_line(exc: Exception) -> str:
     """The first line of an exception's text (MuJoCo's and CasADi's errors span several)."""
     text = str(exc).strip()

@@ -8,7 +8,7 @@ import sys
 import warnings
 from pathlib import Path
 
-from mjnmpc.errors import MjnmpcError, RunInterrupted
+from mjnmpc.errors import CompileNotice, MjnmpcError, RunInterrupted
 
 __all__ = ["main"]
 
@@ -148,8 +148,11 @@ def _warning_line(message, category) -> str:
     """A warning as one line (Python's default format takes two)."""
     from mjnmpc.scenario.parse import ScenarioWarning
 
+    text = " ".join(str(message).split())
+    if issubclass(category, CompileNotice):  # a notice, not a warning: why it goes quiet
+        return f"mjnmpc: {text}\n"
     what = "" if issubclass(category, ScenarioWarning) else f"{category.__name__}: "
-    return f"mjnmpc: warning: {what}{' '.join(str(message).split())}\n"
+    return f"mjnmpc: warning: {what}{text}\n"
 
 
 class _HeldWarnings:
@@ -165,8 +168,10 @@ class _HeldWarnings:
 
     def show(self, message, category, filename, lineno, file=None, line=None) -> None:
         text = _warning_line(message, category)
-        if self.live:
-            (file or self.stream or sys.stderr).write(text)
+        if self.live or issubclass(category, CompileNotice):  # a notice says why it goes quiet
+            stream = file or self.stream or sys.stderr
+            stream.write(text)
+            stream.flush()
         else:
             self.held.append(text)
 
@@ -217,6 +222,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         with warnings.catch_warnings():
             warnings.showwarning = held.show
+            warnings.simplefilter("always", CompileNotice)  # one per compile, not per line
             rc = int(args.func(args) or 0)
             held.release()
             return rc
