@@ -119,3 +119,17 @@ def test_no_import_cycle():
 
 def _is_package(module: str) -> bool:
     return (SRC.parent / module.replace(".", "/") / "__init__.py").is_file()
+
+
+def test_readme_is_a_front_page_whose_links_resolve():
+    """README.md is at most 250 lines, links the scenario file reference, and every relative
+    link of it names a file of the repository."""
+    import re
+
+    root = SRC.parents[1]
+    text = (root / "README.md").read_text()
+    assert len(text.splitlines()) <= 250
+    assert "(docs/guide/scenarios.md)" in text
+    links = re.findall(r"\]\(([^)#]+)(?:#[^)]*)?\)", text)
+    missing = [x for x in links if "://" not in x and not (root / x).exists()]
+    assert not missing, missing
