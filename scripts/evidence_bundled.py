@@ -16,7 +16,7 @@ import argparse
 import json
 import sys
 
-from mjnmpc.scenario.parse import load_scenario
+from mjnmpc.scenario.load import load_scenario
 from mjnmpc.sim.loop import simulate
 
 TUNER = (

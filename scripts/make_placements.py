@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from mjnmpc.robot.params import FUZZY_BOUNDARY
-from mjnmpc.scenario.parse import load_scenario
+from mjnmpc.scenario.load import load_scenario
 from mjnmpc.sim.plant import Plant
 
 BOX = ([0.55, -0.30, -0.25], [0.85, 0.30, 0.25])  # [m], as the fuzzy-vs-fixed sweep

@@ -57,7 +57,7 @@ def main(argv=None) -> int:
     from mjnmpc.cli.commands import _frames_progress, _progress  # the CLI's own progress lines
     from mjnmpc.errors import MjnmpcError
     from mjnmpc.runlog.write import write_outputs
-    from mjnmpc.scenario.parse import load_scenario
+    from mjnmpc.scenario.load import load_scenario
     from mjnmpc.sim.loop import simulate
     from mjnmpc.viz.plot import plot_log
     from mjnmpc.viz.render import render_log

@@ -116,11 +116,11 @@ def snapshot(sc) -> dict:
 def cases() -> dict[str, tuple[dict, Path]]:
     """The inputs: each bundled file's dictionary (frozen in the baseline, so that later edits
     of the files do not move it) and variants."""
-    from mjnmpc.scenario.parse import _read
+    from mjnmpc.scenario.load import read_scenario_file
 
     out = {}
     for n in NAMES:
-        data, path = _read(n)
+        data, path = read_scenario_file(n)
         out[n] = data
     ik = copy.deepcopy(out["paper-workspace"])
     del ik["initial_joints"]
@@ -150,7 +150,8 @@ def cases() -> dict[str, tuple[dict, Path]]:
 
 
 def parse_case(data: dict):
-    from mjnmpc.scenario.parse import bundled_scenarios, parse_scenario
+    from mjnmpc.scenario.load import bundled_scenarios
+    from mjnmpc.scenario.parse import parse_scenario
 
     folder = Path(bundled_scenarios()["free"]).parent
     return parse_scenario(copy.deepcopy(data), default_name="x", base_dir=folder)

@@ -181,7 +181,7 @@ def test_sweep_summary_unknown_baseline(tmp_path):
 def test_sweep_keep_logs_flag(tmp_path, monkeypatch):
     """sweep --keep-logs has the sweep keep every run's log (without it, the spec's own
     keep_logs decides: run_sweep gets None)."""
-    import mjnmpc.studies.sweep as sweep
+    import mjnmpc.studies.sweep.run as sweep
 
     seen = []
 

@@ -11,7 +11,7 @@ import pytest
 from mjnmpc.control.base import Controller
 from mjnmpc.robot.params import PAPER_ARM
 from mjnmpc.runlog.write import write_outputs
-from mjnmpc.scenario.parse import load_scenario
+from mjnmpc.scenario.load import load_scenario
 from mjnmpc.sim.loop import simulate
 
 

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from mjnmpc.robot.params import FUZZY_BOUNDARY
-from mjnmpc.scenario.parse import bundled_scenarios, load_scenario
+from mjnmpc.scenario.load import bundled_scenarios, load_scenario
 from mjnmpc.sim.plant import Plant
 
 _ALL = {n: load_scenario(n) for n in sorted(bundled_scenarios())}

@@ -316,7 +316,8 @@ class _InProcess:
 @pytest.fixture(scope="module")
 def reference(tmp_path_factory):
     """The uninterrupted sweep, in this process: the table the faulted ones must reproduce."""
-    from mjnmpc.studies.sweep import load_sweep, run_sweep
+    from mjnmpc.studies.sweep.run import run_sweep
+    from mjnmpc.studies.sweep.spec import load_sweep
 
     d = tmp_path_factory.mktemp("ref")
     (d / "faults.toml").write_text(SPEC)
@@ -361,7 +362,8 @@ def test_killing_the_sweep_parent_kills_its_workers_and_resumes(reference, tmp_p
     """SIGKILL or SIGTERM the sweep's main process mid-sweep: its workers and the resource
     tracker are gone within seconds (they used to run on for ten minutes); a rerun finishes
     with the table of an uninterrupted sweep."""
-    from mjnmpc.studies.sweep import load_sweep, run_sweep
+    from mjnmpc.studies.sweep.run import run_sweep
+    from mjnmpc.studies.sweep.spec import load_sweep
 
     spec_path, table = reference
     out = tmp_path / "out"
@@ -418,7 +420,8 @@ def test_sigkill_of_one_worker_is_retried(reference, tmp_path):
 def test_rerun_after_a_crashed_record_retries_it(reference, tmp_path):
     """A result recorded as crashed (a worker lost on another machine) is run again on resume,
     to the uninterrupted result."""
-    from mjnmpc.studies.sweep import load_sweep, run_sweep
+    from mjnmpc.studies.sweep.run import run_sweep
+    from mjnmpc.studies.sweep.spec import load_sweep
 
     spec_path, table = reference
     out = tmp_path / "out"

@@ -14,7 +14,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from mjnmpc.cli import main
-from mjnmpc.scenario.parse import bundled_scenarios
+from mjnmpc.scenario.load import bundled_scenarios
 
 try:
     import tomllib
@@ -446,7 +446,7 @@ def test_mutated_sweep_specs_are_checked_cleanly(data):
     """Mutated sweep specs: load_sweep, expand and the up-front check give one ConfigError line
     or a sweep whose runs all have distinct ids and keys -- never another exception."""
     from mjnmpc.errors import ConfigError
-    from mjnmpc.studies.sweep import check_sweep, expand, load_sweep, run_key
+    from mjnmpc.studies.sweep.spec import check_sweep, expand, load_sweep, run_key
 
     doc = _mutate(SWEEP_BASE, data, SWEEP_PATHS, SWEEP_ODD, SWEEP_KEYS)
     with tempfile.TemporaryDirectory() as tmp:
@@ -459,8 +459,8 @@ def test_mutated_sweep_specs_are_checked_cleanly(data):
         except ConfigError as exc:
             assert "\n" not in str(exc) and ": got " in str(exc), str(exc)
             return
-    from mjnmpc.studies.sweep import _resolved
+    from mjnmpc.studies.sweep.spec import scenario_source
 
-    data_, path_ = _resolved(spec.base)
+    data_, path_ = scenario_source(spec.base)
     keys = [run_key(data_, path_, r["overrides"]) for r in runs]
     assert len({r["id"] for r in runs}) == len(runs) and len(keys) == len(runs)

@@ -181,7 +181,7 @@ def test_overlapping_input_and_output_names_are_rejected():
 
 def test_fuzzy_nmpc_logs_weights_it_used():
     """The fuzzy controller logs per-step Q and R within the output ranges, R = 0 when far."""
-    from mjnmpc.scenario.parse import load_scenario
+    from mjnmpc.scenario.load import load_scenario
     from mjnmpc.sim.loop import simulate
 
     r = simulate(load_scenario("paper-fuzzy", ["duration=20.0"]))
@@ -200,7 +200,7 @@ def test_fuzzy_weight_iteration_settles_or_is_counted(update):
     construction: lom's outputs are finitely many; the plain fixed point may cycle and is then
     counted as unsettled."""
     from mjnmpc.control.registry import make_controller
-    from mjnmpc.scenario.parse import load_scenario
+    from mjnmpc.scenario.load import load_scenario
     from mjnmpc.sim.loop import simulate
 
     sc = load_scenario(

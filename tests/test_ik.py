@@ -9,7 +9,8 @@ from mjnmpc.cli import main
 from mjnmpc.errors import ConfigError
 from mjnmpc.model import robot_model
 from mjnmpc.robot.ik import ik_candidates
-from mjnmpc.scenario.parse import bundled_scenarios, load_scenario, parse_scenario
+from mjnmpc.scenario.load import bundled_scenarios, load_scenario
+from mjnmpc.scenario.parse import parse_scenario
 from mjnmpc.sim.loop import simulate
 
 
@@ -39,9 +40,9 @@ def test_candidates_reach_the_point_and_rank_by_clearance(name):
 
 
 def _without_start(name):
-    from mjnmpc.scenario.parse import _read
+    from mjnmpc.scenario.load import read_scenario_file
 
-    data, path = _read(name)
+    data, path = read_scenario_file(name)
     data = dict(data)
     data.pop("initial_joints", None)
     return data, path

@@ -189,7 +189,7 @@ def test_real_time_iteration_applies_one_feasible_iterate(problems, c_loop):
 def test_real_time_iteration_tracks_in_closed_loop():
     """One SQP iteration per sample on the obstacle-free path: no failure, RMS error within
     6 mm (converged: 3.6 mm)."""
-    from mjnmpc.scenario.parse import load_scenario
+    from mjnmpc.scenario.load import load_scenario
     from mjnmpc.sim.loop import simulate
 
     r = simulate(load_scenario("free", ["controller.rti=true", "controller.max_iter=1"]))
@@ -217,7 +217,7 @@ def test_arm7_speed_weight_same_optimum_as_ipopt(Nc):
     the same warm start (the same cost; the same predicted motion): the penalty is the same term
     in every backend, with an exact Hessian."""
     from mjnmpc.model import robot_model
-    from mjnmpc.scenario.parse import load_scenario
+    from mjnmpc.scenario.load import load_scenario
 
     sc = load_scenario("arm7-workcell")
     model = robot_model(sc.planner_robot)
@@ -286,7 +286,7 @@ def test_a_reused_problem_gives_the_results_of_a_new_one():
     import threading
 
     from mjnmpc.control import solver
-    from mjnmpc.scenario.parse import load_scenario
+    from mjnmpc.scenario.load import load_scenario
     from mjnmpc.sim.loop import simulate
 
     solver._PROBLEMS.clear()

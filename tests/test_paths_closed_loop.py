@@ -10,7 +10,7 @@ constant 3.3 s) spin up from rest.
 import numpy as np
 import pytest
 
-from mjnmpc.scenario.parse import load_scenario
+from mjnmpc.scenario.load import load_scenario
 from mjnmpc.sim.loop import simulate
 from mjnmpc.world.paths import CircleReference, SplineReference, TrajectoryReference
 

@@ -10,7 +10,7 @@ import tomllib
 
 from mjnmpc._mujoco import mujoco
 from mjnmpc.robot.catalog import bundled_robots, robot_named
-from mjnmpc.scenario.parse import bundled_scenarios, load_scenario
+from mjnmpc.scenario.load import bundled_scenarios, load_scenario
 from mjnmpc.sim.plant import EXACT_BELOW, Plant, _far_bound, capsule_bounds
 from mjnmpc.world.obstacles import SphereObstacle
 from mjnmpc.world.shapes import parse_shape

@@ -12,7 +12,7 @@ import pytest
 
 from mjnmpc.runlog.read import plant_model
 from mjnmpc.runlog.write import write_outputs
-from mjnmpc.scenario.parse import load_scenario
+from mjnmpc.scenario.load import load_scenario
 from mjnmpc.sim.loop import simulate
 from mjnmpc.viz import plot
 
@@ -129,7 +129,7 @@ def test_shapes_are_drawn_where_they_are(workcell):
         for s in solids.values():
             assert MplPath(s.outline(view)).contains_point(view.project(s.centre))
     box = solids["box"]
-    from mjnmpc.scenario.parse import load_scenario
+    from mjnmpc.scenario.load import load_scenario
 
     pos = next(o["pos"] for o in load_scenario("workcell").raw["obstacles"] if "box" in o)
     np.testing.assert_allclose(box.vertices.mean(0), pos, atol=1e-9)  # the scenario's box

@@ -13,7 +13,7 @@ from mjnmpc.cli import main
 from mjnmpc.errors import RenderError
 from mjnmpc.robot.params import PLANT_TIMESTEP
 from mjnmpc.runlog.write import write_outputs
-from mjnmpc.scenario.parse import load_scenario
+from mjnmpc.scenario.load import load_scenario
 from mjnmpc.sim.loop import simulate
 from mjnmpc.viz import render
 
@@ -140,7 +140,7 @@ def test_simulation_never_imports_the_renderer():
     """The loop (scenario -> simulate -> write) loads neither mjnmpc.viz.render nor mediapy nor
     matplotlib."""
     code = (
-        "import sys, tempfile; from mjnmpc.scenario.parse import load_scenario; "
+        "import sys, tempfile; from mjnmpc.scenario.load import load_scenario; "
         "from mjnmpc.sim.loop import simulate; from mjnmpc.runlog.write import write_outputs; "
         "write_outputs(simulate(load_scenario('free', ['duration=1.0'])), tempfile.mkdtemp()); "
         "bad = [m for m in ('mjnmpc.viz.render', 'mjnmpc.viz.plot', 'mediapy', 'matplotlib') if m in sys.modules]; "

@@ -15,7 +15,7 @@ from mjnmpc.model import robot_model
 from mjnmpc.robot.catalog import bundled_robots, mjcf_robot
 from mjnmpc.robot.params import PAPER_ARM
 from mjnmpc.runlog.write import write_outputs
-from mjnmpc.scenario.parse import load_scenario
+from mjnmpc.scenario.load import load_scenario
 from mjnmpc.sim.loop import simulate
 from mjnmpc.sim.plant import Plant
 from mjnmpc.studies.validate import cross_validate
@@ -569,6 +569,6 @@ def test_review_fixes(tmp_path, capsys):
     from mjnmpc.runlog.read import load_log
 
     assert plant_model(tmp_path / "a7", load_log(tmp_path / "a7")).nq == 7
-    # a scenario from mjnmpc.scenario.parse keeps its folder: override finds its relative CSV
+    # a scenario from mjnmpc.scenario.load keeps its folder: override finds its relative CSV
     sc = load_scenario("trajectory")
     assert mjnmpc.override(sc, {"duration": 2.0}).duration == 2.0

@@ -230,7 +230,7 @@ def test_plant_scene_with_other_joints_is_one_line(capsys, tmp_path, extra):
 def test_plant_scene_resolves_against_the_scenario_file(tmp_path, monkeypatch):
     """plant.mjcf is relative to the scenario file, as meshes are (it used to resolve against
     the working directory)."""
-    from mjnmpc.scenario.parse import load_scenario
+    from mjnmpc.scenario.load import load_scenario
 
     models = Path(__file__).resolve().parents[1] / "models"
     (tmp_path / "case").mkdir()
@@ -613,7 +613,7 @@ def test_sweep_summary_unknown_baseline_is_one_line(capsys, tmp_path):
 
 def test_sweep_on_a_locked_directory_is_refused(capsys, tmp_path):
     """A second sweep on a directory a running sweep holds: one line, nothing done twice."""
-    from mjnmpc.studies.sweep import _Lock
+    from mjnmpc.studies.sweep.run import _Lock
 
     (tmp_path / "s.toml").write_text('base = "free"\nset = ["duration=0.5"]\n')
     out = tmp_path / "o"
@@ -628,7 +628,8 @@ def test_sweep_on_a_locked_directory_is_refused(capsys, tmp_path):
 def test_sweep_reruns_crashed_runs_and_edited_specs(tmp_path):
     """Resume keys each run by its resolved scenario: a crashed run is retried, a run whose
     overrides changed (another ``set``) is rerun, an unchanged one is kept."""
-    from mjnmpc.studies.sweep import load_sweep, run_sweep
+    from mjnmpc.studies.sweep.run import run_sweep
+    from mjnmpc.studies.sweep.spec import load_sweep
 
     class InProcess:
         def submit(self, fn, *args):
@@ -690,7 +691,7 @@ def test_render_speed_bound(capsys, tmp_path, run_dir):
 
 def test_oversized_scenario_and_csv_files(capsys, tmp_path, monkeypatch):
     """A scenario file or a CSV trajectory past its size bound: one line naming it."""
-    import mjnmpc.scenario.parse as scenario
+    import mjnmpc.scenario.load as scenario
     import mjnmpc.world.paths as reference
 
     monkeypatch.setattr(scenario, "MAX_FILE_BYTES", 10)

@@ -3,18 +3,14 @@
 import pytest
 
 from mjnmpc.errors import ConfigError
-from mjnmpc.scenario.parse import (
-    _read,
-    apply_overrides,
-    bundled_scenarios,
-    load_scenario,
-    parse_scenario,
-)
+from mjnmpc.scenario.load import bundled_scenarios, load_scenario, read_scenario_file
+from mjnmpc.scenario.overrides import apply_overrides
+from mjnmpc.scenario.parse import parse_scenario
 
 
 @pytest.fixture()
 def base():
-    data, _ = _read("paper-workspace")
+    data, _ = read_scenario_file("paper-workspace")
     return data
 
 
@@ -23,7 +19,7 @@ def test_bundled_scenarios_load():
     outruns the motors or repeats its path."""
     import warnings
 
-    from mjnmpc.scenario.parse import ScenarioWarning
+    from mjnmpc.scenario.warnings import ScenarioWarning
 
     names = set(bundled_scenarios())
     assert {
@@ -137,12 +133,12 @@ import warnings  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-from mjnmpc.scenario.parse import ScenarioWarning, path_warnings, tool_capacity  # noqa: E402
+from mjnmpc.scenario.warnings import ScenarioWarning, path_warnings, tool_capacity  # noqa: E402
 
 
 @pytest.fixture()
 def free():
-    data, _ = _read("free")
+    data, _ = read_scenario_file("free")
     return data
 
 

@@ -11,8 +11,9 @@ import jsonschema
 import pytest
 
 from mjnmpc.cli import main
-from mjnmpc.scenario.parse import _read, bundled_scenarios
-from mjnmpc.scenario.schema import scenario_json_schema, sweep_json_schema
+from mjnmpc.scenario.load import bundled_scenarios, read_scenario_file
+from mjnmpc.scenario.schema import scenario_json_schema
+from mjnmpc.studies.sweep.spec import sweep_json_schema
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -32,7 +33,7 @@ def test_every_bundled_scenario_validates(scenario_validator):
     names = sorted(bundled_scenarios())
     assert len(names) >= 9
     for name in names:
-        data, _ = _read(name)
+        data, _ = read_scenario_file(name)
         errors = [e.message for e in scenario_validator.iter_errors(data)]
         assert errors == [], name
 
@@ -75,7 +76,7 @@ def test_every_bundled_sweep_validates():
 )
 def test_json_schema_refuses_what_the_parser_refuses(scenario_validator, mutate):
     """A bad type, range, choice or key fails the JSON Schema too (editors flag it)."""
-    data, _ = _read("paper-workspace")
+    data, _ = read_scenario_file("paper-workspace")
     data = copy.deepcopy(data)
     mutate(data)
     assert not scenario_validator.is_valid(data)
@@ -84,7 +85,7 @@ def test_json_schema_refuses_what_the_parser_refuses(scenario_validator, mutate)
 def test_json_schema_integers_and_plugins(scenario_validator):
     """An integral float is an integer for the JSON Schema as for the parser, and a plug-in
     controller's table is open."""
-    data, _ = _read("paper-workspace")
+    data, _ = read_scenario_file("paper-workspace")
     data["controller"]["Np"] = 5.0
     assert scenario_validator.is_valid(data)
     data["controller"] = {"kind": "my.pkg:Ctl", "gain": 3, "period": 0.5}

@@ -12,7 +12,7 @@ import trimesh
 from mjnmpc.errors import ConfigError
 from mjnmpc.robot.geometry import joint_points_np
 from mjnmpc.robot.params import PAPER_ARM
-from mjnmpc.scenario.parse import bundled_scenarios, load_scenario
+from mjnmpc.scenario.load import bundled_scenarios, load_scenario
 from mjnmpc.sim.plant import Plant
 from mjnmpc.world.shapes import parse_shape
 

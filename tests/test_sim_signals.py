@@ -81,7 +81,7 @@ def test_sigint_mid_run_keeps_a_consistent_log(tmp_path):
 def test_a_mujoco_warning_fails_the_run(monkeypatch):
     """A MuJoCo warning during a hold (an unstable simulation MuJoCo reset, a full contact
     buffer) ends the run with status failed, its log consistent up to that sample."""
-    from mjnmpc.scenario.parse import load_scenario
+    from mjnmpc.scenario.load import load_scenario
     from mjnmpc.sim.loop import simulate
     from mjnmpc.sim.plant import Plant
 

@@ -11,7 +11,9 @@ from pathlib import Path
 
 import pytest
 
-from mjnmpc.studies.sweep import TIMING_COLUMNS, expand, load_sweep, run_sweep, summarize
+from mjnmpc.studies.sweep.run import TIMING_COLUMNS, run_sweep
+from mjnmpc.studies.sweep.spec import expand, load_sweep
+from mjnmpc.studies.sweep.summary import summarize
 
 SPEC = """
 name = "tiny"

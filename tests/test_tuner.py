@@ -85,7 +85,7 @@ def test_the_rule_base_covers_its_universes():
 
 
 def test_a_short_closed_loop_runs_as_a_plug_in_kind():
-    from mjnmpc.scenario.parse import load_scenario
+    from mjnmpc.scenario.load import load_scenario
     from mjnmpc.sim.loop import simulate
 
     sc = load_scenario("paper-on-path", [f'controller.kind="{KIND}"', "duration=6.0"])
@@ -98,7 +98,7 @@ def test_the_short_kind_name_is_the_same_controller():
     """``controller.kind = "predictive-fuzzy"`` (the package's entry point) runs the same class
     as the module:Class form, to the same log; a kind that is neither says which exist."""
     from mjnmpc.control.registry import controller_class
-    from mjnmpc.scenario.parse import load_scenario
+    from mjnmpc.scenario.load import load_scenario
     from mjnmpc.sim.loop import simulate
 
     assert controller_class("predictive-fuzzy") is PredictiveFuzzyNmpcController

@@ -36,9 +36,9 @@ _LAZY = {
     "Metrics": "mjnmpc.api",
     "Log": "mjnmpc.api",
     "Fields": "mjnmpc.api",
-    "bundled_scenarios": "mjnmpc.scenario.parse",
+    "bundled_scenarios": "mjnmpc.scenario.load",
     "bundled_robots": "mjnmpc.robot.catalog",
-    "Scenario": "mjnmpc.scenario.parse",
+    "Scenario": "mjnmpc.scenario.model",
     # writing controllers
     "Controller": "mjnmpc.control.base",
     "Task": "mjnmpc.control.base",
@@ -120,7 +120,8 @@ if TYPE_CHECKING:  # what type checkers and IDEs see; nothing is imported at run
     from mjnmpc.robot.catalog import bundled_robots, mjcf_robot, paper_robot
     from mjnmpc.robot.description import RobotDescription
     from mjnmpc.robot.params import PAPER_ARM, ArmParams, MotorParams
-    from mjnmpc.scenario.parse import Scenario, bundled_scenarios
+    from mjnmpc.scenario.load import bundled_scenarios
+    from mjnmpc.scenario.model import Scenario
     from mjnmpc.sim.loop import RunResult, simulate
     from mjnmpc.sim.plant import Plant
     from mjnmpc.types import ControlInfo, Measurement

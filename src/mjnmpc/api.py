@@ -20,7 +20,7 @@ Everything here is re-exported from `mjnmpc` (``mjnmpc.run``, ``mjnmpc.load_scen
 `run` does what ``mjnmpc run NAME --set KEY=VALUE`` does: for the same scenario and overrides
 the metrics are the same (the timings aside), and `Run.write` writes the same files.
 
-Scenarios are frozen (`mjnmpc.scenario.parse.Scenario`); `override` re-validates ``scenario.raw`` with
+Scenarios are frozen (`mjnmpc.scenario.model.Scenario`); `override` re-validates ``scenario.raw`` with
 the changes and returns a new one. Overrides are ``"section.key=value"`` strings (the value in
 TOML syntax, as the CLI's ``--set``) or a mapping ``{"section.key": python_value}``.
 
@@ -46,8 +46,11 @@ import numpy as np
 
 from mjnmpc.errors import ConfigError, MjnmpcError, unknown_key
 from mjnmpc.robot.catalog import bundled_robots
-from mjnmpc.scenario.parse import Scenario, apply_overrides, bundled_scenarios, parse_scenario
-from mjnmpc.scenario.parse import load_scenario as _load_file
+from mjnmpc.scenario.load import bundled_scenarios
+from mjnmpc.scenario.load import load_scenario as _load_file
+from mjnmpc.scenario.model import Scenario
+from mjnmpc.scenario.overrides import apply_overrides
+from mjnmpc.scenario.parse import parse_scenario
 
 __all__ = [
     "Fields",
@@ -155,7 +158,7 @@ def load_scenario(
             are relative to (default: the working directory). A file's are relative to the file.
 
     Returns:
-        The validated, frozen `mjnmpc.scenario.parse.Scenario`.
+        The validated, frozen `mjnmpc.scenario.model.Scenario`.
 
     Raises:
         ConfigError: Naming the first bad field, the value and what is allowed, in one line.
@@ -185,7 +188,7 @@ def load_scenario(
     scenario = _load_file(source, items)
     bundled = bundled_scenarios()
     path = bundled[source] if isinstance(source, str) and source in bundled else Path(source)
-    return _remember(scenario, path.parent)  # the folder `mjnmpc.scenario.parse.load_scenario` used
+    return _remember(scenario, path.parent)  # the folder `mjnmpc.scenario.load.load_scenario` used
 
 
 def override(
@@ -200,7 +203,7 @@ def override(
             loaded with by `load_scenario` (else the working directory).
 
     Returns:
-        The new `mjnmpc.scenario.parse.Scenario`.
+        The new `mjnmpc.scenario.model.Scenario`.
 
     Example:
         >>> sc = load_scenario("paper-workspace")
@@ -315,7 +318,7 @@ class Run:
     """One finished closed-loop run: what `run` returns.
 
     Attributes:
-        scenario: The `mjnmpc.scenario.parse.Scenario` that ran.
+        scenario: The `mjnmpc.scenario.model.Scenario` that ran.
         metrics: `Metrics`, the content of ``metrics.json``.
         log: `Log`, the arrays of ``log.npz``.
         result: The `mjnmpc.sim.loop.RunResult` underneath (for `mjnmpc.sim.loop.write_outputs`).
@@ -458,7 +461,7 @@ def run(
     """Run a scenario in closed loop (`mjnmpc.sim.loop.simulate`), as ``mjnmpc run`` does.
 
     Args:
-        scenario: A `mjnmpc.scenario.parse.Scenario`, or anything `load_scenario` takes.
+        scenario: A `mjnmpc.scenario.model.Scenario`, or anything `load_scenario` takes.
         controller: None for the scenario's ``controller.kind``; a name (``"fixed"``,
             ``"fuzzy"``, an entry point, ``"package.module:Class"``: the scenario with
             ``controller.kind`` set to it, as ``--controller``); a controller class (built

@@ -63,7 +63,8 @@ def _cmd_models(args) -> int:
 
 
 def _cmd_schema(args) -> int:
-    from mjnmpc.scenario.schema import scenario_json_schema, sweep_json_schema
+    from mjnmpc.scenario.schema import scenario_json_schema
+    from mjnmpc.studies.sweep.spec import sweep_json_schema
 
     print(json.dumps(sweep_json_schema() if args.sweep else scenario_json_schema(), indent=2))
     return 0
@@ -146,7 +147,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _warning_line(message, category) -> str:
     """A warning as one line (Python's default format takes two)."""
-    from mjnmpc.scenario.parse import ScenarioWarning
+    from mjnmpc.scenario.warnings import ScenarioWarning
 
     what = "" if issubclass(category, ScenarioWarning) else f"{category.__name__}: "
     return f"mjnmpc: warning: {what}{' '.join(str(message).split())}\n"

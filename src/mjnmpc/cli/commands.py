@@ -84,7 +84,7 @@ def _default_out(scenario) -> Path:
 
 def _cmd_run(args) -> int:
     from mjnmpc.runlog.write import estimate_log_bytes, prepare_out_dir, remove_stale, write_outputs
-    from mjnmpc.scenario.parse import load_scenario
+    from mjnmpc.scenario.load import load_scenario
     from mjnmpc.sim.loop import simulate
 
     overrides = list(args.set or [])
@@ -210,7 +210,7 @@ COMPARE_SETTINGS = (
 
 def compare(scenarios, extra=()) -> list[dict]:
     """Run fixed (Q = 10, R = 0.8 and 1.3) and fuzzy NMPC on each scenario; one row per run."""
-    from mjnmpc.scenario.parse import load_scenario
+    from mjnmpc.scenario.load import load_scenario
     from mjnmpc.sim.loop import simulate
 
     rows = []
@@ -325,7 +325,8 @@ def _cmd_bench(args) -> int:
 
 
 def _cmd_sweep(args) -> int:
-    from mjnmpc.studies.sweep import load_sweep, main_progress, run_sweep
+    from mjnmpc.studies.sweep.run import main_progress, run_sweep
+    from mjnmpc.studies.sweep.spec import load_sweep
 
     spec = load_sweep(args.spec)
     if args.workers is not None and not 1 <= args.workers <= MAX_WORKERS:
@@ -350,7 +351,7 @@ def _cmd_sweep(args) -> int:
 
 
 def _cmd_sweep_summary(args) -> int:
-    from mjnmpc.studies.sweep import plot_summary, summarize
+    from mjnmpc.studies.sweep.summary import plot_summary, summarize
 
     text, stats = summarize(args.sweep_dir, args.baseline)
     print(json.dumps(stats, indent=2) if args.json else text)
@@ -376,7 +377,7 @@ def _video_options(p) -> None:
 
 
 def _cmd_scenarios(args) -> int:
-    from mjnmpc.scenario.parse import bundled_scenarios, load_scenario
+    from mjnmpc.scenario.load import bundled_scenarios, load_scenario
 
     for name in sorted(bundled_scenarios()):
         sc = load_scenario(name)
@@ -389,7 +390,7 @@ def _cmd_ik(args) -> int:
     from mjnmpc.robot.ik import ik_candidates
 
     if args.scenario:
-        from mjnmpc.scenario.parse import load_scenario
+        from mjnmpc.scenario.load import load_scenario
 
         sc = load_scenario(args.scenario, list(args.set or []))
         robot, obstacles = sc.planner_robot, sc.planner_obstacles
@@ -492,7 +493,7 @@ def register(sub) -> None:
     p.set_defaults(func=_cmd_bench)
 
     p = sub.add_parser("sweep", help="run a scenario sweep on a process pool or a Dask cluster")
-    from mjnmpc.studies.sweep import bundled_sweeps
+    from mjnmpc.studies.sweep.spec import bundled_sweeps
 
     p.add_argument(
         "spec", help="a sweep .toml, or a bundled one: " + ", ".join(sorted(bundled_sweeps()))

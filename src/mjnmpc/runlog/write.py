@@ -30,7 +30,7 @@ from mjnmpc.errors import ConfigError, OutputError
 from mjnmpc.files import atomic_write
 
 if TYPE_CHECKING:  # sim imports this module: the type only, no cycle at run time
-    from mjnmpc.scenario.parse import Scenario
+    from mjnmpc.scenario.model import Scenario
     from mjnmpc.sim.loop import RunResult
 
 __all__ = [

@@ -1,5 +1,8 @@
 """The scenario layer: TOML files validated by a declared schema (`mjnmpc.scenario.schema`),
-then checked against the robot (`mjnmpc.scenario.parse`)."""
+then checked against the robot (`mjnmpc.scenario.parse`) into a frozen `Scenario`
+(`mjnmpc.scenario.model`); reading files (`mjnmpc.scenario.load`), ``--set`` overrides
+(`mjnmpc.scenario.overrides`) and the warnings about a scenario that is valid but probably not
+meant (`mjnmpc.scenario.warnings`)."""
 
 from __future__ import annotations
 
@@ -8,21 +11,19 @@ from typing import TYPE_CHECKING
 from mjnmpc._lazy import lazy_exports
 
 _NAMES = {
-    "Scenario": "mjnmpc.scenario.parse",
-    "ScenarioWarning": "mjnmpc.scenario.parse",
-    "ToolCapacity": "mjnmpc.scenario.parse",
-    "load_scenario": "mjnmpc.scenario.parse",
-    "bundled_scenarios": "mjnmpc.scenario.parse",
+    "Scenario": "mjnmpc.scenario.model",
+    "ScenarioWarning": "mjnmpc.scenario.warnings",
+    "ToolCapacity": "mjnmpc.scenario.warnings",
+    "path_warnings": "mjnmpc.scenario.warnings",
+    "tool_capacity": "mjnmpc.scenario.warnings",
+    "load_scenario": "mjnmpc.scenario.load",
+    "bundled_scenarios": "mjnmpc.scenario.load",
+    "read_scenario_file": "mjnmpc.scenario.load",
     "parse_scenario": "mjnmpc.scenario.parse",
-    "apply_overrides": "mjnmpc.scenario.parse",
-    "path_warnings": "mjnmpc.scenario.parse",
-    "tool_capacity": "mjnmpc.scenario.parse",
+    "apply_overrides": "mjnmpc.scenario.overrides",
     "ScenarioFile": "mjnmpc.scenario.schema",
-    "SweepFile": "mjnmpc.scenario.schema",
     "validate_scenario": "mjnmpc.scenario.schema",
-    "validate_sweep": "mjnmpc.scenario.schema",
     "scenario_json_schema": "mjnmpc.scenario.schema",
-    "sweep_json_schema": "mjnmpc.scenario.schema",
     "PATH_KINDS": "mjnmpc.scenario.schema",
     "ROBOT_NAMES": "mjnmpc.scenario.schema",
 }
@@ -32,40 +33,29 @@ __all__ = [
     "Scenario",
     "ScenarioFile",
     "ScenarioWarning",
-    "SweepFile",
     "ToolCapacity",
     "apply_overrides",
     "bundled_scenarios",
     "load_scenario",
     "parse_scenario",
     "path_warnings",
+    "read_scenario_file",
     "scenario_json_schema",
-    "sweep_json_schema",
     "tool_capacity",
     "validate_scenario",
-    "validate_sweep",
 ]
 __getattr__, __dir__ = lazy_exports(__name__, _NAMES)
 
 if TYPE_CHECKING:
-    from mjnmpc.scenario.parse import (
-        Scenario,
-        ScenarioWarning,
-        ToolCapacity,
-        apply_overrides,
-        bundled_scenarios,
-        load_scenario,
-        parse_scenario,
-        path_warnings,
-        tool_capacity,
-    )
+    from mjnmpc.scenario.load import bundled_scenarios, load_scenario, read_scenario_file
+    from mjnmpc.scenario.model import Scenario
+    from mjnmpc.scenario.overrides import apply_overrides
+    from mjnmpc.scenario.parse import parse_scenario
     from mjnmpc.scenario.schema import (
         PATH_KINDS,
         ROBOT_NAMES,
         ScenarioFile,
-        SweepFile,
         scenario_json_schema,
-        sweep_json_schema,
         validate_scenario,
-        validate_sweep,
     )
+    from mjnmpc.scenario.warnings import ScenarioWarning, ToolCapacity, path_warnings, tool_capacity

@@ -1,4 +1,5 @@
-"""Scenarios: TOML files validated by a declared schema, then checked against the robot.
+"""Parsing a scenario: a dictionary validated by the declared schema, then checked against the
+robot, into a frozen `mjnmpc.scenario.model.Scenario`.
 
 Top level: ``name``, ``description``, ``duration`` [s], ``initial_joints`` [rad] (optional:
 found by IK on the path's first point, the solution farthest from the obstacles), ``robot``
@@ -17,26 +18,19 @@ valid but probably not meant is let through with a one-line `ScenarioWarning` (s
 
 from __future__ import annotations
 
-import copy
 import math
-import sys
 import warnings
-from dataclasses import dataclass, field, replace
-from importlib import resources
+from dataclasses import replace
 from pathlib import Path
-from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
 
 from mjnmpc.errors import ConfigError
 from mjnmpc.robot.catalog import bundled_robots, mjcf_robot, paper_robot
 from mjnmpc.robot.description import DEFAULT_SITE, RobotDescription
-from mjnmpc.robot.params import PAPER_ARM, ArmParams
+from mjnmpc.robot.params import PAPER_ARM
+from mjnmpc.scenario.model import Scenario
+from mjnmpc.scenario.warnings import ScenarioWarning, path_warnings
 from mjnmpc.world.obstacles import SphereObstacle
 from mjnmpc.world.paths import (
     CircleReference,
@@ -47,100 +41,9 @@ from mjnmpc.world.paths import (
     rectangle,
 )
 
-if TYPE_CHECKING:  # the schema and the controller import CasADi: loaded when a file is parsed
-    from mjnmpc.control.config import NmpcConfig
-
-__all__ = [
-    "Scenario",
-    "ScenarioWarning",
-    "ToolCapacity",
-    "load_scenario",
-    "bundled_scenarios",
-    "parse_scenario",
-    "apply_overrides",
-    "path_warnings",
-    "tool_capacity",
-]
+__all__ = ["parse_scenario"]
 
 DEFAULT_SPEED = 0.03  # [m/s] path.speed when neither it nor segment_times is given
-MAX_FILE_BYTES = 16 << 20  # [bytes] a scenario file: 10 000 waypoints take ~0.5 MB; a larger
-#                            file is no scenario, and would be parsed whole into memory
-
-
-class ScenarioWarning(UserWarning):
-    """A valid scenario that probably does not do what was meant (one line): its path leaves
-    the reachable workspace, asks for more tool speed or acceleration than the motors give, or
-    repeats because ``duration`` is longer than one traversal."""
-
-
-@dataclass(frozen=True)
-class Scenario:
-    """A validated scenario. ``raw`` is the dictionary it came from (after overrides)."""
-
-    name: str
-    description: str
-    duration: float
-    initial_joints: np.ndarray
-    reference: Reference
-    obstacles: tuple[SphereObstacle, ...]
-    controller: dict
-    plant_arm: ArmParams | None  # the paper arm's parameters (None for MJCF robots)
-    planner_arm: ArmParams | None
-    timestep: float
-    mjcf: str | None
-    raw: dict = field(repr=False)
-    shapes: tuple = ()  # `mjnmpc.world.shapes.ShapeObstacle`s: boxes and meshes
-    robot: RobotDescription | None = None  # the plant's robot
-    planner_robot: RobotDescription | None = None  # the robot as the planner knows it
-    # set when initial_joints was left out and found by IK: that posture's clearance [m]
-    start_clearance: float | None = None
-    # the folder its relative files (meshes, an MJCF robot, a CSV path) resolve against
-    base_dir: Path | None = None
-    # the fixed and fuzzy controllers' settings, built once from `controller` (None: a plug-in)
-    nmpc_config: NmpcConfig | None = None
-    warnings: tuple[str, ...] = ()  # the `ScenarioWarning`s parsing issued
-
-    @property
-    def planner_obstacles(self) -> tuple[SphereObstacle, ...]:
-        """What the planner sees: the spheres, plus each shape's conservative sphere cover."""
-        return self.obstacles + tuple(s for sh in self.shapes for s in sh.planner_spheres())
-
-    @property
-    def period(self) -> float:
-        return float(self.controller.get("period", 0.5))
-
-
-def bundled_scenarios() -> dict[str, Path]:
-    """Names and paths of the scenarios shipped with the package."""
-    root = resources.files("mjnmpc.scenario") / "bundled"
-    return {Path(str(p)).stem: Path(str(p)) for p in root.iterdir() if str(p).endswith(".toml")}
-
-
-def _read(source: str | Path) -> tuple[dict, Path]:
-    bundled = bundled_scenarios()
-    if isinstance(source, str) and source in bundled:
-        path = bundled[source]
-    else:
-        path = Path(source)
-        if not path.is_file():
-            raise ConfigError(
-                "scenario",
-                str(source),
-                f"a bundled name ({', '.join(sorted(bundled))}) or an existing .toml file",
-            )
-    try:
-        if path.stat().st_size > MAX_FILE_BYTES:
-            raise ConfigError(
-                "scenario", str(path), f"a TOML file of at most {MAX_FILE_BYTES >> 20} MB"
-            )
-        text = path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ConfigError("scenario", str(path), f"a readable UTF-8 TOML file ({exc})") from None
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError("scenario", str(path), f"valid TOML ({exc})") from None
-    return data, path
 
 
 def parse_scenario(
@@ -450,192 +353,3 @@ def _parse_controller(model, timestep: float):
     from mjnmpc.control.controllers.fuzzy_nmpc import FUZZY_KEYS
 
     return ctrl, NmpcConfig.from_settings({k: v for k, v in ctrl.items() if k not in FUZZY_KEYS})
-
-
-# -- what the motors can give ------------------------------------------------------------------
-class ToolCapacity(NamedTuple):
-    """Estimates of the tool speed and acceleration the motors give at one posture.
-
-    Attributes:
-        speed: sum_i w_i |J_i(q)| [m/s], w_i the joint's no-load speed (motor torque at full
-            voltage over the joint's damping, which holds the back-EMF), capped by Eq. (14)'s
-            bound when given; |J_i| the tool's lever arm for joint i (a column of the tool's
-            position Jacobian). Every joint at once at its top speed: an upper bound.
-        acceleration: sum_i a_i |J_i(q)| [m/s^2], a_i = tau_i (M^-1)_ii the joint's
-            acceleration from rest under its full voltage alone (gravity aside).
-        joint_speeds, joint_accelerations, levers: w_i, a_i, |J_i|, per joint.
-    """
-
-    speed: float
-    acceleration: float
-    joint_speeds: np.ndarray
-    joint_accelerations: np.ndarray
-    levers: np.ndarray
-
-
-def tool_capacity(
-    robot: RobotDescription, q, max_joint_speed_deg: float | None = None
-) -> ToolCapacity:
-    """`ToolCapacity` of the planner's arm (MuJoCo's model of it, friction included) at ``q``;
-    ``max_joint_speed_deg`` caps the hinges' speeds (Eq. 14), the robot's own bounds (its
-    ``max_joint_speed``) apply as well when it is given."""
-    from mjnmpc._mujoco import mujoco
-
-    view = robot.planner_view()
-    model = view.spec().compile()
-    view.tune(model)
-    data = mujoco.MjData(model)
-    jids = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, j) for j in view.joint_names]
-    aids = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, a) for a in view.actuator_names]
-    dofs = model.jnt_dofadr[jids]
-    data.qpos[model.jnt_qposadr[jids]] = np.asarray(q, dtype=float)
-    mujoco.mj_forward(model, data)
-    jac = np.zeros((3, model.nv))
-    mujoco.mj_jacSite(
-        model, data, jac, None, mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, view.site)
-    )
-    levers = np.linalg.norm(jac[:, dofs], axis=0)
-    mass = np.zeros((model.nv, model.nv))
-    mujoco.mj_fullM(model, data, mass)  # MuJoCo 4: (model, data, dst)
-    inv_diag = np.diag(np.linalg.inv(mass))[dofs]
-    vmax = np.max(np.abs(np.asarray(view.ctrl_range, dtype=float)), axis=1)
-    torque = np.zeros(len(dofs))
-    for i, (a, dof) in enumerate(zip(aids, dofs)):
-        data.ctrl[:] = 0.0
-        data.ctrl[a] = vmax[i]
-        mujoco.mj_forward(model, data)
-        torque[i] = abs(data.qfrc_actuator[dof])
-    damping = model.dof_damping[dofs]
-    with np.errstate(divide="ignore"):
-        speeds = np.where(damping > 0, torque / np.where(damping > 0, damping, 1.0), np.inf)
-    if max_joint_speed_deg is not None:
-        hinge = model.jnt_type[jids] == mujoco.mjtJoint.mjJNT_HINGE
-        speeds = np.where(hinge, np.minimum(speeds, math.radians(max_joint_speed_deg)), speeds)
-        if view.max_joint_speed is not None:
-            speeds = np.minimum(speeds, np.asarray(view.max_joint_speed, dtype=float))
-    acc = torque * inv_diag
-    moving = levers > 0
-    return ToolCapacity(
-        float(np.sum(speeds[moving] * levers[moving])), float(acc @ levers), speeds, acc, levers
-    )
-
-
-def _fmt(p) -> str:
-    """A point to the millimetre: [1.25, 0, -0.3]."""
-    return (
-        "[" + ", ".join(f"{round(float(x), 3) + 0.0:g}" for x in np.asarray(p, dtype=float)) + "]"
-    )
-
-
-def path_warnings(
-    robot: RobotDescription,
-    reference: Reference,
-    q0,
-    duration: float,
-    *,
-    max_joint_speed_deg: float | None = None,
-) -> list[str]:
-    """One line for each way the path is probably not what was meant (empty if none):
-
-    * a curve's sampled point (2000 per traversal) beyond the arm's reach or at/below the
-      floor (the points a file gives -- waypoints, corners, spline points, CSV rows -- are
-      errors instead, in `parse_scenario`);
-    * a tool speed above `tool_capacity`'s speed at the start posture;
-    * a tool acceleration (a curve's curvature x speed^2, a trajectory's second derivative)
-      above its acceleration (a polyline's corners are not counted);
-    * ``duration`` longer than one traversal of a closed path, which then repeats.
-    """
-    notes = []
-    if not isinstance(reference, PathReference):
-        pts = reference.samples()
-        dist = np.linalg.norm(pts - np.asarray(robot.reach_centre), axis=1)
-        where = "the shoulder" if robot.arm is not None else "the first joint"
-        if np.any(dist >= robot.reach):
-            k = int(np.argmax(dist))
-            notes.append(
-                f"path: leaves the reachable workspace: {_fmt(pts[k])} m is "
-                f"{dist[k]:.3g} m from {where}, beyond the arm's reach "
-                f"{robot.reach:.4g} m"
-            )
-        if robot.floor_z is not None and np.any(pts[:, 2] <= robot.floor_z):
-            k = int(np.argmin(pts[:, 2]))
-            notes.append(
-                f"path: goes below the floor z = {robot.floor_z:g} m (to {_fmt(pts[k])} m)"
-            )
-    cap = tool_capacity(robot, q0, max_joint_speed_deg)
-    if reference.max_speed > cap.speed:
-        notes.append(
-            f"path: asks for a tool speed of {reference.max_speed:.3g} m/s, more than "
-            f"the motors give at the start posture (about {cap.speed:.3g} m/s: each "
-            f"joint's no-load speed times its lever arm |J_i(q0)|)"
-        )
-    acc = reference.max_acceleration
-    if acc is not None and acc > cap.acceleration:
-        notes.append(
-            f"path: asks for a tool acceleration of {acc:.3g} m/s^2 (curvature x "
-            f"speed^2), more than the motors give at the start posture (about "
-            f"{cap.acceleration:.3g} m/s^2: each motor's full-voltage acceleration "
-            f"from rest times its lever arm |J_i(q0)|)"
-        )
-    period = reference.period
-    if reference.closed and duration > period * (1 + 1e-9):
-        notes.append(
-            f"duration: {duration:g} s is longer than one traversal of the closed "
-            f"path ({period:.4g} s): the path repeats ({duration / period:.3g} "
-            f"traversals)"
-        )
-    return notes
-
-
-def _parse_value(text: str):
-    try:
-        return tomllib.loads(f"v = {text}")["v"]
-    except tomllib.TOMLDecodeError:
-        return text  # a bare word is a string
-
-
-def apply_overrides(data: dict, overrides: list[str]) -> dict:
-    """Apply ``section.key=value`` overrides (value in TOML syntax) to a copy of ``data``."""
-    data = copy.deepcopy(data)
-    for item in overrides:
-        if "=" not in item:
-            raise ConfigError("--set", item, "section.key=value")
-        key, text = item.split("=", 1)
-        parts = [p for p in key.strip().split(".") if p]
-        if not parts:
-            raise ConfigError("--set", item, "section.key=value")
-        node = data
-        for depth, p in enumerate(parts):
-            last = depth == len(parts) - 1
-            if isinstance(node, list):  # an array: the part is an index into it
-                where = ".".join(parts[:depth]) or "the scenario"
-                if not (p.isascii() and p.isdigit()) or int(p) >= len(node):
-                    allowed = (
-                        f"an index in [0, {len(node) - 1}] of {where}"
-                        if node
-                        else f"no index: {where} is an empty array (set the whole array)"
-                    )
-                    raise ConfigError("--set", item, allowed)
-                if last:
-                    node[int(p)] = _parse_value(text.strip())
-                else:
-                    node = node[int(p)]
-                continue
-            if not isinstance(node, dict):
-                raise ConfigError(
-                    "--set", item, f"a key below a table ({'.'.join(parts[:depth])} is a value)"
-                )
-            if last:
-                node[p] = _parse_value(text.strip())
-            else:
-                node = node.setdefault(p, {})
-    return data
-
-
-def load_scenario(source: str | Path, overrides: list[str] | None = None) -> Scenario:
-    """Read, override and validate a scenario (a bundled name or a path). Mesh paths are
-    relative to the scenario file's folder."""
-    data, path = _read(source)
-    if overrides:
-        data = apply_overrides(data, overrides)
-    return parse_scenario(data, default_name=path.stem, base_dir=path.parent)

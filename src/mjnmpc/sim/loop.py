@@ -17,7 +17,7 @@ from mjnmpc.control.registry import make_controller
 from mjnmpc.errors import ConfigError, RunInterrupted
 from mjnmpc.model import robot_model
 from mjnmpc.robot.params import FUZZY_BOUNDARY  # [m] Section V
-from mjnmpc.scenario.parse import Scenario
+from mjnmpc.scenario.model import Scenario
 from mjnmpc.sim.plant import Plant
 
 __all__ = [

@@ -1,4 +1,4 @@
-"""Studies over many runs: sweeps (`mjnmpc.studies.sweep`), the benchmark
+"""Studies over many runs: sweeps (`mjnmpc.studies.sweep`: spec, run, summary), the benchmark
 (`mjnmpc.studies.bench`) and the cross-validation report (`mjnmpc.studies.validate`)."""
 
 from __future__ import annotations
@@ -8,18 +8,22 @@ from typing import TYPE_CHECKING
 from mjnmpc._lazy import lazy_exports
 
 _NAMES = {
-    "SweepSpec": "mjnmpc.studies.sweep",
-    "load_sweep": "mjnmpc.studies.sweep",
-    "expand": "mjnmpc.studies.sweep",
-    "check_sweep": "mjnmpc.studies.sweep",
-    "run_sweep": "mjnmpc.studies.sweep",
-    "summarize": "mjnmpc.studies.sweep",
-    "TIMING_COLUMNS": "mjnmpc.studies.sweep",
+    "SweepFile": "mjnmpc.studies.sweep.spec",
+    "SweepSpec": "mjnmpc.studies.sweep.spec",
+    "load_sweep": "mjnmpc.studies.sweep.spec",
+    "expand": "mjnmpc.studies.sweep.spec",
+    "check_sweep": "mjnmpc.studies.sweep.spec",
+    "validate_sweep": "mjnmpc.studies.sweep.spec",
+    "sweep_json_schema": "mjnmpc.studies.sweep.spec",
+    "run_sweep": "mjnmpc.studies.sweep.run",
+    "TIMING_COLUMNS": "mjnmpc.studies.sweep.run",
+    "summarize": "mjnmpc.studies.sweep.summary",
     "ValidationRow": "mjnmpc.studies.validate",
     "cross_validate": "mjnmpc.studies.validate",
     "format_report": "mjnmpc.studies.validate",
 }
 __all__ = [
+    "SweepFile",
     "SweepSpec",
     "TIMING_COLUMNS",
     "ValidationRow",
@@ -30,17 +34,21 @@ __all__ = [
     "load_sweep",
     "run_sweep",
     "summarize",
+    "sweep_json_schema",
+    "validate_sweep",
 ]
 __getattr__, __dir__ = lazy_exports(__name__, _NAMES)
 
 if TYPE_CHECKING:
-    from mjnmpc.studies.sweep import (
-        TIMING_COLUMNS,
+    from mjnmpc.studies.sweep.run import TIMING_COLUMNS, run_sweep
+    from mjnmpc.studies.sweep.spec import (
+        SweepFile,
         SweepSpec,
         check_sweep,
         expand,
         load_sweep,
-        run_sweep,
-        summarize,
+        sweep_json_schema,
+        validate_sweep,
     )
+    from mjnmpc.studies.sweep.summary import summarize
     from mjnmpc.studies.validate import ValidationRow, cross_validate, format_report

@@ -64,7 +64,7 @@ def _recording():
 
 
 def _closed_loop(names, sets=(), controller=None):
-    from mjnmpc.scenario.parse import load_scenario
+    from mjnmpc.scenario.load import load_scenario
     from mjnmpc.sim.loop import simulate
 
     results, records = [], []
@@ -431,7 +431,7 @@ def _render_fps(duration: float) -> dict:
     except RenderError as exc:
         return {"fps": None, "skipped": str(exc)}
     from mjnmpc.runlog.write import write_outputs
-    from mjnmpc.scenario.parse import load_scenario
+    from mjnmpc.scenario.load import load_scenario
     from mjnmpc.sim.loop import simulate
 
     with tempfile.TemporaryDirectory() as tmp:
