@@ -10,12 +10,14 @@ import numpy as np
 import pytest
 
 from mjnmpc.cli import main
-from mjnmpc.errors import RenderError
+from mjnmpc.errors import ConfigError, RenderError
 from mjnmpc.robot.params import PLANT_TIMESTEP
+from mjnmpc.runlog.read import load_log, plant_model
 from mjnmpc.runlog.write import write_outputs
 from mjnmpc.scenario.load import load_scenario
 from mjnmpc.sim.loop import simulate
-from mjnmpc.viz import render
+from mjnmpc.viz import camera, render, replay, scene
+from mjnmpc.viz import video as video_io
 
 
 def _backend_or_skip():
@@ -79,9 +81,10 @@ def test_backend_errors_are_clear(monkeypatch):
     render.choose_backend.cache_clear()
 
 
-def test_render_cli_keeps_existing_video(run_dir):
+def test_render_cli_keeps_existing_video(run_dir, capsys):
     """render refuses to replace a video without --overwrite; an interrupted render leaves the old
-    file and no temp file behind."""
+    file and no temp file behind; a finished one says how long the rendering took (not to be read
+    as the video's length)."""
     _backend_or_skip()
     video = run_dir / "keep.mp4"
     video.write_bytes(b"old")
@@ -114,6 +117,7 @@ def test_render_cli_keeps_existing_video(run_dir):
     )
     meta, _ = _decode(video)
     assert tuple(meta["size"]) == (160, 120)
+    assert f"wrote {video} (rendered in " in capsys.readouterr().out
 
 
 @pytest.mark.parametrize(
@@ -184,9 +188,7 @@ def test_replay_uses_the_saved_plant(run_dir, recwarn):
     """The replay loads the run's own compiled plant (plant.mjb.gz), not a rebuilt default."""
     import mujoco
 
-    from mjnmpc.runlog.read import load_log
-
-    m = render.plant_model(run_dir, load_log(run_dir))
+    m = plant_model(run_dir, load_log(run_dir))
     assert not [w for w in recwarn if issubclass(w.category, RuntimeWarning)]
     names = {m.geom(i).name for i in range(m.ngeom)}
     assert {"obstacle_0", "obstacle_1", "hand_collision"} <= names
@@ -235,15 +237,13 @@ def test_missing_gl_library_is_one_line(run_dir):
 def test_links_grey_obstacles_red(run_dir):
     """The replay recolours: the arm's geoms grey (r = g = b), every obstacle geom red, the
     floor unchanged."""
-    from mjnmpc.runlog.read import load_log
-
-    m = render.plant_model(run_dir, load_log(run_dir))
+    m = plant_model(run_dir, load_log(run_dir))
     floor = m.geom("floor").rgba.copy()
-    render._recolour(m)
+    render.recolour(m)
     for i in range(m.ngeom):
         g = m.geom(i)
         if g.name.startswith("obstacle"):
-            np.testing.assert_allclose(g.rgba[:3], render.OBSTACLE_RGB, atol=1e-6)
+            np.testing.assert_allclose(g.rgba[:3], scene.OBSTACLE_RGB, atol=1e-6)
         elif m.geom_bodyid[i] != 0:
             assert np.ptp(g.rgba[:3]) < 1e-6 and m.geom_matid[i] == -1, g.name
     np.testing.assert_array_equal(m.geom("floor").rgba, floor)
@@ -251,17 +251,15 @@ def test_links_grey_obstacles_red(run_dir):
 
 def _frames(run_dir, t, **kw):
     """The 320 x 240 frame at time t [s] of the run (``patch``: a change to the log first)."""
-    from mjnmpc.runlog.read import load_log
-
     log = load_log(run_dir)
     log = kw.pop("patch", lambda x: x)(log)
-    with render.Replay(render.plant_model(run_dir, log), log, 320, 240, **kw) as rp:
+    with render.Replay(plant_model(run_dir, log), log, 320, 240, **kw) as rp:
         return rp.frame(t).copy()
 
 
 def test_contact_frames_are_tinted(run_dir):
     """While the log says a link touches an obstacle (clearance <= 0) the frame gets a red
-    border; the same instant without contact has none."""
+    border; the same instant without contact has none (seen from the same camera)."""
     _backend_or_skip()
 
     def touching(log):
@@ -269,9 +267,13 @@ def test_contact_frames_are_tinted(run_dir):
         c[(log["t_fine"] >= 1.0) & (log["t_fine"] < 2.0)] = -1e-3
         return dict(log, clearance_fine=c)
 
-    clear, touch = _frames(run_dir, 1.5), _frames(run_dir, 1.5, patch=touching)
+    ws = "workspace"
+    clear, touch = (
+        _frames(run_dir, 1.5, camera=ws),
+        _frames(run_dir, 1.5, patch=touching, camera=ws),
+    )
     b = 3
-    red = np.array(render.CONTACT_RGB)
+    red = np.array(replay.CONTACT_RGB)
     for img, tinted in ((touch, True), (clear, False)):
         border = np.concatenate(
             [
@@ -283,7 +285,9 @@ def test_contact_frames_are_tinted(run_dir):
         )
         assert np.all(border == red) == tinted
     # 0.5 s is outside the touching window: the same frame as without the change
-    np.testing.assert_array_equal(_frames(run_dir, 0.5, patch=touching), _frames(run_dir, 0.5))
+    np.testing.assert_array_equal(
+        _frames(run_dir, 0.5, patch=touching, camera=ws), _frames(run_dir, 0.5, camera=ws)
+    )
 
 
 def test_overlay_text_top_left(run_dir):
@@ -358,7 +362,7 @@ def test_bad_camera_is_one_line_before_any_work(run_dir, tmp_path, cmd):
 @pytest.mark.parametrize("text", ["1,2", "30,-100,1", "30,-20,0", "a,b,c", "1,2,3,4"])
 def test_parse_camera_rejects(text):
     """Three or six finite numbers, elevation in [-90, 90] deg, distance > 0."""
-    with pytest.raises(render.ConfigError, match="--camera"):
+    with pytest.raises(ConfigError, match="--camera"):
         render.parse_camera(text, ["workspace"])
 
 
@@ -412,3 +416,90 @@ def test_progress_off_a_terminal_is_lines_every_ten_percent():
     for k in range(1, 113):
         show(k * 0.5, 56.0)
     assert t.text.startswith("\r  simulating") and "\n" not in t.text
+
+
+# -- the contact: held, marked, seen; the closest pair --------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def contact_run(tmp_path_factory):
+    """paper-workspace without the speed penalty (R = 0), 15.5 s: the arm touches an obstacle
+    once, near the end (a contact of a few 10 ms bins)."""
+    out = tmp_path_factory.mktemp("contact")
+    sc = load_scenario("paper-workspace", ["duration=15.5", "controller.R=0"])
+    write_outputs(simulate(sc), out)
+    return out
+
+
+def _count(frames, rgb, tol=60):
+    """Pixels per frame within ``tol`` of ``rgb`` (each channel)."""
+    f = np.asarray(frames).astype(int)
+    return (np.abs(f - np.asarray(rgb)).max(axis=-1) <= tol).sum(axis=(-2, -1))
+
+
+def test_contact_held_marked_and_seen_in_the_video(contact_run):
+    """The run's one contact (a few 10 ms bins, shorter than a frame at speed 2, 0.34 s before
+    the end): the MP4 read back with mediapy shows the magenta ring and the red border for at
+    least 0.5 s of video from the contact's first frame (the last frame held), the yellow closest
+    pair before it (within the 0.2 m boundary) and not far from the obstacles, and the camera
+    chosen sees the contact point (nothing in front of it: `camera.sees`)."""
+    _backend_or_skip()
+    log = load_log(contact_run)
+    clear, tf = log["clearance_fine"], log["t_fine"]
+    touching = tf[clear <= 0]
+    assert len(touching) and np.ptp(touching) < 0.2  # one short contact
+    speed, fps = 2.0, 30
+    video = render.render_log(contact_run, speed=speed, width=320, height=240, fps=fps)
+    frames = np.asarray(video_io.read_video(video))
+    times = render.frame_times(float(tf[-1] + tf[1] - tf[0]), speed, fps)
+    assert len(frames) >= len(times)  # the contact is near the end: the last frame is held
+    times = np.r_[times, np.full(len(frames) - len(times), times[-1])]
+    ring = _count(frames, replay.MARKER_RGB)
+    border = (np.abs(frames[:, :3].astype(int) - replay.CONTACT_RGB).max(-1) < 60).mean((1, 2))
+    shown = (ring > 20) & (border > 0.9)
+    first = int(np.searchsorted(times, touching[0]))
+    assert shown[first : first + fps // 2].all()  # 0.5 s of video, from the contact on
+    assert np.flatnonzero(shown).min() >= first - 1 and shown.sum() >= fps // 2
+    before = (times < touching[0]) & (np.interp(times, tf, clear) < replay.BOUNDARY)
+    assert before.any() and (_count(frames[before], replay.PAIR_RGB) > 5).all()
+    far = np.interp(times, tf, clear) > replay.BOUNDARY + 0.02
+    assert far.any() and (_count(frames[far], replay.PAIR_RGB, tol=30) == 0).all()
+    model = plant_model(contact_run, log)
+    with render.Replay(model, log, 320, 240, speed=speed) as rp:
+        (c,) = rp.contacts
+        assert c.start == pytest.approx(touching[0]) and rp.contacts_seen == 1
+        rp.pose(c.deepest)
+        assert camera.sees(model, rp.data, rp.camera, rp.scene, c.point, c.normal, aspect=4 / 3)
+
+
+def test_contact_camera_turns_only_when_the_default_is_blocked(contact_run):
+    """Without --camera the view is the workspace camera unless that one does not see the
+    contact; a given --camera is kept whatever the contacts."""
+    _backend_or_skip()
+    log = load_log(contact_run)
+    model = plant_model(contact_run, log)
+    with render.Replay(model, log, 160, 120, camera="workspace") as fixed:
+        (c,) = fixed.contacts
+        fixed.pose(c.deepest)
+        default_sees = camera.sees(
+            model, fixed.data, fixed.camera, fixed.scene, c.point, c.normal, aspect=4 / 3
+        )
+        assert fixed.camera.type == 2 and fixed.contacts_seen == 0  # kept: mjCAMERA_FIXED
+    with render.Replay(plant_model(contact_run, log), log, 160, 120) as auto:
+        assert (auto.camera.type == 2) == default_sees
+        assert auto.contacts_seen == 1
+
+
+def test_mediapy_reads_the_projects_mp4(run_dir):
+    """A fresh Python with only `mjnmpc.viz.configure_mediapy` reads a rendered MP4 with
+    ``mediapy.read_video``: the frame count, size and fps of the video."""
+    _backend_or_skip()
+    video = render.render_log(run_dir, run_dir / "mp.mp4", width=160, height=120, fps=24)
+    code = (
+        "import sys, mediapy, mjnmpc.viz as viz; viz.configure_mediapy(); "
+        "v = mediapy.read_video(sys.argv[1]); "
+        "print(v.shape, v.metadata.num_images, v.metadata.fps)"
+    )
+    p = subprocess.run([sys.executable, "-c", code, str(video)], capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr
+    assert p.stdout.split() == ["(72,", "120,", "160,", "3)", "72", "24.0"]

@@ -307,7 +307,7 @@ def _cmd_render(args) -> int:
         progress=_frames_progress(sys.stderr),
         camera=camera,
     )
-    print(f"wrote {video} ({time.perf_counter() - t0:.1f} s)")
+    print(f"wrote {video} (rendered in {time.perf_counter() - t0:.1f} s)")
     return 0
 
 
