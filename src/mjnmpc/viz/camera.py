@@ -48,7 +48,8 @@ class CameraSpec(NamedTuple):
 
     Attributes:
         name: The model's camera (None: a free camera).
-        azimuth, elevation: [deg] of the free camera (elevation in [-90, 90]).
+        azimuth: [deg] of the free camera.
+        elevation: [deg] of the free camera, in [-90, 90].
         distance: [m] from the look-at point, > 0.
         lookat: (3,) [m] the point looked at (None: the centre of the path).
     """
@@ -207,7 +208,8 @@ def contact_camera(
         contacts: ``(t, point, normal)`` per contact: its time [s], its point [m] and the
             direction of its normal (None: not known).
         centre: [m] the orbit's look-at point (None: the contacts' mean point).
-        aspect, geomgroup: As for `sees`.
+        aspect: Width / height of the image, as for `sees`.
+        geomgroup: The geom groups drawn, as for `sees`.
         pose: Callable ``(t)`` that puts ``data`` in the run's state at ``t`` [s] (joints,
             obstacles) with its poses (kinematics, cameras).
     """

@@ -118,7 +118,8 @@ def render_log(
 
     Args:
         speed: Playback speed (1 = real time, 2 = twice as fast).
-        width, height: Frame size [px], even numbers.
+        width: Frame width [px], an even number.
+        height: Frame height [px], an even number.
         fps: Frames per second of the video.
         progress: Optional callable ``(frame_index, n_frames)``.
         camera: A named camera of the scene or ``azimuth,elevation,distance[,lookat]``

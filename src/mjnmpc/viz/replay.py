@@ -52,7 +52,8 @@ class Replay:
             place: links grey, obstacles red.
         log: The run's log (``t_fine``, ``q_fine``, ``ee_fine``, ``ref_fine``,
             ``clearance_fine``, obstacles).
-        width, height: Frame size [px].
+        width: Frame width [px].
+        height: Frame height [px].
         backend: OpenGL backend (default: `mjnmpc.viz.gl.choose_backend`).
         samples: Multisampling (0: off; it costs 2-3x on a software rasteriser).
         skybox: Draw the skybox.

@@ -37,7 +37,8 @@ class Contact(NamedTuple):
     """A stretch of the run with a link touching an obstacle, as the video shows it.
 
     Attributes:
-        start, end: [s] the first contact bin's time and the end of the last one.
+        start: [s] the first contact bin's time.
+        end: [s] the end of the last contact bin.
         deepest: [s] the bin of least signed distance.
         point: (3,) [m] the middle of the closest pair then (None: no distance pairs).
         normal: (3,) unit vector along the pair then (None: no distance pairs).
@@ -115,7 +116,8 @@ class Pair(NamedTuple):
     Attributes:
         distance: [m] signed (< 0: penetration).
         points: (2, 3) [m] the link's point and the obstacle's.
-        link, obstacle: Their geom ids.
+        link: The link's geom id.
+        obstacle: The obstacle's geom id.
     """
 
     distance: float
