@@ -8,11 +8,12 @@ edges), a ray from the camera to it meets no geom of the scene (arm, obstacles, 
 SEEN_WITHIN before it (`mujoco.mj_ray`), and the line of sight makes at least MIN_SIDE_ANGLE
 with the contact's normal (the line through the pair), so that link and obstacle stand side by
 side in the image rather than one in front of the other. If the default camera sees every
-contact it stays. Otherwise the
-camera orbits the vertical axis through the path's centre (the centre of its bounding box),
-looking at the point of that axis at the height of the default camera's line of sight there,
-from the default camera's position to start with, in AZIMUTH_STEP steps either way; the first azimuth that sees the most contacts (the nearest to
-the default on ties) wins.
+contact it stays. Otherwise the camera orbits the vertical axis through the path's centre (the
+centre of its bounding box), looking at the point of that axis at the height of the default
+camera's line of sight there, from the default camera's position to start with, in AZIMUTH_STEP
+steps either way; the first azimuth that sees the most contacts (the nearest to the default on
+ties) wins. A run with more than MAX_TESTED contacts is judged on MAX_TESTED of them, evenly
+spaced through the run.
 """
 
 from __future__ import annotations
@@ -39,6 +40,7 @@ AZIMUTH_STEP = 5.0  # [deg] between the orbit's candidate views
 IMAGE_MARGIN = 0.1  # a seen point lies this share of the half image inside its edges
 SEEN_WITHIN = 0.01  # [m] a seen point: no geom meets the ray farther than this before it
 MIN_SIDE_ANGLE = 60.0  # [deg] between the line of sight and a seen contact's normal
+MAX_TESTED = 20  # contacts the rule tests at most (evenly spaced through the run): bounded work
 # a user scene without a camera named "workspace": a view of the paper's workspace
 FALLBACK = (-130.0, -20.0, 2.2, (0.45, 0.0, 0.1))  # [deg], [deg], [m], [m]
 
@@ -201,7 +203,8 @@ def contact_camera(
     geomgroup: np.ndarray | None = None,
     pose: Callable[[float], None],
 ) -> tuple[mujoco.MjvCamera, int]:
-    """The camera of the rule in the module's docstring, and how many contacts it sees.
+    """The camera of the rule in the module's docstring, and how many of the contacts tested
+    (at most MAX_TESTED) it sees.
 
     Args:
         default: The camera used without contacts.
@@ -221,6 +224,8 @@ def contact_camera(
             n += sees(model, data, cam, scene, point, normal, aspect=aspect, geomgroup=geomgroup)
         return n
 
+    if len(contacts) > MAX_TESTED:
+        contacts = [contacts[int(i)] for i in np.linspace(0, len(contacts) - 1, MAX_TESTED)]
     best, seen = default, count(default)
     if seen == len(contacts):
         return best, seen

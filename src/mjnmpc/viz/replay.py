@@ -65,7 +65,8 @@ class Replay:
 
     Attributes:
         contacts: The run's `mjnmpc.viz.scene.Contact` stretches.
-        contacts_seen: How many of their points the camera sees.
+        contacts_seen: How many of their points the camera sees (of at most
+            `mjnmpc.viz.camera.MAX_TESTED` tested; 0 with a given camera).
     """
 
     def __init__(
