@@ -209,8 +209,8 @@ def _parse(data, **kw):
         ),
         (
             ["controller.kind=3"],
-            "controller.kind: got 3; expected 'fixed', 'fuzzy', an entry point "
-            "or 'package.module:Class'",
+            "controller.kind: got 3; expected 'fixed', 'fuzzy', 'predictive-fuzzy', an entry "
+            "point or 'package.module:Class'",
         ),
         (["path.closed=1"], "path.closed: got 1; expected true or false (the end joins the start)"),
         (
@@ -258,7 +258,7 @@ def test_integral_floats_are_integers_everywhere(base):
     assert sc.nmpc_config.Np == 5
     from mjnmpc.control.controllers.fuzzy_nmpc import FuzzyNmpcController
 
-    FuzzyNmpcController.check_settings(sc.controller)  # what the controller itself accepts
+    assert FuzzyNmpcController(dict(sc.controller)).fuzzy_iterations == 2  # the controller too
     d = apply_overrides(
         base, ["obstacles=[{box=[0.03,0.03,0.03], pos=[0.4,0.1,0.3], max_spheres=3.0}]"]
     )
@@ -266,18 +266,43 @@ def test_integral_floats_are_integers_everywhere(base):
 
 
 def test_nmpc_config_is_built_once(base, monkeypatch):
-    """Parsing builds the NmpcConfig once and keeps it on the scenario; controller stays the
-    dict the controllers get; a plug-in has none."""
+    """The solver's NmpcConfig is derived from the scenario's one controller table, built once
+    (on first use) and equal to the table's options; controller is the read-only table of the
+    keys the file gave; a fuzzy table's NMPC part makes the same config."""
     from mjnmpc.control.config import NmpcConfig
 
     calls = []
     real = NmpcConfig.__post_init__
     monkeypatch.setattr(NmpcConfig, "__post_init__", lambda self: (calls.append(1), real(self))[1])
     sc = _parse(apply_overrides(base, ["controller.Q=7"]))
-    assert len(calls) == 1 and sc.nmpc_config.Q == 7.0 and sc.nmpc_config.Np == 5
+    assert sc.nmpc_config.Q == 7.0 and sc.nmpc_config.Np == 5
+    assert sc.nmpc_config is sc.nmpc_config and len(calls) == 1
     assert sc.controller == {"kind": "fixed", "period": 0.5, "Np": 5, "Nc": 1, "Q": 7.0, "R": 0.8}
+    assert sc.controller.options.R == 0.8 and sc.controller.options.Do_sharpness == 100.0
     fz = _parse(apply_overrides(base, ['controller.kind="fuzzy"', "controller.boundary=0.3"]))
     assert fz.nmpc_config == NmpcConfig(Q=10.0, R=0.8) and fz.controller["boundary"] == 0.3
+
+
+def test_scenario_is_frozen_all_the_way_down(base):
+    """A scenario's controller table and raw dictionary refuse changes (TypeError, naming
+    mjnmpc.override), nested ones too, so a change can never be silently ignored by run or
+    leak into override; override makes the changed copy."""
+    import mjnmpc
+
+    sc = _parse(base)
+    for change in (
+        lambda: sc.controller.__setitem__("R", 0.0),
+        lambda: sc.raw.__setitem__("duration", 77),
+        lambda: sc.raw["obstacles"][0].__setitem__("radius", 1.0),
+        lambda: sc.raw["obstacles"].append({}),
+        lambda: sc.controller.update(R=0.0),
+        lambda: sc.controller.options.__setattr__("R", 0.0),
+    ):
+        with pytest.raises((TypeError, ValueError), match="read-only|frozen|Instance is frozen"):
+            change()
+    assert mjnmpc.override(sc, {}).duration == sc.duration == base["duration"]
+    assert mjnmpc.override(sc, {"controller.R": 0.0}).nmpc_config.R == 0.0
+    assert sc.nmpc_config.R == 0.8
 
 
 def test_plugin_controller_table_stays_open(base):
@@ -307,18 +332,24 @@ def test_plugin_controller_table_stays_open(base):
 
 
 def test_schema_controller_fields_match_nmpc_config():
-    """The schema's controller table and NmpcConfig have the same fields (no drift)."""
+    """The scenario schema composes each controller's own declared options (plus kind), and
+    NmpcConfig has exactly the NMPC's fields with the declared defaults (no drift)."""
     from dataclasses import fields
 
-    from mjnmpc.control.config import NmpcConfig
-    from mjnmpc.control.controllers.fuzzy_nmpc import FUZZY_KEYS
-    from mjnmpc.scenario.schema import FixedController, FuzzyController
+    from mjnmpc.control.config import NmpcConfig, NmpcOptions
+    from mjnmpc.control.controllers.fuzzy_options import FuzzyOptions, PredictiveFuzzyOptions
+    from mjnmpc.scenario.schema import FixedController, FuzzyController, PredictiveFuzzyController
 
     nmpc = {f.name for f in fields(NmpcConfig)}
+    assert set(NmpcOptions.model_fields) == nmpc
     assert set(FixedController.model_fields) == nmpc | {"kind"}
-    assert set(FuzzyController.model_fields) == nmpc | {"kind"} | FUZZY_KEYS
+    assert set(FuzzyController.model_fields) == set(FuzzyOptions.model_fields) | {"kind"}
+    assert set(PredictiveFuzzyController.model_fields) == set(
+        PredictiveFuzzyOptions.model_fields
+    ) | {"kind"}
+    assert nmpc < set(FuzzyOptions.model_fields) and nmpc < set(PredictiveFuzzyOptions.model_fields)
     for f in fields(NmpcConfig):  # the same defaults
-        default = FixedController.model_fields[f.name].default
+        default = NmpcOptions.model_fields[f.name].default
         assert (tuple(default) if isinstance(default, list) else default) == f.default, f.name
 
 
@@ -491,3 +522,66 @@ def test_tool_capacity_of_the_paper_arm():
     slow = tool_capacity(sc.robot, sc.initial_joints, 10.0)
     assert slow.joint_speeds.max() == pytest.approx(math.radians(10.0))
     assert path_warnings(sc.robot, sc.reference, sc.initial_joints, 56.0) == []
+
+
+_PLUGIN = """
+from pydantic import BaseModel, ConfigDict, Field
+
+from mjnmpc.control.base import Controller
+
+
+class GainOptions(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    period: float = 0.5
+    gain: float = Field(1.0, gt=0, description="a number > 0")
+
+
+class GainController(Controller):
+    options = GainOptions
+
+    def reset(self, task):
+        pass
+
+    def compute(self, m):
+        return [0.0] * 4
+
+
+class Open(GainController):
+    options = None
+"""
+
+
+def test_a_plugin_declares_its_options_and_the_schema_validates_with_them(
+    base, tmp_path, monkeypatch
+):
+    """A plug-in whose class declares ``options`` (a pydantic model) has its [controller] table
+    validated by it when the scenario is parsed (one line, field path, did-you-mean); one that
+    declares none has its table passed through."""
+    (tmp_path / "gainplug.py").write_text(_PLUGIN)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    sc = _parse(apply_overrides(base, ['controller={kind="gainplug:GainController", gain=3}']))
+    assert sc.controller == {"kind": "gainplug:GainController", "gain": 3.0}
+    assert sc.controller.options.gain == 3.0 and sc.nmpc_config is None
+    for sets, message in (
+        (["controller.gain=-1"], "controller.gain: got -1; expected a number > 0"),
+        (["controller.gian=2"], "controller: got 'gian'; expected one of ['gain', 'period']"),
+    ):
+        d = apply_overrides(base, ['controller={kind="gainplug:GainController"}', *sets])
+        with pytest.raises(ConfigError) as e:
+            parse_scenario(d)
+        assert str(e.value).startswith(message), str(e.value)
+    assert "did you mean 'gain'" in str(e.value)
+    opened = _parse(apply_overrides(base, ['controller={kind="gainplug:Open", gian=2}']))
+    assert opened.controller == {"kind": "gainplug:Open", "gian": 2}
+    assert opened.controller.options is None
+
+
+def test_the_schema_reads_option_names_without_casadi():
+    """Importing the scenario schema (and with it every controller's declared options) does not
+    load CasADi."""
+    import subprocess
+    import sys
+
+    code = "import mjnmpc.scenario.schema, sys; print('casadi' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"

@@ -109,3 +109,35 @@ def test_the_short_kind_name_is_the_same_controller():
     assert np.array_equal(runs[0].log["q"], runs[1].log["q"])
     with pytest.raises(ConfigError, match="predictive-fuzzy"):
         controller_class("predictive-fuzz")
+
+
+@pytest.mark.parametrize(
+    "sets, message",
+    [
+        (
+            ["controller.boundary_base=0.01"],
+            "controller.boundary_base: got 0.01; expected a distance > inner = 0.02 m",
+        ),
+        (["controller.near_R=0"], "controller.near_R: got 0; expected a number > 0"),
+        (["controller.boundary=0.3"], "controller: got 'boundary'; expected one of"),
+        (['controller.fuzzy_update="fixed-point"'], "controller.fuzzy_update: got 'fixed-point'"),
+    ],
+)
+def test_the_tuner_declares_its_options_and_the_schema_checks_them(sets, message):
+    """The predictive tuner's [controller] table is validated by its declared options, under
+    the short kind and the module:Class form alike: one line with the field path, before any
+    run; a key of another controller (the paper tuner's boundary) is refused."""
+    from mjnmpc.scenario.load import load_scenario
+
+    for kind in ("predictive-fuzzy", KIND):
+        with pytest.raises(ConfigError) as e:
+            load_scenario("paper-on-path", [f'controller.kind="{kind}"', *sets])
+        assert str(e.value).startswith(message) and "\n" not in str(e.value)
+
+
+def test_the_tuner_options_give_the_scenario_its_solver_config():
+    """The tuner's scenario has the solver config of its options (the 1 cm clearance)."""
+    from mjnmpc.scenario.load import load_scenario
+
+    sc = load_scenario("paper-on-path", ['controller.kind="predictive-fuzzy"'])
+    assert sc.nmpc_config.min_clearance == TUNER_DEFAULTS["min_clearance"] == 0.01

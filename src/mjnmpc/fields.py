@@ -29,7 +29,7 @@ import difflib
 import math
 import re
 import types
-from typing import Annotated, Union, get_args, get_origin
+from typing import Annotated, Any, NoReturn, TypeVar, Union, get_args, get_origin
 
 from pydantic import (
     BaseModel,
@@ -51,7 +51,12 @@ __all__ = [
     "Bool",
     "F",
     "FileName",
+    "FrozenDict",
+    "FrozenList",
+    "INTEGRAL",
+    "Int",
     "Integer",
+    "Label",
     "MAX_NAME",
     "MAX_PATH_TEXT",
     "MAX_TEXT",
@@ -65,94 +70,68 @@ __all__ = [
     "Text",
     "config_error",
     "fail",
+    "freeze",
     "json_schema",
-    "list_of",
+    "thaw",
     "validate",
-    "vector",
 ]
 
-
 MAX_NAME = 100  # characters of a name (it becomes a directory name: runs/NAME-KIND)
-
-
 MAX_TEXT = 2000  # characters of a description
-
-
 MAX_PATH_TEXT = 4096  # characters of a file path (Linux's PATH_MAX)
 
 
 # -- value types --------------------------------------------------------------------------------
-def _integral(v):
+def _integral(v: object) -> object:
     """An integral float (5.0) is the integer 5; everything else is left for the strict check."""
     if isinstance(v, float) and math.isfinite(v) and v.is_integer():
         return int(v)
     return v
 
 
+# An integer with bounds is ``Annotated[Int, Field(ge=.., le=..), INTEGRAL]``: the bounds sit
+# inside the conversion of integral floats, so that they are the JSON Schema's
+# ``minimum``/``maximum`` too (after it, pydantic would name them ``ge``/``le``).
+Int = Annotated[int, Strict()]
+INTEGRAL = BeforeValidator(_integral)
+Integer = Annotated[Int, INTEGRAL]  # any integer (5.0 is 5)
 Number = Annotated[float, Strict(), AllowInfNan(False)]  # an int or a float, finite; no bool
-
-
-def Integer(**bounds):
-    """An integer type with bounds (``ge``, ``le``): the bounds sit inside the conversion of
-    integral floats, so that they are the JSON Schema's ``minimum``/``maximum`` too."""
-    return Annotated[int, Strict(), Field(**bounds), BeforeValidator(_integral)]
-
-
 Bool = Annotated[bool, Strict()]
-
-
 Str = Annotated[str, Strict()]
-
-
 Positive = Annotated[Number, Field(gt=0)]
-
-
 NonNegative = Annotated[Number, Field(ge=0)]
-
-
-# Text without NUL (no file name or terminal takes one): a description, a controller kind
+# Text without NUL (no file name or terminal takes one): a description
 Text = Annotated[Str, Field(max_length=MAX_TEXT, pattern=r"^[^\x00]*$")]
-
-
+# A short non-empty string without NUL: a site name, a controller kind
+Label = Annotated[Str, Field(min_length=1, max_length=MAX_NAME, pattern=r"^[^\x00]+$")]
 # A file path: non-empty, no NUL, at most PATH_MAX
 FileName = Annotated[Str, Field(min_length=1, max_length=MAX_PATH_TEXT, pattern=r"^[^\x00]+$")]
-
-
 # A name: printable, no path separator, not starting with a dot (it names runs/NAME-KIND, which
 # must stay inside runs/: '../../x' or '/abs' would escape it)
 Name = Annotated[
     Str,
     Field(min_length=1, max_length=MAX_NAME, pattern=r"^[^\x00-\x1f\x7f/\\.][^\x00-\x1f\x7f/\\]*$"),
 ]
-
-
 NAME_EXPECTED = (
     f"a string of 1 to {MAX_NAME} printable characters, no '/' or '\\', not starting with '.'"
 )
 
 
-def vector(n: int, item):
-    return Annotated[list[item], Field(min_length=n, max_length=n)]
-
-
-def list_of(item, *, max_length: int, min_length: int = 0):
-    return Annotated[list[item], Field(min_length=min_length, max_length=max_length)]
-
-
-def F(default=..., expected: str = "", **kw):
+def F(default: Any = ..., expected: str = "", **kw: Any) -> Any:
     """A field whose ``expected`` phrase is both the JSON Schema's description (an editor shows
     it) and the "expected ..." of its error line."""
     return Field(default, description=expected, **kw)
 
 
 class Table(BaseModel):
-    """A TOML table: unknown keys are refused, naming the nearest valid one."""
+    """A TOML table: unknown keys are refused, naming the nearest valid one; read-only once
+    validated."""
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", frozen=True)
 
     @model_validator(mode="before")
     @classmethod
-    def _known_keys(cls, data):
+    def _known_keys(cls, data: Any) -> Any:
         if isinstance(data, dict):
             valid = cls.model_fields
             for key in data:
@@ -163,7 +142,7 @@ class Table(BaseModel):
         return data
 
 
-def fail(field: str | None, value, expected: str):
+def fail(field: str | None, value: Any, expected: str) -> PydanticCustomError:
     """A validator's own error: ``field`` (relative to the table, or None for the table)."""
     ctx = {"expected": expected, "value": value}
     if field:
@@ -208,11 +187,13 @@ def _tag_of(ann) -> str | None:
     return None
 
 
-def _walk(model, loc):
-    """Follow ``loc`` through the schema: ``(shown, (n, description))`` -- the loc's parts
-    without union tags, and the deepest node on the way with a description (the first n parts
-    reach it)."""
-    ann, shown, best = model, [], (0, None)
+def _walk(model: Any, loc: tuple) -> tuple[list[str | int], tuple[int, str | None], Any]:
+    """Follow ``loc`` through the schema: ``(shown, (n, description), node)`` -- the loc's parts
+    without union tags, the deepest node on the way with a description (the first n parts
+    reach it), and the type where the walk stopped."""
+    ann: Any = model
+    shown: list[str | int] = []
+    best: tuple[int, str | None] = (0, None)
     i, field_disc = 0, False
     while True:
         ann, desc, disc = _unwrap(ann)
@@ -258,7 +239,7 @@ def _walk(model, loc):
             ann = get_args(ann)[1]
             continue
         break
-    return shown, best
+    return shown, best, ann
 
 
 def _dotted(parts) -> str:
@@ -292,20 +273,30 @@ def _relative(field: str) -> list:
     return out
 
 
-def config_error(exc: ValidationError, model, data, root: str) -> ConfigError:
-    """The first of pydantic's errors as our one line: field path, got, expected, did you mean."""
+def config_error(
+    exc: ValidationError, model: Any, data: Any, root: str, *, nested: bool = False
+) -> ConfigError:
+    """The first of pydantic's errors as our one line: field path, got, expected, did you mean.
+    ``root`` names the whole input; with ``nested`` it also prefixes every field path (a
+    ``[controller]`` table validated on its own: ``controller.Np``)."""
     err = exc.errors(include_url=False)[0]
     kind, loc, ctx = err["type"], tuple(err["loc"]), err.get("ctx") or {}
-    shown, (n, desc) = _walk(model, loc)
+    shown, (n, desc), node = _walk(model, loc)
+
+    def where(parts: list) -> str:
+        dotted = _dotted(parts)
+        return f"{root}.{dotted}" if nested and dotted else dotted or root
+
     if kind == "unknown_key":
-        return unknown_key(_dotted(shown) or root, str(ctx["key"]), ctx["valid"])
+        return unknown_key(where(shown), str(ctx["key"]), ctx["valid"])
+    if kind == "extra_forbidden" and isinstance(node, type) and issubclass(node, BaseModel):
+        return unknown_key(where(shown), str(loc[-1]), node.model_fields)  # a plain model's
     if kind == "config":  # our validators' own errors
         parts = shown + _relative(ctx.get("field", ""))
         value = ctx["value"] if "value" in ctx else _lookup(data, parts)
-        return ConfigError(_dotted(parts) or root, value, ctx["expected"])
+        return ConfigError(where(parts), value, ctx["expected"])
     parts = shown[:n] if desc else shown
     expected = desc or _FALLBACK.get(kind) or err["msg"][0].lower() + err["msg"][1:]
-    value = _lookup(data, parts)
     if kind == "finite_number":
         expected = (
             expected.replace("a number", "a finite number", 1)
@@ -320,16 +311,20 @@ def config_error(exc: ValidationError, model, data, root: str) -> ConfigError:
         )
         if close:
             expected += f"; did you mean {close[0]!r}?"
-    return ConfigError(_dotted(parts) or root, value, expected)
+    return ConfigError(where(parts), _lookup(data, parts), expected)
 
 
-def validate(model, data, root: str):
+M = TypeVar("M", bound=BaseModel)
+
+
+def validate(model: type[M], data: Any, root: str, *, nested: bool = False) -> M:
+    """``data`` validated by ``model``, or `ConfigError` (one line; see `config_error`)."""
     if not isinstance(data, dict):
         raise ConfigError(root, type(data).__name__, "a TOML table")
     try:
         return model.model_validate(data)
     except ValidationError as exc:
-        raise config_error(exc, model, data, root) from None
+        raise config_error(exc, model, data, root, nested=nested) from None
 
 
 # -- JSON Schema ----------------------------------------------------------------------------------
@@ -355,6 +350,68 @@ def _drop_null_defaults(node):
     return node
 
 
-def json_schema(model, title: str) -> dict:
+def json_schema(model: type[BaseModel], title: str) -> dict:
+    """The JSON Schema of ``model`` as an editor reads a TOML file with it."""
     schema = _drop_null_defaults(model.model_json_schema(schema_generator=_TomlSchema))
     return {"$schema": "https://json-schema.org/draft/2020-12/schema", "title": title, **schema}
+
+
+# -- frozen containers ------------------------------------------------------------------------------
+_READ_ONLY = (
+    "read-only: a scenario is frozen; mjnmpc.override(scenario, {'section.key': value}) makes a "
+    "changed copy"
+)
+
+
+def _read_only(*args: Any, **kwargs: Any) -> NoReturn:
+    raise TypeError(_READ_ONLY)
+
+
+class FrozenDict(dict):
+    """A read-only ``dict`` (a scenario's ``raw`` and ``controller`` tables): every mutating
+    method raises `TypeError`; a copy (`thaw`, ``dict(d)``) is a plain dict. ``options`` is the
+    validated model of the table, when it has one (a controller's declared options)."""
+
+    options: BaseModel | None
+
+    def __init__(self, data: Any = (), options: BaseModel | None = None) -> None:
+        dict.__init__(self, data)
+        object.__setattr__(self, "options", options)
+
+    __setitem__ = __delitem__ = __ior__ = _read_only
+    clear = pop = popitem = setdefault = update = _read_only
+    __setattr__ = _read_only
+
+    def __reduce__(self) -> tuple:
+        return (FrozenDict, (dict(self), self.options))
+
+
+class FrozenList(list):
+    """A read-only ``list`` (the arrays of a frozen table): every mutating method raises
+    `TypeError`; it compares equal to a list with the same items."""
+
+    __setitem__ = __delitem__ = __iadd__ = __imul__ = _read_only
+    append = extend = insert = pop = remove = clear = sort = reverse = _read_only
+
+    def __reduce__(self) -> tuple:
+        return (FrozenList, (list(self),))
+
+
+def freeze(value: Any) -> Any:
+    """A deep read-only copy of a TOML-like value: dicts become `FrozenDict`, lists and tuples
+    `FrozenList`; other values are kept (they are immutable)."""
+    if isinstance(value, dict):
+        return FrozenDict({k: freeze(v) for k, v in value.items()})
+    if isinstance(value, (list, tuple)):
+        return FrozenList(freeze(v) for v in value)
+    return value
+
+
+def thaw(value: Any) -> Any:
+    """A deep mutable copy: dicts (`FrozenDict` too) become plain dicts, lists (and tuples)
+    plain lists."""
+    if isinstance(value, dict):
+        return {k: thaw(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [thaw(v) for v in value]
+    return value

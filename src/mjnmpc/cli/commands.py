@@ -377,11 +377,10 @@ def _video_options(p) -> None:
 
 
 def _cmd_scenarios(args) -> int:
-    from mjnmpc.scenario.load import bundled_scenarios, load_scenario
+    from mjnmpc.scenario.load import describe_scenarios
 
-    for name in sorted(bundled_scenarios()):
-        sc = load_scenario(name)
-        print(f"{name:<18} {sc.description}")
+    for name, description in describe_scenarios().items():  # read, not validated: quick
+        print(f"{name:<18} {description}")
     return 0
 
 

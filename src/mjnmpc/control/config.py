@@ -1,27 +1,139 @@
-"""The NMPC's settings (`NmpcConfig`, the scenario's ``[controller]`` table) and the constants
-they are checked against. No CasADi here: the scenario layer reads them to validate a file."""
+"""The NMPC's settings: their declaration (`NmpcOptions`, the ``[controller]`` table of the
+fixed-weight NMPC, which the scenario schema composes) and the solver's frozen `NmpcConfig`,
+built from it. No CasADi here: the scenario layer reads them to validate a file."""
 
 from __future__ import annotations
 
-import math
+from collections.abc import Mapping
 from dataclasses import dataclass, fields
+from typing import Annotated, Any, Literal, TypeVar
 
-from mjnmpc.errors import ConfigError, unknown_key
+from pydantic import Field, model_validator
+
+from mjnmpc.fields import (
+    INTEGRAL,
+    Bool,
+    F,
+    Int,
+    NonNegative,
+    Positive,
+    Table,
+    fail,
+    validate,
+)
 from mjnmpc.model.base import PREDICTORS
 
-__all__ = ["NmpcConfig", "SOLVERS", "MAX_SLOTS", "MIN_SHARPNESS", "PREDICTORS"]
+__all__ = [
+    "MAX_HORIZON",
+    "MAX_ITERATIONS",
+    "MAX_PERIOD",
+    "MAX_SLOTS",
+    "MIN_SHARPNESS",
+    "NmpcConfig",
+    "NmpcOptions",
+    "PREDICTORS",
+    "SOLVERS",
+]
 
-
+# -- upper bounds, each with its reason: without them a typo (1e6 for 1e-6) builds a solver for
+# minutes, allocates gigabytes or overflows a float, and only then fails
+MAX_PERIOD = 10.0  # [s] T: the paper's is 0.5 s; one hold is period / timestep physics steps with
+#                    no new command (10 000 at 1 ms), and a longer one steers nothing
+MAX_HORIZON = 50  # Np: the condensed QP is (Np nu)^2 and its generated C grows with Np; the paper
+#                   uses 5, the bundled scenarios at most 10 (Np = 1e6 was still building after 1 min)
+MAX_SUBSTEPS = 16  # RK4 steps per period: the predictor's expression grows linearly with them;
+#                    4 already agree with MuJoCo to 3.6e-7 rad (README, validate)
+MAX_ITERATIONS = 10_000  # solver iterations per solve: the SQPs' default 50 rarely runs out; the
+#                          benchmark's IPOPT and fatrop baselines are given 3000
+MAX_RANGE = 10.0  # [m] Dp_range / Do_range maximum: Eq. (11) normalises by exp(max), which
+#                   overflows a double at 709; no distance in an arm's work cell is 10 m
+MAX_SMOOTHING = 1.0  # [m] Dp_smoothing: a path's own size
+MAX_SHARPNESS = 1e4  # [1/m] Do_sharpness k of the soft minimum exp(-k d): 0.1 mm resolution
 MAX_SLOTS = 64  # obstacle slots: the generated code grows with them (NmpcConfig.obstacle_slots)
-
-
 # [1/m] the least Do_sharpness: an empty obstacle slot (`mjnmpc.control.slots.EMPTY_RADIUS`) then
 # adds exactly zero to D_o and its derivatives; below it the soft minimum's own bias, ln(pairs)/k,
 # is metres anyway
 MIN_SHARPNESS = 1.0
 
-
 SOLVERS = ("sqp", "exact-sqp", "ipopt")  # the backends, chosen by name (mjnmpc.control.backends)
+
+OptionsT = TypeVar("OptionsT", bound="NmpcOptions")
+_RANGE = f"[min, max], 0 <= min < max <= {MAX_RANGE:g} [m]"
+Range = Annotated[
+    list[Annotated[NonNegative, Field(le=MAX_RANGE)]],
+    Field(min_length=2, max_length=2, description=_RANGE),
+]
+
+
+class NmpcOptions(Table):
+    """The options of the fixed-weight NMPC (`NmpcConfig` has the same fields: it is built from
+    this declaration, whose rules are the only ones)."""
+
+    period: Annotated[Positive, Field(le=MAX_PERIOD)] = F(
+        0.5, f"a number in (0, {MAX_PERIOD:g}] [s], a whole multiple of plant.timestep"
+    )
+    Np: Annotated[Int, Field(ge=1, le=MAX_HORIZON), INTEGRAL] = F(
+        5, f"an integer in [1, {MAX_HORIZON}] (prediction horizon)"
+    )
+    Nc: Annotated[Int, Field(ge=1, le=MAX_HORIZON), INTEGRAL] = F(
+        1, "an integer >= 1 and <= Np (control horizon)"
+    )
+    Q: NonNegative = F(10.0, "a number >= 0 (tracking weight)")
+    R: NonNegative = F(0.8, "a number >= 0 (obstacle weight)")
+    Dp_range: Range = F([0.0, 2.4], _RANGE)
+    Do_range: Range = F([0.0, 1.2], _RANGE)
+    max_joint_speed_deg: Positive = F(400.0, "a number > 0 [deg/s] (Eq. 14)")
+    predictor: Literal[PREDICTORS] = F(  # type: ignore[valid-type]
+        "rk4", f"one of {', '.join(repr(p) for p in PREDICTORS)}"
+    )
+    substeps: Annotated[Int, Field(ge=1, le=MAX_SUBSTEPS), INTEGRAL] = F(
+        1, f"an integer in [1, {MAX_SUBSTEPS}] (RK4 steps per period)"
+    )
+    Dp_smoothing: Annotated[Positive, Field(le=MAX_SMOOTHING)] = F(
+        2e-3, f"a number in (0, {MAX_SMOOTHING:g}] [m]"
+    )
+    Do_sharpness: Annotated[Positive, Field(ge=MIN_SHARPNESS, le=MAX_SHARPNESS)] = F(
+        100.0, f"a number in [{MIN_SHARPNESS:g}, {MAX_SHARPNESS:g}] [1/m]"
+    )
+    min_clearance: NonNegative | None = F(None, "a number >= 0 [m]")
+    solver: Literal[SOLVERS] = F(  # type: ignore[valid-type]
+        "sqp", f"one of {', '.join(repr(s) for s in SOLVERS)}"
+    )
+    codegen: Bool = F(True, "true or false")
+    max_iter: Annotated[Int, Field(ge=1, le=MAX_ITERATIONS), INTEGRAL] = F(
+        50, f"an integer in [1, {MAX_ITERATIONS}]"
+    )
+    tol: Positive = F(1e-6, "a number > 0")
+    time_budget: Annotated[Positive, Field(le=MAX_PERIOD)] | None = F(
+        None, f"a number in (0, {MAX_PERIOD:g}] [s] per solve"
+    )
+    rti: Bool = F(False, "true or false")
+    speed_weight: NonNegative = F(0.0, "a number >= 0 [s^2/rad^2]")
+    obstacle_slots: Annotated[Int, Field(ge=1, le=MAX_SLOTS), INTEGRAL] = F(
+        8, f"an integer from 1 to {MAX_SLOTS} (obstacle slots of the compiled NLP)"
+    )
+
+    @model_validator(mode="after")
+    def _consistent(self) -> NmpcOptions:
+        if self.Nc > self.Np:
+            raise fail("Nc", self.Nc, f"an integer <= Np = {self.Np}")
+        for name in ("Dp_range", "Do_range"):
+            lo, hi = getattr(self, name)
+            if not lo < hi:
+                raise fail(name, list(getattr(self, name)), "[min, max] with 0 <= min < max [m]")
+        if self.rti and self.solver != "sqp":
+            raise fail("rti", self.rti, 'false unless controller.solver = "sqp"')
+        return self
+
+    @classmethod
+    def from_settings(cls: type[OptionsT], settings: Mapping[str, Any]) -> OptionsT:
+        """A ``[controller]`` table (``kind`` aside) validated by this declaration; `ConfigError`
+        (one line, ``controller.FIELD``) if not."""
+        table = {k: v for k, v in dict(settings).items() if k != "kind"}
+        return validate(cls, table, "controller", nested=True)
+
+
+_DEFAULTS = {name: f.default for name, f in NmpcOptions.model_fields.items()}
 
 
 @dataclass(frozen=True)
@@ -76,97 +188,43 @@ class NmpcConfig:
             generated code grows with k (three capsule pairs per slot and stage).
     """
 
-    period: float = 0.5
-    Np: int = 5
-    Nc: int = 1
-    Q: float = 10.0
-    R: float = 0.8
-    Dp_range: tuple[float, float] = (0.0, 2.4)
-    Do_range: tuple[float, float] = (0.0, 1.2)
-    max_joint_speed_deg: float = 400.0
-    predictor: str = "rk4"
-    substeps: int = 1
-    Dp_smoothing: float = 2e-3
-    Do_sharpness: float = 100.0
-    min_clearance: float | None = None
-    solver: str = "sqp"
-    codegen: bool = True
-    max_iter: int = 50
-    tol: float = 1e-6
-    time_budget: float | None = None
-    rti: bool = False
-    speed_weight: float = 0.0
-    obstacle_slots: int = 8
+    period: float = _DEFAULTS["period"]
+    Np: int = _DEFAULTS["Np"]
+    Nc: int = _DEFAULTS["Nc"]
+    Q: float = _DEFAULTS["Q"]
+    R: float = _DEFAULTS["R"]
+    Dp_range: tuple[float, float] = tuple(_DEFAULTS["Dp_range"])
+    Do_range: tuple[float, float] = tuple(_DEFAULTS["Do_range"])
+    max_joint_speed_deg: float = _DEFAULTS["max_joint_speed_deg"]
+    predictor: str = _DEFAULTS["predictor"]
+    substeps: int = _DEFAULTS["substeps"]
+    Dp_smoothing: float = _DEFAULTS["Dp_smoothing"]
+    Do_sharpness: float = _DEFAULTS["Do_sharpness"]
+    min_clearance: float | None = _DEFAULTS["min_clearance"]
+    solver: str = _DEFAULTS["solver"]
+    codegen: bool = _DEFAULTS["codegen"]
+    max_iter: int = _DEFAULTS["max_iter"]
+    tol: float = _DEFAULTS["tol"]
+    time_budget: float | None = _DEFAULTS["time_budget"]
+    rti: bool = _DEFAULTS["rti"]
+    speed_weight: float = _DEFAULTS["speed_weight"]
+    obstacle_slots: int = _DEFAULTS["obstacle_slots"]
 
     def __post_init__(self) -> None:
-        def num(name, lo=None, strict=True, integer=False):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, float)):
-                raise ConfigError(f"controller.{name}", v, "a number")
-            if integer and (not float(v).is_integer()):
-                raise ConfigError(f"controller.{name}", v, "an integer")
-            if not math.isfinite(v):
-                raise ConfigError(f"controller.{name}", v, "a finite number")
-            if lo is not None and (v <= lo if strict else v < lo):
-                raise ConfigError(
-                    f"controller.{name}", v, f"a number {'>' if strict else '>='} {lo}"
-                )
-            object.__setattr__(self, name, int(v) if integer else float(v))
-
-        num("period", 0)
-        num("Np", 0, integer=True)
-        num("Nc", 0, integer=True)
-        num("Q", 0, strict=False)
-        num("R", 0, strict=False)
-        num("max_joint_speed_deg", 0)
-        num("substeps", 0, integer=True)
-        num("Dp_smoothing", 0)
-        num("Do_sharpness", MIN_SHARPNESS, strict=False)
-        num("max_iter", 0, integer=True)
-        num("tol", 0)
-        num("speed_weight", 0, strict=False)
-        num("obstacle_slots", 0, integer=True)
-        if self.obstacle_slots > MAX_SLOTS:
-            raise ConfigError(
-                "controller.obstacle_slots",
-                self.obstacle_slots,
-                f"an integer from 1 to {MAX_SLOTS}",
-            )
-        if self.Nc > self.Np:
-            raise ConfigError("controller.Nc", self.Nc, f"an integer <= Np = {self.Np}")
-        for name in ("Dp_range", "Do_range"):
-            v = getattr(self, name)
-            try:
-                lo, hi = (float(x) for x in v)
-            except (TypeError, ValueError):
-                raise ConfigError(f"controller.{name}", v, "[min, max] in metres") from None
-            if not (math.isfinite(lo) and math.isfinite(hi) and 0 <= lo < hi):
-                raise ConfigError(f"controller.{name}", v, "[min, max] with 0 <= min < max [m]")
-            object.__setattr__(self, name, (lo, hi))
-        if self.predictor not in PREDICTORS:
-            raise ConfigError("controller.predictor", self.predictor, f"one of {list(PREDICTORS)}")
-        if self.solver not in SOLVERS:
-            raise ConfigError("controller.solver", self.solver, f"one of {list(SOLVERS)}")
-        if not isinstance(self.codegen, bool):
-            raise ConfigError("controller.codegen", self.codegen, "true or false")
-        if self.min_clearance is not None:
-            num("min_clearance", 0, strict=False)
-        if self.time_budget is not None:
-            num("time_budget", 0)
-        if not isinstance(self.rti, bool):
-            raise ConfigError("controller.rti", self.rti, "true or false")
-        if self.rti and self.solver != "sqp":
-            raise ConfigError("controller.rti", self.rti, 'false unless controller.solver = "sqp"')
+        # built in Python or from a scenario, the one declaration (NmpcOptions) checks it
+        opts = NmpcOptions.from_settings({f.name: getattr(self, f.name) for f in fields(self)})
+        for f in fields(self):
+            v = getattr(opts, f.name)
+            object.__setattr__(self, f.name, tuple(v) if isinstance(v, list) else v)
 
     @classmethod
-    def from_settings(cls, settings: dict, *, ignore=("kind",)) -> NmpcConfig:
-        """Build from a ``[controller]`` table; unknown keys name the nearest valid one."""
-        valid = {f.name for f in fields(cls)}
-        kw = {}
-        for k, v in settings.items():
-            if k in ignore:
-                continue
-            if k not in valid:
-                raise unknown_key("controller", k, valid | set(ignore))
-            kw[k] = tuple(v) if isinstance(v, list) else v
-        return cls(**kw)
+    def from_options(cls, options: NmpcOptions) -> NmpcConfig:
+        """The solver's config from validated options (of this controller or one that extends
+        it: the fuzzy tuners' options are `NmpcOptions` too)."""
+        return cls(**{f.name: getattr(options, f.name) for f in fields(cls)})
+
+    @classmethod
+    def from_settings(cls, settings: Mapping[str, Any]) -> NmpcConfig:
+        """Build from a ``[controller]`` table (``kind`` aside); unknown keys name the nearest
+        valid one."""
+        return cls.from_options(NmpcOptions.from_settings(settings))

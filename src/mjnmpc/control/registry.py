@@ -6,14 +6,17 @@ entry point of the ``mjnmpc.controllers`` group, or ``package.module:Class`` (fo
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
+
+from pydantic import BaseModel
 
 from mjnmpc.errors import ConfigError, MjnmpcError
 
 if TYPE_CHECKING:
     from mjnmpc.control.base import Controller
+    from mjnmpc.control.config import NmpcConfig
 
-__all__ = ["controller_class", "make_controller"]
+__all__ = ["controller_class", "controller_options", "make_controller"]
 
 
 def _import_from_cwd_too(module: str):
@@ -33,14 +36,19 @@ def _import_from_cwd_too(module: str):
         sys.path.remove(cwd)
 
 
-def make_controller(kind: str, settings: dict, *, config=None) -> Controller:
+def make_controller(kind: str, settings: dict, *, config: NmpcConfig | None = None) -> Controller:
     """A controller by kind: ``fixed``, ``fuzzy``, an entry point of ``mjnmpc.controllers``,
     or ``package.module:Class`` (found on ``sys.path`` or in the working directory).
     ``config``: the scenario's `NmpcConfig`, already built, for ``fixed`` and ``fuzzy``."""
+    cls: Any
     if kind == "fixed":
-        from mjnmpc.control.controllers.nmpc import NmpcController as cls
+        from mjnmpc.control.controllers.nmpc import NmpcController
+
+        cls = NmpcController
     elif kind == "fuzzy":
-        from mjnmpc.control.controllers.fuzzy_nmpc import FuzzyNmpcController as cls
+        from mjnmpc.control.controllers.fuzzy_nmpc import FuzzyNmpcController
+
+        cls = FuzzyNmpcController
     else:  # the scenario parser's own lookup (the same one-line errors)
         cls = controller_class(kind)
     try:
@@ -62,7 +70,7 @@ def make_controller(kind: str, settings: dict, *, config=None) -> Controller:
     return ctrl
 
 
-def controller_class(kind: str):
+def controller_class(kind: str) -> Any:
     """The class of a plug-in controller ``kind`` (an entry point of ``mjnmpc.controllers`` or
     ``package.module:Class``, also found in the working directory), without building it: the
     lookup `mjnmpc.sim.loop.make_controller` does, done at parse time so that a wrong kind is a
@@ -90,3 +98,18 @@ def controller_class(kind: str):
             "controller.kind", kind, f"one of {sorted(eps)} or 'package.module:Class'"
         )
     return eps[kind].load()
+
+
+def controller_options(kind: str) -> type[BaseModel] | None:
+    """The options model a plug-in controller ``kind`` declares (its class's ``options``, a
+    pydantic model: the scenario's ``[controller]`` table is validated by it when parsed), or
+    None (the table passes through to the plug-in). Looks the class up (`controller_class`):
+    a wrong ``kind`` is a one-line error."""
+    options = getattr(controller_class(kind), "options", None)
+    if options is None:
+        return None
+    if not (isinstance(options, type) and issubclass(options, BaseModel)):
+        raise ConfigError(
+            "controller.kind", kind, "a controller whose 'options' is a pydantic model class"
+        )
+    return options

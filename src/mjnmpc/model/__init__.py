@@ -2,10 +2,19 @@
 the paper arm's closed form (`ArmModel`) and the twin derived from any MJCF arm
 (`mjnmpc.model.mjcf_twin`). `robot_model` builds the one a `RobotDescription` calls for."""
 
-from mjnmpc.model.arm4dof import ArmModel
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+from mjnmpc._lazy import lazy_exports
 from mjnmpc.model.base import PREDICTORS, RobotModel
 
 __all__ = ["ArmModel", "PREDICTORS", "RobotModel", "robot_model"]
+# ArmModel loads CasADi on first use: the model's light names (PREDICTORS) do not
+__getattr__, __dir__ = lazy_exports(__name__, {"ArmModel": "mjnmpc.model.arm4dof"})
+
+if TYPE_CHECKING:
+    from mjnmpc.model.arm4dof import ArmModel
 
 _MODELS: dict = {}  # built models by description key: sweeps and compare reuse them
 
@@ -15,6 +24,8 @@ def robot_model(robot):
     key = robot.key
     if key not in _MODELS:
         if robot.arm is not None:
+            from mjnmpc.model.arm4dof import ArmModel
+
             model = ArmModel(robot.arm)
         else:
             from mjnmpc.model.mjcf_model import MjcfModel

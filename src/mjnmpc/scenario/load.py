@@ -3,9 +3,11 @@ parse)."""
 
 from __future__ import annotations
 
+import difflib
 import sys
 from importlib import resources
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -13,11 +15,18 @@ else:  # pragma: no cover
     import tomli as tomllib
 
 from mjnmpc.errors import ConfigError
-from mjnmpc.scenario.model import Scenario
 from mjnmpc.scenario.overrides import apply_overrides
-from mjnmpc.scenario.parse import parse_scenario
 
-__all__ = ["MAX_FILE_BYTES", "bundled_scenarios", "read_scenario_file", "load_scenario"]
+if TYPE_CHECKING:  # parsing loads the schema and the robot: only when a scenario is parsed
+    from mjnmpc.scenario.model import Scenario
+
+__all__ = [
+    "MAX_FILE_BYTES",
+    "bundled_scenarios",
+    "describe_scenarios",
+    "read_scenario_file",
+    "load_scenario",
+]
 
 
 MAX_FILE_BYTES = 16 << 20  # [bytes] a scenario file: 10 000 waypoints take ~0.5 MB; a larger
@@ -39,10 +48,12 @@ def read_scenario_file(source: str | Path) -> tuple[dict, Path]:
     else:
         path = Path(source)
         if not path.is_file():
+            close = difflib.get_close_matches(str(source), sorted(bundled), n=1)
+            hint = f"; did you mean {close[0]!r}?" if close else ""
             raise ConfigError(
                 "scenario",
                 str(source),
-                f"a bundled name ({', '.join(sorted(bundled))}) or an existing .toml file",
+                f"a bundled name ({', '.join(sorted(bundled))}) or an existing .toml file{hint}",
             )
     try:
         if path.stat().st_size > MAX_FILE_BYTES:
@@ -62,7 +73,23 @@ def read_scenario_file(source: str | Path) -> tuple[dict, Path]:
 def load_scenario(source: str | Path, overrides: list[str] | None = None) -> Scenario:
     """Read, override and validate a scenario (a bundled name or a path). Mesh paths are
     relative to the scenario file's folder."""
+    from mjnmpc.scenario.parse import parse_scenario
+
     data, path = read_scenario_file(source)
     if overrides:
         data = apply_overrides(data, overrides)
     return parse_scenario(data, default_name=path.stem, base_dir=path.parent)
+
+
+def describe_scenarios() -> dict[str, str]:
+    """The bundled scenarios' names and descriptions, read from the files without validating
+    them (``mjnmpc scenarios``): a file that does not read gives its one-line reason instead."""
+    out = {}
+    for name, path in sorted(bundled_scenarios().items()):
+        try:
+            data, _ = read_scenario_file(path)
+            text = data.get("description", "")
+        except ConfigError as exc:
+            text = f"({exc})"
+        out[name] = " ".join(str(text).split())
+    return out

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import copy
 import sys
 
 if sys.version_info >= (3, 11):
@@ -11,6 +10,7 @@ else:  # pragma: no cover
     import tomli as tomllib
 
 from mjnmpc.errors import ConfigError
+from mjnmpc.fields import thaw
 
 __all__ = ["apply_overrides"]
 
@@ -23,8 +23,9 @@ def _parse_value(text: str):
 
 
 def apply_overrides(data: dict, overrides: list[str]) -> dict:
-    """Apply ``section.key=value`` overrides (value in TOML syntax) to a copy of ``data``."""
-    data = copy.deepcopy(data)
+    """Apply ``section.key=value`` overrides (value in TOML syntax) to a copy of ``data`` (a
+    plain, mutable one: a scenario's frozen ``raw`` too)."""
+    data = thaw(data)
     for item in overrides:
         if "=" not in item:
             raise ConfigError("--set", item, "section.key=value")

@@ -20,16 +20,25 @@ from __future__ import annotations
 
 import math
 import warnings
-from dataclasses import replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from mjnmpc.errors import ConfigError
-from mjnmpc.robot.catalog import bundled_robots, mjcf_robot, paper_robot
-from mjnmpc.robot.description import DEFAULT_SITE, RobotDescription
-from mjnmpc.robot.params import PAPER_ARM
+from mjnmpc.fields import FrozenDict, freeze, validate
+from mjnmpc.robot.description import RobotDescription
 from mjnmpc.scenario.model import Scenario
+from mjnmpc.scenario.robot import parse_robot, resolve
+from mjnmpc.scenario.schema import (
+    MAX_SPEED,
+    PathTable,
+    PluginController,
+    ScenarioFile,
+    Shape,
+    Sphere,
+    validate_scenario,
+)
 from mjnmpc.scenario.warnings import ScenarioWarning, path_warnings
 from mjnmpc.world.obstacles import SphereObstacle
 from mjnmpc.world.paths import (
@@ -40,198 +49,143 @@ from mjnmpc.world.paths import (
     read_trajectory_csv,
     rectangle,
 )
+from mjnmpc.world.shapes import ShapeObstacle
 
-__all__ = ["parse_scenario"]
+__all__ = ["parse_scenario", "default_name"]
 
 DEFAULT_SPEED = 0.03  # [m/s] path.speed when neither it nor segment_times is given
 
 
 def parse_scenario(
-    data: dict, default_name: str = "scenario", base_dir: Path | None = None
+    data: dict, default_name: str | None = None, base_dir: Path | None = None
 ) -> Scenario:
     """Validate a scenario dictionary. Raises `ConfigError` naming the first bad field; warns
     (`ScenarioWarning`, one line each) about a path the arm will probably not follow.
 
-    ``base_dir`` resolves relative file paths (meshes, MJCF, CSV; default: the working
-    directory)."""
-    from mjnmpc.scenario.schema import validate_scenario
-
+    ``default_name`` names a scenario without a ``name`` key (a file's stem; for a dictionary
+    the `default_name` of its robot and path, e.g. ``arm4dof-circle``). ``base_dir`` resolves
+    relative file paths (meshes, MJCF, CSV; default: the working directory)."""
     doc = validate_scenario(data)
-    robot = _parse_robot(doc.robot, doc.plant, base_dir)
+    robot = parse_robot(doc.robot, doc.plant, base_dir)
     reference = _parse_path(doc.path, robot, base_dir)
     obstacles, shapes = _parse_obstacles(doc.obstacles, robot, base_dir, doc.duration)
-    q0, start_clearance = _initial_joints(
-        doc.initial_joints,
-        robot,
-        reference,
-        obstacles + [s for sh in shapes for s in sh.planner_spheres()],
-    )
-    ctrl, nmpc_config = _parse_controller(doc.controller, doc.plant.timestep)
-    eq14 = None if nmpc_config is None else nmpc_config.max_joint_speed_deg
-    notes = path_warnings(robot, reference, q0, doc.duration, max_joint_speed_deg=eq14)
-    if doc.controller.period > doc.duration * (1 + 1e-12):  # a smoke test may mean it: warn
-        notes.append(
-            f"controller.period: {doc.controller.period:g} s is longer than duration "
-            f"{doc.duration:g} s: the run computes a single command"
-        )
-    notes = tuple(notes)
+    planner_spheres = obstacles + [s for sh in shapes for s in sh.planner_spheres()]
+    q0, start_clearance = _initial_joints(doc.initial_joints, robot, reference, planner_spheres)
+    controller = _parse_controller(doc.controller, doc.plant.timestep)
+    notes = _notes(doc, robot, reference, q0, controller)
     for note in notes:
         warnings.warn(note, ScenarioWarning, stacklevel=2)
+    if doc.name is not None:
+        name = doc.name
+    else:
+        name = default_name if default_name is not None else _default_name(doc)
     return Scenario(
-        name=doc.name if doc.name is not None else default_name,
+        name=name,
         description=doc.description,
         duration=doc.duration,
         initial_joints=q0,
         reference=reference,
         obstacles=tuple(obstacles),
         shapes=tuple(shapes),
-        controller=ctrl,
+        controller=controller,
         plant_arm=robot.plant_arm,
         planner_arm=robot.arm,
         timestep=doc.plant.timestep,
         mjcf=doc.plant.mjcf,
-        raw=data,
+        raw=freeze(data),
         robot=robot,
         planner_robot=robot.planner_view(),
         start_clearance=start_clearance,
-        nmpc_config=nmpc_config,
         warnings=notes,
         base_dir=None if base_dir is None else Path(base_dir),
     )
 
 
-def _resolve(path: str, base_dir: Path | None) -> Path:
-    p = Path(path)
-    return base_dir / p if not p.is_absolute() and base_dir is not None else p
+def default_name(data: dict) -> str:
+    """The name of a scenario dictionary without a ``name`` key: its robot and path kind
+    (``arm4dof-circle``; an MJCF robot by its file's stem), so that two different scenes do not
+    share ``runs/scenario-KIND``."""
+    return _default_name(validate_scenario(data))
 
 
-def _parse_robot(raw, plant, base_dir: Path | None) -> RobotDescription:
-    """``robot = "NAME"`` or a ``[robot]`` table (schema-validated): the arm, with the
-    ``[plant]`` options that belong to it (friction, mass scale, the paper arm's user scene
-    ``plant.mjcf``)."""
-    from mjnmpc.scenario.schema import RobotTable
+def _default_name(doc: ScenarioFile) -> str:
+    robot = doc.robot
+    if not isinstance(robot, str):
+        robot = Path(robot.mjcf).stem if robot.mjcf is not None else robot.name or "arm4dof"
+    return f"{robot}-{doc.path.kind}"
 
-    table = RobotTable(name=raw) if isinstance(raw, str) else raw
-    given = table.model_fields_set
-    vf, df = plant.viscous_friction, plant.dry_friction
-    if table.mjcf is not None:
-        path = _resolve(table.mjcf, base_dir)
-    else:
-        path = bundled_robots()[table.name or "arm4dof"]
-    if path is None:  # the paper's arm, closed form
-        for key in ("site", "max_joint_speed"):
-            if key in given and not (key == "site" and table.site == DEFAULT_SITE):
-                raise ConfigError(
-                    f"robot.{key}",
-                    getattr(table, key),
-                    "not set for robot "
-                    "'arm4dof' (its tool is ee_site; bound joint speeds with "
-                    "controller.max_joint_speed_deg)",
-                )
-        arm = PAPER_ARM
-        n = len(arm.lengths)
-        for key, v, unit in (("viscous_friction", vf, "N m s/rad"), ("dry_friction", df, "N m")):
-            if v is None:
-                continue
-            if len(v) != n:
-                raise ConfigError(
-                    f"plant.{key}", v, f"a list of {n} numbers >= 0, one per joint [{unit}]"
-                )
-            try:
-                arm = replace(arm, **{key: tuple(v)})
-            except ConfigError as exc:
-                raise ConfigError(f"plant.{key}", v, exc.allowed) from None
-        if plant.motor_inertia_scale != 1.0:  # a property of the arm: the planner knows it too
-            arm = replace(
-                arm,
-                motor=replace(
-                    arm.motor, J_m=tuple(j * plant.motor_inertia_scale for j in arm.motor.J_m)
-                ),
-            )
-        mjcf_path = None if plant.mjcf is None else str(_resolve(plant.mjcf, base_dir))
-        if mjcf_path is not None:  # a user scene carries its own masses and friction
-            for key, bad in (
-                ("mass_scale", plant.mass_scale != 1.0),
-                ("motor_inertia_scale", plant.motor_inertia_scale != 1.0),
-                ("viscous_friction", vf is not None),
-                ("dry_friction", df is not None),
-            ):
-                if bad:
-                    raise ConfigError(
-                        f"plant.{key}",
-                        getattr(plant, key),
-                        "left out with "
-                        "plant.mjcf (a user scene carries its own masses and "
-                        "friction: set them in the file)",
-                    )
-        robot = paper_robot(arm, mjcf_path, mass_scale=plant.mass_scale)
-        if mjcf_path is not None:  # a user scene: check it holds the arm, and only it, now
-            robot.check_scene()
-        return robot
-    if plant.mjcf is not None:
-        raise ConfigError(
-            "plant.mjcf", plant.mjcf, "not set with an MJCF robot (its scene is robot.mjcf)"
+
+def _notes(
+    doc: ScenarioFile,
+    robot: RobotDescription,
+    reference: Reference,
+    q0: np.ndarray,
+    controller: FrozenDict,
+) -> tuple[str, ...]:
+    """The scenario's warnings: the path's (`path_warnings`) and a period longer than the run."""
+    opts = controller.options
+    eq14 = getattr(opts, "max_joint_speed_deg", None) if opts is not None else None
+    notes = path_warnings(robot, reference, q0, doc.duration, max_joint_speed_deg=eq14)
+    period = doc.controller.period
+    if period > doc.duration * (1 + 1e-12):  # a smoke test may mean it: warn
+        notes.append(
+            f"controller.period: {period:g} s is longer than duration "
+            f"{doc.duration:g} s: the run computes a single command"
         )
-    if plant.motor_inertia_scale != 1.0:
-        raise ConfigError(
-            "plant.motor_inertia_scale",
-            plant.motor_inertia_scale,
-            "1 with an MJCF robot (its armature is in the file)",
-        )
-    return mjcf_robot(
-        path,
-        table.site,
-        max_joint_speed=table.max_joint_speed,
-        viscous_friction=vf,
-        dry_friction=df,
-        mass_scale=plant.mass_scale,
-    )
+    return tuple(notes)
 
 
-def _parse_path(pt, robot: RobotDescription, base_dir: Path | None) -> Reference:
-    """The reference of a (schema-validated) ``[path]``; every point the file gives (waypoints,
-    rectangle corners, spline points, CSV rows) must be within reach and above the floor."""
-    kind, given = pt.kind, pt.model_fields_set
-    speed = pt.speed if "speed" in given else DEFAULT_SPEED
+def _path_reference(pt: PathTable, base_dir: Path | None) -> tuple[Reference, Any, list[str]]:
+    """The reference of a (schema-validated) ``[path]``, and the points the file gives
+    (waypoints, rectangle corners, spline points, CSV rows; a circle's start) with their names."""
+    kind = pt.kind
+    speed = pt.speed if pt.speed is not None else DEFAULT_SPEED
     seg = tuple(pt.segment_times) if pt.segment_times else None
-    if kind in ("rectangle", "waypoints"):
-        if kind == "rectangle":
-            r = pt.rectangle
-            points = rectangle(r.centre, r.size, r.plane)
-            names = [f"path.rectangle (corner {i})" for i in range(len(points))]
-        else:
-            points = np.asarray(pt.waypoints, dtype=float)
-            names = [f"path.waypoints[{i}]" for i in range(len(points))]
-        reference = PathReference(
-            points, closed=pt.closed, speed=None if seg else speed, segment_times=seg
-        )
+    reference: Reference
+    if kind == "rectangle":
+        r = pt.rectangle
+        assert r is not None
+        points = rectangle(r.centre, r.size, r.plane)
+        names = [f"path.rectangle (corner {i})" for i in range(len(points))]
+    elif kind == "waypoints":
+        points = np.asarray(pt.waypoints, dtype=float)
+        names = [f"path.waypoints[{i}]" for i in range(len(points))]
     elif kind == "circle":
         c = pt.circle
-        reference = CircleReference(
-            tuple(c.centre),
-            c.radius,
-            plane=c.plane,
-            normal=None if c.normal is None else tuple(c.normal),
-            speed=speed,
-        )
-        points, names = reference.waypoints[:1], ["path.circle (its start)"]
+        assert c is not None
+        normal = None if c.normal is None else (c.normal[0], c.normal[1], c.normal[2])
+        centre = (c.centre[0], c.centre[1], c.centre[2])
+        reference = CircleReference(centre, c.radius, plane=c.plane, normal=normal, speed=speed)
+        return reference, reference.waypoints[:1], ["path.circle (its start)"]
     elif kind == "spline":
         reference = SplineReference(
             np.asarray(pt.spline, dtype=float), closed=pt.closed, speed=speed
         )
-        points, names = reference.points, [f"path.spline[{i}]" for i in range(len(pt.spline))]
+        return (
+            reference,
+            reference.points,
+            [f"path.spline[{i}]" for i in range(len(pt.spline or []))],
+        )
     else:
-        reference = read_trajectory_csv(_resolve(pt.csv, base_dir))
-        points = reference.points
-        names = [f"path.csv line {n}" for n in reference.lines]
+        assert pt.csv is not None
+        reference = read_trajectory_csv(resolve(pt.csv, base_dir))
+        return reference, reference.points, [f"path.csv line {n}" for n in reference.lines or ()]
+    speed_ = None if seg else speed
+    return PathReference(points, closed=pt.closed, speed=speed_, segment_times=seg), points, names
+
+
+def _parse_path(pt: PathTable, robot: RobotDescription, base_dir: Path | None) -> Reference:
+    """The reference of a (schema-validated) ``[path]``; every point the file gives must be
+    within reach and above the floor, and the tool speed its times imply at most `MAX_SPEED`."""
+    reference, points, names = _path_reference(pt, base_dir)
     for name, p in zip(names, points):
         robot.check_point(p, name)
-    from mjnmpc.scenario.schema import MAX_SPEED
-
+    kind, seg = pt.kind, pt.segment_times
     # path.speed has this bound in the schema; segment times and a CSV file's times imply a
     # speed of their own, bounded the same (a 1 mm segment in 1 us asks for 1000 m/s)
     if kind not in ("circle", "spline") and reference.max_speed > MAX_SPEED * (1 + 1e-9):
         field_ = "path.csv" if kind == "csv" else "path.segment_times" if seg else "path.speed"
+        speed = pt.speed if pt.speed is not None else DEFAULT_SPEED
         raise ConfigError(
             field_,
             pt.csv if kind == "csv" else list(seg) if seg else speed,
@@ -242,11 +196,13 @@ def _parse_path(pt, robot: RobotDescription, base_dir: Path | None) -> Reference
 
 
 def _parse_obstacles(
-    entries, robot: RobotDescription, base_dir: Path | None, duration: float = 0.0
-):
+    entries: list[Sphere | Shape],
+    robot: RobotDescription,
+    base_dir: Path | None,
+    duration: float = 0.0,
+) -> tuple[list[SphereObstacle], list[ShapeObstacle]]:
     """Spheres and shapes, each clear of the base and not wholly under the floor; a moving
     sphere stays clear of the base over the whole run (``duration`` [s])."""
-    from mjnmpc.scenario.schema import Shape
 
     obstacles, shapes = [], []
     floor = robot.floor_z
@@ -300,7 +256,12 @@ def _check_motion_clear_of_base(
             ) from None
 
 
-def _initial_joints(q0, robot: RobotDescription, reference: Reference, planner_spheres):
+def _initial_joints(
+    q0: list[float] | None,
+    robot: RobotDescription,
+    reference: Reference,
+    planner_spheres: list[SphereObstacle],
+) -> tuple[np.ndarray, float | None]:
     """The start posture: given (one number per joint), or the IK solution on the path's first
     point farthest from every obstacle (mjnmpc.robot.ik); above the floor and clear either way."""
     nq, start_clearance = robot.nq, None
@@ -312,44 +273,48 @@ def _initial_joints(q0, robot: RobotDescription, reference: Reference, planner_s
             robot, robot_model(robot.planner_view()), reference.waypoints[0], planner_spheres
         )
         q0, start_clearance = best.q.tolist(), best.clearance
-    q0 = np.asarray(q0, dtype=float)
-    if q0.shape != (nq,):
-        raise ConfigError("initial_joints", q0.tolist(), f"a list of exactly {nq} numbers [rad]")
-    caps = robot.capsule_points(q0)
+    q = np.asarray(q0, dtype=float)
+    if q.shape != (nq,):
+        raise ConfigError("initial_joints", q.tolist(), f"a list of exactly {nq} numbers [rad]")
+    caps = robot.capsule_points(q)
     if robot.floor_z is not None and np.any(
         caps[..., 2] <= robot.floor_z + robot.capsule_radii[:, None]
     ):
-        raise ConfigError("initial_joints", q0.tolist(), "a posture with the arm above the floor")
+        raise ConfigError("initial_joints", q.tolist(), "a posture with the arm above the floor")
     for ob in planner_spheres:
-        if robot.clearance(q0, ob.centre, ob.radius) <= 0:
+        if robot.clearance(q, ob.centre, ob.radius) <= 0:
             what = ob.name.split(".cover")[0]
             extra = " (the planner's sphere cover of it)" if ".cover" in ob.name else ""
             raise ConfigError(
                 "initial_joints",
-                q0.tolist(),
+                q.tolist(),
                 f"a posture that does not already penetrate {what}{extra}",
             )
-    return q0, start_clearance
+    return q, start_clearance
 
 
-def _parse_controller(model, timestep: float):
-    """The ``[controller]`` dict the controllers get (the keys the file gave, integers as
-    integers, ``kind`` always), and for fixed and fuzzy NMPC their `NmpcConfig`, built once.
-    A plug-in's class is looked up here, so that a wrong ``kind`` fails before anything runs."""
-    ctrl = model.model_dump(exclude_unset=True)
-    kind = ctrl.setdefault("kind", "fixed")
+def _parse_controller(model: Any, timestep: float) -> FrozenDict:
+    """The ``[controller]`` table the controllers get, read-only: the keys the file gave
+    (integers as integers, ``kind`` always), with ``options`` the validated options of its
+    controller (defaults filled in), or None for a plug-in that declares none. A plug-in's
+    class is looked up here, so that a wrong ``kind`` fails before anything runs."""
+    given = model.model_dump(exclude_unset=True)
+    kind = given.setdefault("kind", "fixed")
     period = model.period
     n_hold = period / timestep
     if abs(n_hold - round(n_hold)) > 1e-9 * n_hold or round(n_hold) < 1:
         raise ConfigError(
             "controller.period", period, f"a whole multiple of plant.timestep = {timestep} s"
         )
-    if kind not in ("fixed", "fuzzy"):
-        from mjnmpc.control.registry import controller_class
+    options = model
+    if isinstance(model, PluginController):
+        from mjnmpc.control.registry import controller_options
 
-        controller_class(kind)
-        return ctrl, None
-    from mjnmpc.control.config import NmpcConfig
-    from mjnmpc.control.controllers.fuzzy_nmpc import FUZZY_KEYS
-
-    return ctrl, NmpcConfig.from_settings({k: v for k, v in ctrl.items() if k not in FUZZY_KEYS})
+        declared = controller_options(kind)  # the class is looked up: a wrong kind fails here
+        if declared is None:
+            options = None
+        else:
+            table = {k: v for k, v in given.items() if k != "kind"}
+            options = validate(declared, table, "controller", nested=True)
+            given = {**options.model_dump(exclude_unset=True), "kind": kind}
+    return FrozenDict({k: freeze(v) for k, v in given.items()}, options=options)

@@ -104,7 +104,7 @@ def _simulate(scenario, controller, progress, max_failure_rate) -> RunResult:
         arm=scenario.planner_arm,
         reference=scenario.reference,
         obstacles=scenario.planner_obstacles,
-        settings=dict(scenario.controller),
+        settings=scenario.controller,  # the scenario's own read-only table
         model=model,
         robot=scenario.planner_robot,
     )

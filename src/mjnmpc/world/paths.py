@@ -73,6 +73,7 @@ class Reference:
 
     closed: bool = False
     speed: float | None = None
+    waypoints: np.ndarray  # (n, 3) the drawn path's points [m] (a curve's: sampled)
 
     @property
     def period(self) -> float:  # pragma: no cover - every subclass defines it

@@ -17,84 +17,51 @@ from dataclasses import replace
 import numpy as np
 
 from mjnmpc.control.config import NmpcConfig
+from mjnmpc.control.controllers.fuzzy_options import FUZZY_UPDATES, FuzzyOptions
 from mjnmpc.control.controllers.nmpc import NmpcController
-from mjnmpc.control.fuzzy import DEFUZZIFIERS, IMPLICATIONS, paper_fuzzy_system
+from mjnmpc.control.fuzzy import paper_fuzzy_system
 from mjnmpc.control.slots import pair_distances
 from mjnmpc.control.solver import NmpcSolution
-from mjnmpc.errors import ConfigError, unknown_key
+from mjnmpc.model.base import RobotModel
 from mjnmpc.types import Measurement
 
-__all__ = ["FuzzyNmpcController"]
-
-FUZZY_KEYS = {"boundary", "defuzzification", "implication", "fuzzy_iterations", "fuzzy_update"}
-FUZZY_UPDATES = ("fixed-point", "monotone")
+__all__ = ["FUZZY_UPDATES", "FuzzyNmpcController"]
 
 
 class FuzzyNmpcController(NmpcController):
     """NMPC whose weights the fuzzy system sets at each prediction step.
 
-    Extra settings: ``boundary`` [m] (0.2), ``defuzzification`` (lom), ``implication`` (prod),
-    ``fuzzy_iterations`` (4). ``Q`` and ``R`` of the table are ignored.
+    Options (`FuzzyOptions`): the NMPC's, and ``boundary`` [m] (0.2), ``defuzzification``
+    (lom), ``implication`` (prod), ``fuzzy_iterations`` (4), ``fuzzy_update``
+    (fixed-point). ``Q`` and ``R`` of the table are ignored.
     """
 
     kind = "fuzzy"
+    options: type[FuzzyOptions] = FuzzyOptions
 
-    @staticmethod
-    def check_settings(settings: dict, *, nmpc_config: bool = True) -> None:
-        """Validate a ``[controller]`` table for the fuzzy controller (its NMPC part too,
-        unless ``nmpc_config`` is False: a scenario has built that already)."""
-        nmpc = {k: v for k, v in settings.items() if k not in FUZZY_KEYS}
-        try:
-            if nmpc_config:
-                NmpcConfig.from_settings(nmpc)
-        except ConfigError as exc:
-            if exc.field == "controller" and exc.value not in FUZZY_KEYS:
-                from dataclasses import fields
-
-                raise unknown_key(
-                    "controller",
-                    exc.value,
-                    {f.name for f in fields(NmpcConfig)} | FUZZY_KEYS | {"kind"},
-                ) from None
-            raise
-        if settings.get("defuzzification", "lom") not in DEFUZZIFIERS:
-            raise ConfigError(
-                "controller.defuzzification",
-                settings.get("defuzzification"),
-                f"one of {list(DEFUZZIFIERS)}",
-            )
-        if settings.get("implication", "prod") not in IMPLICATIONS:
-            raise ConfigError(
-                "controller.implication",
-                settings.get("implication"),
-                f"one of {list(IMPLICATIONS)}",
-            )
-        if settings.get("fuzzy_update", "fixed-point") not in FUZZY_UPDATES:
-            raise ConfigError(
-                "controller.fuzzy_update",
-                settings.get("fuzzy_update"),
-                f"one of {list(FUZZY_UPDATES)}",
-            )
-        it = settings.get("fuzzy_iterations", 4)
-        if isinstance(it, bool) or not isinstance(it, int) or it < 1:
-            raise ConfigError("controller.fuzzy_iterations", it, "an integer >= 1")
-        b = settings.get("boundary", 0.2)
-        if isinstance(b, bool) or not isinstance(b, (int, float)) or not 0 < b < 1.2:
-            raise ConfigError("controller.boundary", b, "a distance in (0, 1.2) m")
-
-    def __init__(self, settings: dict | None = None, **kw) -> None:
-        settings = dict(settings or {})
-        self.check_settings(settings, nmpc_config=kw.get("config") is None)
-        fuzzy = {k: settings.pop(k) for k in list(settings) if k in FUZZY_KEYS}
-        super().__init__(settings, **kw)
-        self.fuzzy = paper_fuzzy_system(
-            boundary=fuzzy.get("boundary", 0.2),
-            defuzzification=fuzzy.get("defuzzification", "lom"),
-            implication=fuzzy.get("implication", "prod"),
-        )
-        self.fuzzy_iterations = int(fuzzy.get("fuzzy_iterations", 4))
-        self.fuzzy_update = fuzzy.get("fuzzy_update", "fixed-point")
+    def __init__(
+        self,
+        settings: dict | None = None,
+        *,
+        model: RobotModel | None = None,
+        config: NmpcConfig | None = None,
+    ) -> None:
+        opts = self.options.from_settings(settings or {})  # the one declaration checks them
+        if config is None:
+            config = NmpcConfig.from_options(opts)
+        super().__init__(settings, model=model, config=config)
+        self.fuzzy_iterations = int(opts.fuzzy_iterations)
+        self.fuzzy_update = opts.fuzzy_update
         self.unsettled = 0
+        self._configure(opts)
+
+    def _configure(self, opts: FuzzyOptions) -> None:
+        """The fuzzy system of Tables IV-V with the options' boundary and operators."""
+        self.fuzzy = paper_fuzzy_system(
+            boundary=opts.boundary,
+            defuzzification=opts.defuzzification,
+            implication=opts.implication,
+        )
 
     def reset(self, task) -> None:
         super().reset(task)

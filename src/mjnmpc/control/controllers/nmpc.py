@@ -10,7 +10,7 @@ from dataclasses import replace
 import numpy as np
 
 from mjnmpc.control.base import Controller, Task
-from mjnmpc.control.config import MAX_SLOTS, NmpcConfig
+from mjnmpc.control.config import MAX_SLOTS, NmpcConfig, NmpcOptions
 from mjnmpc.control.slots import (
     DUMMY_CENTRE,
     EMPTY_RADIUS,
@@ -37,6 +37,7 @@ class NmpcController(Controller):
     """
 
     kind = "fixed"
+    options: type[NmpcOptions] = NmpcOptions  # the declared [controller] options
 
     def __init__(
         self,
@@ -46,7 +47,7 @@ class NmpcController(Controller):
         config: NmpcConfig | None = None,
     ) -> None:
         super().__init__(settings)
-        # a scenario has built and validated its NmpcConfig already: use it, not a second one
+        # a scenario has built its NmpcConfig from the validated options already: use it
         self.config = config if config is not None else NmpcConfig.from_settings(self.settings)
         self.period = self.config.period
         self._model = model

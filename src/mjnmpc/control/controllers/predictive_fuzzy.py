@@ -31,7 +31,7 @@ fixed R = 0 under the same layer -- the constraint alone doing the avoiding -- t
 the median and in most placements: Section V's promise is kept by the hard constraint, and an
 obstacle weight only costs tracking where the constraint already keeps the arm clear.
 
-Use: ``controller.kind = "mjnmpc.control.controllers.predictive_fuzzy:PredictiveFuzzyNmpcController"``.
+Use: ``controller.kind = "predictive-fuzzy"`` (its options: `PredictiveFuzzyOptions`).
 """
 
 from __future__ import annotations
@@ -39,24 +39,14 @@ from __future__ import annotations
 import numpy as np
 
 from mjnmpc.control.controllers.fuzzy_nmpc import FuzzyNmpcController
+from mjnmpc.control.controllers.fuzzy_options import TUNER_DEFAULTS, PredictiveFuzzyOptions
 from mjnmpc.control.fuzzy import FuzzySystem, FuzzyVariable, MembershipFunction, Rule
 from mjnmpc.control.solver import NmpcSolution
-from mjnmpc.errors import ConfigError
 from mjnmpc.types import Measurement
 
 __all__ = ["PredictiveFuzzyNmpcController", "predictive_fuzzy_system", "TUNER_DEFAULTS"]
 
-# The chosen values (training seed 2, see the module docstring); one place.
-TUNER_DEFAULTS = {
-    "boundary_base": 0.10,
-    "near_R": 0.8,
-    "inner": 0.02,
-    "stop_gain": 1.0,
-    "Q_far": 10.0,
-    "min_clearance": 0.01,
-    "fuzzy_iterations": 4,
-}
-TUNER_KEYS = set(TUNER_DEFAULTS) - {"min_clearance", "fuzzy_iterations"}
+TUNER_KEYS = ("boundary_base", "near_R", "inner", "stop_gain", "Q_far")  # the tuner's own
 
 
 def predictive_fuzzy_system(near_R: float) -> FuzzySystem:
@@ -106,40 +96,17 @@ def predictive_fuzzy_system(near_R: float) -> FuzzySystem:
 
 class PredictiveFuzzyNmpcController(FuzzyNmpcController):
     """Weights from the predicted horizon-minimum clearance, a stopping-distance boundary and a
-    hard clearance (see the module docstring). Settings: ``boundary_base`` [m], ``near_R``,
-    ``inner`` [m], ``stop_gain``, ``Q_far``, plus the NMPC's (``min_clearance`` defaults to
-    0.01 m) and ``fuzzy_iterations``."""
+    hard clearance (see the module docstring). Options (`PredictiveFuzzyOptions`):
+    ``boundary_base`` [m], ``near_R``, ``inner`` [m], ``stop_gain``, ``Q_far``, plus the NMPC's
+    (``min_clearance`` defaults to 0.01 m) and ``fuzzy_iterations``."""
 
     kind = "predictive-fuzzy"
 
-    def __init__(self, settings: dict | None = None, **kw) -> None:
-        settings = dict(settings or {})
-        own = {k: settings.pop(k) for k in list(settings) if k in TUNER_KEYS}
-        for k, v in TUNER_DEFAULTS.items():
-            if k in TUNER_KEYS:
-                own.setdefault(k, v)
-        settings.setdefault("min_clearance", TUNER_DEFAULTS["min_clearance"])
-        settings.setdefault("fuzzy_iterations", TUNER_DEFAULTS["fuzzy_iterations"])
-        settings["fuzzy_update"] = "monotone"  # within a sample only towards caution: settles
-        for k in ("boundary_base", "near_R", "inner", "stop_gain", "Q_far"):
-            v = own[k]
-            if (
-                isinstance(v, bool)
-                or not isinstance(v, (int, float))
-                or not np.isfinite(v)
-                or v < 0
-            ):
-                raise ConfigError(f"controller.{k}", v, "a number >= 0")
-        if not own["boundary_base"] > own["inner"]:
-            raise ConfigError(
-                "controller.boundary_base",
-                own["boundary_base"],
-                f"a distance > inner = {own['inner']} m",
-            )
-        if not own["near_R"] > 0:
-            raise ConfigError("controller.near_R", own["near_R"], "a number > 0")
-        super().__init__(settings, **kw)
-        self.tuning = {k: float(v) for k, v in own.items()}
+    options: type[PredictiveFuzzyOptions] = PredictiveFuzzyOptions  # type: ignore[assignment]
+
+    def _configure(self, opts: PredictiveFuzzyOptions) -> None:  # type: ignore[override]
+        """The tuner's rule base and its settings (`PredictiveFuzzyOptions`, checked there)."""
+        self.tuning = {k: float(getattr(opts, k)) for k in TUNER_KEYS}
         self.tuner = predictive_fuzzy_system(self.tuning["near_R"])
 
     def reset(self, task) -> None:

@@ -16,13 +16,14 @@ from pydantic import ConfigDict, Discriminator, Field, Tag, model_validator
 
 from mjnmpc.errors import ConfigError, MjnmpcError, UnknownKeyError
 from mjnmpc.fields import (
+    INTEGRAL,
     MAX_NAME,
     MAX_TEXT,
     NAME_EXPECTED,
     Bool,
     F,
     FileName,
-    Integer,
+    Int,
     Name,
     Number,
     Str,
@@ -30,9 +31,7 @@ from mjnmpc.fields import (
     Text,
     fail,
     json_schema,
-    list_of,
     validate,
-    vector,
 )
 from mjnmpc.scenario.schema import MAX_JOINTS
 
@@ -70,7 +69,9 @@ def _same_shape(pair, field):
 
 
 class Uniform(Table):
-    uniform: vector(2, NumberOrList) = F(..., "[lo, hi]: numbers or equal-length lists")
+    uniform: Annotated[list[NumberOrList], Field(min_length=2, max_length=2)] = F(
+        ..., "[lo, hi]: numbers or equal-length lists"
+    )
 
     @model_validator(mode="after")
     def _shape(self):
@@ -79,7 +80,9 @@ class Uniform(Table):
 
 
 class Normal(Table):
-    normal: vector(2, NumberOrList) = F(..., "[mean, sd]: numbers or equal-length lists")
+    normal: Annotated[list[NumberOrList], Field(min_length=2, max_length=2)] = F(
+        ..., "[mean, sd]: numbers or equal-length lists"
+    )
 
     @model_validator(mode="after")
     def _shape(self):
@@ -88,7 +91,7 @@ class Normal(Table):
 
 
 class Choice(Table):
-    choice: list_of(Any, min_length=1, max_length=MAX_LIST) = F(
+    choice: Annotated[list[Any], Field(min_length=1, max_length=MAX_LIST)] = F(
         ..., f"a list of 1 to {MAX_LIST} values"
     )
 
@@ -123,7 +126,7 @@ Override = Annotated[
 ]
 
 
-Overrides = list_of(Override, max_length=MAX_LIST)
+Overrides = Annotated[list[Override], Field(max_length=MAX_LIST)]
 
 
 class Setting(Table):
@@ -143,8 +146,8 @@ class SweepFile(Table):
     name: Name = F("sweep", NAME_EXPECTED)
     description: Text = F("", f"a string of at most {MAX_TEXT} characters, no NUL")
     base: FileName = F(..., "a bundled scenario name or a .toml path (relative to this file)")
-    seed: Integer(ge=0) = F(0, "an integer >= 0")
-    draws: Integer(ge=0, le=100_000) = F(0, "an integer in [0, 100000]")
+    seed: Annotated[Int, Field(ge=0), INTEGRAL] = F(0, "an integer >= 0")
+    draws: Annotated[Int, Field(ge=0, le=100_000), INTEGRAL] = F(0, "an integer in [0, 100000]")
     set: Overrides = F([], "a list of 'section.key=value' strings, for every run")
     random: Annotated[dict[str, Distribution], Field(max_length=MAX_LIST)] = F(
         {}, f"a table of field = {_DISTS}"
@@ -152,7 +155,7 @@ class SweepFile(Table):
     grid: Annotated[dict[str, Values], Field(max_length=MAX_LIST)] = F(
         {}, "a table of field = [values...]"
     )
-    settings: list_of(Setting, min_length=1, max_length=MAX_LIST) = Field(
+    settings: Annotated[list[Setting], Field(min_length=1, max_length=MAX_LIST)] = Field(
         default_factory=lambda: [Setting(label="base")],
         description="an array of tables {label, set} (default: one, 'base', with no overrides)",
     )

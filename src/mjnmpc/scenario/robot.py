@@ -1,0 +1,125 @@
+"""The scenario's robot: ``robot = "NAME"`` or a ``[robot]`` table (validated by
+`mjnmpc.scenario.schema.RobotTable`), with the ``[plant]`` options that belong to the arm
+(friction, mass scale, the paper arm's motor inertia and user scene ``plant.mjcf``)."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from pathlib import Path
+
+from mjnmpc.errors import ConfigError
+from mjnmpc.robot.catalog import bundled_robots, mjcf_robot, paper_robot
+from mjnmpc.robot.description import DEFAULT_SITE, RobotDescription
+from mjnmpc.robot.params import PAPER_ARM, ArmParams
+from mjnmpc.scenario.schema import PlantTable, RobotTable
+
+__all__ = ["parse_robot", "resolve"]
+
+
+def resolve(path: str, base_dir: Path | None) -> Path:
+    """A file path of the scenario: relative ones against ``base_dir`` (its folder)."""
+    p = Path(path)
+    return base_dir / p if not p.is_absolute() and base_dir is not None else p
+
+
+def parse_robot(
+    raw: str | RobotTable, plant: PlantTable, base_dir: Path | None
+) -> RobotDescription:
+    """The plant's robot: a bundled name or an MJCF arm (``robot.mjcf``), or the paper's arm in
+    closed form."""
+    table = RobotTable(name=raw) if isinstance(raw, str) else raw
+    if table.mjcf is not None:
+        path: Path | None = resolve(table.mjcf, base_dir)
+    else:
+        path = bundled_robots()[table.name or "arm4dof"]
+    if path is None:
+        return _paper_robot(table, plant, base_dir)
+    return _mjcf_robot(path, table, plant)
+
+
+def _paper_robot(table: RobotTable, plant: PlantTable, base_dir: Path | None) -> RobotDescription:
+    """The paper's arm (Table III), with the plant's friction and motor inertia, in its own
+    scene or a user's (``plant.mjcf``)."""
+    for key in ("site", "max_joint_speed"):
+        if key in table.model_fields_set and not (key == "site" and table.site == DEFAULT_SITE):
+            raise ConfigError(
+                f"robot.{key}",
+                getattr(table, key),
+                "not set for robot 'arm4dof' (its tool is ee_site; bound joint speeds with "
+                "controller.max_joint_speed_deg)",
+            )
+    arm = _paper_arm(plant)
+    mjcf_path = None if plant.mjcf is None else str(resolve(plant.mjcf, base_dir))
+    if mjcf_path is not None:
+        _check_user_scene_options(plant)
+    robot = paper_robot(arm, mjcf_path, mass_scale=plant.mass_scale)
+    if mjcf_path is not None:  # a user scene: check it holds the arm, and only it, now
+        robot.check_scene()
+    return robot
+
+
+def _paper_arm(plant: PlantTable) -> ArmParams:
+    """`PAPER_ARM` with the plant's friction (D_v, D_d: one per joint) and motor inertia scale
+    (a property of the arm: the planner knows it too)."""
+    arm = PAPER_ARM
+    n = len(arm.lengths)
+    for key, unit in (("viscous_friction", "N m s/rad"), ("dry_friction", "N m")):
+        v = getattr(plant, key)
+        if v is None:
+            continue
+        if len(v) != n:
+            raise ConfigError(
+                f"plant.{key}", v, f"a list of {n} numbers >= 0, one per joint [{unit}]"
+            )
+        try:
+            if key == "viscous_friction":
+                arm = replace(arm, viscous_friction=tuple(v))
+            else:
+                arm = replace(arm, dry_friction=tuple(v))
+        except ConfigError as exc:
+            raise ConfigError(f"plant.{key}", v, exc.allowed) from None
+    if plant.motor_inertia_scale != 1.0:
+        j_m = tuple(j * plant.motor_inertia_scale for j in arm.motor.J_m)
+        arm = replace(arm, motor=replace(arm.motor, J_m=j_m))
+    return arm
+
+
+def _check_user_scene_options(plant: PlantTable) -> None:
+    """A user scene (``plant.mjcf``) carries its own masses and friction: the plant options
+    that would change them are refused with it."""
+    for key, bad in (
+        ("mass_scale", plant.mass_scale != 1.0),
+        ("motor_inertia_scale", plant.motor_inertia_scale != 1.0),
+        ("viscous_friction", plant.viscous_friction is not None),
+        ("dry_friction", plant.dry_friction is not None),
+    ):
+        if bad:
+            raise ConfigError(
+                f"plant.{key}",
+                getattr(plant, key),
+                "left out with plant.mjcf (a user scene carries its own masses and friction: "
+                "set them in the file)",
+            )
+
+
+def _mjcf_robot(path: Path, table: RobotTable, plant: PlantTable) -> RobotDescription:
+    """An MJCF arm (bundled or the user's): its tool site and joint-speed bounds, with the
+    plant's friction and mass scale (its scene and armature are in the file)."""
+    if plant.mjcf is not None:
+        raise ConfigError(
+            "plant.mjcf", plant.mjcf, "not set with an MJCF robot (its scene is robot.mjcf)"
+        )
+    if plant.motor_inertia_scale != 1.0:
+        raise ConfigError(
+            "plant.motor_inertia_scale",
+            plant.motor_inertia_scale,
+            "1 with an MJCF robot (its armature is in the file)",
+        )
+    return mjcf_robot(
+        path,
+        table.site,
+        max_joint_speed=table.max_joint_speed,
+        viscous_friction=plant.viscous_friction,
+        dry_friction=plant.dry_friction,
+        mass_scale=plant.mass_scale,
+    )
