@@ -198,7 +198,7 @@ def test_trajectory_interpolates_cubically_and_holds(tmp_path):
     f.write_text(f"# made by a test\nz [m], x [m], t [s], y [m]\n\n{rows}\n")
     ref = read_trajectory_csv(f)
     assert isinstance(ref, TrajectoryReference) and not ref.closed and ref.speed is None
-    assert ref.period == 4.0 and ref.lines == tuple(range(4, 13))
+    assert ref.period == 4.0 and ref.lines.tolist() == list(range(4, 13))
     tt = np.linspace(0, 4, 77)
     exact = np.stack([0.5 + 0.01 * tt**3, 0.1 * tt - 0.02 * tt**2, np.full_like(tt, 0.2)], axis=1)
     np.testing.assert_allclose(ref.position_at(tt), exact, atol=1e-12)
@@ -227,6 +227,11 @@ def test_trajectory_interpolates_cubically_and_holds(tmp_path):
         ("time,x,y,z\n0,0.5,0,0\n", r"path\.csv line 1: .*header naming the columns t, x, y, z"),
         ("t,x,y,z\n0,0.5,0,0\n1,a,0,0\n", r"path\.csv line 3: got '1,a,0,0'"),
         ("0,0.5,0,0\n1,0.5,nan,0\n", r"path\.csv line 2: .*finite"),
+        (
+            "0,0.5,0,0\n1,0.7_00000,0,0\n",
+            r"path\.csv line 2: got '1,0.7_00000,0,0'; expected a row",
+        ),
+        ("0,0.5,0,0\n1,\u0661,0,0\n", r"path\.csv line 2: .*a row of 4 numbers"),
     ],
 )
 def test_bad_csv_names_the_line(tmp_path, text, match):
@@ -244,3 +249,61 @@ def test_missing_csv(tmp_path):
         ConfigError, match=r"path\.csv: got '.*nope\.csv'; expected an existing CSV"
     ):
         read_trajectory_csv(tmp_path / "nope.csv")
+
+
+def test_csv_bom_and_trailing_comments_are_read(tmp_path):
+    """A UTF-8 byte-order mark (a spreadsheet's export) and a ``# comment`` after a row are
+    read as documented: the same trajectory as the plain file."""
+    plain = tmp_path / "plain.csv"
+    plain.write_text("t, x, y, z\n0, 0.5, 0, 0\n1, 0.5, 0.1, 0\n")
+    marked = tmp_path / "marked.csv"
+    marked.write_bytes(
+        b"\xef\xbb\xbft, x, y, z  # header\n0, 0.5, 0, 0  # start\n1, 0.5, 0.1, 0 # end\n"
+    )
+    a, b = read_trajectory_csv(plain), read_trajectory_csv(marked)
+    np.testing.assert_array_equal(a.points, b.points)
+    np.testing.assert_array_equal(a.times, b.times)
+
+
+def test_csv_row_limit_is_enforced(tmp_path, monkeypatch):
+    """More rows than MAX_CSV_ROWS is one line naming the limit (the documented 4 M rows,
+    lowered here so that the test writes a small file)."""
+    import mjnmpc.world.paths as paths
+
+    monkeypatch.setattr(paths, "MAX_CSV_ROWS", 1000)
+    f = tmp_path / "long.csv"
+    f.write_text("".join(f"{i * 1e-3!r},0.7,0,0\n" for i in range(1001)))
+    with pytest.raises(
+        ConfigError, match=r"^path\.csv: got '.*long\.csv'; expected at most 1000 rows"
+    ):
+        read_trajectory_csv(f)
+    f.write_text("".join(f"{i * 1e-3!r},0.7,0,0\n" for i in range(1000)))
+    assert len(read_trajectory_csv(f).times) == 1000
+    assert paths.MAX_CSV_ROWS == 1000 and monkeypatch.undo() is None
+    assert paths.MAX_CSV_ROWS == 4_000_000
+
+
+def test_csv_memory_is_linear_with_a_small_constant(tmp_path):
+    """Loading a CSV trajectory streams it: the memory it holds (float64 x 4 per row, its line,
+    the spline's coefficients) is a small constant per row, and so is the growth of its peak
+    while loading (a fixed, bounded working set aside): measured at 20 000 and 80 000 rows
+    (tracemalloc: numpy's arrays are traced)."""
+    import tracemalloc
+
+    warm = tmp_path / "warm.csv"  # the first load imports scipy: not the rows' memory
+    warm.write_text("0,0.7,0,0\n1,0.7,0.1,0\n")
+    read_trajectory_csv(warm)
+    held, peak = {}, {}
+    for n in (20_000, 80_000):
+        f = tmp_path / f"t{n}.csv"
+        t = np.arange(n) * 1e-3
+        f.write_text("".join(f"{ti:.3f},0.7,{0.1 * np.sin(ti):.6f},0\n" for ti in t))
+        tracemalloc.start()
+        ref = read_trajectory_csv(f)
+        held[n], peak[n] = tracemalloc.get_traced_memory()
+        tracemalloc.stop()
+        assert len(ref.times) == n
+        del ref
+    assert held[20_000] / 20_000 < 200 and held[80_000] / 80_000 < 200, held  # [bytes per row]
+    slope = (peak[80_000] - peak[20_000]) / 60_000
+    assert slope < 400, (slope, peak)  # [bytes per row]

@@ -585,3 +585,86 @@ def test_the_schema_reads_option_names_without_casadi():
     code = "import mjnmpc.scenario.schema, sys; print('casadi' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
+
+
+@pytest.mark.parametrize(
+    "sets, message",
+    [
+        (
+            ["path.circle.radius=5"],
+            "path.circle.radius: got 5.0; expected a radius below the arm's reach 1.2 m "
+            "(5 m? lengths are in metres)",
+        ),
+        (["path.circle.radius=15"], "(15 m? lengths are in metres)"),
+        (["path.circle.radius=1.5"], "path.circle.radius: got 1.5; expected a radius below"),
+        (["path.circle.centre=[7, 0, 0]"], "(7 m? lengths are in metres)"),
+    ],
+)
+def test_a_length_far_beyond_reach_gets_a_unit_hint(free, sets, message):
+    """A circle too large for the arm blames its radius (not the point it puts out of reach),
+    and a length far beyond the reach (over twice it) adds a unit hint."""
+    d = apply_overrides(
+        dict(free, path={"circle": {"centre": [0.7, 0, 0], "radius": 0.1}}), ["duration=5"] + sets
+    )
+    with pytest.raises(ConfigError) as e:
+        parse_scenario(d)
+    assert message in str(e.value) and "\n" not in str(e.value)
+    if "1.5" in sets[0]:
+        assert "lengths are in metres" not in str(e.value)
+
+
+def test_the_point_screen_agrees_with_the_robot(free):
+    """The screen that spares a CSV file's millions of rows a call each agrees with the robot's
+    own check: every point it clears passes RobotDescription.check_point."""
+    from mjnmpc.robot.catalog import robot_named
+
+    robot = robot_named("arm4dof")
+    rng = np.random.default_rng(0)
+    pts = rng.uniform(-1.4, 1.4, (4000, 3))
+    dist = np.linalg.norm(pts - np.asarray(robot.reach_centre), axis=1)
+    cleared = dist < robot.reach * (1 - 1e-9)
+    if robot.floor_z is not None:
+        cleared &= pts[:, 2] > robot.floor_z + 1e-9
+    assert 0 < cleared.sum() < len(pts)
+    for p in pts[cleared]:
+        robot.check_point(p, "p")  # raises if the screen were wrong
+
+
+def test_a_misspelt_scenario_name_gets_a_did_you_mean(capsys):
+    """load_scenario (both of them) and mjnmpc run name the nearest bundled scenario."""
+    import mjnmpc
+    from mjnmpc.cli.app import main
+    from mjnmpc.scenario.load import load_scenario
+
+    for load in (load_scenario, mjnmpc.load_scenario):
+        with pytest.raises(ConfigError, match=r"did you mean 'paper-workspace'\?$"):
+            load("paper-workspce")
+    assert main(["run", "paper-workspce"]) != 0
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "did you mean 'paper-workspace'?" in err[0]
+
+
+def test_a_dict_scenario_is_named_after_its_robot_and_path(free):
+    """A scenario dictionary without a name is named after its robot and path kind, not the
+    catch-all 'scenario'; a given name or default_name wins."""
+    d = {k: v for k, v in free.items() if k != "name"}
+    assert _parse(d).name == "arm4dof-rectangle"
+    assert _parse(d, default_name="mine").name == "mine"
+    assert _parse(dict(d, name="given"), default_name="mine").name == "given"
+
+
+def test_scenarios_are_listed_without_parsing_them(monkeypatch, capsys):
+    """mjnmpc scenarios lists every bundled scenario with its description, read from the file
+    without validating it (no parse, no robot): as quick as --version."""
+    import mjnmpc.scenario.parse as parse
+    from mjnmpc.cli.app import main
+    from mjnmpc.scenario.load import bundled_scenarios, describe_scenarios
+
+    monkeypatch.setattr(parse, "parse_scenario", lambda *a, **k: pytest.fail("parsed"))
+    assert main(["scenarios"]) == 0
+    out = capsys.readouterr().out.splitlines()
+    assert [line.split()[0] for line in out] == sorted(bundled_scenarios())
+    descriptions = describe_scenarios()
+    assert all(
+        descriptions[n] and descriptions[n] in line for n, line in zip(sorted(descriptions), out)
+    )

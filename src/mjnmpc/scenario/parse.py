@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import math
 import warnings
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -135,9 +136,12 @@ def _notes(
     return tuple(notes)
 
 
-def _path_reference(pt: PathTable, base_dir: Path | None) -> tuple[Reference, Any, list[str]]:
+def _path_reference(
+    pt: PathTable, base_dir: Path | None
+) -> tuple[Reference, np.ndarray, Callable[[int], str]]:
     """The reference of a (schema-validated) ``[path]``, and the points the file gives
-    (waypoints, rectangle corners, spline points, CSV rows; a circle's start) with their names."""
+    (waypoints, rectangle corners, spline points, CSV rows; a circle's start) with the name of
+    each (a function of its index: a CSV file may have millions)."""
     kind = pt.kind
     speed = pt.speed if pt.speed is not None else DEFAULT_SPEED
     seg = tuple(pt.segment_times) if pt.segment_times else None
@@ -146,40 +150,83 @@ def _path_reference(pt: PathTable, base_dir: Path | None) -> tuple[Reference, An
         r = pt.rectangle
         assert r is not None
         points = rectangle(r.centre, r.size, r.plane)
-        names = [f"path.rectangle (corner {i})" for i in range(len(points))]
+        name = "path.rectangle (corner {})".format
     elif kind == "waypoints":
         points = np.asarray(pt.waypoints, dtype=float)
-        names = [f"path.waypoints[{i}]" for i in range(len(points))]
+        name = "path.waypoints[{}]".format
     elif kind == "circle":
         c = pt.circle
         assert c is not None
         normal = None if c.normal is None else (c.normal[0], c.normal[1], c.normal[2])
         centre = (c.centre[0], c.centre[1], c.centre[2])
         reference = CircleReference(centre, c.radius, plane=c.plane, normal=normal, speed=speed)
-        return reference, reference.waypoints[:1], ["path.circle (its start)"]
+        return reference, reference.waypoints[:1], lambda i: "path.circle (its start)"
     elif kind == "spline":
         reference = SplineReference(
             np.asarray(pt.spline, dtype=float), closed=pt.closed, speed=speed
         )
-        return (
-            reference,
-            reference.points,
-            [f"path.spline[{i}]" for i in range(len(pt.spline or []))],
-        )
+        return reference, reference.points, "path.spline[{}]".format
     else:
         assert pt.csv is not None
         reference = read_trajectory_csv(resolve(pt.csv, base_dir))
-        return reference, reference.points, [f"path.csv line {n}" for n in reference.lines or ()]
+        lines = reference.lines
+        return (
+            reference,
+            reference.points,
+            lambda i: f"path.csv line {lines[i] if lines is not None else i}",
+        )
     speed_ = None if seg else speed
-    return PathReference(points, closed=pt.closed, speed=speed_, segment_times=seg), points, names
+    return PathReference(points, closed=pt.closed, speed=speed_, segment_times=seg), points, name
+
+
+def _unit_hint(length: float, robot: RobotDescription) -> str:
+    """A hint for a length far beyond the arm's reach: most likely not metres."""
+    return f" ({length:g} m? lengths are in metres)" if length > 2 * robot.reach else ""
+
+
+def _check_lengths(pt: PathTable, robot: RobotDescription) -> None:
+    """A circle's radius and a rectangle's sides the arm can span, blamed on that field (not on
+    the point they put out of reach), with a unit hint when far beyond it."""
+    reach = robot.reach
+    if pt.circle is not None and pt.circle.radius >= reach:
+        r = pt.circle.radius
+        raise ConfigError(
+            "path.circle.radius",
+            r,
+            f"a radius below the arm's reach {reach:.4g} m{_unit_hint(r, robot)}",
+        )
+    if pt.rectangle is not None and max(pt.rectangle.size) >= 2 * reach:
+        side = max(pt.rectangle.size)
+        raise ConfigError(
+            "path.rectangle.size",
+            list(pt.rectangle.size),
+            f"sides below the arm's span {2 * reach:.4g} m (twice its reach){_unit_hint(side, robot)}",
+        )
+
+
+def _check_points(robot: RobotDescription, points: np.ndarray, name: Callable[[int], str]) -> None:
+    """Every point within the arm's reach and above its floor (`RobotDescription.check_point`),
+    with a unit hint for one far beyond it. The points are screened at once: the robot checks,
+    in order, only those the screen cannot clear (a CSV file may have millions)."""
+    pts = np.asarray(points, dtype=float).reshape(-1, 3)
+    dist = np.linalg.norm(pts - np.asarray(robot.reach_centre, dtype=float), axis=1)
+    suspect = ~np.isfinite(dist) | (dist >= robot.reach * (1 - 1e-9))
+    if robot.floor_z is not None:
+        suspect |= pts[:, 2] <= robot.floor_z + 1e-9
+    for i in np.flatnonzero(suspect):
+        try:
+            robot.check_point(pts[i], name(int(i)))
+        except ConfigError as exc:
+            hint = _unit_hint(float(np.max(np.abs(pts[i]))), robot)
+            raise ConfigError(exc.field, exc.value, exc.allowed + hint) from None
 
 
 def _parse_path(pt: PathTable, robot: RobotDescription, base_dir: Path | None) -> Reference:
     """The reference of a (schema-validated) ``[path]``; every point the file gives must be
     within reach and above the floor, and the tool speed its times imply at most `MAX_SPEED`."""
-    reference, points, names = _path_reference(pt, base_dir)
-    for name, p in zip(names, points):
-        robot.check_point(p, name)
+    reference, points, name = _path_reference(pt, base_dir)
+    _check_lengths(pt, robot)
+    _check_points(robot, points, name)
     kind, seg = pt.kind, pt.segment_times
     # path.speed has this bound in the schema; segment times and a CSV file's times imply a
     # speed of their own, bounded the same (a 1 mm segment in 1 us asks for 1000 m/s)
