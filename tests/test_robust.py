@@ -600,7 +600,8 @@ def test_sweep_summary_of_an_all_invalid_sweep(capsys, tmp_path):
     )
     assert _cli(["sweep-summary", str(d)]) == 0
     out = capsys.readouterr().out
-    assert out.startswith("2 runs, 0 draws valid") and (d / "summary.png").stat().st_size > 1000
+    assert out.startswith("2 runs: 1 draws x 1 grid points x 2 settings; 0 of 1 draw x grid")
+    assert (d / "summary.png").stat().st_size > 1000
 
 
 def test_sweep_summary_unknown_baseline_is_one_line(capsys, tmp_path):
@@ -613,12 +614,12 @@ def test_sweep_summary_unknown_baseline_is_one_line(capsys, tmp_path):
 
 def test_sweep_on_a_locked_directory_is_refused(capsys, tmp_path):
     """A second sweep on a directory a running sweep holds: one line, nothing done twice."""
-    from mjnmpc.studies.sweep.run import _Lock
+    from mjnmpc.studies.sweep.pool import SweepLock
 
     (tmp_path / "s.toml").write_text('base = "free"\nset = ["duration=0.5"]\n')
     out = tmp_path / "o"
     (out / "runs").mkdir(parents=True)
-    with _Lock(out):
+    with SweepLock(out):
         line = one_line_error(
             capsys, ["sweep", str(tmp_path / "s.toml"), "--out", str(out)], "--out"
         )

@@ -244,6 +244,16 @@ def test_summary_refuses_an_unknown_baseline(tmp_path):
             'random."obstacles.0.radius".uniform: got [0.03, [0.06]]; expected [a, b]: two numbers or two lists of equal length',
         ),
         (
+            ("{ uniform = [0.03, 0.06] }", "{ uniform = [0.06, 0.03] }"),
+            'random."obstacles.0.radius".uniform: got [0.06, 0.03]; expected [lo, hi] with lo <= hi '
+            "(each entry)",
+        ),
+        (
+            ("{ uniform = [0.03, 0.06] }", "{ normal = [0.05, -0.01] }"),
+            'random."obstacles.0.radius".normal: got [0.05, -0.01]; expected [mean, sd] with sd >= 0 '
+            "(each entry)",
+        ),
+        (
             ("{ uniform = [0.03, 0.06] }", "{ uniformly = [0.03, 0.06] }"),
             "random.\"obstacles.0.radius\": got {'uniformly': [0.03, 0.06]}; expected { uniform = [lo, hi] }, "
             "{ choice = [...] } or { normal = [mean, sd] }",
@@ -291,3 +301,118 @@ def _write(tmp_path, text):
     p = tmp_path / "plain.toml"
     p.write_text(text)
     return p
+
+
+GRID = """
+name = "grid"
+base = "free"
+seed = 1
+draws = 3
+set = ["duration=1.0", "controller.codegen=false"]
+[random]
+"controller.Q" = { uniform = [9.0, 11.0] }
+[grid]
+"path.speed" = [0.03, 0.04]
+[[settings]]
+label = "R=0.8"
+set = ["controller.R=0.8"]
+[[settings]]
+label = "R=0"
+set = ["controller.R=0.0"]
+"""
+
+
+def _grid_sweep(tmp_path, text=GRID, **kw):
+    p = tmp_path / "grid.toml"
+    p.write_text(text)
+    lines = []
+    s = run_sweep(
+        load_sweep(p), tmp_path / "out", executor=_InProcess(), progress=lines.append, **kw
+    )
+    return s, lines
+
+
+def test_summary_counts_every_grid_point(tmp_path):
+    """A [grid] of 2 points x 3 draws: the summary's counts cover all 6 completed runs per
+    setting (paired by draw x grid point), then each grid point's 3, and it says so."""
+    s, _ = _grid_sweep(tmp_path)
+    assert s["counts"]["completed"] == 12
+    text, stats = summarize(tmp_path / "out")
+    assert stats["R=0.8"]["n"] == stats["R=0"]["n"] == 6
+    assert stats["R=0.8 vs R=0"]["n"] == 6
+    per = stats["per grid point"]
+    assert sorted(per) == ["path.speed=0.03", "path.speed=0.04"]
+    assert all(per[g][k]["n"] == 3 for g in per for k in ("R=0.8", "R=0"))
+    assert "6 of 6 draw x grid point units valid for every setting" in text
+    assert "grid point 1 (path.speed=0.04): 3 draws valid" in text
+
+
+def test_a_renamed_setting_is_kept_on_resume_in_one_line(tmp_path):
+    """Renaming a setting's label (the same overrides) between invocations: its runs are kept,
+    relabelled in the table and the records, said in one line; the new label is a baseline."""
+    _grid_sweep(tmp_path)
+    s, lines = _grid_sweep(tmp_path, GRID.replace('label = "R=0"', 'label = "R zero"'))
+    assert s["ran"] == 0 and s["skipped"] == 12
+    assert lines[0] == "setting 'R=0' is now 'R zero' (the same overrides): 6 runs kept"
+    assert {r["setting"] for r in _table(tmp_path / "out")} == {"R=0.8", "R zero"}
+    text, _ = summarize(tmp_path / "out", "R zero")
+    assert "paired, R zero vs R=0.8" in text
+
+
+def test_keep_logs_on_a_resumed_sweep_writes_the_done_runs_logs(tmp_path):
+    """--keep-logs on a sweep resumed after runs without logs runs those again (deterministic:
+    the same results) and writes their logs; the first line says why they run again."""
+    first, _ = _grid_sweep(tmp_path)
+    before = {r["id"]: r["rms_tracking_error_m"] for r in _table(tmp_path / "out")}
+    s, lines = _grid_sweep(tmp_path, keep_logs=True)
+    assert s["ran"] == 12 and "12 done before without logs run again to keep them" in lines[0]
+    for rid in before:
+        assert (tmp_path / "out" / "runs" / rid / "log.npz").is_file()
+    assert {r["id"]: r["rms_tracking_error_m"] for r in _table(tmp_path / "out")} == before
+    s, lines = _grid_sweep(tmp_path, keep_logs=True)
+    assert s["ran"] == 0
+
+
+def test_an_invalid_runs_reason_is_printed_whole_once(tmp_path):
+    """The progress line gives an invalid run's reason whole the first time it occurs; the
+    next run stopped by the same reason names the first."""
+    _, lines = _grid_sweep(
+        tmp_path, GRID.replace('"path.speed" = [0.03, 0.04]', '"path.speed" = [0.03, 50.0]')
+    )
+    invalid = [line for line in lines if ": invalid, " in line]
+    assert len(invalid) == 6
+    reason = "path.speed: got 50.0; expected a number in (0, 10] [m/s]"
+    whole = [line for line in invalid if reason in line]
+    assert len(whole) == 1 and len(reason) > 50
+    first = whole[0].split()[1]  # the run that printed it
+    assert sum(f"the same reason as {first}" in line for line in invalid) == 5
+
+
+def test_summary_refuses_tables_it_cannot_read_in_one_line(tmp_path):
+    """sweep-summary on a header-only results.csv, or one with a metric that is no number: one
+    line naming the file and the row (empty cells and nan are numbers' absence, read as such)."""
+    from mjnmpc.errors import ConfigError
+
+    head = "id,draw,setting,status,rms_tracking_error_m,rms_tracking_error_away_m,collisions,min_clearance_m\n"
+    (tmp_path / "results.csv").write_text(head)
+    with pytest.raises(ConfigError, match=r"at least one run \(it has only its header\)$"):
+        summarize(tmp_path)
+    (tmp_path / "results.csv").write_text(head + "a,0,x,completed,abc,nan,0,0.1\n")
+    with pytest.raises(ConfigError, match=r"row 2: rms_tracking_error_m 'abc' is not a number\)$"):
+        summarize(tmp_path)
+    (tmp_path / "results.csv").write_text(
+        head + "a,0,x,completed,0.01,nan,0,0.1\nb,1,x,invalid,,,,\n"
+    )
+    _, stats = summarize(tmp_path)
+    assert stats["x"]["n"] == 1 and stats["x"]["rms_median_mm"] == pytest.approx(10.0)
+
+
+def test_an_empty_scheduler_is_refused_in_one_line(tmp_path):
+    """--scheduler "" is a one-line error before anything runs, not a silent local run."""
+    from mjnmpc.errors import ConfigError
+
+    p = tmp_path / "grid.toml"
+    p.write_text(GRID)
+    with pytest.raises(ConfigError, match=r"^--scheduler: got ''; expected a Dask scheduler"):
+        run_sweep(load_sweep(p), tmp_path / "out", scheduler="")
+    assert not (tmp_path / "out").exists()

@@ -7,13 +7,15 @@ import csv
 import json
 import os
 import sys
-import threading
 import time
+from collections.abc import Callable
 from concurrent.futures import as_completed
 from pathlib import Path
+from typing import Any, TextIO
 
 from mjnmpc.errors import ConfigError, MjnmpcError
 from mjnmpc.files import atomic_write
+from mjnmpc.studies.sweep.pool import SweepLock, kill_workers, make_executor
 from mjnmpc.studies.sweep.spec import SweepSpec, check_sweep, expand, run_key, scenario_source
 
 __all__ = ["TIMING_COLUMNS", "main_progress", "run_one", "run_sweep", "write_table"]
@@ -54,32 +56,6 @@ METRIC_COLUMNS = (
 )
 
 
-def _worker_init(parent: int) -> None:
-    """A worker dies with the sweep's process: on Linux the kernel kills it (PR_SET_PDEATHSIG)
-    when the parent dies, even by SIGKILL; everywhere a watchdog thread exits once the parent
-    is gone (the worker is re-parented). Otherwise killed sweeps leave workers, and their
-    resource tracker, running for good."""
-    import signal
-
-    if sys.platform.startswith("linux"):
-        try:
-            import ctypes
-
-            libc = ctypes.CDLL(None, use_errno=True)
-            libc.prctl(1, int(signal.SIGKILL), 0, 0, 0)  # PR_SET_PDEATHSIG = 1
-        except (OSError, AttributeError):  # pragma: no cover - no libc prctl
-            pass
-    if os.getppid() != parent:  # the parent died before the death signal was armed
-        os._exit(1)
-
-    def watch():
-        while os.getppid() == parent:
-            time.sleep(1.0)
-        os._exit(1)
-
-    threading.Thread(target=watch, daemon=True, name="mjnmpc-parent-watch").start()
-
-
 def run_one(base: str, run: dict, keep_log: bool = False) -> dict:
     """One run (in a worker): its parameters and metrics, or the error that stopped it, and
     the scenario's warnings (one line each). With ``keep_log`` the record also carries the
@@ -91,7 +67,7 @@ def run_one(base: str, run: dict, keep_log: bool = False) -> dict:
     from mjnmpc.scenario.load import load_scenario
     from mjnmpc.sim.loop import simulate
 
-    out = {"id": run["id"], "draw": run["draw"], "setting": run["setting"], "params": run["params"]}
+    out = {k: run[k] for k in ("id", "draw", "grid", "setting", "params") if k in run}
     t0 = time.perf_counter()
     caught: list = []
     try:
@@ -115,7 +91,12 @@ def run_one(base: str, run: dict, keep_log: bool = False) -> dict:
 
 def _row(rec: dict) -> dict:
     m = rec.get("metrics", {})
-    row = {"id": rec["id"], "draw": rec["draw"], "setting": rec["setting"]}
+    row = {
+        "id": rec["id"],
+        "draw": rec["draw"],
+        "grid": rec.get("grid", ""),
+        "setting": rec["setting"],
+    }
     for k, v in sorted(rec["params"].items()):
         row[f"param:{k}"] = json.dumps(v)
     for k in METRIC_COLUMNS:
@@ -158,11 +139,11 @@ def write_table(out: Path, runs: list[dict] | None = None) -> Path:
             if r["id"] in recs and recs[r["id"]].get("key") == r.get("key")
         }
     rows = [_row(r) for _, r in sorted(recs.items())]
-    cols = []
+    cols: list[str] = []
     for r in rows:
         cols.extend(c for c in r if c not in cols)
 
-    def write(tmp):
+    def write(tmp: str) -> None:
         with open(tmp, "w", newline="") as fh:
             w = csv.DictWriter(fh, fieldnames=cols)
             w.writeheader()
@@ -171,101 +152,31 @@ def write_table(out: Path, runs: list[dict] | None = None) -> Path:
     return atomic_write(out / "results.csv", write)
 
 
-def _executor(workers: int, scheduler: str | None):
-    if scheduler:
-        try:
-            from dask.distributed import Client
-        except ImportError:
-            raise ConfigError(
-                "--scheduler",
-                scheduler,
-                "a Dask scheduler, with dask[distributed] installed (pip install 'mjnmpc[sweep]')",
-            ) from None
-        try:
-            client = Client(scheduler, timeout="10s")
-        except Exception as exc:
-            raise ConfigError(
-                "--scheduler", scheduler, f"a reachable Dask scheduler ({str(exc).splitlines()[0]})"
-            ) from None
-        return client.get_executor(), client.close
-    import multiprocessing as mp
-    from concurrent.futures import ProcessPoolExecutor
-
-    ex = ProcessPoolExecutor(
-        max_workers=workers,
-        mp_context=mp.get_context("spawn"),
-        initializer=_worker_init,
-        initargs=(os.getpid(),),
-    )
-    return ex, lambda: ex.shutdown(wait=True, cancel_futures=True)
-
-
-def _kill_workers(executor) -> None:
-    """Stop a local pool's workers now (an interrupted sweep must not wait for their runs)."""
-    for proc in list((getattr(executor, "_processes", None) or {}).values()):
-        try:
-            proc.kill()
-        except (OSError, AttributeError):
-            pass
-    try:
-        executor.shutdown(wait=False, cancel_futures=True)
-    except Exception:  # pragma: no cover - a broken pool
-        pass
-
-
-class _Lock:
-    """An exclusive lock on ``OUT/.sweep.lock`` (flock: released by the kernel when the process
-    dies, so a killed sweep never leaves a stale lock). A second sweep on the same directory
-    would do every run twice: it is refused in one line instead."""
-
-    def __init__(self, out: Path) -> None:
-        self.path = out / ".sweep.lock"
-        self.fh = None
-
-    def __enter__(self):
-        try:
-            import fcntl
-        except ImportError:  # pragma: no cover - not POSIX: no lock
-            return self
-        self.fh = open(self.path, "a+")
-        try:
-            fcntl.flock(self.fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            self.fh.seek(0)
-            who = self.fh.read().strip() or "?"
-            self.fh.close()
-            self.fh = None
-            raise ConfigError(
-                "--out",
-                str(self.path.parent),
-                f"a directory no other sweep is running in (pid {who} holds {self.path.name})",
-            ) from None
-        self.fh.seek(0)
-        self.fh.truncate()
-        self.fh.write(str(os.getpid()))
-        self.fh.flush()
-        return self
-
-    def __exit__(self, *exc):
-        if self.fh is not None:
-            self.fh.close()  # closing the file releases the lock
-
-
 def run_sweep(
     spec: SweepSpec,
     out: str | Path,
     *,
     workers: int | None = None,
     scheduler: str | None = None,
-    executor=None,
-    progress=None,
+    executor: Any = None,
+    progress: Callable[[str], None] | None = None,
     keep_logs: bool | None = None,
 ) -> dict:
     """Run the missing runs of ``spec`` into ``out``; returns a summary of this invocation.
 
     ``keep_logs`` (default: the spec's) also writes each run's ``log.npz``, ``metrics.json``
     and ``plant.mjb.gz`` to ``out/runs/RUN_ID/``, so that ``mjnmpc plot`` and ``mjnmpc render``
-    work on it; runs finished by an earlier invocation are not rerun for it."""
+    work on it; runs an earlier invocation finished without their logs run again for them
+    (they are deterministic: the same results), and the first progress line says so. A setting
+    renamed since the earlier invocation (the same overrides) keeps its runs, relabelled, in
+    one line."""
+    if scheduler is not None and not str(scheduler).strip():
+        raise ConfigError(
+            "--scheduler",
+            scheduler,
+            "a Dask scheduler address such as tcp://host:8786 (leave --scheduler out to run "
+            "on local processes)",
+        )
     out = Path(out)
     runs = expand(spec)
     try:
@@ -280,162 +191,230 @@ def run_sweep(
     from mjnmpc.runlog.write import check_writable
 
     check_writable(out / "runs", "--out")
-    with _Lock(out):
-        try:
-            return _run_locked(
-                spec,
-                out,
-                runs,
-                workers=workers,
-                scheduler=scheduler,
-                executor=executor,
-                progress=progress,
-                keep_logs=keep_logs,
-            )
-        except OSError as exc:  # a full or failing disk: each record is atomic, a rerun resumes
-            import errno
-
-            from mjnmpc.errors import OutputError
-
-            if exc.errno not in (errno.ENOSPC, errno.EDQUOT, errno.EROFS, errno.EIO, errno.EACCES):
-                raise
-
-            raise OutputError(
-                "--out",
-                str(out),
-                f"a location that takes the sweep's files "
-                f"({exc.strerror or type(exc).__name__}; the runs recorded so far "
-                "are kept: rerun to resume)",
-            ) from None
-
-
-def _run_locked(spec, out, runs, *, workers, scheduler, executor, progress, keep_logs) -> dict:
-    # the manifest names the sweep: another sweep's directory is refused; this sweep's runs are
-    # matched by their keys, so an edited spec (draws, seed, set, grid) reruns what changed
-    manifest = {"name": spec.name, "base": spec.base, "runs": len(runs), "seed": spec.seed}
-    mpath = out / "sweep.json"
-    if mpath.is_file():
-        try:
-            old = json.loads(mpath.read_text())
-        except (OSError, ValueError):
-            old = {}
-        if not isinstance(old, dict) or old.get("name") != spec.name:
-            name = old.get("name") if isinstance(old, dict) else None
-            raise ConfigError(
-                "--out", str(out), f"a new directory or one of this same sweep ({name!r} is there)"
-            )
-    atomic_write(mpath, lambda tmp: Path(tmp).write_text(json.dumps(manifest, indent=2)))
-    recs = _records(out)
-    done = {
-        r["id"]
-        for r in runs
-        if r["id"] in recs
-        and recs[r["id"]].get("key") == r["key"]
-        and recs[r["id"]].get("metrics", {}).get("status") not in RETRY_STATUSES
-    }
-    todo = [r for r in runs if r["id"] not in done]
-    say = progress or (lambda msg: None)
-    say(f"{spec.name}: {len(runs)} runs, {len(done)} already done, {len(todo)} to run")
-    t0 = time.perf_counter()
-    counts = {"completed": 0, "failed": 0, "invalid": 0, "crashed": 0, "interrupted": 0}
     keep = spec.keep_logs if keep_logs is None else keep_logs
-    own = executor is None  # a pool of our own can be rebuilt when a worker dies
-    close = None
-    attempts = {r["id"]: 0 for r in todo}
-    finished = 0
+    with SweepLock(out):
+        try:
+            sweep = _Sweep(spec, out, runs, keep, progress or (lambda msg: None))
+            return sweep.run(workers=workers, scheduler=scheduler, executor=executor)
+        except OSError as exc:  # a full or failing disk: each record is atomic, a rerun resumes
+            raise _output_error(exc, out) from None
 
-    def record(rec, r):
-        nonlocal finished
-        rec["key"] = r["key"]
-        result = rec.pop("result", None)
-        if result is not None:  # written here, not in the worker: a Dask worker's disk
-            from mjnmpc.runlog.write import write_outputs  # may not be ours
 
-            run_dir = out / "runs" / rec["id"]
-            run_dir.mkdir(parents=True, exist_ok=True)
-            write_outputs(result, run_dir)
-            rec["log_dir"] = str(run_dir.relative_to(out))
-        atomic_write(
-            out / "runs" / f"{rec['id']}.json",
-            lambda tmp, rec=rec: Path(tmp).write_text(json.dumps(rec, indent=1)),
-        )
-        finished += 1
-        st = rec["metrics"].get("status", "?")
-        counts[st] = counts.get(st, 0) + 1
-        el = time.perf_counter() - t0
-        eta = el / finished * (len(todo) - finished)
-        m = rec["metrics"]
-        what = (
-            f"rms {1e3 * m['rms_tracking_error_m']:.1f} mm, collisions {m['collisions']}"
-            if isinstance(m.get("rms_tracking_error_m"), (int, float))
-            else rec["error"][:70]
-        )
-        say(
-            f"[{finished}/{len(todo)}] {rec['id']} {rec['setting']}: {st}, {what}  "
-            f"({el:.0f} s, eta {eta:.0f} s)"
-        )
+def _output_error(exc: OSError, out: Path) -> Exception:
+    """A full, read-only or failing disk as one line (the records so far are kept); any other
+    OSError as it is."""
+    import errno
 
-    def crashed(r, exc):
+    from mjnmpc.errors import OutputError
+
+    if exc.errno not in (errno.ENOSPC, errno.EDQUOT, errno.EROFS, errno.EIO, errno.EACCES):
+        return exc
+    return OutputError(
+        "--out",
+        str(out),
+        f"a location that takes the sweep's files ({exc.strerror or type(exc).__name__}; the "
+        "runs recorded so far are kept: rerun to resume)",
+    )
+
+
+class _Sweep:
+    """One invocation of a sweep in its locked output directory: which runs are done (matched
+    by id and key), running the rest, recording each as it finishes."""
+
+    def __init__(
+        self, spec: SweepSpec, out: Path, runs: list[dict], keep: bool, say: Callable[[str], None]
+    ) -> None:
+        self.spec, self.out, self.runs, self.keep, self.say = spec, out, runs, keep, say
+        self.counts = {"completed": 0, "failed": 0, "invalid": 0, "crashed": 0, "interrupted": 0}
+        self.reasons: dict[str, str] = {}  # an invalid run's reason -> the first run it stopped
+        self.finished = 0
+        self.todo: list[dict] = []
+        self.t0 = time.perf_counter()
+
+    def run(self, *, workers: int | None, scheduler: str | None, executor: Any) -> dict:
+        """Plan, run what is missing, write ``results.csv``: this invocation's summary."""
+        self._claim_directory()
+        done = self._plan()
+        self.t0 = time.perf_counter()
+        self._execute(workers, scheduler, executor)
+        table = write_table(self.out, self.runs)
         return {
-            "id": r["id"],
-            "draw": r["draw"],
-            "setting": r["setting"],
-            "params": r["params"],
-            "metrics": {"status": "crashed"},
-            "error": f"{type(exc).__name__}: {exc}",
+            "runs": len(self.runs),
+            "ran": len(self.todo),
+            "skipped": len(done),
+            "wall_s": time.perf_counter() - self.t0,
+            "counts": self.counts,
+            "table": str(table),
         }
 
-    from concurrent.futures.process import BrokenProcessPool
+    def _claim_directory(self) -> None:
+        """The manifest names the sweep: another sweep's directory is refused; this sweep's runs
+        are matched by their keys, so an edited spec (draws, seed, set, grid) reruns what
+        changed."""
+        spec, out = self.spec, self.out
+        mpath = out / "sweep.json"
+        if mpath.is_file():
+            try:
+                old = json.loads(mpath.read_text())
+            except (OSError, ValueError):
+                old = {}
+            if not isinstance(old, dict) or old.get("name") != spec.name:
+                name = old.get("name") if isinstance(old, dict) else None
+                raise ConfigError(
+                    "--out",
+                    str(out),
+                    f"a new directory or one of this same sweep ({name!r} is there)",
+                )
+        manifest = {"name": spec.name, "base": spec.base, "runs": len(self.runs), "seed": spec.seed}
+        text = json.dumps(manifest, indent=2)
 
-    pending = list(todo)
-    try:
-        while pending:
-            if executor is None:
-                executor, close = _executor(workers or max(os.cpu_count() or 1, 1), scheduler)
-            futures = {executor.submit(run_one, spec.base, r, keep): r for r in pending}
-            pending = []
-            for fut in as_completed(futures):
-                r = futures[fut]
-                try:
-                    rec = fut.result()
-                except BrokenProcessPool as exc:  # a worker died: this run is retried
-                    attempts[r["id"]] += 1
-                    if own and attempts[r["id"]] < MAX_ATTEMPTS:
-                        pending.append(r)
-                    else:
-                        record(crashed(r, exc), r)
-                    continue
-                except Exception as exc:  # the task itself could not run (a Dask worker lost)
-                    record(crashed(r, exc), r)
-                    continue
-                record(rec, r)
-            if pending:  # rebuild the pool the dead worker broke, and go on
-                if close is not None:
-                    _kill_workers(executor)
-                executor, close = None, None
-                say(f"a worker died: {len(pending)} runs go to a new pool")
-    except BaseException:  # Ctrl-C, SIGTERM: stop the workers now; a rerun resumes
-        if own and executor is not None:
-            _kill_workers(executor)
-            close = None
-        raise
-    finally:
-        if close is not None:
-            close()
-    table = write_table(out, runs)
-    wall = time.perf_counter() - t0
-    return {
-        "runs": len(runs),
-        "ran": len(todo),
-        "skipped": len(done),
-        "wall_s": wall,
-        "counts": counts,
-        "table": str(table),
-    }
+        def write(tmp: str) -> None:
+            Path(tmp).write_text(text)
+
+        atomic_write(mpath, write)
+
+    def _plan(self) -> set[str]:
+        """The ids done already (their records kept, relabelled if their setting was renamed);
+        ``todo`` the rest. With kept logs, a done run without its log is run again."""
+        recs = _records(self.out)
+        done: set[str] = set()
+        relabel: dict[tuple, list[dict]] = {}
+        unlogged = 0
+        for r in self.runs:
+            rec = recs.get(r["id"])
+            if rec is None or rec.get("key") != r["key"]:
+                continue
+            if rec.get("metrics", {}).get("status") in RETRY_STATUSES:
+                continue
+            if self.keep and not self._has_log(rec):
+                unlogged += 1
+                continue
+            if rec.get("setting") != r["setting"]:
+                relabel.setdefault((rec.get("setting"), r["setting"]), []).append(rec)
+            done.add(r["id"])
+        for (old, new), recs_ in relabel.items():
+            for rec in recs_:
+                rec["setting"] = new
+                self._write_record(rec)
+            self.say(f"setting {old!r} is now {new!r} (the same overrides): {len(recs_)} runs kept")
+        self.todo = [r for r in self.runs if r["id"] not in done]
+        logs = f"; {unlogged} done before without logs run again to keep them" if unlogged else ""
+        self.say(
+            f"{self.spec.name}: {len(self.runs)} runs, {len(done)} already done, "
+            f"{len(self.todo)} to run{logs}"
+        )
+        return done
+
+    def _has_log(self, rec: dict) -> bool:
+        d = rec.get("log_dir")
+        return isinstance(d, str) and (self.out / d / "metrics.json").is_file()
+
+    def _write_record(self, rec: dict) -> None:
+        text = json.dumps(rec, indent=1)
+
+        def write(tmp: str) -> None:
+            Path(tmp).write_text(text)
+
+        atomic_write(self.out / "runs" / f"{rec['id']}.json", write)
+
+    def record(self, rec: dict, r: dict) -> None:
+        """Keep a finished run: its log (with keep_logs, written here, not in the worker: a Dask
+        worker's disk may not be ours), its record, a progress line."""
+        rec["key"] = r["key"]
+        rec.setdefault("grid", r.get("grid"))
+        result = rec.pop("result", None)
+        if result is not None:
+            from mjnmpc.runlog.write import write_outputs
+
+            run_dir = self.out / "runs" / rec["id"]
+            run_dir.mkdir(parents=True, exist_ok=True)
+            write_outputs(result, run_dir)
+            rec["log_dir"] = str(run_dir.relative_to(self.out))
+        self._write_record(rec)
+        self.finished += 1
+        st = rec["metrics"].get("status", "?")
+        self.counts[st] = self.counts.get(st, 0) + 1
+        self.say(self._progress_line(rec, st))
+
+    def _progress_line(self, rec: dict, status: str) -> str:
+        """``[k/n] ID SETTING: STATUS, WHAT (elapsed, eta)``; an invalid or crashed run's
+        reason whole, the first time it occurs (later ones name that run)."""
+        el = time.perf_counter() - self.t0
+        eta = el / self.finished * (len(self.todo) - self.finished)
+        m = rec["metrics"]
+        if isinstance(m.get("rms_tracking_error_m"), (int, float)):
+            what = f"rms {1e3 * m['rms_tracking_error_m']:.1f} mm, collisions {m['collisions']}"
+        elif rec.get("error", "") in self.reasons:
+            what = f"the same reason as {self.reasons[rec['error']]}"
+        else:
+            self.reasons[rec.get("error", "")] = rec["id"]
+            what = rec.get("error", "")
+        return (
+            f"[{self.finished}/{len(self.todo)}] {rec['id']} {rec['setting']}: {status}, {what}"
+            f"  ({el:.0f} s, eta {eta:.0f} s)"
+        )
+
+    def _execute(self, workers: int | None, scheduler: str | None, executor: Any) -> None:
+        """Run ``todo`` on ``executor`` (default: a pool of our own, rebuilt when a worker dies:
+        its run is tried again, at most `MAX_ATTEMPTS` times in all)."""
+        own, close = executor is None, None
+        attempts = {r["id"]: 0 for r in self.todo}
+        pending = list(self.todo)
+        try:
+            while pending:
+                if executor is None:
+                    n = workers or max(os.cpu_count() or 1, 1)
+                    executor, close = make_executor(n, scheduler)
+                pending = self._submit(executor, pending, attempts, own)
+                if pending:  # rebuild the pool the dead worker broke, and go on
+                    if close is not None:
+                        kill_workers(executor)
+                    executor, close = None, None
+                    self.say(f"a worker died: {len(pending)} runs go to a new pool")
+        except BaseException:  # Ctrl-C, SIGTERM: stop the workers now; a rerun resumes
+            if own and executor is not None:
+                kill_workers(executor)
+                close = None
+            raise
+        finally:
+            if close is not None:
+                close()
+
+    def _submit(self, executor: Any, runs: list[dict], attempts: dict, own: bool) -> list[dict]:
+        """Submit ``runs`` and record each as it finishes; the runs to try again (their worker
+        died) are returned."""
+        from concurrent.futures.process import BrokenProcessPool
+
+        futures = {executor.submit(run_one, self.spec.base, r, self.keep): r for r in runs}
+        again = []
+        for fut in as_completed(futures):
+            r = futures[fut]
+            try:
+                rec = fut.result()
+            except BrokenProcessPool as exc:  # a worker died: this run is retried
+                attempts[r["id"]] += 1
+                if own and attempts[r["id"]] < MAX_ATTEMPTS:
+                    again.append(r)
+                else:
+                    self.record(_crashed(r, exc), r)
+                continue
+            except Exception as exc:  # the task itself could not run (a Dask worker lost)
+                self.record(_crashed(r, exc), r)
+                continue
+            self.record(rec, r)
+        return again
 
 
-def main_progress(stream=sys.stderr):
-    def say(msg):
+def _crashed(r: dict, exc: BaseException) -> dict:
+    """The record of a run whose worker died or whose task could not run."""
+    rec = {k: r[k] for k in ("id", "draw", "grid", "setting", "params") if k in r}
+    return {**rec, "metrics": {"status": "crashed"}, "error": f"{type(exc).__name__}: {exc}"}
+
+
+def main_progress(stream: TextIO = sys.stderr) -> Callable[[str], None]:
+    """A progress callback that writes each line to ``stream`` at once."""
+
+    def say(msg: str) -> None:
         stream.write(msg + "\n")
         stream.flush()
 

@@ -4,15 +4,22 @@ id and a `run_key`), checked up front by `check_sweep`."""
 
 from __future__ import annotations
 
+import difflib
 import hashlib
 import itertools
 import json
 import math
+import sys
 from pathlib import Path
 from typing import Annotated, Any
 
 import numpy as np
 from pydantic import ConfigDict, Discriminator, Field, Tag, model_validator
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
 
 from mjnmpc.errors import ConfigError, MjnmpcError, UnknownKeyError
 from mjnmpc.fields import (
@@ -62,31 +69,45 @@ NumberOrList = Number | Annotated[list[Number], Field(max_length=MAX_JOINTS)]
 _DISTS = "{ uniform = [lo, hi] }, { choice = [...] } or { normal = [mean, sd] }"
 
 
-def _same_shape(pair, field):
+def _same_shape(pair: list, field: str) -> None:
     a, b = pair
     if isinstance(a, list) != isinstance(b, list) or (isinstance(a, list) and len(a) != len(b)):
         raise fail(field, list(pair), "[a, b]: two numbers or two lists of equal length")
 
 
+def _pairs(pair: list) -> list[tuple[float, float]]:
+    """[a, b] of numbers or of equal-length lists as the pairs (a_i, b_i)."""
+    a, b = pair
+    return list(zip(a, b)) if isinstance(a, list) else [(a, b)]
+
+
 class Uniform(Table):
+    """``{ uniform = [lo, hi] }``: lo <= hi (each entry of lists)."""
+
     uniform: Annotated[list[NumberOrList], Field(min_length=2, max_length=2)] = F(
-        ..., "[lo, hi]: numbers or equal-length lists"
+        ..., "[lo, hi]: numbers or equal-length lists, lo <= hi"
     )
 
     @model_validator(mode="after")
-    def _shape(self):
+    def _shape(self) -> Uniform:
         _same_shape(self.uniform, "uniform")
+        if any(lo > hi for lo, hi in _pairs(self.uniform)):
+            raise fail("uniform", list(self.uniform), "[lo, hi] with lo <= hi (each entry)")
         return self
 
 
 class Normal(Table):
+    """``{ normal = [mean, sd] }``: sd >= 0 (each entry of lists)."""
+
     normal: Annotated[list[NumberOrList], Field(min_length=2, max_length=2)] = F(
-        ..., "[mean, sd]: numbers or equal-length lists"
+        ..., "[mean, sd]: numbers or equal-length lists, sd >= 0"
     )
 
     @model_validator(mode="after")
-    def _shape(self):
+    def _shape(self) -> Normal:
         _same_shape(self.normal, "normal")
+        if any(sd < 0 for _, sd in _pairs(self.normal)):
+            raise fail("normal", list(self.normal), "[mean, sd] with sd >= 0 (each entry)")
         return self
 
 
@@ -239,14 +260,14 @@ def load_sweep(path: str | Path | SweepSpec) -> SweepSpec:
     `SweepSpec` is returned as it is."""
     if isinstance(path, SweepSpec):
         return path
-    try:
-        import tomllib
-    except ModuleNotFoundError:  # pragma: no cover
-        import tomli as tomllib
     bundled = bundled_sweeps()
     p = bundled.get(str(path), Path(path))
     if not p.is_file():
-        raise ConfigError("SPEC", str(path), f"a sweep .toml file or one of {sorted(bundled)}")
+        close = difflib.get_close_matches(str(path), sorted(bundled), n=1)
+        hint = f"; did you mean {close[0]!r}?" if close else ""
+        raise ConfigError(
+            "SPEC", str(path), f"a sweep .toml file or one of {sorted(bundled)}{hint}"
+        )
     from mjnmpc.scenario.load import MAX_FILE_BYTES
 
     if p.stat().st_size > MAX_FILE_BYTES:
@@ -287,7 +308,8 @@ def _draw(rng, kind, arg):
 
 
 def expand(spec: SweepSpec) -> list[dict]:
-    """Every run of the sweep: ``{"id", "setting", "params", "overrides"}``, in a fixed order."""
+    """Every run of the sweep: ``{"id", "draw", "grid", "setting", "params", "overrides"}``
+    (``draw`` and ``grid`` the indices of its draw and grid point), in a fixed order."""
     rng = np.random.default_rng(spec.seed)
     draws = [
         {f: _draw(rng, *next(iter(d.items()))) for f, d in spec.random.items()}
@@ -309,6 +331,7 @@ def expand(spec: SweepSpec) -> list[dict]:
                     {
                         "id": f"d{di:04d}-g{gi:02d}-s{si}",
                         "draw": di,
+                        "grid": gi,
                         "setting": setting["label"],
                         "params": params,
                         "overrides": over,
@@ -365,7 +388,7 @@ def check_sweep(spec: SweepSpec, runs: list[dict] | None = None) -> None:
         raise ConfigError(
             "set", spec.common, f"overrides giving a valid scenario ({exc})"
         ) from None
-    firsts = {}
+    firsts: dict[str, dict] = {}
     for r in runs:
         firsts.setdefault(r["setting"], r)
     for i, setting in enumerate(spec.settings):
