@@ -7,6 +7,7 @@ import math
 from typing import NamedTuple
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from mjnmpc.robot.description import RobotDescription
 from mjnmpc.world.paths import PathReference, Reference
@@ -42,7 +43,7 @@ class ToolCapacity(NamedTuple):
 
 
 def tool_capacity(
-    robot: RobotDescription, q, max_joint_speed_deg: float | None = None
+    robot: RobotDescription, q: ArrayLike, max_joint_speed_deg: float | None = None
 ) -> ToolCapacity:
     """`ToolCapacity` of the planner's arm (MuJoCo's model of it, friction included) at ``q``;
     ``max_joint_speed_deg`` caps the hinges' speeds (Eq. 14), the robot's own bounds (its
@@ -98,7 +99,7 @@ def _fmt(p) -> str:
 def path_warnings(
     robot: RobotDescription,
     reference: Reference,
-    q0,
+    q0: ArrayLike,
     duration: float,
     *,
     max_joint_speed_deg: float | None = None,

@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from mjnmpc.errors import ConfigError
 
@@ -50,7 +51,7 @@ class SphereObstacle:
             raise ConfigError(f"{self.name}.radius", self.radius, "a finite number > 0 [m]")
         object.__setattr__(self, "radius", r)
 
-    def centre_at(self, t) -> np.ndarray:
+    def centre_at(self, t: ArrayLike) -> np.ndarray:
         """Centre [m] at time(s) ``t`` [s]; shape (3,) or (len(t), 3)."""
         t = np.asarray(t, dtype=float)
         return np.asarray(self.centre) + t[..., None] * np.asarray(self.velocity)

@@ -22,11 +22,14 @@ from __future__ import annotations
 import math
 import re
 from array import array
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from mjnmpc.errors import ConfigError, first_line
 
@@ -47,7 +50,7 @@ _GAUSS = np.polynomial.legendre.leggauss(5)  # arc length: 5-point Gauss-Legendr
 _AXES = {"yz": (1, 2), "xz": (0, 2), "xy": (0, 1)}
 
 
-def rectangle(centre, size, plane: str = "yz") -> np.ndarray:
+def rectangle(centre: ArrayLike, size: Sequence[float], plane: str = "yz") -> np.ndarray:
     """Corners of an axis-aligned rectangle [m], counter-clockwise seen from +normal.
 
     Args:
@@ -76,13 +79,21 @@ class Reference:
 
     closed: bool = False
     speed: float | None = None
-    waypoints: np.ndarray  # (n, 3) the drawn path's points [m] (a curve's: sampled)
+    if TYPE_CHECKING:  # every kind has them (a field or a property)
+
+        @property
+        def waypoints(self) -> np.ndarray:
+            """(n, 3) the drawn path's points [m] (a curve's: sampled)."""
+
+        @property
+        def length(self) -> float:
+            """[m]"""
 
     @property
     def period(self) -> float:  # pragma: no cover - every subclass defines it
         raise NotImplementedError
 
-    def position_at(self, t) -> np.ndarray:  # pragma: no cover
+    def position_at(self, t: ArrayLike) -> np.ndarray:  # pragma: no cover
         raise NotImplementedError
 
     @property
@@ -99,7 +110,7 @@ class Reference:
         """(n, 3) points along one traversal, evenly spaced in time [m]."""
         return self.position_at(np.linspace(0.0, self.period, n))
 
-    def distance_to_path(self, p) -> np.ndarray:
+    def distance_to_path(self, p: ArrayLike) -> np.ndarray:
         """Distance [m] from point(s) ``p`` to the drawn path (``waypoints`` as a polyline)."""
         w = np.asarray(self.waypoints, dtype=float)
         pts = np.vstack([w, w[:1]]) if self.closed else w
@@ -145,6 +156,11 @@ class PathReference(Reference):
     closed: bool = False
     speed: float | None = 0.03
     segment_times: tuple[float, ...] | None = None
+    _pts: np.ndarray = field(
+        init=False, repr=False, compare=False
+    )  # the vertices, the first again when closed [m]
+    _seg: np.ndarray = field(init=False, repr=False, compare=False)  # segment lengths [m]
+    _t: np.ndarray = field(init=False, repr=False, compare=False)  # the time at each vertex [s]
 
     def __post_init__(self) -> None:
         w = np.asarray(self.waypoints, dtype=float)
@@ -189,7 +205,7 @@ class PathReference(Reference):
         """The vertices: a segment is inside any ball or half-space its two ends are in."""
         return self.waypoints
 
-    def position_at(self, t) -> np.ndarray:
+    def position_at(self, t: ArrayLike) -> np.ndarray:
         """Reference point(s) [m] at time(s) ``t`` [s]: shape (3,) or (len(t), 3).
 
         Before t = 0 the first vertex; after the end an open path stays at its last vertex and
@@ -201,13 +217,15 @@ class PathReference(Reference):
         a, b = self._pts[k], self._pts[k + 1]
         return a + frac[..., None] * (b - a)
 
-    def distance_to_path(self, p) -> np.ndarray:
+    def distance_to_path(self, p: ArrayLike) -> np.ndarray:
         """Distance [m] from point(s) ``p`` to the polyline (not to the moving reference)."""
         return _polyline_distance(self._pts, p)
 
 
 class _ArcLengthCurve(Reference):
     """A smooth curve traversed at constant ``speed`` along its arc length s in [0, length]."""
+
+    speed: float
 
     def _at_arc(self, s: np.ndarray) -> np.ndarray:  # pragma: no cover
         raise NotImplementedError
@@ -220,7 +238,7 @@ class _ArcLengthCurve(Reference):
     def max_speed(self) -> float:
         return float(self.speed)
 
-    def position_at(self, t) -> np.ndarray:
+    def position_at(self, t: ArrayLike) -> np.ndarray:
         """Reference point(s) [m] at time(s) ``t`` [s]: shape (3,) or (len(t), 3); before 0
         the start, after one traversal the end (open) or around again (closed)."""
         return self._at_arc(self.speed * _arc_time(t, self.period, self.closed))
@@ -235,7 +253,9 @@ class _ArcLengthCurve(Reference):
         return self._at_arc(s)
 
 
-def circle_axes(plane: str | None = None, normal=None) -> tuple[np.ndarray, np.ndarray]:
+def circle_axes(
+    plane: str | None = None, normal: ArrayLike | None = None
+) -> tuple[np.ndarray, np.ndarray]:
     """The circle's in-plane axes (u, v), orthonormal, with u x v = +normal.
 
     ``plane`` ``"yz"``/``"xz"``/``"xy"``: u, v are the plane's first and second axes, as for
@@ -279,6 +299,9 @@ class CircleReference(_ArcLengthCurve):
     normal: tuple[float, float, float] | None = None
     speed: float = 0.03
     closed: bool = field(default=True, init=False)
+    _c: np.ndarray = field(init=False, repr=False, compare=False)  # centre [m]
+    _u: np.ndarray = field(init=False, repr=False, compare=False)  # in-plane axes
+    _v: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         if not (np.isfinite(self.radius) and self.radius > 0):
@@ -329,6 +352,10 @@ class SplineReference(_ArcLengthCurve):
     points: np.ndarray
     closed: bool = False
     speed: float = 0.03
+    _cs: Any = field(init=False, repr=False, compare=False)  # p(u), the chord-length spline
+    _u_of_s: Any = field(init=False, repr=False, compare=False)  # u(s), the arc length's inverse
+    _length: float = field(init=False, repr=False, compare=False)  # [m]
+    _kappa: float = field(init=False, repr=False, compare=False)  # the largest curvature [1/m]
 
     def __post_init__(self) -> None:
         from scipy.interpolate import CubicSpline
@@ -409,6 +436,9 @@ class TrajectoryReference(Reference):
     points: np.ndarray
     source: str | None = None
     lines: np.ndarray | None = field(default=None, repr=False)
+    _cs: Any = field(init=False, repr=False, compare=False)  # the cubic spline in t
+    _max_speed: float = field(init=False, repr=False, compare=False)  # [m/s]
+    _max_acceleration: float = field(init=False, repr=False, compare=False)  # [m/s^2]
     closed = False  # class attributes, not fields: a trajectory holds its last point
     speed = None  # its times set the speed
 
@@ -449,7 +479,7 @@ class TrajectoryReference(Reference):
     def max_acceleration(self) -> float:
         return self._max_acceleration
 
-    def position_at(self, t) -> np.ndarray:
+    def position_at(self, t: ArrayLike) -> np.ndarray:
         """Reference point(s) [m] at time(s) ``t`` [s]: shape (3,) or (len(t), 3)."""
         return self._cs(np.clip(np.asarray(t, dtype=float), 0.0, self.period))
 

@@ -27,6 +27,7 @@ import hashlib
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -121,12 +122,13 @@ class ShapeObstacle:
             for k, (c, r) in enumerate(zip(cov.centres, cov.radii))
         ]
 
-    def add_to_spec(self, spec, geom_name: str) -> None:
+    def add_to_spec(self, spec: Any, geom_name: str) -> None:
         """Add the shape to a `mujoco.MjSpec` as a static geom named ``geom_name``."""
         from mjnmpc._mujoco import mujoco
 
         rgba = [0.75, 0.2, 0.15, 1.0]
         if self.kind == "box":
+            assert self.half_sizes is not None  # a box has them
             spec.worldbody.add_geom(
                 name=geom_name,
                 type=mujoco.mjtGeom.mjGEOM_BOX,
@@ -162,24 +164,54 @@ def _rotation(quat) -> np.ndarray:
     )
 
 
-def sphere_cover(vertices, faces, max_spheres: int) -> SphereCover:
+def sphere_cover(vertices: np.ndarray, faces: np.ndarray, max_spheres: int) -> SphereCover:
     """A cover of the convex hull's surface by at most ``max_spheres`` spheres (module doc)."""
     import trimesh
-    from trimesh import remesh
 
     hull = trimesh.Trimesh(vertices, faces, process=True).convex_hull
     extent = float(np.max(hull.extents))
-    normals = np.asarray(hull.face_normals)
-    offsets = np.einsum("ij,ij->i", normals, hull.vertices[hull.faces[:, 0]])
-    # small surface triangles: a sphere holding a triangle's three vertices holds the triangle
+    groups = _surface_groups(hull, extent)
+    cand, depth = _inner_candidates(hull, extent)
+    # reach[c, t]: the radius candidate c needs to hold group t (a sphere holding a group's
+    # vertices holds its triangles: each lies in the convex hull of its own three vertices)
+    reach = _reach(groups, cand)
+    need = reach - depth[:, None]  # the slack candidate c has if it must hold t
+    chosen, slack = _least_slack(need, max_spheres)
+    # each triangle to the chosen sphere that holds it with the least radius; shrink radii
+    sub = need[chosen] <= slack
+    r_need = np.where(sub, reach[chosen], np.inf)
+    owner = np.argmin(r_need, axis=0)
+    centres, radii, worst = [], [], 0.0
+    for k, c in enumerate(chosen):
+        mine = owner == k
+        if not mine.any():
+            continue
+        r = float(reach[c, mine].max()) * (1 + 1e-9) + 1e-12  # rounding must not uncover a vertex
+        centres.append(cand[c])
+        radii.append(r)
+        worst = max(worst, r - float(depth[c]))
+    return SphereCover(np.array(centres), np.array(radii), worst)
+
+
+def _surface_groups(hull: Any, extent: float) -> Any:
+    """The hull's surface as groups of points a sphere must hold: small triangles (a sphere
+    holding a triangle's three vertices holds the triangle), (T, 3, 3); a fine hull's triangles
+    grouped by the cell of a 16^3 grid, a list of (m_g, 3)."""
+    from trimesh import remesh
+
     if len(hull.faces) <= MAX_COVER_TRIANGLES:
         v, f = remesh.subdivide_to_size(
             hull.vertices, hull.faces, max_edge=extent / 10, max_iter=20
         )
-        groups = v[f]  # (T, 3, 3): each triangle is a group of its three vertices
-    else:  # a fine hull is already small triangles: group them by the cell of a 16^3 grid
-        groups = _vertex_groups(hull.vertices[hull.faces], hull.bounds, 16)
-    # candidate centres: a grid inside the hull, with their depth (distance to the boundary)
+        return v[f]  # (T, 3, 3): each triangle is a group of its three vertices
+    return _vertex_groups(hull.vertices[hull.faces], hull.bounds, 16)
+
+
+def _inner_candidates(hull: Any, extent: float) -> tuple[np.ndarray, np.ndarray]:
+    """Candidate centres: a grid inside the hull (and its centroids), with their depth (the
+    distance to the boundary) [m]."""
+    normals = np.asarray(hull.face_normals)
+    offsets = np.einsum("ij,ij->i", normals, hull.vertices[hull.faces[:, 0]])
     lo, hi = hull.bounds
     axes = [np.linspace(lo[i], hi[i], 11)[1:-1] for i in range(3)]
     grid = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3)
@@ -193,16 +225,17 @@ def sphere_cover(vertices, faces, max_spheres: int) -> SphereCover:
         ]
     )
     inside = depth > 1e-9 * extent
-    cand, depth = grid[inside], depth[inside]
-    # reach[c, t]: the radius candidate c needs to hold group t (a sphere holding a group's
-    # vertices holds its triangles: each lies in the convex hull of its own three vertices)
-    reach = _reach(groups, cand)
-    need = reach - depth[:, None]  # the slack candidate c has if it must hold t
+    return grid[inside], depth[inside]
 
-    def greedy(slack):
+
+def _least_slack(need: np.ndarray, max_spheres: int) -> tuple[list[int], float]:
+    """The candidates of a greedy cover with at most ``max_spheres`` spheres and the least
+    slack it achieves (bisection to 2^-16 of the first bracket)."""
+
+    def greedy(slack: float) -> list[int] | None:
         covers = need <= slack
-        left = np.ones(reach.shape[1], dtype=bool)
-        chosen = []
+        left = np.ones(need.shape[1], dtype=bool)
+        chosen: list[int] = []
         while left.any():
             gain = (covers & left).sum(axis=1)
             c = int(np.argmax(gain))
@@ -215,27 +248,15 @@ def sphere_cover(vertices, faces, max_spheres: int) -> SphereCover:
     s_lo, s_hi = 0.0, float(need.min(axis=0).max())
     while greedy(s_hi) is None:
         s_hi *= 2.0
-    for _ in range(16):  # to 2^-16 of the first bracket
+    for _ in range(16):
         mid = 0.5 * (s_lo + s_hi)
         if greedy(mid) is None:
             s_lo = mid
         else:
             s_hi = mid
     chosen = greedy(s_hi)
-    # each triangle to the chosen sphere that holds it with the least radius; shrink radii
-    sub = need[chosen] <= s_hi
-    r_need = np.where(sub, reach[chosen], np.inf)
-    owner = np.argmin(r_need, axis=0)
-    centres, radii, slack = [], [], 0.0
-    for k, c in enumerate(chosen):
-        mine = owner == k
-        if not mine.any():
-            continue
-        r = float(reach[c, mine].max()) * (1 + 1e-9) + 1e-12  # rounding must not uncover a vertex
-        centres.append(cand[c])
-        radii.append(r)
-        slack = max(slack, r - float(depth[c]))
-    return SphereCover(np.array(centres), np.array(radii), slack)
+    assert chosen is not None
+    return chosen, s_hi
 
 
 def _vertex_groups(tri: np.ndarray, bounds, cells: int) -> list[np.ndarray]:
@@ -336,12 +357,43 @@ def _num(field_, value, *, lo=0.0):
 
 def parse_shape(entry: dict, where: str, base_dir: Path | None) -> ShapeObstacle:
     """A `ShapeObstacle` from a scenario ``[[obstacles]]`` table with ``mesh`` or ``box``."""
-    import trimesh
-
     if ("mesh" in entry) == ("box" in entry):
         raise ConfigError(
             where, sorted(entry), "exactly one of 'mesh' or 'box' (or a sphere: centre, radius)"
         )
+    pos, q, ms, s = _placement(entry, where)
+    h = hashlib.sha256(repr((COVER_VERSION, pos, tuple(q), tuple(s), ms)).encode())
+    source, watertight, half = None, True, None
+    if "box" in entry:
+        mesh, half = _box(entry, where, s)
+        h.update(repr(("box", half)).encode())
+        kind, scale_in_mesh = "box", np.ones(3)
+    else:
+        mesh, data, source = _mesh_file(entry, where, base_dir)
+        watertight = bool(mesh.is_watertight)
+        h.update(b"mesh" + data)
+        kind, scale_in_mesh = "mesh", s
+    v = np.asarray(mesh.vertices, dtype=float) * scale_in_mesh
+    _check_size(v, kind, entry, where)
+    _check_volume(v, mesh.faces, where, source)
+    world = v @ _rotation(q).T + np.asarray(pos)
+    return ShapeObstacle(
+        name=where,
+        kind=kind,
+        vertices=world,
+        faces=np.asarray(mesh.faces),
+        half_sizes=half,
+        pos=pos,
+        quat=tuple(float(x) for x in q),
+        source=source,
+        watertight=watertight,
+        max_spheres=ms,
+        key=h.hexdigest()[:24],
+    )
+
+
+def _placement(entry: dict, where: str) -> tuple[tuple, np.ndarray, int, np.ndarray]:
+    """``pos`` [m], the unit ``quat``, ``max_spheres`` and the scale factors (3,) of a shape."""
     pos = _point(f"{where}.pos", entry.get("pos", (0.0, 0.0, 0.0)))
     q = np.asarray(_point(f"{where}.quat", entry.get("quat", (1.0, 0.0, 0.0, 0.0)), 4))
     if np.linalg.norm(q) < 1e-9:
@@ -357,47 +409,47 @@ def parse_shape(entry: dict, where: str, base_dir: Path | None) -> ShapeObstacle
             raise ConfigError(f"{where}.scale", scale, "positive factors")
     else:
         s = np.full(3, _num(f"{where}.scale", scale))
-    h = hashlib.sha256(repr((COVER_VERSION, pos, tuple(q), tuple(s), ms)).encode())
-    source, watertight, half = None, True, None
-    if "box" in entry:
-        half = _point(f"{where}.box", entry["box"])
-        if min(half) <= 0:
-            raise ConfigError(f"{where}.box", list(half), "half sizes [hx, hy, hz] > 0 [m]")
-        half = tuple(float(x) * float(si) for x, si in zip(half, s))
-        mesh = trimesh.creation.box(extents=2 * np.asarray(half))
-        h.update(repr(("box", half)).encode())
-        kind = "box"
-        scale_in_mesh = np.ones(3)
-    else:
-        path = entry["mesh"]
-        if not isinstance(path, str) or not path:
-            raise ConfigError(f"{where}.mesh", path, "a path to an STL, OBJ or PLY file")
-        p = Path(path)
-        if not p.is_absolute() and base_dir is not None:
-            p = base_dir / p
-        if p.suffix.lower() not in MESH_SUFFIXES:
-            raise ConfigError(
-                f"{where}.mesh", path, f"a file ending in one of {list(MESH_SUFFIXES)}"
-            )
-        if not p.is_file():
-            raise ConfigError(f"{where}.mesh", str(p), "an existing STL, OBJ or PLY file")
-        data, mesh = _read_mesh(p, where)
-        if len(mesh.faces) == 0:
-            raise ConfigError(f"{where}.mesh", str(p), "a mesh with at least one triangle")
-        areas = mesh.area_faces
-        bad = int(np.sum(areas <= 1e-12 * max(float(areas.max()), 1e-30)))
-        if bad:
-            raise ConfigError(
-                f"{where}.mesh",
-                str(p),
-                f"a mesh without degenerate (zero-area) faces (found {bad})",
-            )
-        watertight = bool(mesh.is_watertight)
-        h.update(b"mesh" + data)
-        kind = "mesh"
-        source = str(p)
-        scale_in_mesh = s
-    v = np.asarray(mesh.vertices, dtype=float) * scale_in_mesh
+    return pos, q, ms, s
+
+
+def _box(entry: dict, where: str, s: np.ndarray) -> tuple[Any, tuple[float, ...]]:
+    """A box's mesh and its half sizes [m], scaled."""
+    import trimesh
+
+    half = _point(f"{where}.box", entry["box"])
+    if min(half) <= 0:
+        raise ConfigError(f"{where}.box", list(half), "half sizes [hx, hy, hz] > 0 [m]")
+    half = tuple(float(x) * float(si) for x, si in zip(half, s))
+    return trimesh.creation.box(extents=2 * np.asarray(half)), half
+
+
+def _mesh_file(entry: dict, where: str, base_dir: Path | None) -> tuple[Any, bytes, str]:
+    """A mesh file's mesh (relative to ``base_dir``), its bytes and its path, checked: a known
+    suffix, existing, readable, without degenerate faces."""
+    path = entry["mesh"]
+    if not isinstance(path, str) or not path:
+        raise ConfigError(f"{where}.mesh", path, "a path to an STL, OBJ or PLY file")
+    p = Path(path)
+    if not p.is_absolute() and base_dir is not None:
+        p = base_dir / p
+    if p.suffix.lower() not in MESH_SUFFIXES:
+        raise ConfigError(f"{where}.mesh", path, f"a file ending in one of {list(MESH_SUFFIXES)}")
+    if not p.is_file():
+        raise ConfigError(f"{where}.mesh", str(p), "an existing STL, OBJ or PLY file")
+    data, mesh = _read_mesh(p, where)
+    if len(mesh.faces) == 0:
+        raise ConfigError(f"{where}.mesh", str(p), "a mesh with at least one triangle")
+    areas = mesh.area_faces
+    bad = int(np.sum(areas <= 1e-12 * max(float(areas.max()), 1e-30)))
+    if bad:
+        raise ConfigError(
+            f"{where}.mesh", str(p), f"a mesh without degenerate (zero-area) faces (found {bad})"
+        )
+    return mesh, data, str(p)
+
+
+def _check_size(v: np.ndarray, kind: str, entry: dict, where: str) -> None:
+    """A shape spans at most `MAX_EXTENT` and at least 1 mm: else its scale is not metres."""
     extent = float(np.max(v.max(axis=0) - v.min(axis=0)))
     if extent > MAX_EXTENT:
         if kind == "box":
@@ -418,25 +470,17 @@ def parse_shape(entry: dict, where: str, base_dir: Path | None) -> ShapeObstacle
             entry.get("scale", 1.0),
             f"a scale giving metres (the shape spans only {extent:.3g} m)",
         )
+
+
+def _check_volume(v: np.ndarray, faces: Any, where: str, source: str | None) -> None:
+    """A shape encloses a volume (its convex hull is not flat)."""
+    import trimesh
+
     try:
-        hull = trimesh.Trimesh(v, mesh.faces, process=True).convex_hull
+        hull = trimesh.Trimesh(v, faces, process=True).convex_hull
         if hull.volume <= 1e-12:
             raise ValueError("flat")
     except Exception:
         raise ConfigError(
             f"{where}.mesh", source, "a mesh that encloses a volume (it is flat)"
         ) from None
-    world = v @ _rotation(q).T + np.asarray(pos)
-    return ShapeObstacle(
-        name=where,
-        kind=kind,
-        vertices=world,
-        faces=np.asarray(mesh.faces),
-        half_sizes=half,
-        pos=pos,
-        quat=tuple(float(x) for x in q),
-        source=source,
-        watertight=watertight,
-        max_spheres=ms,
-        key=h.hexdigest()[:24],
-    )
