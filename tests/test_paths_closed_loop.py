@@ -12,7 +12,8 @@ import pytest
 
 from mjnmpc.scenario.load import load_scenario
 from mjnmpc.sim.loop import simulate
-from mjnmpc.world.paths import CircleReference, SplineReference, TrajectoryReference
+from mjnmpc.world.paths import CircleReference, SplineReference
+from mjnmpc.world.trajectory import TrajectoryReference
 
 RMS_BOUND = 0.005  # [m]
 

@@ -64,13 +64,8 @@ def test_bad_paths_name_the_field(kwargs, field):
 
 
 # -- circles, splines, CSV trajectories ---------------------------------------------------------
-from mjnmpc.world.paths import (  # noqa: E402
-    CircleReference,
-    SplineReference,
-    TrajectoryReference,
-    circle_axes,
-    read_trajectory_csv,
-)
+from mjnmpc.world.paths import CircleReference, SplineReference, circle_axes  # noqa: E402
+from mjnmpc.world.trajectory import TrajectoryReference, read_trajectory_csv  # noqa: E402
 
 
 def _speeds(ref, t):
@@ -268,9 +263,9 @@ def test_csv_bom_and_trailing_comments_are_read(tmp_path):
 def test_csv_row_limit_is_enforced(tmp_path, monkeypatch):
     """More rows than MAX_CSV_ROWS is one line naming the limit (the documented 4 M rows,
     lowered here so that the test writes a small file)."""
-    import mjnmpc.world.paths as paths
+    import mjnmpc.world.trajectory as trajectory
 
-    monkeypatch.setattr(paths, "MAX_CSV_ROWS", 1000)
+    monkeypatch.setattr(trajectory, "MAX_CSV_ROWS", 1000)
     f = tmp_path / "long.csv"
     f.write_text("".join(f"{i * 1e-3!r},0.7,0,0\n" for i in range(1001)))
     with pytest.raises(
@@ -279,8 +274,8 @@ def test_csv_row_limit_is_enforced(tmp_path, monkeypatch):
         read_trajectory_csv(f)
     f.write_text("".join(f"{i * 1e-3!r},0.7,0,0\n" for i in range(1000)))
     assert len(read_trajectory_csv(f).times) == 1000
-    assert paths.MAX_CSV_ROWS == 1000 and monkeypatch.undo() is None
-    assert paths.MAX_CSV_ROWS == 4_000_000
+    assert trajectory.MAX_CSV_ROWS == 1000 and monkeypatch.undo() is None
+    assert trajectory.MAX_CSV_ROWS == 4_000_000
 
 
 def test_csv_memory_is_linear_with_a_small_constant(tmp_path):

@@ -693,7 +693,7 @@ def test_render_speed_bound(capsys, tmp_path, run_dir):
 def test_oversized_scenario_and_csv_files(capsys, tmp_path, monkeypatch):
     """A scenario file or a CSV trajectory past its size bound: one line naming it."""
     import mjnmpc.scenario.load as scenario
-    import mjnmpc.world.paths as reference
+    import mjnmpc.world.trajectory as reference
 
     monkeypatch.setattr(scenario, "MAX_FILE_BYTES", 10)
     one_line_error(capsys, ["run", "free", *FAST, "--out", str(tmp_path / "o")], "scenario")

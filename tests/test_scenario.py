@@ -357,7 +357,8 @@ def test_schema_controller_fields_match_nmpc_config():
 def test_circle_spline_and_csv_paths(free, tmp_path):
     """[path] takes a circle, a spline or a CSV file (relative to the scenario's folder); IK
     puts the tool on the first point."""
-    from mjnmpc.world.paths import CircleReference, SplineReference, TrajectoryReference
+    from mjnmpc.world.paths import CircleReference, SplineReference
+    from mjnmpc.world.trajectory import TrajectoryReference
 
     free["duration"] = 15.0
     d = dict(

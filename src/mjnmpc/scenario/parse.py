@@ -42,15 +42,9 @@ from mjnmpc.scenario.schema import (
 )
 from mjnmpc.scenario.warnings import ScenarioWarning, path_warnings
 from mjnmpc.world.obstacles import SphereObstacle
-from mjnmpc.world.paths import (
-    CircleReference,
-    PathReference,
-    Reference,
-    SplineReference,
-    read_trajectory_csv,
-    rectangle,
-)
+from mjnmpc.world.paths import CircleReference, PathReference, Reference, SplineReference, rectangle
 from mjnmpc.world.shapes import ShapeObstacle
+from mjnmpc.world.trajectory import read_trajectory_csv
 
 __all__ = ["parse_scenario", "default_name"]
 

@@ -13,10 +13,10 @@ _NAMES = {
     "PathReference": "mjnmpc.world.paths",
     "CircleReference": "mjnmpc.world.paths",
     "SplineReference": "mjnmpc.world.paths",
-    "TrajectoryReference": "mjnmpc.world.paths",
+    "TrajectoryReference": "mjnmpc.world.trajectory",
     "rectangle": "mjnmpc.world.paths",
     "circle_axes": "mjnmpc.world.paths",
-    "read_trajectory_csv": "mjnmpc.world.paths",
+    "read_trajectory_csv": "mjnmpc.world.trajectory",
     "ShapeObstacle": "mjnmpc.world.shapes",
     "SphereCover": "mjnmpc.world.shapes",
     "parse_shape": "mjnmpc.world.shapes",
@@ -48,9 +48,7 @@ if TYPE_CHECKING:
         PathReference,
         Reference,
         SplineReference,
-        TrajectoryReference,
         circle_axes,
-        read_trajectory_csv,
         rectangle,
     )
     from mjnmpc.world.shapes import (
@@ -60,3 +58,4 @@ if TYPE_CHECKING:
         SphereCover,
         parse_shape,
     )
+    from mjnmpc.world.trajectory import TrajectoryReference, read_trajectory_csv
