@@ -30,7 +30,7 @@ class LookAhead(mjnmpc.Controller):
     It knows nothing of obstacles: a baseline for ``free``, not for ``paper-workspace``.
     """
 
-    period = 0.5  # [s] sampling period T; a whole multiple of the plant's 1 ms step
+    period = 0.5  # [s] sampling period T: a whole multiple of plant.timestep (10 ms by default)
 
     def reset(self, task: mjnmpc.Task) -> None:
         self.reference = task.reference  # the path and its timing

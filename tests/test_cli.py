@@ -200,7 +200,7 @@ def test_compile_notice_is_shown_live_as_one_line(tmp_path, capsys, monkeypatch)
     reaches stderr at once, as one line, before the command goes quiet; every notice shows."""
     import warnings
 
-    from mjnmpc.cli import commands
+    from mjnmpc.cli import run as run_command
     from mjnmpc.errors import CompileNotice
 
     seen = []
@@ -211,6 +211,6 @@ def test_compile_notice_is_shown_live_as_one_line(tmp_path, capsys, monkeypatch)
         seen.append(capsys.readouterr().err)  # already out, before the command ends
         return 0
 
-    monkeypatch.setattr(commands, "_cmd_run", fake_run)
+    monkeypatch.setattr(run_command, "cmd_run", fake_run)
     assert main(["run", "free"]) == 0
     assert seen == ["mjnmpc: compiling the solver: first run only\n" * 2]

@@ -10,7 +10,7 @@ SRC = Path(__file__).resolve().parents[1] / "src" / "mjnmpc"
 
 # Lowest first: a module may import its own layer and the layers below it, never above.
 LAYERS = [
-    ("base", ("_lazy", "_mujoco", "errors", "types", "files", "cache", "fields")),
+    ("base", ("_lazy", "_mujoco", "errors", "types", "files", "cache", "fields", "signals")),
     ("robot", ("robot",)),
     ("world", ("world",)),
     ("model", ("model",)),

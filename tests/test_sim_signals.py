@@ -28,18 +28,38 @@ def _start(tmp_path, *args, cache=None):
     )
 
 
+def _compiler_started(pid: int, timeout: float) -> bool:
+    """A child process of ``pid`` (the C compiler of the solver) appears within ``timeout``."""
+    from pathlib import Path
+
+    end = time.time() + timeout
+    while time.time() < end:
+        for d in Path("/proc").iterdir():
+            if d.name.isdigit():
+                try:
+                    if int((d / "stat").read_text().rsplit(")", 1)[1].split()[1]) == pid:
+                        return True
+                except (OSError, IndexError, ValueError):
+                    continue
+        time.sleep(0.02)
+    return False
+
+
+@pytest.mark.skipif(not os.path.isdir("/proc"), reason="needs /proc to see the compiler start")
 def test_sigterm_during_the_cold_compile_is_one_line_and_writes_no_log(tmp_path):
-    """SIGTERM while the solver compiles (an empty cache): exit 130, one line, no log."""
+    """SIGTERM while the solver's C compiler runs (an empty cache): the compile is cut short,
+    exit 130 within seconds, one line, and no output folder."""
     out = tmp_path / "out"
     p = _start(tmp_path, "paper-on-path", "--out", str(out), cache=tmp_path / "cache")
-    p.stdout.readline()  # the banner: the scenario is loaded, start-up (the compile) begins
-    time.sleep(0.5)
+    assert _compiler_started(p.pid, 120), "no compiler started"
+    t0 = time.time()
     p.send_signal(signal.SIGTERM)
     stdout, stderr = p.communicate(timeout=60)
-    assert p.returncode == 130
+    assert p.returncode == 130, stderr
+    assert time.time() - t0 < 10  # not the whole compile
     lines = [x for x in (stdout + stderr).splitlines() if x.strip()]
-    assert len(lines) == 1 and "interrupted" in lines[0]
-    assert not (out / "log.npz").exists() and not (out / "metrics.json").exists()
+    assert len(lines) == 1 and "interrupted" in lines[0] and "nothing was written" in lines[0]
+    assert not out.exists()
 
 
 def test_sigint_mid_run_keeps_a_consistent_log(tmp_path):

@@ -19,10 +19,9 @@ environment; each name below loads its module on first use (PEP 562).
 
 from __future__ import annotations
 
-import importlib
-from typing import TYPE_CHECKING
-
 from mjnmpc.errors import ConfigError, MjnmpcError, RenderError, SolverError
+
+TYPE_CHECKING = False  # typing.TYPE_CHECKING without importing typing (the CLI's start-up)
 
 __version__ = "0.1.0"
 
@@ -103,6 +102,8 @@ def __getattr__(name: str):
         close = difflib.get_close_matches(name, list(_LAZY), n=1)
         hint = f"; did you mean {close[0]!r}?" if close else ""
         raise AttributeError(f"module 'mjnmpc' has no attribute {name!r}{hint}")
+    import importlib
+
     value = getattr(importlib.import_module(module), name)
     globals()[name] = value  # once loaded, a plain attribute
     return value

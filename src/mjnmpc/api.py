@@ -80,8 +80,13 @@ def _base_dir_of(scenario: Scenario) -> Path | None:
     return scenario.base_dir
 
 
-def _toml(value: Any, key: str) -> str:
+MAX_DEPTH = 32  # nesting of an override's value: no scenario field is nested deeper than 4
+
+
+def _toml(value: Any, key: str, depth: int = 0) -> str:
     """A Python value as TOML text, for `apply_overrides`."""
+    if depth > MAX_DEPTH:
+        raise ConfigError(key, "a value nested deeper", f"at most {MAX_DEPTH} levels of nesting")
     if isinstance(value, np.ndarray):
         value = value.tolist()
     elif isinstance(value, np.generic):
@@ -101,13 +106,14 @@ def _toml(value: Any, key: str) -> str:
         return (
             "{"
             + ", ".join(
-                f"{json.dumps(str(k), ensure_ascii=False)} = {_toml(v, f'{key}.{k}')}"
+                f"{json.dumps(str(k), ensure_ascii=False)} = {_toml(v, f'{key}.{k}', depth + 1)}"
                 for k, v in value.items()
             )
             + "}"
         )
     if isinstance(value, (list, tuple)):
-        return "[" + ", ".join(_toml(v, f"{key}[{i}]") for i, v in enumerate(value)) + "]"
+        items = (_toml(v, f"{key}[{i}]", depth + 1) for i, v in enumerate(value))
+        return "[" + ", ".join(items) + "]"
     raise ConfigError(
         key,
         value,
@@ -169,10 +175,17 @@ def load_scenario(
         ('free', 5.0)
     """
     items = _override_items(overrides)
+    if base_dir is not None and not isinstance(base_dir, (str, PathLike)):
+        raise ConfigError("base_dir", base_dir, "a folder path (str or os.PathLike) or None")
     if isinstance(source, Mapping):
-        data = apply_overrides(dict(source), items)  # a deep copy: the caller's dict stays theirs
         folder = Path(base_dir) if base_dir is not None else None
-        return _remember(parse_scenario(data, base_dir=folder), folder)
+        try:  # a deep copy: the caller's dict stays theirs
+            data = apply_overrides(dict(source), items)
+            return _remember(parse_scenario(data, base_dir=folder), folder)
+        except RecursionError:
+            raise ConfigError(
+                "scenario", "a dict nested too deep", "a scenario table (at most 4 levels deep)"
+            ) from None
     if isinstance(source, Scenario):
         return override(source, items, base_dir=base_dir)
     if not isinstance(source, (str, PathLike)):
@@ -185,7 +198,7 @@ def load_scenario(
             str(base_dir),
             "not set for a file (its relative paths are relative to the file's folder)",
         )
-    scenario = _load_file(source, items)
+    scenario = _load_file(source if isinstance(source, str) else Path(source), items)
     bundled = bundled_scenarios()
     path = bundled[source] if isinstance(source, str) and source in bundled else Path(source)
     return _remember(scenario, path.parent)  # the folder `mjnmpc.scenario.load.load_scenario` used
@@ -212,9 +225,18 @@ def override(
     """
     if not isinstance(scenario, Scenario):
         raise ConfigError("scenario", type(scenario).__name__, "a Scenario (from load_scenario)")
+    if base_dir is not None and not isinstance(base_dir, (str, PathLike)):
+        raise ConfigError("base_dir", base_dir, "a folder path (str or os.PathLike) or None")
     folder = Path(base_dir) if base_dir is not None else _base_dir_of(scenario)
     data = apply_overrides(scenario.raw, _override_items(overrides))
     return _remember(parse_scenario(data, default_name=scenario.name, base_dir=folder), folder)
+
+
+def _path(value: Any, field: str) -> Path:
+    """``value`` as a `Path`, or one `ConfigError` (None, a number, ...)."""
+    if not isinstance(value, (str, PathLike)) or not str(value):
+        raise ConfigError(field, value, "a path (a non-empty str or os.PathLike)")
+    return Path(value)
 
 
 # -- results ----------------------------------------------------------------------------------
@@ -325,7 +347,7 @@ class Run:
         out_dir: Where `write` last wrote the run (None before).
     """
 
-    def __init__(self, scenario: Scenario, result) -> None:
+    def __init__(self, scenario: Scenario, result: Any) -> None:
         self.scenario = scenario
         self.result = result
         self.metrics = Metrics(result.metrics)
@@ -359,11 +381,12 @@ class Run:
         """
         from mjnmpc.runlog.write import prepare_out_dir, write_outputs
 
-        out = Path(out_dir)
-        if out.is_dir() and any(out.iterdir()) and not overwrite:
-            raise ConfigError("out_dir", str(out), "a new or empty directory, or overwrite=True")
-        # a directory (not below a file), writable (a probe file), as `mjnmpc run --out` checks
-        prepare_out_dir(out, True, field="out_dir")
+        out = _path(out_dir, "out_dir")
+        if not isinstance(overwrite, (bool, np.bool_)):
+            raise ConfigError("overwrite", overwrite, "True or False")
+        # new or empty unless overwrite, a directory (not below a file), writable (a probe
+        # file), as `mjnmpc run --out` checks
+        prepare_out_dir(out, bool(overwrite), field="out_dir", hint="overwrite=True")
         write_outputs(self.result, out)
         self.out_dir = out
         return out
@@ -389,8 +412,11 @@ class Run:
         Returns:
             The paths of the figures.
         """
+        from mjnmpc.runlog.write import check_writable
         from mjnmpc.viz.plot import plot_log
 
+        if out_dir is not None:
+            out_dir = check_writable(_path(out_dir, "out_dir"), "out_dir")  # not a file
         if out_dir is None:
             if self.out_dir is None:
                 raise ConfigError(
@@ -402,7 +428,7 @@ class Run:
             return plot_log(self.out_dir)
         return plot_log(self._log_dir(), out_dir)
 
-    def render(self, video_path: str | PathLike | None = None, **video_options) -> Path:
+    def render(self, video_path: str | PathLike | None = None, **video_options: Any) -> Path:
         """An MP4 of the run, replayed in the plant's own model (`mjnmpc.viz.render.render_log`).
 
         Needs an offscreen OpenGL backend (EGL or OSMesa); without one, `RenderError` in one line.
@@ -429,6 +455,8 @@ class Run:
         for key in video_options:
             if key not in allowed:
                 raise unknown_key("render", key, allowed)
+        if video_path is not None:
+            video_path = _path(video_path, "video_path")
         if video_path is None:
             if self.out_dir is None:
                 raise ConfigError(
@@ -441,15 +469,53 @@ class Run:
 
 
 # -- running ----------------------------------------------------------------------------------
-def _checked(controller, label: str):
-    """``controller`` if it has what the loop calls (as `mjnmpc.control.registry.make_controller` checks)."""
-    for attr in ("reset", "compute"):
-        if not callable(getattr(controller, attr, None)):
-            raise ConfigError("controller", label, f"a controller with a {attr}() method")
-    period = getattr(controller, "period", None)
-    if isinstance(period, bool) or not isinstance(period, (int, float)) or not period > 0:
-        raise ConfigError("controller", label, "a controller with a period > 0 [s]")
-    return controller
+def _controller(controller: Any, scenario: Scenario) -> tuple[Scenario, Any, str | None]:
+    """The scenario to run, the controller instance (None: the scenario's kind) and its label
+    for the metrics (None: the scenario's kind names it), checked by the plug-in registry."""
+    from mjnmpc.control.registry import check_controller
+
+    if controller is None:
+        return scenario, None, None
+    if isinstance(controller, str):
+        if controller != scenario.controller.get("kind"):
+            scenario = override(scenario, [f"controller.kind={json.dumps(controller)}"])
+        return scenario, None, None
+    if isinstance(controller, type):
+        settings = {k: v for k, v in scenario.controller.items() if k != "kind"}
+        label = controller.__name__
+        try:
+            instance = controller(settings)
+        except (MjnmpcError, KeyboardInterrupt):
+            raise
+        except BaseException as exc:  # SystemExit too: a plug-in must not end the caller
+            raise ConfigError(
+                "controller", label, f"a class constructible from the settings ({exc})"
+            ) from None
+        return scenario, check_controller(instance, label, "controller"), label
+    label = type(controller).__name__
+    return scenario, check_controller(controller, label, "controller"), label
+
+
+def _observers(progress: Any, observers: Any) -> list:
+    if progress is not None and not callable(progress):
+        raise ConfigError("progress", progress, "None or a callable (t, duration)")
+    if isinstance(observers, (str, bytes)) or not isinstance(observers, Sequence):
+        raise ConfigError("observers", observers, "a list of mjnmpc.sim.loop.Observer")
+    for o in observers:
+        if not all(callable(getattr(o, m, None)) for m in ("start", "sample", "stop")):
+            raise ConfigError("observers", o, "objects with start(), sample() and stop()")
+    return list(observers)
+
+
+def _viewer(viewer: Any, viewer_speed: Any) -> list:
+    """The live viewer's observer (`mjnmpc.viz.viewer`), or none."""
+    if not isinstance(viewer, (bool, np.bool_)):
+        raise ConfigError("viewer", viewer, "True or False")
+    if not viewer:
+        return []
+    from mjnmpc.viz.viewer import LiveViewer
+
+    return [LiveViewer(speed=viewer_speed)]
 
 
 def run(
@@ -457,6 +523,9 @@ def run(
     controller: Any = None,
     *,
     progress: Callable[[float, float], None] | None = None,
+    observers: Sequence[Any] = (),
+    viewer: bool = False,
+    viewer_speed: float = 1.0,
 ) -> Run:
     """Run a scenario in closed loop (`mjnmpc.sim.loop.simulate`), as ``mjnmpc run`` does.
 
@@ -468,46 +537,48 @@ def run(
             with the scenario's ``[controller]`` settings); or an instance with ``period`` [s],
             ``reset(task)`` and ``compute(measurement) -> voltages [V]``.
         progress: Optional callable ``(t, duration)`` [s], called after every sample.
+        observers: `mjnmpc.sim.loop.Observer`s, told when the loop starts, after each
+            sample and when it stops.
+        viewer: Watch the run live in MuJoCo's viewer (`mjnmpc.viz.viewer.LiveViewer`; needs a
+            display: without one, a `RenderError` before the run starts).
+        viewer_speed: The viewer's playback speed (1 = real time: the run is slowed to it).
 
     Returns:
         The `Run`. Collisions do not raise: they are counted in ``run.metrics.collisions``;
-        Ctrl-C ends the run early with ``run.status == "interrupted"`` and the log so far.
+        Ctrl-C or SIGTERM end the run early with ``run.status == "interrupted"`` and the log
+        so far.
 
     Raises:
-        ConfigError: A bad scenario field or controller, in one line.
+        ConfigError: A bad scenario field, controller or argument, in one line.
+        ControllerError: The controller's ``reset()`` raised, or ``compute()`` raised
+            `SystemExit`; ``exc.run`` is the `Run` up to it (None before the first sample).
+        RunInterrupted: Ctrl-C or SIGTERM before the first sample was complete.
+        RenderError: ``viewer=True`` without a display.
 
     Example:
         >>> r = run(load_scenario("free", {"duration": 2}))
         >>> r.status, r.metrics.samples
         ('completed', 4)
     """
+    from mjnmpc.errors import ControllerError
     from mjnmpc.sim.loop import simulate
 
+    watchers = _observers(progress, observers)
     if not isinstance(scenario, Scenario):
         scenario = load_scenario(scenario)
-    label = None
-    if controller is None:
-        instance = None
-    elif isinstance(controller, str):
-        if controller != scenario.controller.get("kind"):
-            scenario = override(scenario, [f"controller.kind={json.dumps(controller)}"])
-        instance = None
-    elif isinstance(controller, type):
-        settings = {k: v for k, v in scenario.controller.items() if k != "kind"}
-        label = controller.__name__
-        try:
-            instance = controller(settings)
-        except MjnmpcError:
-            raise
-        except Exception as exc:
-            raise ConfigError(
-                "controller", label, f"a class constructible from the settings ({exc})"
-            ) from None
-        _checked(instance, label)
-    else:
-        label = type(controller).__name__
-        instance = _checked(controller, label)
-    result = simulate(scenario, instance, progress=progress)
+    scenario, instance, label = _controller(controller, scenario)
+    watchers += _viewer(viewer, viewer_speed)
+    try:
+        result = simulate(scenario, instance, progress=progress, observers=watchers)
+    except ControllerError as exc:
+        if exc.result is not None:
+            _label(exc.result, label)
+            exc.run = Run(scenario, exc.result)
+        raise
+    return Run(scenario, _label(result, label))
+
+
+def _label(result: Any, label: str | None) -> Any:
     if label is not None:  # the scenario's controller.kind did not make this controller
         result.metrics["controller"] = label
-    return Run(scenario, result)
+    return result

@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
-import difflib
 import reprlib
-from collections.abc import Iterable
+
+TYPE_CHECKING = False  # (typing not imported: the command line's start-up)
+if TYPE_CHECKING:
+    from collections.abc import Iterable
+    from typing import Any
 
 # A value quoted in an error line: long lists and strings are elided (a 10 000-point path would
 # otherwise fill the terminal) and numpy arrays are shown as lists, on one line.
@@ -61,8 +64,26 @@ class RenderError(MjnmpcError, RuntimeError):
 
 
 class RunInterrupted(MjnmpcError):
-    """Ctrl-C or SIGTERM before a run's first sample (during start-up, a cold compile): there is
-    no log to keep, and nothing is written."""
+    """Ctrl-C or SIGTERM before a run's first sample was complete (during start-up, a cold
+    compile): there is no log to keep, and nothing is written."""
+
+
+class ControllerError(MjnmpcError, RuntimeError):
+    """A controller broke the interface in a way a run cannot go on from: ``reset()`` raised,
+    or ``compute()`` raised `SystemExit` (or another exception that is not an `Exception`).
+    The message says what, in one line. ``compute()`` raising an `Exception`, or a bad report
+    (``last_info``), is contained instead: the sample counts as a failed solve.
+
+    Attributes:
+        result: The run up to the error (`mjnmpc.sim.loop.RunResult`, its ``status``
+            ``failed``), or None when it stopped before the first sample.
+        run: The same as a `mjnmpc.api.Run` when `mjnmpc.api.run` raised it (else None).
+    """
+
+    def __init__(self, message: str, result: Any = None) -> None:
+        super().__init__(" ".join(str(message).split()))
+        self.result = result
+        self.run: Any = None
 
 
 class CompileNotice(UserWarning):
@@ -70,7 +91,7 @@ class CompileNotice(UserWarning):
     shows every warning of this category at once, on one line, before the work goes quiet."""
 
 
-def first_line(exc: Exception) -> str:
+def first_line(exc: BaseException) -> str:
     """The first line of an exception's text (MuJoCo's and CasADi's errors span several)."""
     text = str(exc).strip()
     return text.splitlines()[0] if text else type(exc).__name__
@@ -78,6 +99,8 @@ def first_line(exc: Exception) -> str:
 
 def unknown_key(field: str, key: str, valid: Iterable[str]) -> ConfigError:
     """A ConfigError for an unknown key that suggests the nearest valid one."""
+    import difflib  # here: the command line imports this module before handling signals
+
     valid = sorted(valid)
     close = difflib.get_close_matches(key, valid, n=1)
     hint = f"; did you mean {close[0]!r}?" if close else ""

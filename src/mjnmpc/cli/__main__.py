@@ -1,5 +1,5 @@
 """``python -m mjnmpc.cli``: the same as the ``mjnmpc`` command."""
 
-from mjnmpc.cli.app import main
+from mjnmpc.cli import main
 
 raise SystemExit(main())

@@ -1,4 +1,13 @@
-"""The ``mjnmpc`` command line. Every user error exits 2 with one line on stderr, no traceback."""
+"""The ``mjnmpc`` command line. Every user error exits 2 with one line on stderr, no traceback.
+
+Exit codes: 0 done; 1 a check found a problem (``validate``, ``ik``, ``models --check``); 2 bad
+input (one line); 3 the run failed (the solver failure rate, a MuJoCo warning, a controller
+that broke the run: the log so far is written); 130 Ctrl-C or SIGTERM (one line; a run keeps
+the log so far, or says that nothing was written).
+
+Signals (`mjnmpc.signals`): handled from the first line of `main`; ``run`` and ``compare``
+act on them at safe points (between samples), the other commands where they land.
+"""
 
 from __future__ import annotations
 
@@ -7,14 +16,23 @@ import json
 import sys
 import warnings
 from pathlib import Path
+from typing import NoReturn
 
+from mjnmpc import signals
 from mjnmpc.errors import CompileNotice, MjnmpcError, RunInterrupted
 
-__all__ = ["main"]
+__all__ = ["DESCRIPTION", "build_parser", "main"]
+
+DESCRIPTION = (
+    "Fuzzy NMPC for path tracking and obstacle avoidance on redundant arms: run the paper's "
+    "scenarios or your own in MuJoCo, compare controllers, sweep, plot and render. Every user "
+    "error exits 2 with one line on stderr."
+)
+DEFERRED = ("run", "compare")  # commands with safe points: a signal is acted on between samples
 
 
 class _Parser(argparse.ArgumentParser):
-    def error(self, message: str) -> None:  # one line, exit 2 (argparse prints usage too)
+    def error(self, message: str) -> NoReturn:  # one line, exit 2 (argparse prints usage too)
         sys.stderr.write(f"mjnmpc: error: {message} (see '{self.prog} --help')\n")
         raise SystemExit(2)
 
@@ -25,6 +43,10 @@ def _cmd_validate(args) -> int:
     if not 1 <= args.samples <= 100_000:  # each sample is several MuJoCo and CasADi
         # evaluations per row: 100 000 take minutes, 1e9 would never end
         raise _usage("--samples", args.samples, "an integer in [1, 100000]")
+    if not 0 <= args.seed < 2**63:  # numpy's generators take seeds >= 0
+        raise _usage("--seed", args.seed, "an integer >= 0")
+    if args.robot is not None and not args.robot.strip():
+        raise _usage("--robot", args.robot, "a bundled robot name or an MJCF file")
     robot = None
     if args.robot:
         from mjnmpc.robot.catalog import robot_named
@@ -103,7 +125,7 @@ def _global_options(parser, top: bool) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog="mjnmpc", description=__doc__)
+    parser = _Parser(prog="mjnmpc", description=DESCRIPTION)
     _global_options(parser, top=True)
     sub = parser.add_subparsers(dest="command", parser_class=_Parser)
 
@@ -183,77 +205,71 @@ class _HeldWarnings:
         self.held.clear()
 
 
-def _term_as_interrupt() -> dict:
-    """Ctrl-C and SIGTERM end a command once: the first stops it (one line, exit 130, what is
-    complete is kept), later ones are ignored, so a second Ctrl-C cannot break the writing of
-    what the first one kept. SIGTERM behaves as Ctrl-C in every phase (Python's default would
-    kill the process without a word). The run loop installs its own SIGTERM handler for its
-    duration (`mjnmpc.sim.loop.simulate`), with the same once-only rule."""
-    import signal
-
-    fired = []
-
-    def once(signum, frame):
-        if not fired:
-            fired.append(signum)
-            raise KeyboardInterrupt
-
-    old = {}
-    try:
-        for sig in (signal.SIGTERM, signal.SIGINT):
-            old[sig] = signal.signal(sig, once)
-    except ValueError:  # not the main thread (main() called from a thread)
-        pass
-    return old  # main() puts them back when the command ends (an in-process caller's)
-
-
-def main(argv: list[str] | None = None) -> int:
-    try:
-        parser = build_parser()
-    except KeyboardInterrupt:  # Ctrl-C while the commands' modules are imported (start-up)
-        sys.stderr.write("mjnmpc: interrupted\n")
-        return 130
-    args = parser.parse_args(argv)
-    if not getattr(args, "command", None):
-        parser.print_help()
-        return 2
+def _command(args: argparse.Namespace) -> int:
+    """Run the parsed command with held warnings (`_HeldWarnings`); a signal noted after its
+    last safe point still ends it as interrupted (its files are complete)."""
     held = _HeldWarnings()
     args.ready = held.release  # a command calls it once its input is checked
-    previous = _term_as_interrupt()
+    if args.command not in DEFERRED:
+        signals.immediate()  # no safe points: a signal acts where it lands
+    with warnings.catch_warnings():
+        warnings.showwarning = held.show
+        warnings.simplefilter("always", CompileNotice)  # one per compile, not per line
+        rc = int(args.func(args) or 0)
+        held.release()
+    signals.check()
+    return rc
+
+
+def _main(argv: list[str] | None) -> int:
+    started, args = False, None
     try:
-        with warnings.catch_warnings():
-            warnings.showwarning = held.show
-            warnings.simplefilter("always", CompileNotice)  # one per compile, not per line
-            rc = int(args.func(args) or 0)
-            held.release()
-            return rc
-    except RunInterrupted as exc:  # Ctrl-C or SIGTERM during start-up (a cold compile)
+        args = build_parser().parse_args(argv)
+        signals.check()
+        if not getattr(args, "command", None):
+            build_parser().print_help()
+            return 2
+        started = True
+        return _command(args)
+    except RunInterrupted as exc:  # Ctrl-C or SIGTERM before a run's first sample
         sys.stderr.write(f"mjnmpc: {exc}\n")
         return 130
     except MjnmpcError as exc:
-        if args.debug:
+        if getattr(args, "debug", False):
             raise
         # one line whatever the message holds (a solver's or MuJoCo's text spans several)
         sys.stderr.write(f"mjnmpc: error: {' '.join(str(exc).split())}\n")
         return 2
-    except KeyboardInterrupt:
-        sys.stderr.write("mjnmpc: interrupted\n")
+    except KeyboardInterrupt:  # `mjnmpc.signals.Interrupted`: Ctrl-C or SIGTERM
+        sys.stderr.write(f"mjnmpc: interrupted{'' if started else ': nothing was written'}\n")
         return 130
     except BrokenPipeError:  # the reader of our output left (mjnmpc schema | head)
         import os
 
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """The ``mjnmpc`` command: ``argv`` without the program's name (default ``sys.argv[1:]``).
+
+    Ctrl-C and SIGTERM are handled from the first line (`mjnmpc.signals`, deferred): the first
+    one ends the command (one line, exit 130, what is complete is kept), later ones are only
+    noted, so a second Ctrl-C cannot break the writing of what the first one kept.
+
+    Returns:
+        The exit code (see the module's notes).
+    """
+    import signal
+
+    restore = signals.install()
+    try:
+        return _main(argv)
     finally:
         # an in-process caller (argv given: a test, a program) gets its handlers back; the
-        # command-line process keeps the once-only rule until it exits, or a second Ctrl-C
-        # after main() returned would kill it by the signal, without a word
-        import signal
-
-        for sig, handler in previous.items():
-            # the command-line process ignores them from here: Python's finalization resets
-            # handlers it set, so a late Ctrl-C would kill it by the signal (exit -2, not 130)
-            signal.signal(sig, handler if argv is not None else signal.SIG_IGN)
+        # command-line process ignores them from here: Python's finalization resets handlers it
+        # set, so a late Ctrl-C would kill it by the signal (exit -2, not 130), without a word
+        restore(None if argv is not None else signal.SIG_IGN)
 
 
 if __name__ == "__main__":

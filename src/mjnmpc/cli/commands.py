@@ -1,247 +1,28 @@
-"""Simulation commands of the CLI: run, compare, plot, render, scenarios."""
+"""Simulation commands of the CLI: compare, plot, render, bench, sweep, ik, scenarios (``run``
+in `mjnmpc.cli.run`)."""
 
 from __future__ import annotations
 
+import argparse
 import json
 import sys
 from pathlib import Path
 
-import numpy as np
-
+from mjnmpc.cli.progress import frames_progress, sim_progress, video_options
 from mjnmpc.errors import ConfigError
 
 __all__ = ["register"]
 
 
-PROGRESS_STEP = 10  # [%] off a terminal (a log file, a pipe, CI): one line per this much
 MAX_WORKERS = 256  # local worker processes: each imports MuJoCo and CasADi (~300 MB); more than
 #                    this is a typo, not a machine (a cluster is --scheduler)
-
-
-def _is_tty(stream) -> bool:
-    return bool(getattr(stream, "isatty", lambda: False)())
-
-
-def _progress(stream, prefix: str = ""):
-    """``simulate``'s progress callback ``(t, duration)``: on a terminal one line rewritten in
-    place; elsewhere a line every PROGRESS_STEP %, ``simulating 12.0 / 56.0 s (21 %)``."""
-    last = {"pct": -1, "step": 0}
-    tty = _is_tty(stream)
-
-    def show(t, duration):
-        # rounded first: the plant's clock sums its timesteps (3.0 s reads 2.9999999)
-        pct = min(100, int(round(100 * t / duration, 3))) if duration > 0 else 100
-        if tty:
-            if pct != last["pct"]:
-                stream.write(f"\r  {prefix}simulating {t:6.1f} / {duration:.1f} s  [{pct:3d} %]")
-                stream.flush()
-        elif pct // PROGRESS_STEP > last["step"]:
-            last["step"] = pct // PROGRESS_STEP
-            stream.write(f"  {prefix}simulating {t:.1f} / {duration:.1f} s ({pct} %)\n")
-            stream.flush()
-        last["pct"] = pct
-
-    return show
-
-
-def _frames_progress(stream, prefix: str = ""):
-    """``render_log``'s progress callback ``(i, n)``: on a terminal one line rewritten every 30
-    frames; elsewhere a line every PROGRESS_STEP %, ``rendering frame 168 / 840 (20 %)``."""
-    last = {"step": 0}
-    tty = _is_tty(stream)
-
-    def show(i, n):
-        if tty:
-            if i % 30 == 0 or i == n:
-                stream.write(f"\r  {prefix}rendering frame {i} / {n}" + ("\n" if i == n else ""))
-                stream.flush()
-            return
-        pct = int(100 * i / n) if n else 100
-        if pct // PROGRESS_STEP > last["step"]:
-            last["step"] = pct // PROGRESS_STEP
-            stream.write(f"  {prefix}rendering frame {i} / {n} ({pct} %)\n")
-            stream.flush()
-
-    return show
-
-
-CONTROLLER_KINDS = "fixed, fuzzy, an entry point of mjnmpc.controllers or package.module:Class"
-
-
-def _default_out(scenario) -> Path:
-    """``runs/NAME-KIND``, which must stay inside ``runs/`` (the schema keeps separators out of a
-    name; a plug-in kind's own characters are replaced here)."""
-    kind = "".join(c if c.isalnum() or c in "-_." else "_" for c in scenario.controller["kind"])
-    out = Path("runs") / f"{scenario.name}-{kind}"
-    if Path("runs").resolve() not in out.resolve().parents:
-        raise ConfigError(
-            "name",
-            scenario.name,
-            "a name that keeps the default output inside runs/ (or pass --out)",
-        )
-    return out
-
-
-def _cmd_run(args) -> int:
-    from mjnmpc.runlog.write import estimate_log_bytes, prepare_out_dir, remove_stale, write_outputs
-    from mjnmpc.scenario.load import load_scenario
-    from mjnmpc.sim.loop import simulate
-
-    overrides = list(args.set or [])
-    if args.controller is not None:
-        if not args.controller.strip():
-            raise ConfigError("--controller", args.controller, CONTROLLER_KINDS)
-        overrides.append(f"controller.kind={json.dumps(args.controller)}")
-    scenario = load_scenario(args.scenario, overrides)
-    out = Path(args.out) if args.out is not None else _default_out(scenario)
-    # before simulating: the directory takes files (a probe file) and has room for the log
-    prepare_out_dir(out, args.overwrite, need_bytes=estimate_log_bytes(scenario))
-    video = None
-    if args.video is not None:  # fail before simulating, not after
-        from mjnmpc.runlog.write import check_writable
-        from mjnmpc.viz.render import camera_names, check_options, choose_backend, parse_camera
-
-        check_options(
-            speed=args.speed,
-            width=args.width,
-            height=args.height,
-            fps=args.fps,
-            video=args.video or None,
-        )
-        from mjnmpc.viz.render import check_frames
-
-        check_frames(scenario.duration, args.speed, args.fps)
-        video = Path(args.video) if args.video else out / "video.mp4"
-        if args.video and video.exists() and not args.overwrite:  # as render does
-            raise ConfigError("--video", str(video), "a new file, or pass --overwrite")
-        check_writable(video.parent, "--video")
-        if args.camera is not None:  # the scene's cameras: compile the plant's model (ms)
-            from mjnmpc.sim.plant import build_model
-
-            parse_camera(
-                args.camera,
-                camera_names(
-                    build_model(
-                        scenario.robot,
-                        scenario.obstacles,
-                        timestep=scenario.timestep,
-                        shapes=scenario.shapes,
-                    )
-                ),
-            )
-        choose_backend()
-    elif args.camera is not None:
-        raise ConfigError("--camera", args.camera, "only with --video")
-    getattr(args, "ready", lambda: None)()  # input checked: the scenario's warnings, then the run
-    print(f"{scenario.name}: {scenario.description}".rstrip(": "))
-    if scenario.start_clearance is not None:
-        c = scenario.start_clearance
-        print(
-            f"  initial_joints found by IK: {[round(float(x), 6) for x in scenario.initial_joints]}"
-            f" (clearance {'-' if not np.isfinite(c) else f'{c * 1e3:.1f} mm'})"
-        )
-    result = simulate(scenario, progress=_progress(sys.stderr))
-    if sys.stderr.isatty():
-        sys.stderr.write("\n")
-    log_path, metrics_path = write_outputs(result, out)
-    written = [log_path, metrics_path, out / "plant.mjb.gz"]
-    m = result.metrics
-    st = m["solve_time_ms"]
-    print(
-        f"  status {m['status']}, {m['samples']} samples, {m['sim_time_s']:.1f} s simulated "
-        f"in {m['wall_time_s']:.2f} s ({m['realtime_factor']:.0f}x real time)"
-    )
-    print(
-        f"  tracking error  rms {m['rms_tracking_error_m'] * 1e3:.2f} mm, "
-        f"max {m['max_tracking_error_m'] * 1e3:.2f} mm"
-    )
-    mc = m["min_clearance_m"]
-    print(
-        f"  clearance       min {'-' if mc is None else f'{mc * 1e3:.1f} mm'}, "
-        f"collisions {m['collisions']} steps"
-    )
-    print(
-        f"  solver          median {st['median']:.2f} ms, p95 {st['p95']:.2f} ms, "
-        f"max {st['max']:.2f} ms, failures {m['solver_failures']}"
-    )
-    print(f"  wrote {log_path} and {metrics_path}")
-    if video is not None:
-        from mjnmpc.viz.render import render_log
-
-        render_log(
-            out,
-            video,
-            speed=args.speed,
-            width=args.width,
-            height=args.height,
-            fps=args.fps,
-            progress=_frames_progress(sys.stderr),
-            camera=args.camera,
-        )
-        written.append(video)
-        print(f"  wrote {video}")
-    if args.plots:
-        from mjnmpc.viz.plot import plot_log
-
-        figs = plot_log(out)
-        written.extend(figs)
-        for p in figs:
-            print(f"  wrote {p}")
-        for name, why in getattr(figs, "skipped", {}).items():
-            print(f"  skipped {name}: {why}")
-    if args.overwrite:  # an earlier run's figures or video must not sit beside this log
-        for p in remove_stale(out, written):
-            print(f"  removed {p} (from an earlier run)")
-    if result.status == "interrupted":
-        print("  interrupted: log and metrics hold the run up to the interruption")
-        return 130
-    if result.status == "failed":
-        print("  failed: the solver failure rate passed the threshold")
-        return 3
-    return 0
-
-
-COMPARE_SETTINGS = (
-    ("fixed R=0.8", ['controller.kind="fixed"', "controller.R=0.8"]),
-    ("fixed R=1.3", ['controller.kind="fixed"', "controller.R=1.3"]),
-    ("fuzzy", ['controller.kind="fuzzy"']),
-)
-
-
-def compare(scenarios, extra=()) -> list[dict]:
-    """Run fixed (Q = 10, R = 0.8 and 1.3) and fuzzy NMPC on each scenario; one row per run."""
-    from mjnmpc.scenario.load import load_scenario
-    from mjnmpc.sim.loop import simulate
-
-    rows = []
-    for name in scenarios:
-        for label, sets in COMPARE_SETTINGS:
-            m = simulate(load_scenario(name, sets + list(extra))).metrics
-            rows.append({"scenario": name, "setting": label, **m})
-    return rows
-
-
-def format_compare(rows) -> str:
-    head = (
-        f"{'scenario':<16} {'setting':<12} {'rms mm':>8} {'max mm':>8} {'rms away':>9} "
-        f"{'rms near':>9} {'min clear mm':>12} {'at t s':>7} {'collisions':>10} {'failures':>8}"
-    )
-    out = [head, "-" * len(head)]
-    for r in rows:
-        mc, mt = r["min_clearance_m"], r.get("min_clearance_time_s")
-        out.append(
-            f"{r['scenario']:<16} {r['setting']:<12} {r['rms_tracking_error_m'] * 1e3:>8.1f} "
-            f"{r['max_tracking_error_m'] * 1e3:>8.1f} {r['rms_tracking_error_away_m'] * 1e3:>9.1f} "
-            f"{r['rms_tracking_error_near_m'] * 1e3:>9.1f} "
-            f"{(mc if mc is not None else float('nan')) * 1e3:>12.1f} "
-            f"{(mt if mt is not None else float('nan')):>7.1f} {r['collisions']:>10d} "
-            f"{r['solver_failures']:>8d}"
-        )
-    return "\n".join(out)
+_progress, _frames_progress = sim_progress, frames_progress  # the names scripts/ used
 
 
 def _cmd_compare(args) -> int:
-    rows = compare(args.scenarios or ["paper-workspace", "paper-on-path"], args.set or [])
+    from mjnmpc.studies.compare import DEFAULT_SCENARIOS, compare, format_compare
+
+    rows = compare(args.scenarios or DEFAULT_SCENARIOS, args.set or [])
     if args.json:
         print(json.dumps(rows, indent=2))
     else:
@@ -304,7 +85,7 @@ def _cmd_render(args) -> int:
         width=args.width,
         height=args.height,
         fps=args.fps,
-        progress=_frames_progress(sys.stderr),
+        progress=frames_progress(sys.stderr),
         camera=camera,
     )
     print(f"wrote {video} (rendered in {time.perf_counter() - t0:.1f} s)")
@@ -360,22 +141,6 @@ def _cmd_sweep_summary(args) -> int:
     return 0
 
 
-def _video_options(p) -> None:
-    p.add_argument(
-        "--speed", type=float, default=1.0, help="video playback speed (default 1 = real time)"
-    )
-    p.add_argument("--width", type=int, default=640, help="frame width [px] (default 640)")
-    p.add_argument("--height", type=int, default=480, help="frame height [px] (default 480)")
-    p.add_argument("--fps", type=int, default=30, help="frames per second (default 30)")
-    p.add_argument(
-        "--camera",
-        metavar="NAME|AZ,EL,DIST[,X,Y,Z]",
-        help="a named camera of the scene, or a free camera: azimuth, elevation [deg], "
-        "distance [m] and optionally the point looked at [m] (default: the path's "
-        "centre); default the scene's 'workspace' camera",
-    )
-
-
 def _cmd_scenarios(args) -> int:
     from mjnmpc.scenario.load import describe_scenarios
 
@@ -385,6 +150,8 @@ def _cmd_scenarios(args) -> int:
 
 
 def _cmd_ik(args) -> int:
+    import numpy as np
+
     from mjnmpc.model import robot_model
     from mjnmpc.robot.ik import ik_candidates
 
@@ -396,7 +163,11 @@ def _cmd_ik(args) -> int:
     else:
         from mjnmpc.robot.catalog import robot_named
 
+        if args.robot is not None and not args.robot.strip():
+            raise ConfigError("--robot", args.robot, "a bundled robot name or an MJCF file")
         robot, obstacles = robot_named(args.robot or "arm4dof"), ()
+    if robot is None:  # pragma: no cover - a validated scenario has its planner's robot
+        raise ConfigError("--scenario", args.scenario, "a scenario with a robot")
     target = np.array([args.x, args.y, args.z], dtype=float)
     robot.check_point(target, "X Y Z")
     cands = ik_candidates(robot, robot_model(robot), target, obstacles)
@@ -432,33 +203,7 @@ def _cmd_ik(args) -> int:
     return 0
 
 
-def register(sub) -> None:
-    """Add this module's subcommands to the CLI's subparsers."""
-    p = sub.add_parser("run", help="run a scenario in closed loop")
-    p.add_argument(
-        "scenario", help="a bundled scenario name (see 'mjnmpc scenarios') or a .toml path"
-    )
-    p.add_argument("--controller", help="fixed, fuzzy, an entry point, or package.module:Class")
-    p.add_argument(
-        "--set",
-        action="append",
-        metavar="KEY=VALUE",
-        help="override a scenario field, e.g. controller.R=0 (repeatable)",
-    )
-    p.add_argument("--out", help="output directory (default runs/SCENARIO-CONTROLLER)")
-    p.add_argument("--overwrite", action="store_true", help="replace a non-empty output directory")
-    p.add_argument(
-        "--video",
-        nargs="?",
-        const="",
-        default=None,
-        metavar="FILE",
-        help="also render an MP4 (default OUT/video.mp4)",
-    )
-    p.add_argument("--plots", action="store_true", help="also write the paper's figures as PNGs")
-    _video_options(p)
-    p.set_defaults(func=_cmd_run)
-
+def _register_views(sub) -> None:
     p = sub.add_parser("compare", help="fixed (R = 0.8, 1.3) vs fuzzy NMPC on the same scenarios")
     p.add_argument("scenarios", nargs="*", help="default: paper-workspace paper-on-path")
     p.add_argument("--set", action="append", metavar="KEY=VALUE", help="override for every run")
@@ -474,7 +219,7 @@ def register(sub) -> None:
     p.add_argument("log_dir", help="a run directory with log.npz")
     p.add_argument("--out", help="the MP4 to write (default: LOG_DIR/video.mp4)")
     p.add_argument("--overwrite", action="store_true", help="replace an existing video")
-    _video_options(p)
+    video_options(p)
     p.set_defaults(func=_cmd_render)
 
     p = sub.add_parser(
@@ -491,6 +236,8 @@ def register(sub) -> None:
     )
     p.set_defaults(func=_cmd_bench)
 
+
+def _register_sweeps(sub) -> None:
     p = sub.add_parser("sweep", help="run a scenario sweep on a process pool or a Dask cluster")
     from mjnmpc.studies.sweep.spec import bundled_sweeps
 
@@ -514,6 +261,8 @@ def register(sub) -> None:
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=_cmd_sweep_summary)
 
+
+def _register_tools(sub) -> None:
     p = sub.add_parser(
         "ik", help="start postures for a tool position, ranked by obstacle clearance"
     )
@@ -530,3 +279,13 @@ def register(sub) -> None:
 
     p = sub.add_parser("scenarios", help="list the bundled scenarios")
     p.set_defaults(func=_cmd_scenarios)
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add this module's subcommands (and ``run``, `mjnmpc.cli.run`) to the CLI's subparsers."""
+    from mjnmpc.cli.run import register_run
+
+    register_run(sub)
+    _register_views(sub)
+    _register_sweeps(sub)
+    _register_tools(sub)

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from mjnmpc.errors import ConfigError
 from mjnmpc.model.base import RobotModel
 from mjnmpc.robot.description import RobotDescription
 from mjnmpc.robot.params import ArmParams
@@ -51,6 +52,8 @@ class Task:
         from mjnmpc.model import robot_model
         from mjnmpc.robot.catalog import paper_robot
 
+        if self.arm is None:
+            raise ConfigError("Task.model", None, "a planner model, or the paper arm's Task.arm")
         return robot_model(paper_robot(self.arm))  # memoised: not rebuilt at every reset
 
 

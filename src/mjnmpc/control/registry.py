@@ -6,6 +6,8 @@ entry point of the ``mjnmpc.controllers`` group, or ``package.module:Class`` (fo
 
 from __future__ import annotations
 
+import math
+import numbers
 from typing import TYPE_CHECKING, Any
 
 from pydantic import BaseModel
@@ -16,7 +18,7 @@ if TYPE_CHECKING:
     from mjnmpc.control.base import Controller
     from mjnmpc.control.config import NmpcConfig
 
-__all__ = ["controller_class", "controller_options", "make_controller"]
+__all__ = ["check_controller", "controller_class", "controller_options", "make_controller"]
 
 
 def _import_from_cwd_too(module: str):
@@ -55,18 +57,28 @@ def make_controller(kind: str, settings: dict, *, config: NmpcConfig | None = No
         ctrl = (
             cls(settings, config=config) if kind in ("fixed", "fuzzy") and config else cls(settings)
         )
-    except MjnmpcError:
+    except (MjnmpcError, KeyboardInterrupt):
         raise
-    except Exception as exc:
+    except BaseException as exc:  # SystemExit too: a plug-in must not end the process
         raise ConfigError(
-            "controller.kind", kind, f"a class constructible from the settings ({exc})"
+            "controller.kind",
+            kind,
+            f"a class constructible from the settings ({type(exc).__name__}: {exc})",
         ) from None
+    return check_controller(ctrl, kind)
+
+
+def check_controller(ctrl: object, label: str, field: str = "controller.kind") -> Any:
+    """``ctrl`` if it has what the loop calls: ``reset()``, ``compute()`` and a ``period`` [s]
+    that is a real number > 0 (the loop checks it against the plant's timestep); one
+    `ConfigError` naming ``field`` and ``label`` otherwise."""
     for attr in ("reset", "compute"):
         if not callable(getattr(ctrl, attr, None)):
-            raise ConfigError("controller.kind", kind, f"a controller with a {attr}() method")
+            raise ConfigError(field, label, f"a controller with a {attr}() method")
     period = getattr(ctrl, "period", None)
-    if not isinstance(period, (int, float)) or not period > 0:
-        raise ConfigError("controller.kind", kind, "a controller with a period > 0 [s]")
+    real = isinstance(period, numbers.Real) and not isinstance(period, bool)
+    if not real or not math.isfinite(float(period)) or not float(period) > 0:  # type: ignore[arg-type]
+        raise ConfigError(field, label, "a controller with a finite period > 0 [s]")
     return ctrl
 
 

@@ -21,6 +21,10 @@ _MODELS: dict = {}  # built models by description key: sweeps and compare reuse 
 
 def robot_model(robot):
     """The planner's model of ``robot`` (a `mjnmpc.robot.description.RobotDescription`), memoised."""
+    if not hasattr(robot, "key") or not hasattr(robot, "arm"):  # not a description: one line
+        from mjnmpc.errors import ConfigError
+
+        raise ConfigError("robot", type(robot).__name__, "a RobotDescription (mjnmpc.paper_robot)")
     key = robot.key
     if key not in _MODELS:
         if robot.arm is not None:

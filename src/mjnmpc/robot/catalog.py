@@ -7,6 +7,7 @@ from __future__ import annotations
 import hashlib
 from collections.abc import Sequence
 from importlib import resources
+from os import PathLike
 from pathlib import Path
 
 import numpy as np
@@ -93,6 +94,8 @@ def paper_robot(
 ) -> RobotDescription:
     """The paper's 4-DOF arm (closed form), optionally in a user scene that contains it;
     ``mass_scale`` multiplies the plant's link masses only."""
+    if not isinstance(arm, ArmParams):  # a wrong type is one line, not an AttributeError
+        raise ConfigError("arm", type(arm).__name__, "an ArmParams (mjnmpc.PAPER_ARM or a variant)")
     key = (
         hashlib.sha256(Path(mjcf_path).read_bytes()).hexdigest()
         if mjcf_path and Path(mjcf_path).is_file()
@@ -135,6 +138,8 @@ def mjcf_robot(
 ) -> RobotDescription:
     """Any MJCF arm within the derived twin's scope (`mjnmpc.model.mjcf_twin`): its structure is
     read from the compiled model, out-of-scope elements are refused in one line."""
+    if not isinstance(path, (str, PathLike)) or not str(path):  # one line, not a TypeError
+        raise ConfigError(field_, path, "the path of an MJCF file")
     from mjnmpc.robot.tree import read_tree
 
     path = Path(path)
