@@ -1,5 +1,6 @@
 """The command line: one-line errors with exit 2, and the plot command on a real run."""
 
+import json
 import subprocess
 import sys
 
@@ -214,3 +215,108 @@ def test_compile_notice_is_shown_live_as_one_line(tmp_path, capsys, monkeypatch)
     monkeypatch.setattr(run_command, "cmd_run", fake_run)
     assert main(["run", "free"]) == 0
     assert seen == ["mjnmpc: compiling the solver: first run only\n" * 2]
+
+
+@pytest.mark.parametrize(
+    "argv,field",
+    [
+        (["validate", "--seed", "-1"], "--seed"),
+        (["validate", "--robot", ""], "--robot"),
+        (["ik", "0.3", "0", "0.3", "--robot", ""], "--robot"),
+    ],
+)
+def test_small_bad_inputs_are_one_line(argv, field, capsys):
+    """validate --seed -1 (a numpy traceback before), --robot "" (silently the paper arm
+    before): one line naming the option, exit 2."""
+    assert main(argv) == 2
+    cap = capsys.readouterr()
+    lines = [ln for ln in (cap.out + cap.err).splitlines() if ln.strip()]
+    assert len(lines) == 1 and lines[0].startswith(f"mjnmpc: error: {field}: got")
+
+
+def test_help_is_plain_text():
+    """mjnmpc --help shows no reST markup (``mjnmpc``) and lists run's --viewer options."""
+    p = _run("--help")
+    assert p.returncode == 0 and "``" not in p.stdout and "`" not in p.stdout
+    p = _run("run", "--help")
+    assert "--viewer" in p.stdout and "--viewer-speed" in p.stdout
+
+
+def test_run_and_compare_go_through_the_api(tmp_path, monkeypatch, capsys):
+    """One front door: mjnmpc run calls mjnmpc.api.run, mjnmpc compare calls
+    mjnmpc.studies.compare.compare (which runs through mjnmpc.api.run)."""
+    import mjnmpc.api
+    import mjnmpc.studies.compare as cmp
+
+    calls = []
+    real = mjnmpc.api.run
+
+    def counted(*args, **kw):
+        calls.append(args[0].name)
+        return real(*args, **kw)
+
+    monkeypatch.setattr(mjnmpc.api, "run", counted)
+    monkeypatch.setattr(cmp, "run", counted)
+    assert main(["run", "free", "--set", "duration=0.5", "--out", str(tmp_path / "o")]) == 0
+    assert calls == ["free"]
+    capsys.readouterr()
+    assert main(["compare", "free", "--set", "duration=0.5", "--json"]) == 0
+    out = capsys.readouterr().out
+    rows = json.loads(out[out.index("[") :])
+    assert calls == ["free"] * 4 and [r["setting"] for r in rows] == [
+        "fixed R=0.8",
+        "fixed R=1.3",
+        "fuzzy",
+    ]
+
+
+def test_viewer_without_a_display_is_one_line(tmp_path):
+    """--viewer where there is no display: one line, exit 2, before anything runs (no folder)."""
+    import os
+
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
+    out = tmp_path / "o"
+    p = subprocess.run(
+        [sys.executable, "-m", "mjnmpc.cli", "run", "free", "--viewer", "--out", str(out)],
+        capture_output=True,
+        text=True,
+        env=env,
+    )
+    lines = [ln for ln in (p.stdout + p.stderr).splitlines() if ln.strip()]
+    assert p.returncode == 2 and len(lines) == 1 and "--viewer: no display" in lines[0], lines
+    assert not out.exists()
+
+
+@pytest.mark.skipif(
+    __import__("shutil").which("xvfb-run") is None,
+    reason="no Xvfb here (apt-get install xvfb): the live viewer needs a display",
+)
+def test_viewer_under_xvfb(tmp_path):
+    """mjnmpc run --viewer on a virtual display: the window opens on the running simulation,
+    the run is paced to --viewer-speed (2 s at 4x real time: about 0.5 s of loop; the last
+    frame shows a state a few steps before the end) and
+    completes, and its numbers are those of a run without the viewer."""
+    out = tmp_path / "o"
+    argv = ["run", "free", "--set", "duration=2.0", "--out", str(out)]
+    p = subprocess.run(
+        [
+            "xvfb-run",
+            "-a",
+            sys.executable,
+            "-m",
+            "mjnmpc.cli",
+            *argv,
+            "--viewer",
+            "--viewer-speed",
+            "4",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert p.returncode == 0, p.stderr
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["status"] == "completed" and m["wall_time_s"] >= 0.8 * 2.0 / 4
+    assert main([*argv[:-1], str(tmp_path / "plain")]) == 0
+    plain = json.loads((tmp_path / "plain" / "metrics.json").read_text())
+    assert m["rms_tracking_error_m"] == plain["rms_tracking_error_m"]

@@ -273,3 +273,37 @@ def test_runs_are_deterministic():
     for k in a:
         if k != "solve_time":
             np.testing.assert_array_equal(a[k], b[k], err_msg=k)
+
+
+def test_an_observer_sees_every_sample_and_changes_no_number(runs):
+    """An `Observer` is told once when start-up is done (the plant at the initial posture),
+    after every sample with that sample's physics states (they join up into the whole run),
+    and when the loop stops; the run's numbers are those of a run without it."""
+    from mjnmpc.sim.loop import Observer
+
+    class Watch(Observer):
+        def __init__(self):
+            self.calls, self.t = [], []
+
+        def start(self, plant, scenario):
+            self.calls.append(("start", plant.time, scenario.name))
+
+        def sample(self, k, hold):
+            self.calls.append(("sample", k))
+            self.t.append(np.asarray(hold["t"]).copy())
+
+        def stop(self, status):
+            self.calls.append(("stop", status))
+
+    w = Watch()
+    r = simulate(load_scenario("free"), observers=[w])
+    n = r.metrics["samples"]
+    assert w.calls[0] == ("start", 0.0, "free") and w.calls[-1] == ("stop", "completed")
+    assert [c[1] for c in w.calls[1:-1]] == list(range(n))
+    t = np.concatenate(w.t)
+    assert np.allclose(np.diff(t), load_scenario("free").timestep) and abs(t[0]) < 1e-12
+    timing = {"wall_time_s", "realtime_factor", "wall_time_split_s", "solve_time_ms"}
+    plain = runs["free"].metrics
+    assert json.dumps({k: v for k, v in r.metrics.items() if k not in timing}) == json.dumps(
+        {k: v for k, v in plain.items() if k not in timing}
+    )

@@ -221,22 +221,72 @@ def _finish(p, timeout=120):
     return p.returncode, out, err
 
 
-@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
-def test_signal_at_start_up(tmp_path, sig):
-    """SIGINT or SIGTERM during start-up (imports, parsing, the compile): exit 130 with one
-    line, no traceback, and no files (nothing was simulated)."""
-    out = tmp_path / "o"
-    p = _start(["run", "paper-fuzzy", "--set", "duration=600.0"], out)
-    time.sleep(1.0)  # inside the imports or the scenario's checks
+START_UP = (0.05, 0.08, 0.12, 0.16, 0.2, 0.25, 0.3, 0.4, 0.5, 0.7, 0.9, 1.2, 1.6, 2.2, 3.0)  # [s]
+LANES = 4  # processes at a time: the sweep fits in the fault suite's time
+
+
+def _handles_sigterm(pid: int) -> bool:
+    """Whether process ``pid`` has a handler for SIGTERM (``SigCgt`` in /proc): mjnmpc's, from
+    the first line of ``mjnmpc.cli.main`` (Python itself catches only SIGINT)."""
+    try:
+        for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+            if line.startswith("SigCgt:"):
+                return bool(int(line.split()[1], 16) >> (signal.SIGTERM - 1) & 1)
+    except OSError:
+        pass
+    return False
+
+
+@pytest.fixture(scope="module")
+def warm_cache(tmp_path_factory):
+    """The solver of paper-workspace compiled into the cache, so start-up is the warm one."""
+    out = tmp_path_factory.mktemp("warm") / "o"
+    p = subprocess.run([*CLI, "run", "paper-workspace", "--set", "duration=0.5", "--out", str(out)])
+    assert p.returncode == 0
+
+
+def _signal_at(sig: int, t: float, out: Path) -> tuple:
+    """``mjnmpc run paper-workspace`` sent ``sig`` ``t`` seconds after launch, or as soon after
+    as its handlers exist. Returns the signal, the moment it was sent [s], the exit code, stderr
+    and the output folder."""
+    t0 = time.perf_counter()
+    p = _start(["run", "paper-workspace", "--set", "duration=600.0"], out)
+    time.sleep(max(0.0, t - (time.perf_counter() - t0)))
+    while not _handles_sigterm(p.pid) and p.poll() is None:
+        time.sleep(0.001)  # Python's own start-up, before mjnmpc's first line: no handler yet
+    sent = time.perf_counter() - t0
     p.send_signal(sig)
-    rc, stdout, err = _finish(p)
-    assert rc == 130, (rc, err)
-    assert "Traceback" not in err, err
-    state = assert_consistent_or_absent(out)
-    assert state in ("absent", "interrupted")
-    if state == "absent":  # it landed in start-up: the scenario's own warnings, then one line
+    rc, _, err = _finish(p)
+    return sig, sent, rc, err, out
+
+
+@pytest.mark.skipif(not Path("/proc").is_dir(), reason="needs /proc to see the handlers")
+def test_signals_over_start_up_end_in_130(tmp_path, warm_cache):
+    """SIGINT and SIGTERM at 15 moments from 0.05 s to 3 s after launch (the imports, MuJoCo's
+    and CasADi's among them, parsing, IK, the solver from the cache, the plant, the first
+    samples): each ends 130 without a traceback, with one line and no files, or with the log
+    so far. A moment that comes before the interpreter has run mjnmpc's first line (Python's
+    own start-up, which no program can guard: slow on a loaded machine) is taken as soon as
+    mjnmpc's handlers exist."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    jobs = [(sig, t) for t in START_UP for sig in (signal.SIGINT, signal.SIGTERM)]
+    with ThreadPoolExecutor(LANES) as pool:
+        futures = [
+            pool.submit(_signal_at, s, t, tmp_path / f"o{i}") for i, (s, t) in enumerate(jobs)
+        ]
+        results = [f.result() for f in futures]
+    states = []
+    for sig, t, rc, err, out in results:
+        what = (signal.Signals(sig).name, round(t, 3), rc, err[-600:])
+        assert rc == 130 and "Traceback" not in err, what
+        states.append(assert_consistent_or_absent(out))
         lines = [x for x in err.strip().splitlines() if not x.startswith("mjnmpc: warning:")]
-        assert len(lines) == 1 and "interrupted" in lines[0], err
+        if states[-1] == "absent":  # start-up: one line, which says nothing was written
+            assert len(lines) == 1 and "nothing was written" in lines[0], what
+        else:
+            assert states[-1] == "interrupted", what
+    assert "absent" in states  # the sweep covered start-up
 
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
@@ -253,21 +303,63 @@ def test_signal_mid_run_leaves_a_consistent_log(tmp_path, sig):
     assert assert_consistent_or_absent(out) == "interrupted"
 
 
+def _double_sigint(gap: float, out: Path) -> tuple:
+    p = _start(["run", "paper-workspace", "--set", "duration=600.0", *FAST], out)
+    assert p.stdout.readline().startswith("paper-workspace")
+    time.sleep(1.0)
+    p.send_signal(signal.SIGINT)
+    time.sleep(gap)
+    p.send_signal(signal.SIGINT)
+    rc, _, err = _finish(p)
+    return gap, rc, err, out
+
+
 def test_double_sigint_still_writes_the_files(tmp_path):
     """A second Ctrl-C 0 to 40 ms after the first (while the loop ends, the log is packed, the
     files are written): every time the files are complete and consistent. Several gaps, so
-    that one of them lands in each phase."""
-    for i, gap in enumerate((0.0, 0.005, 0.01, 0.02, 0.04)):
-        out = tmp_path / f"o{i}"
-        p = _start(["run", "paper-workspace", "--set", "duration=600.0", *FAST], out)
-        assert p.stdout.readline().startswith("paper-workspace")
-        time.sleep(1.0)
-        p.send_signal(signal.SIGINT)
-        time.sleep(gap)
-        p.send_signal(signal.SIGINT)
-        rc, _, err = _finish(p)
+    that one of them lands in each phase (the runs side by side)."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    gaps = (0.0, 0.005, 0.01, 0.02, 0.04)
+    with ThreadPoolExecutor(len(gaps)) as pool:
+        runs = list(pool.map(_double_sigint, gaps, [tmp_path / f"o{i}" for i in range(5)]))
+    for gap, rc, err, out in runs:
         assert rc == 130 and "Traceback" not in err, (gap, err)
         assert assert_consistent_or_absent(out) == "interrupted", gap
+
+
+def test_overwrite_on_a_filling_disk_keeps_the_earlier_run_whole(mounts, capsys, monkeypatch):
+    """--overwrite onto an earlier run while the disk fills (a small tmpfs): one line saying the
+    earlier run is kept whole, and the folder holds exactly that run (its metrics match its
+    log), nothing of the new one beside it."""
+    import mjnmpc.runlog.write as output
+
+    disk = mounts("small", "size=4m")
+    monkeypatch.setattr(output, "HEADROOM", 0)  # let the runs start on the small disk
+    out = disk / "o"
+    assert _cli(["run", "free", "--set", "duration=2.0", *FAST, "--out", str(out)]) == 0
+    earlier = json.loads((out / "metrics.json").read_text())["samples"]
+    real = output.atomic_write
+
+    def fill_then_write(path, write, **kw):
+        if Path(path).name == "plant.mjb.gz":  # the new log is written aside: then the disk is full
+            with open(disk / "filler", "wb") as fh:
+                try:
+                    while True:
+                        fh.write(b"\0" * 65536)
+                except OSError:
+                    pass
+        return real(path, write, **kw)
+
+    monkeypatch.setattr(output, "atomic_write", fill_then_write)
+    capsys.readouterr()
+    argv = ["run", "free", "--set", "duration=3.0", *FAST, "--out", str(out), "--overwrite"]
+    assert _cli(argv) == 2
+    lines = _errors(capsys)
+    assert len(lines) == 1 and "No space left on device" in lines[0], lines
+    assert "earlier run in the folder is kept whole" in lines[0]
+    assert assert_consistent_or_absent(out) == "completed"
+    assert json.loads((out / "metrics.json").read_text())["samples"] == earlier
 
 
 def test_sigint_mid_write_completes_the_files(tmp_path, capsys, monkeypatch):

@@ -396,6 +396,75 @@ def test_enospc_while_writing_keeps_complete_files(capsys, tmp_path, monkeypatch
     assert sorted(p.name for p in out.iterdir()) == ["log.npz", "plant.mjb.gz"]
 
 
+def test_the_space_message_tells_the_sizes_apart(capsys, tmp_path, monkeypatch):
+    """Free space just below the need: the two sizes differ in the message (it used to read
+    "about 13 MB free (it has 13 MB)")."""
+    import re
+    import shutil as sh
+
+    import mjnmpc.runlog.write as output
+    from mjnmpc.api import load_scenario
+
+    need = int(output.estimate_log_bytes(load_scenario("free", ["duration=0.5"])) * 1.5)
+    need += output.HEADROOM
+    free = need - 40_000  # 0.04 MB short
+    monkeypatch.setattr(
+        output.shutil, "disk_usage", lambda p: sh._ntuple_diskusage(100 << 30, 0, free)
+    )
+    line = one_line_error(capsys, ["run", "free", *FAST, "--out", str(tmp_path / "o")], "--out")
+    sizes = re.findall(r"([0-9.]+) MB", line)
+    assert len(sizes) == 2 and sizes[0] != sizes[1], line
+
+
+def test_overwrite_that_fails_keeps_the_earlier_run_whole(capsys, tmp_path, monkeypatch):
+    """--overwrite onto an earlier run, the disk full while the new files are written
+    (simulated ENOSPC on plant.mjb.gz): the earlier run stays whole (its metrics match its
+    log), the new log is not left beside it, no hidden folder is left; one line says so."""
+    import errno
+
+    import mjnmpc.runlog.write as output
+
+    out = tmp_path / "o"
+    assert _cli(["run", "free", "--set", "controller.codegen=false", "--out", str(out)]) == 0
+    earlier = {p.name: p.read_bytes() for p in out.iterdir()}
+    real = output.atomic_write
+
+    def full(path, write, **kw):
+        if Path(path).name == "plant.mjb.gz":
+            raise OSError(errno.ENOSPC, "No space left on device")
+        return real(path, write, **kw)
+
+    monkeypatch.setattr(output, "atomic_write", full)
+    capsys.readouterr()
+    assert _cli(["run", "free", *FAST, "--out", str(out), "--overwrite"]) == 2
+    errors = [ln for ln in capsys.readouterr().err.splitlines() if ln.startswith("mjnmpc: error")]
+    assert len(errors) == 1 and "kept whole" in errors[0], errors
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == earlier
+
+
+def test_overwrite_replaces_the_earlier_run(capsys, tmp_path):
+    """--overwrite onto an earlier run of another length: the folder then holds the new run
+    only (metrics, log and plant of the same run), no hidden folder left."""
+    out = tmp_path / "o"
+    assert _cli(["run", "free", "--set", "controller.codegen=false", "--out", str(out)]) == 0
+    assert _cli(["run", "free", *FAST, "--out", str(out), "--overwrite"]) == 0
+    assert sorted(p.name for p in out.iterdir()) == ["log.npz", "metrics.json", "plant.mjb.gz"]
+    m = json.loads((out / "metrics.json").read_text())
+    with np.load(out / "log.npz") as log:
+        assert m["samples"] == len(log["t"]) == 1
+
+
+def test_bad_input_creates_no_folder(capsys, tmp_path):
+    """--out a/b/c with a bad --video: one line, and a, b, c are not created; nor is --out for
+    a scenario whose controller cannot be built."""
+    out = tmp_path / "a" / "b" / "c"
+    one_line_error(capsys, ["run", "free", *FAST, "--out", str(out), "--video", "x.txt"], "--video")
+    assert not (tmp_path / "a").exists()
+    argv = ["run", "free", *FAST, "--out", str(out), "--controller", "json:JSONDecoder"]
+    one_line_error(capsys, argv, "controller.kind")
+    assert not (tmp_path / "a").exists()
+
+
 def test_run_video_refuses_an_existing_file(capsys, tmp_path):
     """run --video FILE over an existing file needs --overwrite (as render), before running."""
     video = tmp_path / "v.mp4"

@@ -119,3 +119,101 @@ def test_a_mujoco_warning_fails_the_run(monkeypatch):
     run = simulate(load_scenario("free", ["duration=10"]))
     assert run.status == "failed" and run.metrics["mujoco_warnings"] == 1
     assert run.metrics["samples"] == len(run.log["t"]) == len(run.log["clearance"]) == 5
+
+
+# -- mjnmpc.signals: noted, acted on at safe points ----------------------------------------------
+def test_interrupted_is_not_an_exception():
+    """`Interrupted` is a KeyboardInterrupt: no `except Exception` (a plug-in's, CasADi's
+    wrapper's) catches it."""
+    from mjnmpc.signals import Interrupted
+
+    assert issubclass(Interrupted, KeyboardInterrupt) and not issubclass(Interrupted, Exception)
+    assert str(Interrupted(signal.SIGTERM)) == "SIGTERM"
+
+
+def test_a_deferred_signal_waits_for_the_safe_point_and_later_ones_are_only_noted():
+    """Inside `deferred`, a signal does not raise where it lands (a swallowing except cannot
+    lose it); `check` raises it once; later signals are noted, not raised; outside, the
+    caller's handler is back."""
+    from mjnmpc import signals
+
+    before = signal.getsignal(signal.SIGTERM)
+    with signals.deferred():
+        try:
+            os.kill(os.getpid(), signal.SIGTERM)
+            time.sleep(0.01)
+        except Exception:  # what a swallowing wrapper does: nothing reaches it
+            raise AssertionError("the handler raised") from None
+        assert signals.pending() == signal.SIGTERM
+        with pytest.raises(signals.Interrupted):
+            signals.check()
+        os.kill(os.getpid(), signal.SIGINT)  # a second one: noted, never raised
+        time.sleep(0.01)
+        signals.check()
+    assert signal.getsignal(signal.SIGTERM) is before and signals.pending() is None
+
+
+def test_a_signal_while_waiting_for_a_child_ends_the_wait_at_once():
+    """While the main thread waits for a child process (the compiler), the signal is raised
+    there at once (subprocess kills the child), not after the child ends."""
+    import threading
+
+    from mjnmpc import signals
+
+    threading.Timer(0.3, os.kill, (os.getpid(), signal.SIGTERM)).start()
+    t0 = time.time()
+    with signals.deferred(), pytest.raises(signals.Interrupted):
+        subprocess.run([sys.executable, "-c", "import time; time.sleep(30)"], capture_output=True)
+    assert time.time() - t0 < 10
+
+
+def test_a_signal_inside_compute_stops_the_run_at_the_next_sample():
+    """SIGINT sent from inside a controller's compute() (as if it landed in CasADi): the
+    sample completes, the run stops before the next one, status interrupted, its log
+    consistent; the next run is not affected."""
+    import mjnmpc
+
+    class Signals(mjnmpc.Controller):
+        period = 0.5
+
+        def reset(self, task):
+            self.k = 0
+
+        def compute(self, m):
+            self.k += 1
+            if self.k == 3:
+                os.kill(os.getpid(), signal.SIGINT)
+                time.sleep(0.01)
+            return np.zeros(4)
+
+    sc = mjnmpc.load_scenario("free", {"duration": 5})
+    r = mjnmpc.run(sc, Signals())
+    assert r.status == "interrupted" and r.metrics.samples == len(r.log.t) == 3
+    assert mjnmpc.run(sc, _Zero()).status == "completed"
+
+
+class _Zero:
+    period = 0.5
+
+    def reset(self, task):
+        pass
+
+    def compute(self, m):
+        return np.zeros(4)
+
+
+def test_a_signal_during_start_up_is_run_interrupted_and_forgotten_after():
+    """A signal during an API run's start-up (inside reset()): `RunInterrupted` (nothing to
+    write), and the next run completes (the signal was acted on, not kept)."""
+    import mjnmpc
+    from mjnmpc.errors import RunInterrupted
+
+    class Early(_Zero):
+        def reset(self, task):
+            os.kill(os.getpid(), signal.SIGTERM)
+            time.sleep(0.01)
+
+    sc = mjnmpc.load_scenario("free", {"duration": 1})
+    with pytest.raises(RunInterrupted, match="nothing was written"):
+        mjnmpc.run(sc, Early())
+    assert mjnmpc.run(sc, _Zero()).status == "completed"
