@@ -12,7 +12,7 @@ from __future__ import annotations
 import numbers
 import time
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -227,7 +227,8 @@ def _sample(s: _Setup, k: int, clock: dict) -> Mapping:
     """One control sample: measure, decide, hold; its row recorded. Returns the hold."""
     rec, plant, controller = s.recorder, s.plant, s.controller
     # Sample times are k T exactly (MuJoCo's time accumulates rounding over steps).
-    m = replace(plant.measure(), t=rec.t[k])
+    p = plant.measure()
+    m = Measurement(t=rec.t[k], q=p.q, qd=p.qd, ee=p.ee)
     before = _last_info(controller, rec)
     tc = time.perf_counter()
     v, crashed = _compute(controller, m, rec)
@@ -271,7 +272,9 @@ def _compute(controller: Any, m: Measurement, rec: Recorder) -> tuple[np.ndarray
 def _command(v: np.ndarray | None, s: _Setup) -> np.ndarray:
     """The voltages [V] to hold: ``v`` if it is one per joint and finite, clipped to the
     motors' range; zero otherwise (counted as an invalid command)."""
-    rec, nq = s.recorder, len(s.lo)
+    rec, nq, lo, hi = s.recorder, len(s.lo), s.lo, s.hi
+    if v is not None and v.shape == (nq,) and ((v >= lo) & (v <= hi)).all():
+        return v  # finite and in range: the usual case, checked once (NaN fails both)
     if v is not None and v.shape != (nq,):
         if v.ndim == 0 and nq == 1:
             v = v.reshape(1)
@@ -279,11 +282,10 @@ def _command(v: np.ndarray | None, s: _Setup) -> np.ndarray:
             rec.note_error(
                 str(ConfigError("controller.compute()", f"shape {v.shape}", f"{nq} voltages"))
             )
-    if v is None or v.shape != (nq,) or not np.all(np.isfinite(v)):
+    if v is None or v.shape != (nq,) or not np.isfinite(v).all():
         rec.invalid_commands += 1
         v = np.zeros(nq)
-    lo, hi = s.lo, s.hi
-    if np.any(v > hi) or np.any(v < lo):
+    if (v > hi).any() or (v < lo).any():
         rec.invalid_commands += 1
         v = np.clip(v, lo, hi)
     return v

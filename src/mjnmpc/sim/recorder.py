@@ -57,6 +57,8 @@ def _bad(field: str, value: object, allowed: str) -> str:
 
 def _flag(info: object, name: str, default: bool, errors: list[str]) -> bool:
     x = getattr(info, name, default)
+    if x is True or x is False:  # the usual case first: this runs at every sample
+        return x
     if isinstance(x, (bool, np.bool_)) or (isinstance(x, numbers.Integral) and x in (0, 1)):
         return bool(x)
     errors.append(_bad(name, x, "True or False"))
@@ -64,6 +66,8 @@ def _flag(info: object, name: str, default: bool, errors: list[str]) -> bool:
 
 
 def _real(x: object) -> float | None:
+    if type(x) is float:
+        return x if math.isfinite(x) else None
     if isinstance(x, numbers.Real) and not isinstance(x, (bool, np.bool_)):
         value = float(x)
         return value if math.isfinite(value) else None
@@ -72,6 +76,8 @@ def _real(x: object) -> float | None:
 
 def _weights(info: object, name: str, errors: list[str]) -> np.ndarray:
     x = getattr(info, name, [np.nan])
+    if type(x) is np.ndarray and x.ndim == 1 and x.dtype == np.float64 and x.size <= MAX_WEIGHTS:
+        return x  # what np.atleast_1d(np.asarray(x, dtype=float)) returns for it
     try:
         if isinstance(x, (str, bytes)):
             raise TypeError
@@ -124,6 +130,8 @@ def _solve_time(info: object, compute_time: float, errors: list[str]) -> float:
 
 def _iterations(info: object, errors: list[str]) -> int:
     x = getattr(info, "iterations", 0)
+    if type(x) is int and 0 <= x <= MAX_ITERATIONS:
+        return x
     n = _real(x)
     if n is None or n != int(n) or not 0 <= n <= MAX_ITERATIONS:
         errors.append(_bad("iterations", x, f"an integer in [0, {MAX_ITERATIONS:.0e}]"))
@@ -159,6 +167,8 @@ class Recorder:
         n_fine = max(1, round(FINE_PERIOD / timestep))
         self.n_per = -(-n_hold // n_fine)  # fine rows per sample (every n_fine-th physics step)
         self.fine_at = np.arange(0, n_hold, n_fine)
+        self._every = slice(0, n_hold, n_fine)  # the same rows as fine_at, by basic slicing
+        self._one = n_fine == 1  # every physics step is a fine row
         self.t = np.arange(n_samples) * period
         self.rows: dict[str, Any] = {
             "t": self.t,
@@ -214,7 +224,7 @@ class Recorder:
         self.failures += 0 if ok else 1
         self.warnings += hold["warnings"]
         clear = hold["clearance"]
-        self.collision_steps += int(np.sum(clear <= 0))
+        self.collision_steps += int(np.count_nonzero(clear <= 0))
         i_min = int(np.argmin(clear))
         if clear[i_min] < self.min_clear:  # the first physics step at the run's minimum
             # on the sample clock (k T + i dt; MuJoCo's time accumulates rounding)
@@ -222,9 +232,12 @@ class Recorder:
             self.min_clear_t = round(float(self.t[k]) + i_min * self.timestep, 9)
         rows["clearance"][k] = clear[i_min]
         fine = slice(k * self.n_per, (k + 1) * self.n_per)
-        self.fine["t_fine"][fine] = hold["t"][self.fine_at]
-        self.fine["q_fine"][fine] = hold["q"][self.fine_at]
-        self.fine["clearance_fine"][fine] = np.minimum.reduceat(clear, self.fine_at)
+        self.fine["t_fine"][fine] = hold["t"][self._every]
+        self.fine["q_fine"][fine] = hold["q"][self._every]
+        # the least clearance of each fine row's physics steps (each step its own at n_fine 1)
+        self.fine["clearance_fine"][fine] = (
+            clear if self._one else np.minimum.reduceat(clear, self.fine_at)
+        )
         self.done = k + 1
 
     def final_state(self, clear: np.ndarray, period: float) -> None:
