@@ -465,6 +465,23 @@ def test_bad_input_creates_no_folder(capsys, tmp_path):
     assert not (tmp_path / "a").exists()
 
 
+def test_a_plant_that_fails_late_creates_no_folder(capsys, tmp_path):
+    """An arm whose <motor>s have no names passes the scenario's checks and fails when the
+    plant is built: one line, and no output folder (it used to be created first)."""
+    import re
+    from importlib import resources
+
+    xml = (resources.files("mjnmpc.robot") / "bundled" / "arm7dof.xml").read_text()
+    (tmp_path / "arm.xml").write_text(re.sub(r'<motor name="[^"]*"', "<motor", xml))
+    toml = (resources.files("mjnmpc.scenario") / "bundled" / "arm7-workcell.toml").read_text()
+    (tmp_path / "s.toml").write_text(
+        toml.replace('robot = "arm7dof"', 'robot = { mjcf = "arm.xml" }')
+    )
+    out = tmp_path / "o"
+    one_line_error(capsys, ["run", str(tmp_path / "s.toml"), *FAST, "--out", str(out)], "")
+    assert not out.exists()
+
+
 def test_run_video_refuses_an_existing_file(capsys, tmp_path):
     """run --video FILE over an existing file needs --overwrite (as render), before running."""
     video = tmp_path / "v.mp4"

@@ -15,7 +15,8 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from mjnmpc.errors import ConfigError, ControllerError
+from mjnmpc import signals
+from mjnmpc.errors import ConfigError, ControllerError, RunInterrupted
 
 __all__ = ["cmd_run", "register_run"]
 
@@ -36,6 +37,14 @@ def _default_out(scenario: Any) -> Path:
             "a name that keeps the default output inside runs/ (or pass --out)",
         )
     return out
+
+
+def _safe_point() -> None:
+    """Act on a Ctrl-C or SIGTERM noted while the input was checked (nothing written yet)."""
+    try:
+        signals.check()
+    except KeyboardInterrupt:
+        raise RunInterrupted("interrupted during start-up: nothing was written") from None
 
 
 def _scenario(args: Any) -> Any:
@@ -187,6 +196,7 @@ def cmd_run(args: Any) -> int:
     from mjnmpc.runlog.write import RUN_FILES, remove_stale
 
     scenario = _scenario(args)
+    _safe_point()  # parsing (MuJoCo's and CasADi's imports, IK) is done
     out = Path(args.out) if args.out is not None else _default_out(scenario)
     video = _video(args, scenario, out)
     viewer = None

@@ -130,6 +130,7 @@ def simulate(
 
 def _start(scenario: Scenario, controller: Any) -> _Setup:
     """Build the controller, the plant and the planner's model; reset; check the period."""
+    signals.check()
     if controller is None:
         settings = {k: v for k, v in scenario.controller.items() if k != "kind"}
         controller = make_controller(
