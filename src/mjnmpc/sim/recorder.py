@@ -327,7 +327,7 @@ def _scene(scenario: Scenario) -> dict:
         "obstacle_radii": np.array([o.radius for o in obs]),
         "cover_centres": np.array([s.centre for s in cover]).reshape(-1, 3),  # the planner's view
         "cover_radii": np.array([s.radius for s in cover]),
-        "waypoints": scenario.reference.waypoints,  # type: ignore[attr-defined]
+        "waypoints": scenario.reference.waypoints,
         "closed": np.array(scenario.reference.closed),
         "period": np.array(scenario.period if "period" in scenario.controller else np.nan),
     }
