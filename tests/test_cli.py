@@ -223,11 +223,12 @@ def test_compile_notice_is_shown_live_as_one_line(tmp_path, capsys, monkeypatch)
         (["validate", "--seed", "-1"], "--seed"),
         (["validate", "--robot", ""], "--robot"),
         (["ik", "0.3", "0", "0.3", "--robot", ""], "--robot"),
+        (["run", "free", "--viewer-speed", "2"], "--viewer-speed"),
     ],
 )
 def test_small_bad_inputs_are_one_line(argv, field, capsys):
     """validate --seed -1 (a numpy traceback before), --robot "" (silently the paper arm
-    before): one line naming the option, exit 2."""
+    before), --viewer-speed without --viewer: one line naming the option, exit 2."""
     assert main(argv) == 2
     cap = capsys.readouterr()
     lines = [ln for ln in (cap.out + cap.err).splitlines() if ln.strip()]

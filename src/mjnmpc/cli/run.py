@@ -203,7 +203,10 @@ def cmd_run(args: Any) -> int:
     if args.viewer:
         from mjnmpc.viz.viewer import LiveViewer
 
-        viewer = LiveViewer(speed=args.viewer_speed)  # a display, or one line now
+        speed = 1.0 if args.viewer_speed is None else args.viewer_speed
+        viewer = LiveViewer(speed=speed, field="--viewer-speed")  # a display, or one line now
+    elif args.viewer_speed is not None:
+        raise ConfigError("--viewer-speed", args.viewer_speed, "only with --viewer")
     _check_disk(args, scenario, out, video)
     watchers = [_Banner(getattr(args, "ready", lambda: None)), *([viewer] if viewer else [])]
     try:
@@ -260,7 +263,7 @@ def register_run(sub: Any) -> None:
     p.add_argument(
         "--viewer-speed",
         type=float,
-        default=1.0,
+        default=None,
         metavar="X",
         help="the viewer's playback speed (default 1 = real time; the run waits for it)",
     )

@@ -66,10 +66,10 @@ def check_display() -> None:
         raise RenderError(f"--viewer: cannot open a window on the display ({why})")
 
 
-def _speed(speed: Any) -> float:
+def _speed(speed: Any, field: str) -> float:
     real = isinstance(speed, numbers.Real) and not isinstance(speed, (bool, np.bool_))
     if not real or not math.isfinite(float(speed)) or not 0 < float(speed) <= MAX_SPEED:
-        raise ConfigError("viewer_speed", speed, f"a playback speed in (0, {MAX_SPEED:g}]")
+        raise ConfigError(field, speed, f"a playback speed in (0, {MAX_SPEED:g}]")
     return float(speed)
 
 
@@ -79,10 +79,13 @@ class LiveViewer(Observer):
     Args:
         speed: Playback speed (1 = real time, 2 = twice as fast) (0, `MAX_SPEED`].
         check: Check for a display now (`check_display`), before the run starts.
+        field: The argument named in an error (``--viewer-speed`` from the command line).
     """
 
-    def __init__(self, speed: float = 1.0, *, check: bool = True) -> None:
-        self.speed = _speed(speed)
+    def __init__(
+        self, speed: float = 1.0, *, check: bool = True, field: str = "viewer_speed"
+    ) -> None:
+        self.speed = _speed(speed, field)
         if check:
             check_display()
         self.handle: Any = None
