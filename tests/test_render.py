@@ -175,7 +175,12 @@ def test_reproduce_script_writes_every_case(tmp_path):
             "video.mp4",
             "still.png",
         } <= names
-        assert ("weights.png" in names) == (case == "paper-fuzzy")  # only the fuzzy Q, R vary
+        # weights.png only where Q or R vary: never for the fixed cases; for the fuzzy one when its
+        # first second comes near an obstacle (test_plot holds a fuzzy run whose weights vary)
+        with np.load(tmp_path / case / "log.npz") as log:
+            varies = any(np.ptp(log[k][np.isfinite(log[k])]) > 0 for k in ("Q", "R"))
+        assert ("weights.png" in names) == varies
+        assert not varies or case == "paper-fuzzy"
         # progress off a terminal: lines, not carriage returns
         assert f"{case}: simulating 1.0 / 1.0 s (100 %)" in p.stderr
         assert f"{case}: rendering frame 30 / 30 (100 %)" in p.stderr
