@@ -161,7 +161,9 @@ def test_reproduce_script_writes_every_case(tmp_path):
 
     script = Path(__file__).resolve().parents[1] / "scripts" / "reproduce_paper.py"
     p = subprocess.run(
-        [sys.executable, str(script), str(tmp_path), "--duration", "1.0"],
+        # 1.5 s: the fuzzy tuner's weights change at t = 1 s (paper-workspace's spheres start
+        # >= 22 cm from the arm, the fuzzy boundary is 20 cm)
+        [sys.executable, str(script), str(tmp_path), "--duration", "1.5"],
         capture_output=True,
         text=True,
     )
@@ -177,8 +179,8 @@ def test_reproduce_script_writes_every_case(tmp_path):
         } <= names
         assert ("weights.png" in names) == (case == "paper-fuzzy")  # only the fuzzy Q, R vary
         # progress off a terminal: lines, not carriage returns
-        assert f"{case}: simulating 1.0 / 1.0 s (100 %)" in p.stderr
-        assert f"{case}: rendering frame 30 / 30 (100 %)" in p.stderr
+        assert f"{case}: simulating 1.5 / 1.5 s (100 %)" in p.stderr
+        assert f"{case}: rendering frame 45 / 45 (100 %)" in p.stderr
     assert "\r" not in p.stderr
     assert "no weights.png: the weights are constant" in p.stdout
     assert (tmp_path / "summary.md").read_text().count("| paper-") == 3
