@@ -177,12 +177,7 @@ def test_reproduce_script_writes_every_case(tmp_path):
             "video.mp4",
             "still.png",
         } <= names
-        # weights.png only where Q or R vary: never for the fixed cases; for the fuzzy one when its
-        # first second comes near an obstacle (test_plot holds a fuzzy run whose weights vary)
-        with np.load(tmp_path / case / "log.npz") as log:
-            varies = any(np.ptp(log[k][np.isfinite(log[k])]) > 0 for k in ("Q", "R"))
-        assert ("weights.png" in names) == varies
-        assert not varies or case == "paper-fuzzy"
+        assert ("weights.png" in names) == (case == "paper-fuzzy")  # only the fuzzy Q, R vary
         # progress off a terminal: lines, not carriage returns
         assert f"{case}: simulating 1.5 / 1.5 s (100 %)" in p.stderr
         assert f"{case}: rendering frame 45 / 45 (100 %)" in p.stderr
