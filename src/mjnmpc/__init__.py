@@ -19,7 +19,16 @@ environment; each name below loads its module on first use (PEP 562).
 
 from __future__ import annotations
 
-from mjnmpc.errors import ConfigError, MjnmpcError, RenderError, SolverError
+from mjnmpc.errors import (
+    ConfigError,
+    ControllerError,
+    MjnmpcError,
+    OutputError,
+    RenderError,
+    RunInterrupted,
+    SolverError,
+    UnknownKeyError,
+)
 
 TYPE_CHECKING = False  # typing.TYPE_CHECKING without importing typing (the CLI's start-up)
 
@@ -68,6 +77,7 @@ __all__ = [
     "ConfigError",
     "ControlInfo",
     "Controller",
+    "ControllerError",
     "Fields",
     "load_scenario",
     "Log",
@@ -76,6 +86,7 @@ __all__ = [
     "mjcf_robot",
     "MjnmpcError",
     "MotorParams",
+    "OutputError",
     "override",
     "PAPER_ARM",
     "paper_robot",
@@ -85,12 +96,14 @@ __all__ = [
     "RobotModel",
     "run",
     "Run",
+    "RunInterrupted",
     "RunResult",
     "Scenario",
     "simulate",
     "SolverError",
     "SphereObstacle",
     "Task",
+    "UnknownKeyError",
 ]
 
 
