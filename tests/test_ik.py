@@ -16,9 +16,12 @@ from mjnmpc.sim.loop import simulate
 
 @pytest.mark.parametrize("name", ["paper-workspace", "arm7-workcell"])
 def test_candidates_reach_the_point_and_rank_by_clearance(name):
-    """Every candidate puts the tool on the path's first point (1e-6 m) within the joint ranges;
-    they are distinct and ordered by clearance; the best is at least as clear of the obstacles
-    as the posture the bundled scenario chose by hand."""
+    """Every candidate puts the tool on the path's first point (1e-6 m) a margin inside the
+    joint ranges; they are distinct and ordered: feasible, then those well inside every range,
+    each group by clearance; the best is at least as clear of the obstacles as the posture the
+    bundled scenario chose by hand (when that one is as far from the limits)."""
+    from mjnmpc.robot.ik import LIMIT_MARGIN, LIMIT_PREFERRED
+
     sc = load_scenario(name)
     robot, model = sc.planner_robot, robot_model(sc.planner_robot)
     target = sc.reference.waypoints[0]
@@ -27,16 +30,21 @@ def test_candidates_reach_the_point_and_rank_by_clearance(name):
     ranges = robot.joint_ranges
     for c in cands:
         assert np.linalg.norm(model.fk(c.q) - target) <= 1e-6
-        assert np.all(c.q >= ranges[:, 0] - 1e-9) and np.all(c.q <= ranges[:, 1] + 1e-9)
+        assert np.all(c.q >= ranges[:, 0] + LIMIT_MARGIN - 1e-9)
+        assert np.all(c.q <= ranges[:, 1] - LIMIT_MARGIN + 1e-9)
         assert c.clearance == pytest.approx(
             min(robot.clearance(c.q, o.centre, o.radius) for o in sc.planner_obstacles), abs=1e-12
         )
-    feasible = [c.clearance for c in cands if c.feasible]
-    assert feasible == sorted(feasible, reverse=True) and cands[0].feasible
-    given = min(
-        robot.clearance(sc.initial_joints, o.centre, o.radius) for o in sc.planner_obstacles
-    )
-    assert cands[0].clearance >= given - 1e-12
+    assert cands[0].feasible
+    for inside in (True, False):
+        group = [
+            c.clearance for c in cands if c.feasible and (c.limits >= LIMIT_PREFERRED) == inside
+        ]
+        assert group == sorted(group, reverse=True)
+    q0 = np.asarray(sc.initial_joints)
+    given = min(robot.clearance(q0, o.centre, o.radius) for o in sc.planner_obstacles)
+    if np.min(np.minimum(q0 - ranges[:, 0], ranges[:, 1] - q0)) >= LIMIT_PREFERRED:
+        assert cands[0].clearance >= given - 1e-12
 
 
 def _without_start(name):

@@ -428,21 +428,21 @@ REFUSED = {
         "equality",
         "['mimic']",
     ),
-    "position actuator": (
+    "damper actuator": (
         _arm_with(
             '<body name="b2"><joint name="j2"/><geom size="0.1"/></body>',
-            '<position name="servo" joint="j2" kp="10"/>',
+            '<damper name="brake" joint="j2" kv="1" ctrlrange="0 1"/>',
         ),
-        "actuator 'servo'",
-        "<position>",
+        "actuator 'brake'",
+        "<damper>",
     ),
-    "general actuator": (
+    "integrating actuator": (
         _arm_with(
             '<body name="b2"><joint name="j2"/><geom size="0.1"/></body>',
-            '<general name="gen" joint="j2" gainprm="5"/>',
+            '<intvelocity name="integ" joint="j2" kp="10" actrange="-1 1"/>',
         ),
-        "actuator 'gen'",
-        "<general>",
+        "actuator 'integ'",
+        "<intvelocity>",
     ),
     "site actuator": (
         _arm_with("", '<motor name="thruster" site="ee_site"/>'),

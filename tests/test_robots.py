@@ -338,17 +338,17 @@ BAD_XML = {
     "unknown_joint.xml": _with(
         ARM5_XML, 'joint="elbow_joint" class="distal"/>', 'joint="knee_joint" class="distal"/>'
     ),
-    "ball.xml": _with(
+    "ball.xml": _with(  # a ball joint on the chain to the tool
         ARM5_XML,
-        '<site name="ee_site"',
+        '<site name="ee_site" pos="0.1 0 0" size="0.01"/>',
         '<body name="ball_link" pos="0.1 0 0">'
         '<joint name="ball_joint" type="ball"/><inertial pos="0 0 0" mass="0.1" '
-        'diaginertia="1e-4 1e-4 1e-4"/></body><site name="ee_site"',
+        'diaginertia="1e-4 1e-4 1e-4"/><site name="ee_site" size="0.01"/></body>',
     ),
-    "position.xml": _with(
+    "intvelocity.xml": _with(
         ARM5_XML,
         '<motor name="elbow" joint="elbow_joint" class="distal"/>',
-        '<position name="elbow" joint="elbow_joint" kp="10"/>',
+        '<intvelocity name="elbow" joint="elbow_joint" kp="10" actrange="-1 1"/>',
     ),
     "tendon.xml": _with(
         ARM5_XML,
@@ -374,11 +374,15 @@ BAD_ROBOTS = {
         "robot.mjcf: got",
         ["compiles", "knee_joint"],
     ),
-    "ball joint": ({"robot": {"mjcf": "ball.xml"}}, "robot.mjcf: joint 'ball_joint'", ["ball"]),
-    "position actuator": (
-        {"robot": {"mjcf": "position.xml"}},
+    "ball joint": (
+        {"robot": {"mjcf": "ball.xml"}},
+        "robot.mjcf: joint 'ball_joint'",
+        ["ball", "hinge or slide joints on the chain"],
+    ),
+    "integrating actuator": (
+        {"robot": {"mjcf": "intvelocity.xml"}},
         "robot.mjcf: actuator 'elbow'",
-        ["<position>", "<motor>"],
+        ["<intvelocity>", "<motor>, <position>"],
     ),
     "tendon": ({"robot": {"mjcf": "tendon.xml"}}, "robot.mjcf: tendons", ["coupling"]),
     "missing site": (
@@ -543,12 +547,12 @@ def test_review_fixes(tmp_path, capsys):
     from mjnmpc.robot.catalog import mjcf_robot
     from mjnmpc.runlog.read import plant_model
 
-    bare = tmp_path / "bare.xml"
+    bare = tmp_path / "bare.xml"  # an arm without any geometry: nothing to plan around
     bare.write_text("""<mujoco><worldbody><body name="l1"><joint name="j1" axis="0 0 1"
-        armature="1" damping="1"/><geom type="box" size=".1 .1 .1" mass="1"/>
+        armature="1" damping="1"/><inertial pos="0 0 0" mass="1" diaginertia="1 1 1"/>
         <site name="ee_site" pos=".2 0 0"/></body></worldbody>
         <actuator><motor name="m1" joint="j1"/></actuator></mujoco>""")
-    with pytest.raises(ConfigError, match="capsule collision geom"):
+    with pytest.raises(ConfigError, match="geometry on its links"):
         mjcf_robot(bare)
     assert main(["ik", "nan", "0", "0"]) == 2
     assert capsys.readouterr().err.strip().count("\n") == 0

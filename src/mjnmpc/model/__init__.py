@@ -31,6 +31,10 @@ def robot_model(robot):
             from mjnmpc.model.arm4dof import ArmModel
 
             model = ArmModel(robot.arm)
+        elif robot.drive is not None and robot.drive.is_loop:
+            from mjnmpc.model.loop_model import LoopModel
+
+            model = LoopModel.from_description(robot)
         else:
             from mjnmpc.model.mjcf_model import MjcfModel
 

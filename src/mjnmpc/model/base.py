@@ -55,6 +55,13 @@ class RobotModel(Protocol):
         """Minimum signed capsule-sphere distance at ``q`` [m]."""
 
     def inverse_kinematics(
-        self, target, q0=None, *, posture=None, iterations: int = 200, tol: float = 1e-10
+        self,
+        target,
+        q0=None,
+        *,
+        posture=None,
+        iterations: int = 200,
+        tol: float = 1e-10,
+        bounds: np.ndarray | None = None,
     ) -> np.ndarray:
         """Joint positions that put the tool at ``target`` (`ModelBase.inverse_kinematics`)."""

@@ -54,7 +54,7 @@ class MjcfModel(ModelBase):
         view = robot.planner_view()
         model = view.compiled()  # the scene read once, with the planner's friction
         return cls(
-            derive_twin(model, view.site, source="robot.mjcf"),
+            derive_twin(model, view.site, source="robot.mjcf", capsules=view.capsule_geoms),
             max_joint_speed=view.max_joint_speed,
             key=view.key,
             home=view.home,

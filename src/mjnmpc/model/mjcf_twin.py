@@ -25,7 +25,8 @@ the MjModel it is given and takes MuJoCo's enum values from the ``mujoco`` modul
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from collections.abc import Sequence
+from typing import Any, NamedTuple
 
 import casadi as ca
 import numpy as np
@@ -430,17 +431,24 @@ class MjcfTwin:
         return out
 
 
-def derive_twin(model, site: str = "ee_site", *, source: str = "robot.mjcf") -> MjcfTwin:
+def derive_twin(
+    model: Any,
+    site: str = "ee_site",
+    *,
+    source: str = "robot.mjcf",
+    capsules: Sequence[str] | None = None,
+) -> MjcfTwin:
     """The CasADi twin of a compiled `mujoco.MjModel`'s arm.
 
     Args:
         model: A model whose arm is a tree of hinge/slide joints, each driven by one <motor>.
         site: The tool site whose position `MjcfTwin.fk` gives.
         source: What to call the model in error messages (e.g. its file name).
+        capsules: The planner's capsule geoms (default: the arm's named collision capsules).
 
     Raises:
         ConfigError: One line naming the element that is out of scope (a free or ball joint,
             a tendon, an equality, a non-<motor> actuator, a joint without exactly one actuator,
             a missing site, an unnamed collision capsule, ...).
     """
-    return MjcfTwin(read_tree(model, site, source))
+    return MjcfTwin(read_tree(model, site, source, capsules))

@@ -96,18 +96,30 @@ class ModelBase(Predictors):
         return np.asarray(self.qdd_fn(q, qd, v)).ravel()
 
     def inverse_kinematics(
-        self, target, q0=None, *, posture=None, iterations: int = 200, tol: float = 1e-10
+        self,
+        target,
+        q0=None,
+        *,
+        posture=None,
+        iterations: int = 200,
+        tol: float = 1e-10,
+        bounds: np.ndarray | None = None,
     ) -> np.ndarray:
         """Joint positions that put the tool at ``target`` [m].
 
         Damped least squares from ``q0`` (default: the model's ``home``); the redundant
         directions are pulled towards ``posture`` (default ``q0``), so the answer is the solution
-        nearest that posture. `ConfigError` if it does not converge to 1e-6 m.
+        nearest that posture. ``bounds`` ((nq, 2), +-inf where free): every iterate is kept
+        inside them (a projected DLS). `ConfigError` if it does not converge to 1e-6 m.
         """
         target = np.asarray(target, dtype=float)
         q = np.array(q0 if q0 is not None else self.home, dtype=float)
         rest = np.array(posture if posture is not None else q, dtype=float)
         eye = np.eye(len(q))
+        lo = hi = None
+        if bounds is not None:
+            lo, hi = np.asarray(bounds, dtype=float).T
+            q = np.clip(q, lo, hi)
         for _ in range(iterations):
             e = target - self.fk(q)
             if np.linalg.norm(e) < tol:
@@ -116,6 +128,8 @@ class ModelBase(Predictors):
             jp = j.T @ np.linalg.inv(j @ j.T + 1e-9 * np.eye(3))
             null = eye - jp @ j
             q = q + jp @ e + 0.1 * null @ (rest - q)
+            if lo is not None:
+                q = np.clip(q, lo, hi)
         if not np.linalg.norm(target - self.fk(q)) <= 1e-6:  # NaN is no solution
             raise ConfigError("target", target.tolist(), "a point within the arm's reach")
         return q

@@ -14,8 +14,14 @@ import numpy as np
 
 from mjnmpc.errors import ConfigError
 from mjnmpc.robot import arm4dof as gen
-from mjnmpc.robot.description import BASE_RADIUS, DEFAULT_SITE, RobotDescription, RobotScene
-from mjnmpc.robot.params import PAPER_ARM, ArmParams
+from mjnmpc.robot.description import (
+    BASE_RADIUS,
+    DEFAULT_SITE,
+    ArmOptions,
+    RobotDescription,
+    RobotScene,
+)
+from mjnmpc.robot.params import PAPER_ARM, PLANT_TIMESTEP, ArmParams
 
 __all__ = [
     "bundled_robots",
@@ -126,6 +132,64 @@ def paper_robot(
     )
 
 
+def _vector(name: str, v, n: int, lo: float = 0.0):
+    """A per-joint list of ``n`` finite numbers >= lo (> 0 for speeds), or None."""
+    if v is None:
+        return None
+    try:
+        a = np.asarray(v, dtype=float)
+    except (TypeError, ValueError):
+        a = np.zeros(0)
+    speed = name == "robot.max_joint_speed"
+    if (
+        a.shape != (n,)
+        or not np.all(np.isfinite(a))
+        or np.any(a < lo)
+        or (speed and np.any(a <= 0))
+    ):
+        raise ConfigError(
+            name,
+            v,
+            f"a list of {n} numbers > 0 [rad/s or m/s]"
+            if speed
+            else f"a list of {n} numbers >= {lo}",
+        )
+    return tuple(float(x) for x in a)
+
+
+def _home(model, ranges: np.ndarray) -> np.ndarray:
+    """The ``home`` keyframe (else the first, else qpos0), moved inside the joint ranges where
+    it lies outside them (to the nearer end, `SETPOINT_MARGIN` inside)."""
+    from mjnmpc._mujoco import mujoco
+    from mjnmpc.robot.actuators import SETPOINT_MARGIN
+
+    k = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_KEY, "home")
+    if k < 0 and model.nkey:
+        k = 0
+    q = (model.key_qpos[k] if k >= 0 else model.qpos0).copy()
+    lo, hi = ranges[:, 0], ranges[:, 1]
+    finite = np.isfinite(lo) & np.isfinite(hi)
+    mid = np.where(finite, (np.where(finite, lo, 0) + np.where(finite, hi, 0)) / 2, q)
+    inner_lo = np.where(finite, np.minimum(lo + SETPOINT_MARGIN, mid), lo + SETPOINT_MARGIN)
+    inner_hi = np.where(finite, np.maximum(hi - SETPOINT_MARGIN, mid), hi - SETPOINT_MARGIN)
+    return np.where(q < lo, inner_lo, np.where(q > hi, inner_hi, q))
+
+
+def _joint_speeds(path: Path, joints, given, n: int):
+    """Eq. (14) bounds: the scenario's, else a URDF's ``<limit velocity>`` where every joint
+    has one, else None."""
+    ws = _vector("robot.max_joint_speed", given, n)
+    if ws is not None:
+        return np.asarray(ws)
+    from mjnmpc.robot.urdf import is_urdf, urdf_joint_speeds
+
+    if is_urdf(path):
+        speeds = urdf_joint_speeds(path)
+        if all(j in speeds for j in joints):
+            return np.array([speeds[j] for j in joints])
+    return None
+
+
 def mjcf_robot(
     path: str | Path,
     site: str = DEFAULT_SITE,
@@ -135,76 +199,81 @@ def mjcf_robot(
     viscous_friction: Sequence[float] | None = None,
     dry_friction: Sequence[float] | None = None,
     mass_scale: float = 1.0,
+    tool_offset: Sequence[float] | None = None,
+    capsules: str | Path | None = None,
+    timestep: float = PLANT_TIMESTEP,
 ) -> RobotDescription:
-    """Any MJCF arm within the derived twin's scope (`mjnmpc.model.mjcf_twin`): its structure is
-    read from the compiled model, out-of-scope elements are refused in one line."""
+    """Any MJCF or URDF arm as it comes (`mjnmpc.robot.prepare`): its tool ``site`` (a site or
+    a body / link, ``tool_offset`` [m] in its frame), the joints from the root to it planned and
+    the others frozen, its actuators read (`mjnmpc.robot.actuators`: what holds it between
+    samples, for a plant stepping at ``timestep`` [s]), collision capsules fitted where it has
+    none (or read from ``capsules``); what is out of scope is refused in one line."""
     if not isinstance(path, (str, PathLike)) or not str(path):  # one line, not a TypeError
-        raise ConfigError(field_, path, "the path of an MJCF file")
+        raise ConfigError(field_, path, "the path of an MJCF or URDF file")
+    from mjnmpc.robot.actuators import choose_drive, read_law
     from mjnmpc.robot.tree import read_tree
 
     path = Path(path)
     if not path.is_file():
-        raise ConfigError(field_, str(path), "an existing MJCF file")
-    scene = RobotScene(path=path, field=field_)
-    model = scene.model()  # the file's one parse and compile (shared by every later user)
-    sites = [model.site(i).name for i in range(model.nsite)]
-    if site not in sites:
-        raise ConfigError("robot.site", site, f"a site of {path.name}: one of {sites}")
+        raise ConfigError(field_, str(path), "an existing MJCF or URDF file")
+    offset = None if tool_offset is None else _point("robot.tool_offset", tool_offset)
+    caps = None if capsules is None else Path(capsules)
+    if caps is not None and not caps.is_file():
+        raise ConfigError("robot.capsules", str(caps), "an existing capsule file")
+    opts = ArmOptions(tool=site, tool_offset=offset, capsules=caps)
+    scene = RobotScene(path=path, field=field_, arm=opts)
+    model = scene.model()  # the file's one parse (and its compiles), shared by every later user
+    setup = scene.setup
     # the twin's structure (it refuses what is out of scope, in one line); its CasADi functions
     # are built once, for the planner (mjnmpc.model.robot_model), not for every parse
-    twin = read_tree(model, site, field_)
-    if not twin.capsule_geoms:
-        raise ConfigError(
-            field_,
-            str(path),
-            "an arm with at least one named capsule collision "
-            "geom (contype or conaffinity nonzero): the planner's collision model",
-        )
+    twin = read_tree(model, setup.site, field_, capsules=setup.capsule_geoms)
     n = len(twin.joint_names)
-
-    def vec(name, v, lo=0.0):
-        if v is None:
-            return None
-        try:
-            a = np.asarray(v, dtype=float)
-        except (TypeError, ValueError):
-            a = np.zeros(0)
-        if (
-            a.shape != (n,)
-            or not np.all(np.isfinite(a))
-            or np.any(a < lo)
-            or (name == "robot.max_joint_speed" and np.any(a <= 0))
-        ):
-            raise ConfigError(
-                name,
-                v,
-                f"a list of {n} numbers >= {lo}"
-                if name != "robot.max_joint_speed"
-                else f"a list of {n} numbers > 0 [rad/s or m/s]",
-            )
-        return tuple(float(x) for x in a)
-
-    ws = vec("robot.max_joint_speed", max_joint_speed)
+    home = _home(model, np.asarray(twin.joint_ranges, float))
+    drive = choose_drive(model, read_law(model, list(range(n))), home, float(timestep))
     centre, reach = _reach(model, twin)
     return RobotDescription(
         name=path.stem,
         nq=n,
         joint_names=tuple(twin.joint_names),
         actuator_names=tuple(twin.actuator_names),
-        site=site,
+        site=setup.site,
         capsule_geoms=tuple(twin.capsule_geoms),
-        ctrl_range=np.asarray(twin.ctrl_range, float),
-        max_joint_speed=None if ws is None else np.asarray(ws),
+        collision_geoms=tuple(setup.collision_geoms),
+        ctrl_range=np.asarray(
+            drive.setpoint_range if drive.is_loop else twin.ctrl_range, dtype=float
+        ),
+        max_joint_speed=_joint_speeds(path, twin.joint_names, max_joint_speed, n),
         reach=reach,
         reach_centre=centre,
         floor_z=_floor(model),
         mjcf=path.resolve(),
-        viscous_friction=vec("plant.viscous_friction", viscous_friction),
-        dry_friction=vec("plant.dry_friction", dry_friction),
+        viscous_friction=_vector("plant.viscous_friction", viscous_friction, n),
+        dry_friction=_vector("plant.dry_friction", dry_friction, n),
         mass_scale=float(mass_scale),
         scene=scene,
-        _key=hashlib.sha256(path.read_bytes()).hexdigest(),
+        drive=drive,
+        setup=setup,
+        home_qpos=home,
+        _key=_file_key(path, opts, timestep),
     )
+
+
+def _point(name: str, v) -> tuple[float, float, float]:
+    try:
+        a = np.asarray(v, dtype=float)
+    except (TypeError, ValueError):
+        a = np.zeros(0)
+    if a.shape != (3,) or not np.all(np.isfinite(a)):
+        raise ConfigError(name, v, "a point [x, y, z] of finite numbers [m]")
+    return (float(a[0]), float(a[1]), float(a[2]))
+
+
+def _file_key(path: Path, opts: ArmOptions, timestep: float) -> str:
+    h = hashlib.sha256(path.read_bytes())
+    h.update(repr((opts.tool, opts.tool_offset, float(timestep))).encode())
+    if opts.capsules is not None:
+        h.update(opts.capsules.read_bytes())
+    return h.hexdigest()
 
 
 def model_files(arm: ArmParams = PAPER_ARM) -> dict[str, str]:

@@ -22,24 +22,42 @@ from typing import Any
 
 import numpy as np
 
-from mjnmpc.errors import ConfigError, first_line
+from mjnmpc.errors import ConfigError
 from mjnmpc.robot.params import ArmParams
 
-__all__ = ["RobotDescription", "RobotScene", "DEFAULT_SITE", "BASE_RADIUS"]
+__all__ = ["RobotDescription", "RobotScene", "ArmOptions", "DEFAULT_SITE", "BASE_RADIUS"]
 
 DEFAULT_SITE = "ee_site"
 BASE_RADIUS = 0.05  # [m] radius of the paper arm's link-1 column (the base), as drawn in its MJCF
 
 
+@dataclass(frozen=True)
+class ArmOptions:
+    """How an arm file is made ready (`mjnmpc.robot.prepare.prepare_arm`).
+
+    Attributes:
+        tool: The tool: a site, or a body (a URDF link).
+        tool_offset: Optional offset of the tool point in that frame [m].
+        capsules: Optional capsule file (edited from ``mjnmpc capsules``) for the planner.
+    """
+
+    tool: str = DEFAULT_SITE
+    tool_offset: tuple[float, float, float] | None = None
+    capsules: Path | None = None
+
+
 class RobotScene:
-    """A robot's scene read once: its file (or generated XML) parsed into a `mujoco.MjSpec` on
-    first use and compiled once; every caller gets a copy (`spec`, `model`), so the plant's scene,
-    the planner's twin, the geometry and the checks never read or compile the file again.
+    """A robot's scene read once: its file (MJCF or URDF; or generated XML) parsed into a
+    `mujoco.MjSpec` on first use, made ready (``arm``: `mjnmpc.robot.prepare.prepare_arm`) and
+    compiled; every caller gets a copy (`spec`, `model`), so the plant's scene, the planner's
+    twin, the geometry and the checks never read or compile the file again. The file is parsed
+    once and compiled once as given (to read it) and, if it had to be changed, once more.
 
     Args:
-        path: The MJCF file, or None for generated XML.
+        path: The MJCF or URDF file, or None for generated XML.
         xml: A callable returning the scene's XML (the paper arm's, from its parameters).
         field: The scenario field named in errors (``robot.mjcf`` or ``plant.mjcf``).
+        arm: Make the file ready as an arm with these options (None: use it as it is).
     """
 
     def __init__(
@@ -47,12 +65,14 @@ class RobotScene:
         path: Path | None = None,
         xml: Callable[[], str] | None = None,
         field: str = "robot.mjcf",
+        arm: ArmOptions | None = None,
     ) -> None:
         if (path is None) == (xml is None):
             raise ValueError("RobotScene: give a path or an xml callable")
-        self.path, self._xml, self.field = path, xml, field
+        self.path, self._xml, self.field, self.arm = path, xml, field, arm
         self._spec: Any = None
         self._model: Any = None
+        self.setup: Any = None  # the `ArmSetup` of a prepared arm
 
     @property
     def label(self) -> str:
@@ -60,44 +80,53 @@ class RobotScene:
         return str(self.path) if self.path is not None else "<generated>"
 
     def spec(self) -> Any:
-        """A fresh copy of the parsed `mujoco.MjSpec` (the file is parsed, and compiled, on the
-        first call: `MjSpec.copy` drops what does not resolve, such as an actuator of a joint the
-        file does not have, so only a spec that compiled is copied)."""
-        self._parsed()
-        if self._model is None:
-            self._model = compile_spec(self._spec, self.field, self.label)
+        """A fresh copy of the parsed (and prepared) `mujoco.MjSpec` (`MjSpec.copy` drops what
+        does not resolve, such as an actuator of a joint the file does not have, so only a spec
+        that compiled is copied)."""
+        self._load()
         return self._spec.copy()
-
-    def _parsed(self) -> None:
-        if self._spec is None:
-            from mjnmpc._mujoco import mujoco
-
-            if self._xml is not None:
-                self._spec = mujoco.MjSpec.from_string(self._xml())
-            else:
-                if not Path(self.path).is_file():
-                    raise ConfigError(self.field, str(self.path), "an existing MJCF file")
-                try:
-                    self._spec = mujoco.MjSpec.from_file(str(self.path))
-                except Exception as exc:  # MuJoCo raises ValueError with a multi-line message
-                    raise ConfigError(
-                        self.field, str(self.path), f"an MJCF that compiles ({first_line(exc)})"
-                    ) from None
 
     def model(self) -> Any:
         """A copy of the compiled `mujoco.MjModel` of the scene (compiled on the first call)."""
-        if self._model is None:
-            self._parsed()
-            self._model = compile_spec(self._spec, self.field, self.label)
+        self._load()
         return copy.copy(self._model)
+
+    def _load(self) -> None:
+        if self._model is not None:
+            return
+        from mjnmpc.robot.load import compile_quietly, parse_arm_file
+
+        if self._xml is not None:
+            from mjnmpc._mujoco import mujoco
+
+            self._spec = mujoco.MjSpec.from_string(self._xml())
+        else:
+            assert self.path is not None
+            self._spec = parse_arm_file(Path(self.path), self.field)
+        model = compile_quietly(self._spec, self.field, self.label)
+        if self.arm is not None:
+            from mjnmpc.robot.prepare import prepare_arm
+
+            a = self.arm
+            self.setup = prepare_arm(
+                self._spec,
+                model,
+                a.tool,
+                tool_offset=a.tool_offset,
+                capsules=a.capsules,
+                field_=self.field,
+            )
+            if self.setup.edited:
+                model = compile_quietly(self._spec, self.field, self.label)
+        self._model = model
 
 
 def compile_spec(spec: Any, field: str, label: str) -> Any:
-    """``spec.compile()``, a compile error as one `ConfigError` line naming ``field``."""
-    try:
-        return spec.compile()
-    except Exception as exc:
-        raise ConfigError(field, label, f"an MJCF that compiles ({first_line(exc)})") from None
+    """``spec.compile()``, a compile error as one `ConfigError` line naming ``field`` (MuJoCo's
+    warnings captured)."""
+    from mjnmpc.robot.load import compile_quietly
+
+    return compile_quietly(spec, field, label)
 
 
 @dataclass(frozen=True, eq=False)
@@ -127,6 +156,13 @@ class RobotDescription:
             the paper arm carries them in ``arm``).
         mass_scale: Link masses and inertias multiplied by this (a plant-only mismatch).
         scene: The scene, read once (`RobotScene`); shared by the views of the same file.
+        collision_geoms: The geoms the plant measures obstacle distances to (default: the
+            capsules): an arm's own geoms where its capsules were fitted around them.
+        drive: What drives the arm and holds it between samples (`mjnmpc.robot.actuators`:
+            ``motor`` plans the actuators' controls, ``loop`` the set-points of the plant's
+            joint-impedance loop); None for the paper's arm.
+        setup: What was done to the file to make it ready (`mjnmpc.robot.prepare.ArmSetup`).
+        home_qpos: The home posture, inside the joint ranges (MJCF arms).
     """
 
     name: str
@@ -147,7 +183,22 @@ class RobotDescription:
     dry_friction: tuple[float, ...] | None = None
     mass_scale: float = 1.0
     scene: RobotScene | None = field(default=None, repr=False)
+    collision_geoms: tuple[str, ...] = ()
+    drive: Any = field(default=None, repr=False)
+    setup: Any = field(default=None, repr=False)
+    home_qpos: np.ndarray | None = field(default=None, repr=False)
     _key: str = field(default="", repr=False)
+
+    @property
+    def measured_geoms(self) -> tuple[str, ...]:
+        """The geoms whose distances to the obstacles the plant measures."""
+        return self.collision_geoms or self.capsule_geoms
+
+    @property
+    def is_loop(self) -> bool:
+        """Whether the plant holds the arm with its joint-impedance loop (commands are
+        set-points [rad or m])."""
+        return self.drive is not None and self.drive.is_loop
 
     # -- the scene -----------------------------------------------------------------------------
     def spec(self) -> Any:
@@ -188,7 +239,7 @@ class RobotDescription:
         kinds = (
             (obj.mjOBJ_JOINT, self.joint_names),
             (obj.mjOBJ_ACTUATOR, self.actuator_names),
-            (obj.mjOBJ_GEOM, self.capsule_geoms),
+            (obj.mjOBJ_GEOM, self.capsule_geoms + self.collision_geoms),
             (obj.mjOBJ_SITE, (self.site,)),
         )
         for kind, names in kinds:
@@ -298,6 +349,8 @@ class RobotDescription:
             return home_qpos()
         from mjnmpc._mujoco import mujoco
 
+        if self.home_qpos is not None:
+            return np.asarray(self.home_qpos, dtype=float).copy()
         m, _, _, qadr = self._kin
         k = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_KEY, "home")
         if k < 0 and m.nkey:

@@ -18,6 +18,8 @@ __all__ = ["Candidate", "ik_candidates", "choose_start"]
 
 N_STARTS = 24  # random starts besides the robot's home posture
 DISTINCT = 1e-3  # [rad or m] solutions closer than this (max norm) are one
+LIMIT_MARGIN = 0.05  # [rad or m] IK solutions stay this far inside the joint ranges
+LIMIT_PREFERRED = 0.15  # [rad or m] solutions this far inside every range rank first
 
 
 @dataclass(frozen=True)
@@ -30,12 +32,15 @@ class Candidate:
             obstacles).
         floor: Lowest capsule surface above the floor [m] (inf without a floor).
         start: Index of the start it came from (0: the home posture).
+        limits: The least distance of a joint from its range's ends [rad or m] (inf: no
+            limits).
     """
 
     q: np.ndarray
     clearance: float
     floor: float
     start: int
+    limits: float = np.inf
 
     @property
     def feasible(self) -> bool:
@@ -55,8 +60,10 @@ def _starts(robot, n: int, seed: int) -> list[np.ndarray]:
 def ik_candidates(
     robot, model, target, obstacles=(), *, starts: int = N_STARTS, seed: int = 0
 ) -> list[Candidate]:
-    """Distinct IK solutions for the tool at ``target`` within the joint ranges, best first
-    (largest clearance, then nearest the home posture).
+    """Distinct IK solutions for the tool at ``target`` at least `LIMIT_MARGIN` inside the
+    joint ranges, best first: feasible ones, then those at least `LIMIT_PREFERRED` from every
+    limit, then the largest clearance, the farthest from the limits, the nearest the home
+    posture.
 
     Args:
         robot: The `mjnmpc.robot.description.RobotDescription` (joint ranges, home, capsules, floor).
@@ -68,16 +75,18 @@ def ik_candidates(
     ranges = np.asarray(robot.joint_ranges, dtype=float)
     radii = np.asarray(robot.capsule_radii, dtype=float)
     home = np.asarray(robot.home, dtype=float)
+    inner = _inner(ranges)
+    limited = bool(np.isfinite(ranges).any())
     found: list[Candidate] = []
     for i, q0 in enumerate(_starts(robot, starts, seed)):
         try:
-            q = model.inverse_kinematics(target, q0)
+            q = model.inverse_kinematics(target, q0, bounds=inner if limited else None)
         except MjnmpcError:
             continue
         hinge = np.asarray(getattr(model, "hinge", np.ones(robot.nq, bool)), dtype=bool)
         wrapped = np.where(hinge & ~np.isfinite(ranges[:, 0]), np.angle(np.exp(1j * q)), q)
         q = wrapped
-        if np.any(q < ranges[:, 0] - 1e-9) or np.any(q > ranges[:, 1] + 1e-9):
+        if np.any(q < inner[:, 0] - 1e-9) or np.any(q > inner[:, 1] + 1e-9):
             continue
         if any(np.abs(q - c.q).max() < DISTINCT for c in found):
             continue
@@ -86,8 +95,28 @@ def ik_candidates(
         if robot.floor_z is not None:
             caps = robot.capsule_points(q)
             floor = float(np.min(caps[..., 2] - radii[:, None]) - robot.floor_z)
-        found.append(Candidate(q, float(clear), floor, i))
-    return sorted(found, key=lambda c: (not c.feasible, -c.clearance, np.abs(c.q - home).sum()))
+        limits = float(np.min(np.minimum(q - ranges[:, 0], ranges[:, 1] - q), initial=np.inf))
+        found.append(Candidate(q, float(clear), floor, i, limits))
+    return sorted(
+        found,
+        key=lambda c: (
+            not c.feasible,
+            c.limits < LIMIT_PREFERRED,
+            -c.clearance,
+            -c.limits,
+            np.abs(c.q - home).sum(),
+        ),
+    )
+
+
+def _inner(ranges: np.ndarray) -> np.ndarray:
+    """The joint ranges `LIMIT_MARGIN` inside (the middle of a range narrower than that)."""
+    lo = ranges[:, 0] + LIMIT_MARGIN
+    hi = ranges[:, 1] - LIMIT_MARGIN
+    finite = np.isfinite(ranges).all(axis=1)
+    mid = np.where(finite, np.where(finite[:, None], ranges, 0.0).mean(axis=1), 0.0)
+    narrow = lo > hi
+    return np.stack([np.where(narrow, mid, lo), np.where(narrow, mid, hi)], axis=1)
 
 
 def choose_start(

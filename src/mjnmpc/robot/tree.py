@@ -18,14 +18,15 @@ last carries mass.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 
 from mjnmpc.errors import ConfigError, unknown_key
 
-__all__ = ["read_tree"]
+__all__ = ["read_tree", "actuator_kind"]
 
 
 class _Pose(NamedTuple):
@@ -123,7 +124,7 @@ def _names(model, kind: str, indices) -> list[str]:
     return [getattr(model, kind)(i).name or f"#{i}" for i in indices]
 
 
-def _actuator_kind(mj, model, a: int) -> str:
+def actuator_kind(mj: Any, model: Any, a: int) -> str:
     """The MJCF element an actuator most likely came from (for the error message)."""
     dyn, gain, bias = (
         int(model.actuator_dyntype[a]),
@@ -147,17 +148,6 @@ def _actuator_kind(mj, model, a: int) -> str:
     if dyn == mj.mjtDyn.mjDYN_NONE and gain == mj.mjtGain.mjGAIN_AFFINE and g[2] < 0:
         return "<damper>"
     return "<general>"
-
-
-def _check_force_limit(field: str, limited: bool, force_range, span) -> None:
-    """A force clamp is accepted only where it can never act (it is not modelled)."""
-    if limited and not (force_range[0] <= min(span) and max(span) <= force_range[1]):
-        raise ConfigError(
-            field,
-            [float(x) for x in force_range],
-            f"a range covering gear * ctrlrange = {[float(x) for x in span]}"
-            " (force clamping is not modelled)",
-        )
 
 
 def _rx(c: float, s: float) -> np.ndarray:
@@ -307,43 +297,45 @@ def _read_actuators(mj, model, source: str):
                 trn,
                 "a joint (<motor joint=...>)",
             )
-        kind = _actuator_kind(mj, model, a)
-        if kind != "<motor>":
-            raise ConfigError(
-                f"{source}: {_name(model, 'actuator', a)}",
-                kind,
-                "a <motor> (only <motor> actuators are supported)",
-            )
+        _check_law(mj, model, source, a)
         drivers[int(model.actuator_trnid[a, 0])].append(a)
     for j, acts in enumerate(drivers):
         if len(acts) != 1:
             raise ConfigError(
                 f"{source}: {_name(model, 'joint', j)} actuators",
                 _names(model, "actuator", acts),
-                "exactly one <motor> per joint",
+                "exactly one actuator per joint",
             )
     ids = np.array([acts[0] for acts in drivers], dtype=int)
-    gear = model.actuator_gear[ids, 0].copy()
+    gear = model.actuator_gear[ids, 0] * np.where(
+        model.actuator_gaintype[ids] == mj.mjtGain.mjGAIN_FIXED, model.actuator_gainprm[ids, 0], 1.0
+    )
     ctrl_range = np.where(
         model.actuator_ctrllimited[ids, None].astype(bool),
         model.actuator_ctrlrange[ids],
         [-np.inf, np.inf],
     )
-    for j, a in enumerate(ids):
-        span = gear[j] * ctrl_range[j]
-        _check_force_limit(
-            f"{source}: {_name(model, 'actuator', a)} forcerange",
-            bool(model.actuator_forcelimited[a]),
-            model.actuator_forcerange[a],
-            span,
-        )
-        _check_force_limit(
-            f"{source}: {_name(model, 'joint', j)} actuatorfrcrange",
-            bool(model.jnt_actfrclimited[j]),
-            model.jnt_actfrcrange[j],
-            span,
-        )
     return ids, gear, ctrl_range
+
+
+def _check_law(mj: Any, model: Any, source: str, a: int) -> None:
+    """An actuator whose force is affine in ctrl, q and qd, without activation dynamics (motors,
+    position, velocity and general servos); others (muscles, filters, integrators) refused."""
+    G, B = mj.mjtGain, mj.mjtBias
+    gain = int(model.actuator_gaintype[a])
+    if (
+        int(model.actuator_dyntype[a]) != mj.mjtDyn.mjDYN_NONE
+        or gain not in (G.mjGAIN_FIXED, G.mjGAIN_AFFINE)
+        or (gain == G.mjGAIN_AFFINE and np.any(model.actuator_gainprm[a, 1:3] != 0))
+        or model.actuator_gainprm[a, 0] == 0
+        or int(model.actuator_biastype[a]) not in (B.mjBIAS_NONE, B.mjBIAS_AFFINE)
+    ):
+        raise ConfigError(
+            f"{source}: {_name(model, 'actuator', a)}",
+            actuator_kind(mj, model, a),
+            "a <motor>, <position>, <velocity> or <general> actuator: a constant gain, an "
+            "affine bias, no activation dynamics",
+        )
 
 
 def _read_bodies(model, source: str, kinds: list[str]):
@@ -392,12 +384,19 @@ def _read_bodies(model, source: str, kinds: list[str]):
     return parents, plain, attach, in_arm, bodies
 
 
-def _read_capsules(mj, model, source: str, in_arm: list[bool], point):
-    """Names, radii and (DOF, end a, end b) of the arm's collision capsules, in geom id order."""
+def _read_capsules(mj, model, source: str, in_arm: list[bool], point, only=None):
+    """Names, radii and (DOF, end a, end b) of the arm's collision capsules, in geom id order
+    (``only``: these capsule geoms, whatever their contype)."""
     names, radii, frames = [], [], []
+    chosen = None
+    if only is not None:
+        chosen = {mj.mj_name2id(model, mj.mjtObj.mjOBJ_GEOM, n) for n in only}
     for g in range(model.ngeom):
         b = int(model.geom_bodyid[g])
-        if (
+        if chosen is not None:
+            if g not in chosen or int(model.geom_type[g]) != mj.mjtGeom.mjGEOM_CAPSULE:
+                continue
+        elif (
             not in_arm[b]
             or int(model.geom_type[g]) != mj.mjtGeom.mjGEOM_CAPSULE
             or model.geom_contype[g] == 0
@@ -421,9 +420,10 @@ def _read_capsules(mj, model, source: str, in_arm: list[bool], point):
     return tuple(names), np.array(radii), tuple(frames)
 
 
-def read_tree(model, site: str, source: str) -> _Tree:
+def read_tree(model: Any, site: str, source: str, capsules: Sequence[str] | None = None) -> _Tree:
     """The arm of ``model`` (a compiled `mujoco.MjModel`) as data, up to the tool ``site``;
-    refuses what is out of scope in one line naming the element (`ConfigError`)."""
+    refuses what is out of scope in one line naming the element (`ConfigError`).
+    ``capsules``: the planner's capsule geoms (default: the arm's named collision capsules)."""
     from mjnmpc._mujoco import (
         mujoco as mj,  # here, not at the top: the caller holds an MjModel, so it is loaded
     )
@@ -468,7 +468,9 @@ def read_tree(model, site: str, source: str) -> _Tree:
         return node, (frame if node < 0 else fix[node] @ frame).apply(x)
 
     s = sites.index(site)
-    capsule_geoms, capsule_radii, capsule_frames = _read_capsules(mj, model, source, in_arm, point)
+    capsule_geoms, capsule_radii, capsule_frames = _read_capsules(
+        mj, model, source, in_arm, point, capsules
+    )
     flags = int(model.opt.disableflags)
     off = mj.mjtDisableBit
     no_friction = flags & (off.mjDSBL_FRICTIONLOSS | off.mjDSBL_CONSTRAINT)

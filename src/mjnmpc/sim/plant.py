@@ -149,7 +149,7 @@ def build_spec(
     if extra_geoms is not None:
         extra_geoms(spec)
     obstacle_geoms = [g.name for g in spec.geoms if g.name.startswith("obstacle_")]
-    for gname in robot.capsule_geoms:
+    for gname in robot.measured_geoms:
         for oname in obstacle_geoms:
             spec.add_sensor(
                 name=f"dist_{gname}_{oname}",
@@ -237,7 +237,7 @@ def _far_bound(robot: RobotDescription, obstacles, shapes, threshold: float):
     if not len(obstacles) and not len(shapes):
         return (), (), np.inf
     m = robot.compiled()  # the robot's scene, compiled once
-    ids = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, g) for g in robot.capsule_geoms]
+    ids = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, g) for g in robot.measured_geoms]
     if min(ids, default=0) < 0:  # the constructor reports it
         return tuple(range(len(obstacles))), tuple(range(len(shapes))), np.inf
     cc, cr = capsule_bounds(m, ids)
@@ -315,6 +315,13 @@ class Plant:
         robot.tune(m)
         self.data = mujoco.MjData(m)
         robot.check_scene(m)  # the arm's named elements, and only its joints and actuators
+        self._index(keep_s)
+        self.reset()
+
+    def _index(self, keep_s) -> None:
+        """The compiled model's indices the plant needs: the tool site, the actuator order,
+        the kept obstacles' mocap bodies, the joint ranges; and the rollout's state specs."""
+        m, robot = self.model, self.robot
         ids = {
             name: mujoco.mj_name2id(m, kind, name)
             for kind, names in (
@@ -340,7 +347,14 @@ class Plant:
             else mujoco.mjtState.mjSTATE_CTRL
         )
         self._state_spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
-        self.reset()
+        # the joints' ranges in qpos order (hinge and slide joints only: nq = njnt)
+        limited = m.jnt_limited.astype(bool)[:, None]
+        self._ranges = np.where(limited, m.jnt_range, [-np.inf, np.inf])
+        self._loop = None
+        if robot.is_loop:
+            from mjnmpc.robot.actuators import JointLoop
+
+            self._loop = JointLoop(m, robot.drive)
 
     def _to_ctrl(self, u) -> np.ndarray:
         """Commands in joint order as MuJoCo's ``ctrl`` (actuator order)."""
@@ -417,49 +431,86 @@ class Plant:
         return self.data.sensordata.copy()
 
     def hold(self, voltages, n_steps: int) -> dict:
-        """Apply ``voltages`` [V] for ``n_steps`` physics steps (zero-order hold).
+        """Apply ``voltages`` (the commands: volts for the paper's motors, the actuators' own
+        controls for a ``motor`` drive, the joint set-points [rad or m] of a ``loop`` drive)
+        for ``n_steps`` physics steps (zero-order hold).
 
         Returns per-step arrays for the states *before* each step (so consecutive calls cover
         every physics state once): ``t`` [s], ``q`` [rad], ``qd`` [rad/s] and the minimum
         signed distance ``clearance`` [m] (inf without obstacles): MuJoCo's, over every
-        (capsule, obstacle) pair, wherever it is below `EXACT_BELOW`; above, a lower bound of it
-        that is itself >= `EXACT_BELOW` (see the module's notes).
+        (measured geom, obstacle) pair, wherever it is below `EXACT_BELOW`; above, a lower bound
+        of it that is itself >= `EXACT_BELOW` (see the module's notes); ``joint_limit``: whether
+        a joint is at or past its range (bool per step).
         """
         m, d = self.model, self.data
-        v = self._to_ctrl(voltages)
+        if self.robot.is_loop:
+            t, q, qd, sensors = self._hold_loop(np.asarray(voltages, dtype=float), n_steps)
+        else:
+            t, q, qd, sensors = self._hold_rollout(self._to_ctrl(voltages), n_steps)
+        self._set_mocap(float(d.time))
+        mujoco.mj_forward(m, d)
+        clearance = sensors.min(axis=1) if self.n_distances else np.full(n_steps, np.inf)
+        if self.far_bound < np.inf:
+            np.minimum(clearance, self.far_bound, out=clearance)
+        lo, hi = self._ranges[:, 0], self._ranges[:, 1]
+        return {
+            "t": t,
+            "q": q,
+            "qd": qd,
+            "clearance": clearance,
+            "joint_limit": np.any((q <= lo) | (q >= hi), axis=1),
+            "warnings": self._new_warnings(),
+        }
+
+    def _mocap_at(self, ts: np.ndarray) -> np.ndarray:
+        """(len(ts), 3 nmocap) mocap positions of the kept moving spheres at times ``ts``."""
+        mocap = np.tile(self.data.mocap_pos.ravel(), (len(ts), 1))  # other mocap bodies stay put
+        for i, ob in zip(self._obstacle_mocap, self._kept_obstacles):
+            mocap[:, 3 * i : 3 * i + 3] = ob.centre_at(ts)
+        return mocap
+
+    def _hold_rollout(self, v: np.ndarray, n_steps: int):
+        """The held controls through `mujoco.rollout`: (t, q, qd, sensors) before each step."""
+        m, d = self.model, self.data
         nstate = mujoco.mj_stateSize(m, self._state_spec)
         x0 = np.empty(nstate)
         mujoco.mj_getState(m, d, x0, self._state_spec)
-        t0 = float(d.time)
+        control = np.tile(v, (n_steps, 1))
         if self._mocap_moving:
-            ts = t0 + np.arange(n_steps) * m.opt.timestep
-            mocap = np.tile(d.mocap_pos.ravel(), (n_steps, 1))  # other mocap bodies stay put
-            for i, ob in zip(self._obstacle_mocap, self._kept_obstacles):
-                mocap[:, 3 * i : 3 * i + 3] = ob.centre_at(ts)
-            control = np.concatenate([np.tile(v, (n_steps, 1)), mocap], axis=1)
-        else:
-            control = np.tile(v, (n_steps, 1))
+            ts = float(d.time) + np.arange(n_steps) * m.opt.timestep
+            control = np.concatenate([control, self._mocap_at(ts)], axis=1)
         states, sensors = rollout.rollout(
             m, d, x0[None], control[None], control_spec=self._spec, nstep=n_steps
         )
         states, sensors = states[0], sensors[0]
         mujoco.mj_setState(m, d, states[-1], self._state_spec)
         d.ctrl[:] = v
-        self._set_mocap(float(d.time))
-        mujoco.mj_forward(m, d)
         # state layout of mjSTATE_FULLPHYSICS: time, qpos, qvel, act, ...
         nq, nv = m.nq, m.nv
         before = np.vstack([x0[None], states[:-1]])
-        clearance = sensors.min(axis=1) if self.n_distances else np.full(n_steps, np.inf)
-        if self.far_bound < np.inf:
-            np.minimum(clearance, self.far_bound, out=clearance)
-        return {
-            "t": before[:, 0],
-            "q": before[:, 1 : 1 + nq],
-            "qd": before[:, 1 + nq : 1 + nq + nv],
-            "clearance": clearance,
-            "warnings": self._new_warnings(),
-        }
+        return before[:, 0], before[:, 1 : 1 + nq], before[:, 1 + nq : 1 + nq + nv], sensors
+
+    def _hold_loop(self, r: np.ndarray, n_steps: int):
+        """The joint-impedance loop of a ``loop`` drive (`mjnmpc.robot.actuators`) at every
+        physics step, towards the set-points ``r``: (t, q, qd, sensors) before each step.
+        mj_step1 computes M, the bias and the distances of the state; the loop's torque is
+        sent through the actuators' own laws; mj_step2 integrates."""
+        m, d = self.model, self.data
+        loop = self._loop
+        h = float(m.opt.timestep)
+        ts = float(d.time) + np.arange(n_steps) * h
+        mocap = self._mocap_at(ts) if self._mocap_moving else None
+        t, q = np.empty(n_steps), np.empty((n_steps, m.nq))
+        qd, sensors = np.empty((n_steps, m.nv)), np.empty((n_steps, m.nsensordata))
+        for i in range(n_steps):
+            if mocap is not None:
+                d.mocap_pos[:] = mocap[i].reshape(-1, 3)
+            t[i], q[i], qd[i] = d.time, d.qpos, d.qvel
+            mujoco.mj_step1(m, d)
+            sensors[i] = d.sensordata
+            loop.set_ctrl(d, r)
+            mujoco.mj_step2(m, d)
+        return t, q, qd, sensors
 
     def _new_warnings(self) -> int:
         """MuJoCo warnings (instability resets, full contact buffers, ...) since the last call.
