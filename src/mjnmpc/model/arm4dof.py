@@ -38,7 +38,9 @@ class ArmModel(ModelBase):
         self.capsule_radii = np.full(3, arm.capsule_radius)  # links 2-4
         vmax = np.asarray(arm.motor.V_max)
         self.ctrl_range = np.stack([-vmax, vmax], axis=1)  # Eq. (13)
-        self.max_joint_speed = None  # the controller's max_joint_speed_deg (Eq. 14)
+        self.max_joint_speed: np.ndarray | None = (
+            None  # the controller's max_joint_speed_deg (Eq. 14)
+        )
         self.armature = np.asarray(arm.motor.armature)
         self.home = np.array([0.0, 0.6, -1.0, 0.2])  # elbow up, the IK's default start
         self.key = "arm4dof-" + hashlib.sha256(repr(arm).encode()).hexdigest()[:16]

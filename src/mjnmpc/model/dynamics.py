@@ -241,10 +241,17 @@ def appendix_coriolis(arm: ArmParams, q, qd):
     factor theta_dot_1 theta_dot_2 / theta_dot_1 theta_dot_3 that makes them quartic), the stray
     factor is read as theta_dot_1 multiplying nothing, i.e. dropped.
     """
+    t = _trig(q)
+    c1 = _printed_c1(arm, t, qd)
+    c2, c3, c4 = _printed_c234(arm, t, qd)
+    return ca.vertcat(c1, c2, c3, c4)
+
+
+def _printed_c1(arm: ArmParams, t: dict, qd):
+    """C(1) of (A.3) as printed (see `appendix_coriolis`)."""
     _, l2, l3, l4 = arm.lengths
     _, m2, m3, m4 = arm.masses
-    t = _trig(q)
-    d1, d2, d3, d4 = qd[0], qd[1], qd[2], qd[3]
+    d2, d3, d4 = qd[1], qd[2], qd[3]
     a2 = (
         -m2 * l2**2 / 3 * t["s22"]
         - m3 * l2**2 * t["s22"]
@@ -271,7 +278,14 @@ def appendix_coriolis(arm: ArmParams, q, qd):
         - m4 * l4 * l2 * t["s234"] * t["c2"]
         - m4 * l4**2 / 3 * t["s223344"]
     )
-    c1 = a2 * d2 + a3 * d3 + a4 * d4
+    return a2 * d2 + a3 * d3 + a4 * d4
+
+
+def _printed_c234(arm: ArmParams, t: dict, qd):
+    """C(2), C(3), C(4) of (A.3) as printed (see `appendix_coriolis`)."""
+    _, l2, l3, l4 = arm.lengths
+    _, m2, m3, m4 = arm.masses
+    d1, d2, d3, d4 = qd[0], qd[1], qd[2], qd[3]
     b2 = (
         m2 * l2**2 / 6 * t["s22"]
         + m3 * l2**2 / 2 * t["s22"]
@@ -314,4 +328,4 @@ def appendix_coriolis(arm: ArmParams, q, qd):
         + m4 * l4**2 / 6 * t["s223344"]
     )
     c4 = (b4 + m4 * l4 * l3 / 2 * t["s4"] * d3**2 + m4 * l4 * l3 * t["s4"] * d3 * d4) * d1**2
-    return ca.vertcat(c1, c2, c3, c4)
+    return c2, c3, c4

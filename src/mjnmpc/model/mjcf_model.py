@@ -3,6 +3,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import casadi as ca
 import numpy as np
 
@@ -21,6 +23,8 @@ class MjcfModel(ModelBase):
         max_joint_speed: Optional (nq,) Eq. (14) bounds of the robot [rad/s or m/s].
         key: Identifies the model for caches.
     """
+
+    gravity_fn: Any
 
     def __init__(self, twin: MjcfTwin, *, max_joint_speed=None, key: str = "", home=None) -> None:
         self.twin = twin

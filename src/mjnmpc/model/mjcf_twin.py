@@ -47,8 +47,8 @@ __all__ = ["MjcfTwin", "derive_twin"]
 
 class _Inertia(NamedTuple):
     m: float  # [kg] (always a number: masses are constant)
-    h: object  # first moment m c, 3x1 [kg m]
-    rot: object  # rotational inertia about the frame origin, symmetric 3x3 [kg m^2]
+    h: Any  # first moment m c, 3x1 [kg m]
+    rot: Any  # rotational inertia about the frame origin, symmetric 3x3 [kg m^2]
 
 
 def _const(x) -> ca.DM | None:
@@ -241,7 +241,7 @@ class MjcfTwin:
     def _joint_motions(self, q) -> list[tuple]:
         """Per DOF, the symbolic pose (R, p) of its frame after the joint motion in the frame
         before it: a rotation about z by q - offset (hinge) or a shift along z (slide)."""
-        out = []
+        out: list[tuple[Any, Any]] = []
         for i, dof in enumerate(self._tree.dofs):
             s = q[i] - dof.offset if dof.offset != 0 else q[i]
             if dof.kind == "hinge":
@@ -256,7 +256,7 @@ class MjcfTwin:
     def _world_frames(self, q) -> list[tuple]:
         """World rotation and origin of every DOF frame after its motion (parent frame, then the
         constant tree pose, then the joint motion)."""
-        frames = []
+        frames: list[tuple[Any, Any]] = []
         for i, (rj, pj) in enumerate(self._joint_motions(q)):
             rt, pt = self._trees[i]
             if self._parent[i] < 0:
@@ -337,7 +337,9 @@ class MjcfTwin:
         """
         n = self.nq
         base = (_ZERO3, ca.DM(-self._tree.gravity))
-        vel, acc, force = [None] * n, [None] * n, [None] * n
+        vel: list[Any] = [None] * n
+        acc: list[Any] = [None] * n
+        force: list[Any] = [None] * n
         for i in range(n):
             lam = self._parent[i]
             v_in, a_in = ((_ZERO3, _ZERO3), base) if lam < 0 else (vel[lam], acc[lam])
@@ -353,7 +355,7 @@ class MjcfTwin:
             ia = _apply_inertia(self._inertias[i], *a)
             cf = _cross_force(*v, *mom)
             force[i] = (ia[0] + cf[0], ia[1] + cf[1])
-        tau = [None] * n
+        tau: list[Any] = [None] * n
         for i in reversed(range(n)):
             tau[i] = self._project(i, *force[i])
             lam = self._parent[i]

@@ -9,6 +9,7 @@ them into the ``(x, u) -> x_next`` Functions the NMPC rolls out and numpy conven
 from __future__ import annotations
 
 from functools import cached_property
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -23,6 +24,11 @@ class Predictors:
     """``step_fn`` and ``predict`` from a model's ``ode_fn`` and ``eq12_step_expr``."""
 
     nq: int
+    ode_fn: Any  # (x, u) -> xdot, a casadi.Function
+
+    def eq12_step_expr(self, q: Any, v: Any, dt: float) -> Any:
+        """q(k+1) of the paper's Eq. (12) (each model its own)."""
+        raise NotImplementedError
 
     def rk4_step_expr(self, x, v, dt: float, substeps: int):
         """Second-order predictor: ``substeps`` RK4 steps of the Eq. (7) ODE over ``dt`` [s]."""
@@ -74,6 +80,13 @@ class Predictors:
 
 class ModelBase(Predictors):
     """`Predictors` plus numpy calls of the model's CasADi functions (one state each)."""
+
+    fk_fn: Any
+    jacobian_fn: Any
+    mass_fn: Any
+    bias_fn: Any
+    qdd_fn: Any
+    home: np.ndarray
 
     def fk(self, q) -> np.ndarray:
         """Tool position [m], (3,)."""

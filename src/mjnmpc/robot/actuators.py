@@ -57,6 +57,9 @@ LOOP_OMEGA = 20.0  # [rad/s] the loop's natural frequency (robosuite's kp = 50 s
 #                   20 rad/s settles within T = 0.1 s, omega T = 2)
 LOOP_ZETA = 1.0  # critically damped
 SETPOINT_MARGIN = 0.05  # [rad or m] set-points stay this far inside the joint ranges
+LOOP_PERIOD = 0.1  # [s] the NMPC's period over a loop: 10 Hz re-planning, omega T = 1-2
+LOOP_HORIZON = 5  # samples: a 0.5 s look-ahead at LOOP_PERIOD (the moves are all free, Nc = Np)
+LOOP_SPEED_WEIGHT = 0.1  # [s^2/rad^2] makes the plan unique along a redundant arm's self-motions
 
 
 @dataclass(frozen=True, eq=False)
@@ -128,11 +131,29 @@ class Drive:
     damping: np.ndarray = field(default_factory=lambda: np.zeros(0))
     setpoint_range: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
     growth: float = 0.0
+    fastest: float = 0.0
     reason: str = ""
 
     @property
     def is_loop(self) -> bool:
         return self.kind == "loop"
+
+    def controller_defaults(self, period: float | None = None) -> dict:
+        """The NMPC settings this drive chooses where a scenario does not set them (the rule
+        of the module's notes): for the loop, T = `LOOP_PERIOD` (a whole number of physics
+        steps), a horizon Np = Nc long enough for the loop to settle, 3 / omega, and at least
+        `LOOP_HORIZON` samples, and `LOOP_SPEED_WEIGHT`; for the motor drive, RK4 substeps
+        that keep T |lambda_max| / substeps within RK4's stability (2.5) -- one for the
+        paper-like arms."""
+        if not self.is_loop:
+            T = DEFAULT_PERIOD if period is None else float(period)
+            n = max(1, math.ceil(T * self.fastest / 2.5))
+            return {} if n == 1 else {"substeps": n}
+        T = max(1, round(LOOP_PERIOD / self.timestep)) * self.timestep
+        if period is not None:
+            T = float(period)
+        n = max(LOOP_HORIZON, math.ceil(3.0 / (self.omega * T)))
+        return {"period": T, "Np": n, "Nc": n, "speed_weight": LOOP_SPEED_WEIGHT}
 
 
 def _kind(mj: Any, model: Any, a: int) -> str:
@@ -243,7 +264,9 @@ def _setpoint_range(model: Any, home: np.ndarray) -> np.ndarray:
 def choose_drive(model: Any, law: ActuatorLaw, home: np.ndarray, timestep: float) -> Drive:
     """The drive of a prepared arm (its joints are the chain's; see the module's rule)."""
     A, M = _linearised(model, home, law)
-    growth = float(max(np.linalg.eigvals(A).real.max(), 0.0) * DEFAULT_PERIOD)
+    eig = np.linalg.eigvals(A)
+    growth = float(max(eig.real.max(), 0.0) * DEFAULT_PERIOD)
+    fastest = float(np.abs(eig).max())
     tau = law.torque_limit
     span = np.abs(law.gear * law.gain[:, 0])[:, None] * law.ctrl_range
     clamp_free = np.all(
@@ -258,6 +281,7 @@ def choose_drive(model: Any, law: ActuatorLaw, home: np.ndarray, timestep: float
             law=law,
             timestep=timestep,
             growth=growth,
+            fastest=fastest,
             reason=f"<motor>s on an arm that holds between samples (sigma T = {growth:.2g})",
         )
     from mjnmpc._mujoco import mujoco
@@ -283,6 +307,7 @@ def choose_drive(model: Any, law: ActuatorLaw, home: np.ndarray, timestep: float
         damping=model.dof_damping.copy(),
         setpoint_range=_setpoint_range(model, home),
         growth=growth,
+        fastest=fastest,
         reason=why,
     )
 
@@ -304,6 +329,11 @@ class JointLoop:
         self.implicit = float(model.opt.timestep) * drive.implicit_damping
         self.ids = law.ids
         self.lo, self.hi = law.ctrl_range[:, 0], law.ctrl_range[:, 1]
+        # the actuator laws, inverted: ctrl = (tau / gear - b0 - b1 q - b2 qd) / g0
+        self._inv_gear = 1.0 / law.gear
+        self._inv_gain = 1.0 / law.gain[:, 0]
+        self._b0, self._b1, self._b2 = (law.bias[:, k].copy() for k in range(3))
+        self._biased = bool(np.any(law.bias))
         self._ma = np.empty(model.nv)
 
     def acceleration(self, data: Any, r: np.ndarray) -> np.ndarray:
@@ -315,13 +345,14 @@ class JointLoop:
         passive forces of the present state: after ``mj_step1``); returns the joint torques."""
         from mjnmpc._mujoco import mujoco
 
-        a = self.w2 * (r - data.qpos) - self.c * data.qvel
+        q, qd = data.qpos, data.qvel
+        a = self.w2 * (r - q) - self.c * qd
         mujoco.mj_mulM(self.model, data, self._ma, a)
-        tau = np.clip(
-            self._ma + self.implicit * a + data.qfrc_bias - data.qfrc_passive,
-            -self.limit,
-            self.limit,
-        )
-        ctrl = self.law.ctrl_for(tau, data.qpos, data.qvel)
-        data.ctrl[self.ids] = np.clip(ctrl, self.lo, self.hi)
+        tau = self._ma + self.implicit * a + data.qfrc_bias - data.qfrc_passive
+        np.minimum(np.maximum(tau, -self.limit, out=tau), self.limit, out=tau)
+        force = tau * self._inv_gear
+        if self._biased:
+            force -= self._b0 + self._b1 * q + self._b2 * qd
+        ctrl = force * self._inv_gain
+        data.ctrl[self.ids] = np.minimum(np.maximum(ctrl, self.lo), self.hi)
         return tau

@@ -67,9 +67,10 @@ def _reach(model, twin) -> tuple[tuple[float, float, float], float]:
     data = mujoco.MjData(model)
     mujoco.mj_kinematics(model, data)
     j0 = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, twin.joint_names[0])
-    centre = tuple(float(x) for x in data.xanchor[j0])
+    x, y, z = (float(c) for c in data.xanchor[j0])
     s = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, twin.site)
-    chain, b = [], int(model.site_bodyid[s])  # the joints from the tool back to the base
+    chain: list[int] = []  # the joints from the tool back to the base
+    b = int(model.site_bodyid[s])
     while b > 0:
         chain += reversed(range(model.body_jntadr[b], model.body_jntadr[b] + model.body_jntnum[b]))
         b = int(model.body_parentid[b])
@@ -82,16 +83,19 @@ def _reach(model, twin) -> tuple[tuple[float, float, float], float]:
             total += float(max(abs(lo), abs(hi)))
         if j == j0:
             break
-    return centre, total
+    return (x, y, z), total
 
 
 def robot_named(
     name: str, site: str = DEFAULT_SITE, *, field_: str = "--robot"
 ) -> RobotDescription:
     """A bundled robot by name (`bundled_robots`), or an MJCF file by path."""
+    if not isinstance(name, str) or not name:
+        raise ConfigError(field_, name, "a bundled robot's name or the path of an arm file")
     bundled = bundled_robots()
     if name in bundled:
-        return paper_robot() if bundled[name] is None else mjcf_robot(bundled[name], site)
+        path = bundled[name]
+        return paper_robot() if path is None else mjcf_robot(path, site)
     return mjcf_robot(name, site, field_=field_)
 
 
@@ -216,11 +220,7 @@ def mjcf_robot(
     path = Path(path)
     if not path.is_file():
         raise ConfigError(field_, str(path), "an existing MJCF or URDF file")
-    offset = None if tool_offset is None else _point("robot.tool_offset", tool_offset)
-    caps = None if capsules is None else Path(capsules)
-    if caps is not None and not caps.is_file():
-        raise ConfigError("robot.capsules", str(caps), "an existing capsule file")
-    opts = ArmOptions(tool=site, tool_offset=offset, capsules=caps)
+    opts = _arm_options(site, tool_offset, capsules)
     scene = RobotScene(path=path, field=field_, arm=opts)
     model = scene.model()  # the file's one parse (and its compiles), shared by every later user
     setup = scene.setup
@@ -232,7 +232,7 @@ def mjcf_robot(
     drive = choose_drive(model, read_law(model, list(range(n))), home, float(timestep))
     centre, reach = _reach(model, twin)
     return RobotDescription(
-        name=path.stem,
+        name=_arm_name(path),
         nq=n,
         joint_names=tuple(twin.joint_names),
         actuator_names=tuple(twin.actuator_names),
@@ -256,6 +256,22 @@ def mjcf_robot(
         home_qpos=home,
         _key=_file_key(path, opts, timestep),
     )
+
+
+def _arm_name(path: Path) -> str:
+    """The file's stem, or its folder's name for a generic stem (robosuite's ``robot.xml``)."""
+    generic = {"robot", "model", "arm", "scene", "main"}
+    return path.parent.name if path.stem.lower() in generic and path.parent.name else path.stem
+
+
+def _arm_options(site: str, tool_offset, capsules) -> ArmOptions:
+    if not isinstance(site, str) or not site:
+        raise ConfigError("robot.site", site, "the name of a site or body of the arm")
+    offset = None if tool_offset is None else _point("robot.tool_offset", tool_offset)
+    caps = None if capsules is None else Path(capsules)
+    if caps is not None and not caps.is_file():
+        raise ConfigError("robot.capsules", str(caps), "an existing capsule file")
+    return ArmOptions(tool=site, tool_offset=offset, capsules=caps)
 
 
 def _point(name: str, v) -> tuple[float, float, float]:

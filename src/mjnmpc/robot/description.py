@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 
 from mjnmpc.errors import ConfigError
-from mjnmpc.robot.params import ArmParams
+from mjnmpc.robot.params import PAPER_ARM, ArmParams
 
 __all__ = ["RobotDescription", "RobotScene", "ArmOptions", "DEFAULT_SITE", "BASE_RADIUS"]
 
@@ -224,7 +224,8 @@ class RobotDescription:
         # a description built by hand, without a scene: the paper arm's generated one
         from mjnmpc.robot import arm4dof as gen
 
-        scene = RobotScene(xml=lambda: gen.standalone_scene_xml(self.plant_arm), field="plant.mjcf")
+        arm = self.plant_arm if self.plant_arm is not None else PAPER_ARM
+        scene = RobotScene(xml=lambda: gen.standalone_scene_xml(arm), field="plant.mjcf")
         object.__setattr__(self, "scene", scene)
         return scene
 

@@ -103,9 +103,9 @@ def _geom_piece(model: Any, g: int) -> _Piece:
     """Geom ``g`` of a compiled model as a convex piece in its body's frame."""
     from mjnmpc._mujoco import mujoco
 
-    rot = np.zeros(9)
-    mujoco.mju_quat2Mat(rot, np.asarray(model.geom_quat[g], dtype=float))
-    rot = rot.reshape(3, 3)
+    flat = np.zeros(9)
+    mujoco.mju_quat2Mat(flat, np.asarray(model.geom_quat[g], dtype=float))
+    rot = flat.reshape(3, 3)
     kind, s = int(model.geom_type[g]), model.geom_size[g]
     T = mujoco.mjtGeom
     radii = None

@@ -76,13 +76,18 @@ class ArmSetup:
             parts.append("left out " + ", ".join(self.left_out))
         if self.added_motors:
             parts.append(f"added torque motors at the effort limits of {len(self.chain)} joints")
-        if self.fits:
-            n = sum(len(f.capsules) for f in self.fits)
-            worst = max(self.fits, key=lambda f: f.gap)
+        fitted = [f for f in self.fits if f.source != "file"]
+        if fitted:
+            n = sum(len(f.capsules) for f in fitted)
+            worst = max(fitted, key=lambda f: f.gap)
             parts.append(
-                f"fitted {n} capsules on {len(self.fits)} links (worst outward gap "
+                f"fitted {n} capsules on {len(fitted)} links (worst outward gap "
                 f"{worst.gap * 1e3:.0f} mm, {worst.body})"
             )
+        given = [f for f in self.fits if f.source == "file"]
+        if given:
+            n = sum(len(f.capsules) for f in given)
+            parts.append(f"{n} capsules on {len(given)} links from the capsule file")
         return "; ".join(parts)
 
 
@@ -162,9 +167,9 @@ def _welded_pose(model: Any, body: int, joints: list[int], qpos: np.ndarray):
     pos = np.array(model.body_pos[body], dtype=float)
     quat = np.array(model.body_quat[body], dtype=float)
     for j in joints:
-        rot = np.zeros(9)
-        mujoco.mju_quat2Mat(rot, quat)
-        rot = rot.reshape(3, 3)
+        flat = np.zeros(9)
+        mujoco.mju_quat2Mat(flat, quat)
+        rot = flat.reshape(3, 3)
         d = float(qpos[model.jnt_qposadr[j]] - model.qpos0[model.jnt_qposadr[j]])
         axis = np.asarray(model.jnt_axis[j], dtype=float)
         if model.jnt_type[j] == mujoco.mjtJoint.mjJNT_SLIDE:
@@ -408,13 +413,13 @@ def _capsules(
     taken = {g.name for g in spec.geoms if g.name}
     for f in fits:
         for k, c in enumerate(f.capsules):
-            a, b = np.asarray(c.a), np.asarray(c.b)
-            if np.linalg.norm(b - a) < 1e-6:  # a ball: MuJoCo needs an axis
-                a, b = a - [0, 0, 5e-7], b + [0, 0, 5e-7]
+            end_a, end_b = np.asarray(c.a, dtype=float), np.asarray(c.b, dtype=float)
+            if np.linalg.norm(end_b - end_a) < 1e-6:  # a ball: MuJoCo needs an axis
+                end_a, end_b = end_a - [0, 0, 5e-7], end_b + [0, 0, 5e-7]
             g = spec.body(f.body).add_geom(
                 name=_unique(f"{f.body}_capsule{k}", taken),
                 type=capsule,
-                fromto=[*a, *b],
+                fromto=[*end_a.tolist(), *end_b.tolist()],
                 size=[c.radius, 0, 0],
                 contype=0,
                 conaffinity=0,

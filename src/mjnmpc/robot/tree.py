@@ -180,6 +180,17 @@ def _common_normal(o1, z1, o2, z2):
     return o1, o1 + r, (r / length if length > 1e-12 else None)
 
 
+def _plain_world(parents: list[int], plain: list[_Pose]) -> tuple[list[_Pose], dict[int, int]]:
+    """The plain DOF frames in the world at qpos0, and each DOF's first child."""
+    world0: list[_Pose] = []
+    for i in range(len(parents)):
+        world0.append((world0[parents[i]] if parents[i] >= 0 else _IDENTITY) @ plain[i])
+    first_child: dict[int, int] = {}
+    for i, p in enumerate(parents):
+        first_child.setdefault(p, i)
+    return world0, first_child
+
+
 def _place_frames(parents: list[int], kinds: list[str], plain: list[_Pose]):
     """Slide each DOF frame along and turn it about its axis so most tree poses become sparse.
 
@@ -204,18 +215,17 @@ def _place_frames(parents: list[int], kinds: list[str], plain: list[_Pose]):
         frame in the new one (to move what rides on the DOF).
     """
     n = len(parents)
-    world0 = []  # plain frames in the world at qpos0
-    for i in range(n):
-        world0.append((world0[parents[i]] if parents[i] >= 0 else _IDENTITY) @ plain[i])
-    first_child: dict[int, int] = {}
-    for i, p in enumerate(parents):
-        first_child.setdefault(p, i)
+    world0, first_child = _plain_world(parents, plain)
     origin = [f.pos for f in world0]  # each frame's origin on its axis
-    normal_in = [None] * n  # (foot on the parent's axis, direction) of the DH normal
-    after, trees, angles = [], [], [0.0] * n
+    # (foot on the parent's axis, direction) of the DH normal
+    normal_in: list[tuple[np.ndarray, np.ndarray] | None] = [None] * n
+    after: list[_Pose] = []
+    trees: list[_Pose] = []
+    angles = [0.0] * n
     for i in range(n):
         z = world0[i].rot[:, 2]
-        x_in = normal_in[i][1] if normal_in[i] is not None else None
+        given = normal_in[i]
+        x_in = given[1] if given is not None else None
         x_out = None
         c = first_child.get(i)
         if c is not None:
@@ -231,20 +241,29 @@ def _place_frames(parents: list[int], kinds: list[str], plain: list[_Pose]):
             x_out = world0[i].rot[:, 0]
         after.append(_frame(origin[i], x_out, z))
         p = parents[i]
-        if normal_in[i] is not None:
-            foot, xn = normal_in[i]
-            xp, zp, op = after[p].rot[:, 0], after[p].rot[:, 2], after[p].pos
-            turn = np.eye(3) if xp is xn else _rz(xp @ xn, np.cross(xp, xn) @ zp)
-            tree = _Pose(turn, np.array([0.0, 0.0, (foot - op) @ zp])) @ _Pose(
-                _rx(zp @ z, np.cross(zp, z) @ xn), np.array([(origin[i] - foot) @ xn, 0.0, 0.0])
-            )
+        normal = normal_in[i]
+        if normal is not None:
+            tree, turned = _dh_pose(after[p], normal, origin[i], z, x_out)
             if kinds[i] == "hinge" and x_out is not x_in:
-                angles[i] = float(np.arctan2(np.cross(xn, x_out) @ z, xn @ x_out))
+                angles[i] = turned
         else:
             tree = (after[p] if p >= 0 else _IDENTITY).inverse() @ after[i]
         trees.append(tree)
     fix = [after[i].inverse() @ world0[i] for i in range(n)]
     return trees, angles, fix
+
+
+def _dh_pose(parent: _Pose, normal, origin, z, x_out) -> tuple[_Pose, float]:
+    """The DH pose Tz(d) Rz(theta') Tx(a) Rx(alpha) of a frame at ``origin`` with axis ``z``
+    from its placed parent frame, along the common ``normal`` (foot on the parent's axis,
+    direction); and the hinge's turn from the normal to ``x_out`` [rad]."""
+    foot, xn = normal
+    xp, zp, op = parent.rot[:, 0], parent.rot[:, 2], parent.pos
+    turn = np.eye(3) if xp is xn else _rz(xp @ xn, np.cross(xp, xn) @ zp)
+    tree = _Pose(turn, np.array([0.0, 0.0, (foot - op) @ zp])) @ _Pose(
+        _rx(zp @ z, np.cross(zp, z) @ xn), np.array([(origin - foot) @ xn, 0.0, 0.0])
+    )
+    return tree, float(np.arctan2(np.cross(xn, x_out) @ z, xn @ x_out))
 
 
 def _check_scope(mj, model, source: str, kinds: dict[int, str]) -> None:
@@ -420,13 +439,39 @@ def _read_capsules(mj, model, source: str, in_arm: list[bool], point, only=None)
     return tuple(names), np.array(radii), tuple(frames)
 
 
+def _passive(mj: Any, model: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(damping, frictionloss, gravity) as MuJoCo applies them (zero where its flags say)."""
+    flags = int(model.opt.disableflags)
+    off = mj.mjtDisableBit
+    nv = model.nv
+    no_friction = flags & (off.mjDSBL_FRICTIONLOSS | off.mjDSBL_CONSTRAINT)
+    return (
+        np.zeros(nv) if flags & off.mjDSBL_DAMPER else model.dof_damping.copy(),
+        np.zeros(nv) if no_friction else model.dof_frictionloss.copy(),
+        np.zeros(3) if flags & off.mjDSBL_GRAVITY else model.opt.gravity.copy(),
+    )
+
+
+def _dof_inertias(nq: int, bodies, fix: list[_Pose]):
+    """The bodies' inertias, moved into the placed DOF frames (parallel-axis theorem):
+    (mass (nq,), first moment (nq, 3), rotational inertia (nq, 3, 3))."""
+    mass, moment, inertia = np.zeros(nq), np.zeros((nq, 3)), np.zeros((nq, 3, 3))
+    for node, m, principal, moments in bodies:
+        frame = fix[node] @ principal
+        c = frame.pos
+        mass[node] += m
+        moment[node] += m * c
+        inertia[node] += frame.rot @ np.diag(moments) @ frame.rot.T + m * (
+            c @ c * np.eye(3) - np.outer(c, c)
+        )
+    return mass, moment, inertia
+
+
 def read_tree(model: Any, site: str, source: str, capsules: Sequence[str] | None = None) -> _Tree:
     """The arm of ``model`` (a compiled `mujoco.MjModel`) as data, up to the tool ``site``;
     refuses what is out of scope in one line naming the element (`ConfigError`).
     ``capsules``: the planner's capsule geoms (default: the arm's named collision capsules)."""
-    from mjnmpc._mujoco import (
-        mujoco as mj,  # here, not at the top: the caller holds an MjModel, so it is loaded
-    )
+    from mjnmpc._mujoco import mujoco as mj  # not at the top: the caller holds an MjModel
 
     kind_of = {int(mj.mjtJoint.mjJNT_HINGE): "hinge", int(mj.mjtJoint.mjJNT_SLIDE): "slide"}
     _check_scope(mj, model, source, kind_of)
@@ -439,26 +484,10 @@ def read_tree(model: Any, site: str, source: str, capsules: Sequence[str] | None
     kinds = [kind_of[int(model.jnt_type[j])] for j in range(nq)]
     parents, plain, attach, in_arm, bodies = _read_bodies(model, source, kinds)
     trees, angles, fix = _place_frames(parents, kinds, plain)
-    # The inertias, moved into the placed DOF frames (parallel-axis theorem).
-    mass, moment, inertia = np.zeros(nq), np.zeros((nq, 3)), np.zeros((nq, 3, 3))
-    for node, m, principal, moments in bodies:
-        frame = fix[node] @ principal
-        c = frame.pos
-        mass[node] += m
-        moment[node] += m * c
-        inertia[node] += frame.rot @ np.diag(moments) @ frame.rot.T + m * (
-            c @ c * np.eye(3) - np.outer(c, c)
-        )
+    mass, moment, inertia = _dof_inertias(nq, bodies, fix)
+    offsets = [float(model.qpos0[i]) - angles[i] for i in range(nq)]
     dofs = tuple(
-        _Dof(
-            kinds[i],
-            parents[i],
-            trees[i],
-            float(model.qpos0[i]) - angles[i],
-            float(mass[i]),
-            moment[i],
-            inertia[i],
-        )
+        _Dof(kinds[i], parents[i], trees[i], offsets[i], float(mass[i]), moment[i], inertia[i])
         for i in range(nq)
     )
 
@@ -471,9 +500,7 @@ def read_tree(model: Any, site: str, source: str, capsules: Sequence[str] | None
     capsule_geoms, capsule_radii, capsule_frames = _read_capsules(
         mj, model, source, in_arm, point, capsules
     )
-    flags = int(model.opt.disableflags)
-    off = mj.mjtDisableBit
-    no_friction = flags & (off.mjDSBL_FRICTIONLOSS | off.mjDSBL_CONSTRAINT)
+    damping, frictionloss, gravity = _passive(mj, model)
     return _Tree(
         source=source,
         dofs=dofs,
@@ -487,9 +514,9 @@ def read_tree(model: Any, site: str, source: str, capsules: Sequence[str] | None
         gear=gear,
         ctrl_range=ctrl_range,
         armature=model.dof_armature.copy(),
-        damping=np.zeros(nq) if flags & off.mjDSBL_DAMPER else model.dof_damping.copy(),
-        frictionloss=np.zeros(nq) if no_friction else model.dof_frictionloss.copy(),
-        gravity=np.zeros(3) if flags & off.mjDSBL_GRAVITY else model.opt.gravity.copy(),
+        damping=damping,
+        frictionloss=frictionloss,
+        gravity=gravity,
         site=site,
         site_frame=point(int(model.site_bodyid[s]), model.site_pos[s]),
         capsule_geoms=capsule_geoms,

@@ -88,8 +88,8 @@ def _collada(path: Path, field: str) -> tuple[np.ndarray, np.ndarray]:
     try:
         import trimesh
 
-        scene = trimesh.load(str(path), force="scene")
-        mesh = scene.to_mesh() if hasattr(scene, "to_mesh") else scene.dump(concatenate=True)
+        scene: Any = trimesh.load(str(path), force="scene")
+        mesh = scene.to_mesh()  # the scene's geometry in one mesh, its transforms applied
     except Exception as exc:  # pycollada missing, or a file trimesh cannot read
         raise ConfigError(
             f"{field}: mesh", str(path), f"a COLLADA file trimesh can read ({first_line(exc)})"

@@ -30,7 +30,7 @@ from mjnmpc.errors import ConfigError
 from mjnmpc.fields import FrozenDict, freeze, validate
 from mjnmpc.robot.description import RobotDescription
 from mjnmpc.scenario.model import Scenario
-from mjnmpc.scenario.robot import parse_robot, resolve
+from mjnmpc.scenario.robot import arm_controller_defaults, parse_robot, resolve
 from mjnmpc.scenario.schema import (
     MAX_SPEED,
     PathTable,
@@ -66,6 +66,11 @@ def parse_scenario(
     obstacles, shapes = _parse_obstacles(doc.obstacles, robot, base_dir, doc.duration)
     planner_spheres = obstacles + [s for sh in shapes for s in sh.planner_spheres()]
     q0, start_clearance = _initial_joints(doc.initial_joints, robot, reference, planner_spheres)
+    given = dict(data.get("controller") or {}) if isinstance(data.get("controller"), dict) else {}
+    chosen = arm_controller_defaults(robot, given, len(planner_spheres))
+    if chosen:  # an arm file's drive chooses what the scenario leaves out (#24 item 5)
+        data = {**data, "controller": {**chosen, **given}}
+        doc = validate_scenario(data)
     controller = _parse_controller(doc.controller, doc.plant.timestep)
     notes = _notes(doc, robot, reference, q0, controller)
     for note in notes:

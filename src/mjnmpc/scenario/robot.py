@@ -13,7 +13,7 @@ from mjnmpc.robot.description import DEFAULT_SITE, RobotDescription
 from mjnmpc.robot.params import PAPER_ARM, ArmParams
 from mjnmpc.scenario.schema import PlantTable, RobotTable
 
-__all__ = ["parse_robot", "resolve"]
+__all__ = ["parse_robot", "resolve", "arm_controller_defaults"]
 
 
 def resolve(path: str, base_dir: Path | None) -> Path:
@@ -34,13 +34,13 @@ def parse_robot(
         path = bundled_robots()[table.name or "arm4dof"]
     if path is None:
         return _paper_robot(table, plant, base_dir)
-    return _mjcf_robot(path, table, plant)
+    return _mjcf_robot(path, table, plant, base_dir)
 
 
 def _paper_robot(table: RobotTable, plant: PlantTable, base_dir: Path | None) -> RobotDescription:
     """The paper's arm (Table III), with the plant's friction and motor inertia, in its own
     scene or a user's (``plant.mjcf``)."""
-    for key in ("site", "max_joint_speed"):
+    for key in ("site", "max_joint_speed", "tool_offset", "capsules"):
         if key in table.model_fields_set and not (key == "site" and table.site == DEFAULT_SITE):
             raise ConfigError(
                 f"robot.{key}",
@@ -102,9 +102,12 @@ def _check_user_scene_options(plant: PlantTable) -> None:
             )
 
 
-def _mjcf_robot(path: Path, table: RobotTable, plant: PlantTable) -> RobotDescription:
-    """An MJCF arm (bundled or the user's): its tool site and joint-speed bounds, with the
-    plant's friction and mass scale (its scene and armature are in the file)."""
+def _mjcf_robot(
+    path: Path, table: RobotTable, plant: PlantTable, base_dir: Path | None
+) -> RobotDescription:
+    """An MJCF or URDF arm (bundled or the user's): its tool (a site or a body, an offset),
+    joint-speed bounds and capsule file, with the plant's friction, mass scale and timestep
+    (its scene and armature are in the file)."""
     if plant.mjcf is not None:
         raise ConfigError(
             "plant.mjcf", plant.mjcf, "not set with an MJCF robot (its scene is robot.mjcf)"
@@ -122,4 +125,22 @@ def _mjcf_robot(path: Path, table: RobotTable, plant: PlantTable) -> RobotDescri
         viscous_friction=plant.viscous_friction,
         dry_friction=plant.dry_friction,
         mass_scale=plant.mass_scale,
+        tool_offset=table.tool_offset,
+        capsules=None if table.capsules is None else resolve(table.capsules, base_dir),
+        timestep=plant.timestep,
     )
+
+
+def arm_controller_defaults(robot: RobotDescription, given: dict, obstacles: int) -> dict:
+    """The ``[controller]`` settings an arm file's drive chooses where the scenario does not
+    set them (`mjnmpc.robot.actuators.Drive.controller_defaults`; the paper's arm and the
+    arms that hold between samples keep the paper's), and ``obstacle_slots`` the number of
+    the planner's spheres (at most 8: with all of them in the slots the plan is the same)."""
+    drive = robot.drive
+    if drive is None or given.get("kind", "fixed") not in ("fixed", "fuzzy", "predictive-fuzzy"):
+        return {}
+    period = given.get("period")
+    out = {k: v for k, v in drive.controller_defaults(period).items() if k not in given}
+    if drive.is_loop and "obstacle_slots" not in given:
+        out["obstacle_slots"] = int(min(max(obstacles, 1), 8))
+    return out

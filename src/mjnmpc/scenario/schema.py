@@ -96,8 +96,16 @@ class RobotTable(Table):
     """``[robot]``: a bundled robot by name, or an MJCF arm."""
 
     name: RobotName | None = F(None, f"one of {_ROBOTS}")
-    mjcf: FileName | None = F(None, "a path to an MJCF file (relative to the scenario file)")
-    site: Label = F(DEFAULT_SITE, "a site name of the MJCF (the tool)")
+    mjcf: FileName | None = F(
+        None, "a path to an MJCF or URDF file (relative to the scenario file)"
+    )
+    site: Label = F(DEFAULT_SITE, "a site or body (a URDF link) of the arm: the tool")
+    tool_offset: Point | None = F(
+        None, "the tool point [x, y, z] in the site's or body's frame [m]"
+    )
+    capsules: FileName | None = F(
+        None, "a capsule file (from mjnmpc capsules, edited) for the planner's collision model"
+    )
     max_joint_speed: Annotated[list[Positive], Field(max_length=MAX_JOINTS)] | None = F(
         None, "a list of numbers > 0, one per joint: Eq. (14)'s bounds [rad/s or m/s]"
     )

@@ -75,7 +75,7 @@ DISTANCE_CUTOFF = 10.0  # [m] beyond any distance in the workspace; MuJoCo caps 
 EXACT_BELOW = 1.5  # [m] clearances below this are MuJoCo's all-pairs value (fuzzy boundary < 1.2 m)
 
 
-def _robot(robot, mjcf_path=None):
+def _robot(robot, mjcf_path=None) -> RobotDescription:
     """A `RobotDescription` from what callers pass: a description, or the paper arm's
     `ArmParams` (optionally in a user scene ``mjcf_path`` that contains it)."""
     if isinstance(robot, RobotDescription):
@@ -95,12 +95,12 @@ def build_model(
     shapes=(),
 ) -> mujoco.MjModel:
     """Compile the scene (see `build_spec`), with the robot's plant options applied."""
-    robot = _robot(robot, mjcf_path)
+    desc = _robot(robot, mjcf_path)
     model = _compile(
-        build_spec(robot, obstacles, timestep=timestep, extra_geoms=extra_geoms, shapes=shapes),
-        robot,
+        build_spec(desc, obstacles, timestep=timestep, extra_geoms=extra_geoms, shapes=shapes),
+        desc,
     )
-    robot.tune(model)
+    desc.tune(model)
     return model
 
 
@@ -128,8 +128,8 @@ def build_spec(
         keep: Optional ``(sphere indices, shape indices)`` to add (the others are left out;
             names keep their index: ``obstacle_<i>``, ``obstacle_shape_<k>``). Default: all.
     """
-    robot = _robot(robot, mjcf_path)
-    spec = robot.spec()
+    desc = _robot(robot, mjcf_path)
+    spec = desc.spec()
     spec.option.timestep = timestep
     keep_s = range(len(obstacles)) if keep is None else keep[0]
     keep_k = range(len(shapes)) if keep is None else keep[1]
@@ -149,7 +149,7 @@ def build_spec(
     if extra_geoms is not None:
         extra_geoms(spec)
     obstacle_geoms = [g.name for g in spec.geoms if g.name.startswith("obstacle_")]
-    for gname in robot.measured_geoms:
+    for gname in desc.measured_geoms:
         for oname in obstacle_geoms:
             spec.add_sensor(
                 name=f"dist_{gname}_{oname}",
@@ -186,7 +186,8 @@ def capsule_bounds(model: mujoco.MjModel, geoms: Sequence[int]) -> tuple[np.ndar
             ends = [p + h * axis, p - h * axis]
         else:
             ends, extra = [p.copy()], float(model.geom_rbound[g])
-        chain, b = [], int(model.geom_bodyid[g])  # the joints from the geom back to the root
+        chain: list[int] = []  # the joints from the geom back to the root
+        b = int(model.geom_bodyid[g])
         while b > 0:
             chain += reversed(
                 range(model.body_jntadr[b], model.body_jntadr[b] + model.body_jntnum[b])
@@ -289,14 +290,14 @@ class Plant:
     ) -> None:
         if not (np.isfinite(timestep) and timestep > 0):
             raise ConfigError("plant.timestep", timestep, "a finite number > 0 [s]")
-        self.robot = robot = _robot(robot, mjcf_path)
-        self.arm = robot.plant_arm  # the paper arm's plant parameters (None for MJCF arms)
+        self.robot = desc = _robot(robot, mjcf_path)
+        self.arm = desc.plant_arm  # the paper arm's plant parameters (None for MJCF arms)
         self.obstacles = tuple(obstacles)
         self.shapes = tuple(shapes)
         self._timestep, self._extra_geoms = timestep, extra_geoms
         if cull:
             keep_s, keep_k, self.far_bound = _far_bound(
-                robot, self.obstacles, self.shapes, EXACT_BELOW
+                desc, self.obstacles, self.shapes, EXACT_BELOW
             )
         else:
             keep_s, keep_k = tuple(range(len(self.obstacles))), tuple(range(len(self.shapes)))
@@ -304,17 +305,17 @@ class Plant:
         self.kept = (keep_s, keep_k)
         self._full_model = None
         self.spec = build_spec(
-            robot,
+            desc,
             self.obstacles,
             timestep=timestep,
             extra_geoms=extra_geoms,
             shapes=self.shapes,
             keep=self.kept,
         )
-        self.model = m = _compile(self.spec, robot)
-        robot.tune(m)
+        self.model = m = _compile(self.spec, desc)
+        desc.tune(m)
         self.data = mujoco.MjData(m)
-        robot.check_scene(m)  # the arm's named elements, and only its joints and actuators
+        desc.check_scene(m)  # the arm's named elements, and only its joints and actuators
         self._index(keep_s)
         self.reset()
 
@@ -497,6 +498,7 @@ class Plant:
         sent through the actuators' own laws; mj_step2 integrates."""
         m, d = self.model, self.data
         loop = self._loop
+        assert loop is not None  # a loop drive's plant has one (_index)
         h = float(m.opt.timestep)
         ts = float(d.time) + np.arange(n_steps) * h
         mocap = self._mocap_at(ts) if self._mocap_moving else None

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass
+from typing import Any
 
 import numpy as np
 
@@ -111,6 +112,12 @@ def cross_validate(
     rng = np.random.default_rng(seed)
     if robot is not None and robot.arm is None:
         return _mjcf_rows(robot, rng, samples, period, substeps)
+    return _paper_rows(arm, rng, samples, period, substeps, timestep_run)
+
+
+def _paper_rows(arm, rng, samples, period, substeps, timestep_run) -> list[ValidationRow]:
+    """The paper arm's closed form against MuJoCo, the twin derived from its MJCF, its
+    appendix as printed, and the plant's timestep."""
     am = ArmModel(arm)
     model = build_model(arm)
     # Random poses reach below the floor; the analytic model has no contacts, so neither may this.
@@ -190,11 +197,13 @@ def timestep_row(
     n = min(len(ee_a), len(ee_b))
     err = np.linalg.norm(ee_a[:n] - ee_b[:n], axis=1)
     q = np.asarray(a.log.q_fine)
-    pts = np.array([base.robot.capsule_points(qq) for qq in q])  # (n, K, 2, 3)
+    robot = base.robot
+    assert robot is not None  # a loaded scenario has its robot
+    pts = np.array([robot.capsule_points(qq) for qq in q])  # (n, K, 2, 3)
     per_fine = max(1, round(0.01 / dt))  # physics steps per fine-log interval (sim.FINE_PERIOD)
     travel = float(np.linalg.norm(np.diff(pts, axis=0), axis=-1).max()) / per_fine
     turn = float(np.abs(np.diff(q, axis=0)).sum(axis=1).max()) / per_fine  # [rad] per step
-    radius = float(np.max(base.robot.capsule_radii))
+    radius = float(np.max(robot.capsule_radii))
     scale = float(np.linalg.norm(ee_b[:n], axis=1).max())
     return ValidationRow(
         f"plant timestep {dt * 1e3:g} ms vs {dt * 1e3 / factor:g} ms: tool path",
@@ -265,7 +274,7 @@ def _mjcf_rows(robot, rng, samples, period, substeps) -> list[ValidationRow]:
 
     if robot.is_loop:
         return _arm_rows(robot) + _loop_rows(robot, rng, samples, period)
-    pm = robot_model(robot.planner_view())
+    pm: Any = robot_model(robot.planner_view())  # an MjcfModel: its twin is read below
     model = build_model(robot.planner_view())
     model.opt.disableflags |= (
         mujoco.mjtDisableBit.mjDSBL_CONTACT | mujoco.mjtDisableBit.mjDSBL_LIMIT
@@ -363,12 +372,12 @@ def _prediction_rows(am, model, data, rng, samples, period, substeps, draw):
         x0 = np.concatenate([q, qd])
         pred_rk4.append(np.asarray(rk4(x0, v)).ravel())
         pred_eq12.append(np.asarray(eq12(x0, v)).ravel())
-    truth = np.array(truth)
+    states = np.array(truth)
     return [
         _row(
             f"RK4 predictor ({substeps} substeps) vs MuJoCo, T = {period} s",
             pred_rk4,
-            truth,
+            states,
             PREDICTION_TOL,
             relative=False,
             unit="rad, rad/s",
@@ -377,7 +386,7 @@ def _prediction_rows(am, model, data, rng, samples, period, substeps, draw):
         _row(
             f"Eq. 12 predictor vs MuJoCo, theta after T = {period} s",
             np.array(pred_eq12)[:, :nq],
-            truth[:, :nq],
+            states[:, :nq],
             None,
             relative=False,
             unit="rad",
