@@ -320,3 +320,60 @@ def test_the_arm_file_is_parsed_once_per_run(monkeypatch):
     )
     assert parses == 1, counts
     assert counts["compile"] <= 3, counts
+
+
+def test_capsules_command_writes_a_picture_and_a_file_to_give_back(toy_urdf, tmp_path, capsys):
+    """`mjnmpc capsules` writes the picture, the capsule file and the table; the file, given
+    back as the arm's capsules, gives the same capsules without fitting."""
+    from mjnmpc.cli import main
+
+    out = tmp_path / "caps"
+    assert main(["capsules", "--robot", str(toy_urdf), "--site", "tool0", "--out", str(out)]) == 0
+    assert {p.name for p in out.iterdir()} == {"capsules.png", "capsules.xml", "capsules.json"}
+    assert "worst outward gap" in capsys.readouterr().out
+    fitted = mjcf_robot(toy_urdf, "tool0")
+    given = mjcf_robot(toy_urdf, "tool0", capsules=out / "capsules.xml")
+    assert np.allclose(given.capsule_radii, fitted.capsule_radii, atol=1e-6)
+    assert np.allclose(
+        given.capsule_points(given.home), fitted.capsule_points(fitted.home), atol=1e-6
+    )
+    assert all(f.source == "file" for f in given.setup.fits)
+
+
+def test_ik_takes_a_site_or_link(toy_urdf, capsys):
+    """`mjnmpc ik X Y Z --robot URDF --site LINK`: every solution puts that link on the point."""
+    import json
+
+    from mjnmpc.cli import main
+    from mjnmpc.model import robot_model
+
+    model = robot_model(mjcf_robot(toy_urdf, "tool0"))
+    target = [round(float(x), 6) for x in model.fk(np.array([0.3, 0.5]))]
+    rc = main(["ik", *map(str, target), "--robot", str(toy_urdf), "--site", "tool0", "--json"])
+    sols = json.loads(capsys.readouterr().out)
+    assert rc == 0 and sols
+    for s in sols:
+        assert np.linalg.norm(model.fk(np.array(s["q"])) - target) < 1e-5
+
+
+def test_a_scenario_says_in_one_line_what_was_frozen(tmp_path):
+    """Loading a scenario of an arm with fingers warns once, on one line, what was frozen and
+    fitted."""
+    import warnings
+
+    from mjnmpc.scenario.parse import parse_scenario
+
+    path = tmp_path / "arm.xml"
+    path.write_text(ARM)
+    data = {
+        "duration": 0.5,
+        "robot": {"mjcf": str(path), "site": "hand"},
+        "initial_joints": [0.0, 0.3],
+        "path": {"waypoints": [[0.0591, 0.0, 0.391], [0.0591, 0.01, 0.39]]},
+        "controller": {"codegen": False},
+    }
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        parse_scenario(data)
+    lines = [str(w.message) for w in caught if "read as it comes" in str(w.message)]
+    assert len(lines) == 1 and "froze fl" in lines[0] and "\n" not in lines[0]

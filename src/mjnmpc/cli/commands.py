@@ -149,6 +149,24 @@ def _cmd_scenarios(args) -> int:
     return 0
 
 
+def _cmd_capsules(args) -> int:
+    from mjnmpc.robot.catalog import robot_named
+    from mjnmpc.studies.capsules import capsule_table, write_capsules
+
+    robot = robot_named(args.robot, args.site)
+    args.ready()
+    for path in write_capsules(robot, args.out):
+        print(f"wrote {path}")
+    for row in capsule_table(robot):
+        gap = "-" if row["gap_mm"] is None else f"{row['gap_mm']:.0f} mm"
+        vr = "-" if row["volume_ratio"] is None else f"{row['volume_ratio']:.2f}"
+        print(
+            f"  {row['body']:<28} {len(row['capsules'])} capsule(s)  {row['source']:<9} "
+            f"worst outward gap {gap:>6}  volume ratio {vr}"
+        )
+    return 0
+
+
 def _cmd_ik(args) -> int:
     import numpy as np
 
@@ -165,7 +183,7 @@ def _cmd_ik(args) -> int:
 
         if args.robot is not None and not args.robot.strip():
             raise ConfigError("--robot", args.robot, "a bundled robot name or an MJCF file")
-        robot, obstacles = robot_named(args.robot or "arm4dof"), ()
+        robot, obstacles = robot_named(args.robot or "arm4dof", args.site), ()
     if robot is None:  # pragma: no cover - a validated scenario has its planner's robot
         raise ConfigError("--scenario", args.scenario, "a scenario with a robot")
     target = np.array([args.x, args.y, args.z], dtype=float)
@@ -272,10 +290,22 @@ def _register_tools(sub) -> None:
     p.add_argument("--scenario", help="take the robot and the obstacles from this scenario")
     p.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a scenario field")
     p.add_argument(
-        "--robot", help="a bundled robot or an MJCF file (without --scenario; default arm4dof)"
+        "--robot",
+        help="a bundled robot or an MJCF or URDF file (without --scenario; default arm4dof)",
     )
+    p.add_argument("--site", default="ee_site", help="the tool (a site or body) with --robot")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=_cmd_ik)
+
+    p = sub.add_parser(
+        "capsules",
+        help="the planner's collision capsules of an arm: a picture over its links and a "
+        "capsule file to edit and give back ([robot] capsules)",
+    )
+    p.add_argument("--robot", required=True, help="an MJCF or URDF file, or a bundled robot")
+    p.add_argument("--site", default="ee_site", help="the tool (a site or body)")
+    p.add_argument("--out", default="capsules", help="directory (default: capsules)")
+    p.set_defaults(func=_cmd_capsules)
 
     p = sub.add_parser("scenarios", help="list the bundled scenarios")
     p.set_defaults(func=_cmd_scenarios)

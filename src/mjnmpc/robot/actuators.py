@@ -6,10 +6,10 @@ Two drives:
 - ``"motor"``: the planner plans the actuators' own controls and the plant holds each for the
   period (zero-order hold), as for the paper's arm. Only ``<motor>``-type actuators whose force
   clamps never act, and only an arm that neither falls nor drifts between samples: its free
-  dynamics, linearised at the home posture with the gravity-holding command held, grow by at
-  most `HOLD_GROWTH` over `DEFAULT_PERIOD`, and every joint's damping brings it to a steady
-  speed within `MAX_SETTLE` (the paper's DC motors with their back-EMF damping do: ``arm7dof``
-  grows by 0.02 and settles in 3.3 s).
+  dynamics, linearised with the gravity-holding command held at the home posture and at
+  `GROWTH_POSTURES` random ones, grow by at most `HOLD_GROWTH` over `DEFAULT_PERIOD`, and every
+  joint's damping brings it to a steady speed within `MAX_SETTLE` (the paper's DC motors with
+  their back-EMF damping do: ``arm7dof`` grows by at most 0.10 and settles in 3.3 s).
 - ``"loop"``: everything else -- torque ``<motor>``s of arms that would fall (robosuite's,
   a URDF's added motors), and ``<position>`` / ``<velocity>`` / ``<general>`` servos. The plant
   runs a joint-impedance loop at every physics step, as real torque interfaces do (robosuite's
@@ -49,7 +49,9 @@ __all__ = [
     "SETPOINT_MARGIN",
 ]
 
-HOLD_GROWTH = 0.1  # the most sigma T may be for the "motor" drive (e^0.1 = 1.1x over a period)
+HOLD_GROWTH = 0.25  # the most sigma T may be for the "motor" drive (e^0.25 = 1.3x a period;
+#                    arm7dof's largest over random postures: 0.10)
+GROWTH_POSTURES = 8  # random postures (seeded) besides home where the growth is checked
 MAX_SETTLE = 5.0  # [s] the longest velocity time constant M_ii / D_i of a "motor" drive (the
 #                  paper's motors on arm7dof: 3.3 s); an undamped joint drifts under a held torque
 DEFAULT_PERIOD = 0.5  # [s] the paper's T, at which the "motor" rule is checked
@@ -224,6 +226,19 @@ def _linearised(model: Any, home: np.ndarray, law: ActuatorLaw) -> tuple[np.ndar
     return A, full
 
 
+def _postures(model: Any, n: int) -> list[np.ndarray]:
+    """``n`` postures drawn (seeded) inside the joint ranges (+-pi or +-1 m where unlimited)."""
+    from mjnmpc._mujoco import mujoco
+
+    rng = np.random.default_rng(0)
+    slide = model.jnt_type == mujoco.mjtJoint.mjJNT_SLIDE
+    free = np.where(slide, 1.0, math.pi)
+    lim = model.jnt_limited.astype(bool)
+    lo = np.where(lim, model.jnt_range[:, 0], -free)
+    hi = np.where(lim, model.jnt_range[:, 1], free)
+    return [lo + (hi - lo) * rng.uniform(0, 1, model.nq) for _ in range(n)]
+
+
 def copy_model(model: Any) -> Any:
     import copy
 
@@ -265,8 +280,13 @@ def choose_drive(model: Any, law: ActuatorLaw, home: np.ndarray, timestep: float
     """The drive of a prepared arm (its joints are the chain's; see the module's rule)."""
     A, M = _linearised(model, home, law)
     eig = np.linalg.eigvals(A)
-    growth = float(max(eig.real.max(), 0.0) * DEFAULT_PERIOD)
     fastest = float(np.abs(eig).max())
+    growth = float(max(eig.real.max(), 0.0) * DEFAULT_PERIOD)
+    for q in _postures(model, GROWTH_POSTURES):
+        growth = max(
+            growth,
+            float(np.linalg.eigvals(_linearised(model, q, law)[0]).real.max()) * DEFAULT_PERIOD,
+        )
     tau = law.torque_limit
     span = np.abs(law.gear * law.gain[:, 0])[:, None] * law.ctrl_range
     clamp_free = np.all(

@@ -30,7 +30,7 @@ from mjnmpc.errors import ConfigError
 from mjnmpc.fields import FrozenDict, freeze, validate
 from mjnmpc.robot.description import RobotDescription
 from mjnmpc.scenario.model import Scenario
-from mjnmpc.scenario.robot import arm_controller_defaults, parse_robot, resolve
+from mjnmpc.scenario.robot import arm_controller_defaults, arm_notes, parse_robot, resolve
 from mjnmpc.scenario.schema import (
     MAX_SPEED,
     PathTable,
@@ -126,6 +126,7 @@ def _notes(
     opts = controller.options
     eq14 = getattr(opts, "max_joint_speed_deg", None) if opts is not None else None
     notes = path_warnings(robot, reference, q0, doc.duration, max_joint_speed_deg=eq14)
+    notes += arm_notes(robot, dict(controller))
     period = doc.controller.period
     if period > doc.duration * (1 + 1e-12):  # a smoke test may mean it: warn
         notes.append(

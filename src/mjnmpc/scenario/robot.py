@@ -13,7 +13,7 @@ from mjnmpc.robot.description import DEFAULT_SITE, RobotDescription
 from mjnmpc.robot.params import PAPER_ARM, ArmParams
 from mjnmpc.scenario.schema import PlantTable, RobotTable
 
-__all__ = ["parse_robot", "resolve", "arm_controller_defaults"]
+__all__ = ["parse_robot", "resolve", "arm_controller_defaults", "arm_notes"]
 
 
 def resolve(path: str, base_dir: Path | None) -> Path:
@@ -144,3 +144,23 @@ def arm_controller_defaults(robot: RobotDescription, given: dict, obstacles: int
     if drive.is_loop and "obstacle_slots" not in given:
         out["obstacle_slots"] = int(min(max(obstacles, 1), 8))
     return out
+
+
+COMPILE_NOTE_JOINTS = 12  # above this many joints the solver's C takes minutes to compile
+
+
+def arm_notes(robot: RobotDescription, controller: dict) -> list[str]:
+    """One line on what was done to an arm file to read it (frozen joints, added motors,
+    fitted capsules: `mjnmpc.robot.prepare.ArmSetup.summary`), and one on a long first
+    compile (a large arm's solver, compiled to C once and cached)."""
+    notes = []
+    setup = robot.setup
+    if setup is not None and setup.summary():
+        notes.append(f"robot: {robot.name} read as it comes: {setup.summary()}")
+    if robot.nq > COMPILE_NOTE_JOINTS and controller.get("codegen", True):
+        notes.append(
+            f"robot: {robot.nq} joints: the first run compiles the NMPC's solver to C, which "
+            "takes minutes at this size (cached for later runs; controller.codegen = false "
+            "skips it, with slower solves)"
+        )
+    return notes

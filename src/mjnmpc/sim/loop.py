@@ -301,8 +301,9 @@ def _hold(plant: Plant, v: np.ndarray, n_steps: int) -> Mapping:
         if start:
             signals.check()
         parts.append(plant.hold(v, min(HOLD_CHUNK, n_steps - start)))
+    keys = ("t", "q", "qd", "clearance", "joint_limit")
     out: dict[str, Any] = {
-        key: np.concatenate([p[key] for p in parts]) for key in ("t", "q", "qd", "clearance")
+        key: np.concatenate([p[key] for p in parts]) for key in keys if key in parts[0]
     }
     out["warnings"] = sum(p["warnings"] for p in parts)
     return out

@@ -443,13 +443,17 @@ class Plant:
         of it that is itself >= `EXACT_BELOW` (see the module's notes); ``joint_limit``: whether
         a joint is at or past its range (bool per step).
         """
+        from mjnmpc.robot.load import quiet_mujoco
+
         m, d = self.model, self.data
-        if self.robot.is_loop:
-            t, q, qd, sensors = self._hold_loop(np.asarray(voltages, dtype=float), n_steps)
-        else:
-            t, q, qd, sensors = self._hold_rollout(self._to_ctrl(voltages), n_steps)
-        self._set_mocap(float(d.time))
-        mujoco.mj_forward(m, d)
+        # MuJoCo's warnings (an unstable simulation) are counted (`warnings`), not printed
+        with quiet_mujoco():
+            if self.robot.is_loop:
+                t, q, qd, sensors = self._hold_loop(np.asarray(voltages, dtype=float), n_steps)
+            else:
+                t, q, qd, sensors = self._hold_rollout(self._to_ctrl(voltages), n_steps)
+            self._set_mocap(float(d.time))
+            mujoco.mj_forward(m, d)
         clearance = sensors.min(axis=1) if self.n_distances else np.full(n_steps, np.inf)
         if self.far_bound < np.inf:
             np.minimum(clearance, self.far_bound, out=clearance)

@@ -191,6 +191,7 @@ class Recorder:
             "clearance_fine": np.empty(rows),
         }
         self.collision_steps = 0
+        self.joint_limit_steps = 0  # plant steps with a joint at or past its range (#24 item 7)
         self.min_clear = np.inf
         self.min_clear_t: float | None = None  # [s] when the minimum clearance occurs
         self.warnings = 0
@@ -225,6 +226,7 @@ class Recorder:
         self.warnings += hold["warnings"]
         clear = hold["clearance"]
         self.collision_steps += int(np.count_nonzero(clear <= 0))
+        self.joint_limit_steps += int(np.count_nonzero(hold.get("joint_limit", ())))
         i_min = int(np.argmin(clear))
         if clear[i_min] < self.min_clear:  # the first physics step at the run's minimum
             # on the sample clock (k T + i dt; MuJoCo's time accumulates rounding)
@@ -297,6 +299,7 @@ class Recorder:
             "collisions": int(self.collision_steps),
             # the same as a time (collisions counts physics steps, so it scales with the step)
             "contact_time_s": int(self.collision_steps) * float(scenario.timestep),
+            "joint_limit_steps": int(self.joint_limit_steps),
             "solve_time_ms": {
                 "median": _percentile(st, 50),
                 "p95": _percentile(st, 95),

@@ -241,3 +241,84 @@ def run_arm(name: str, **kw) -> dict:
         warnings.simplefilter("ignore", ScenarioWarning)  # the circle repeats: meant
         sc = parse_scenario(acceptance_scenario(name, **kw), default_name=name)
     return simulate(sc).metrics
+
+
+def _actuation(robot) -> str:
+    kinds = sorted(set(robot.drive.law.kinds))
+    own = (
+        "added <motor>s"
+        if robot.setup is not None and robot.setup.added_motors
+        else "/".join(kinds)
+    )
+    return f"{own} -> {robot.drive.kind}" + (
+        f" (omega {robot.drive.omega:.3g})" if robot.drive.is_loop else ""
+    )
+
+
+def _worst_row(rows) -> str:
+    """The checked validate row nearest its tolerance: its name and error."""
+    checked = [r for r in rows if r.tolerance is not None]
+    if not checked:
+        return "-"
+
+    def ratio(r):
+        err = r.max_rel_error if r.relative else r.max_abs_error
+        return err / r.tolerance
+
+    w = max(checked, key=ratio)
+    err = w.max_rel_error if w.relative else w.max_abs_error
+    verdict = "ok" if w.passed else "FAIL"
+    return f"{w.quantity.split(' vs ')[0].split(',')[0]}: {err:.1e} ({verdict})"
+
+
+def acceptance_row(name: str, *, samples: int = 20, **kw) -> dict:
+    """One row of the table in docs/notes/arms.md: the arm as read, its validate report's
+    worst row, and the acceptance run's metrics."""
+    from mjnmpc.robot.catalog import mjcf_robot
+    from mjnmpc.studies.validate import cross_validate
+
+    arm = ARMS[name]
+    robot = mjcf_robot(arm_file(name), arm.tool)
+    rows = cross_validate(robot=robot, samples=samples)
+    fits = [f for f in robot.setup.fits if f.source != "file"]
+    m = run_arm(name, **kw)
+    return {
+        "arm": name,
+        "file": arm.file.split("/", 1)[-1],
+        "dof": robot.nq,
+        "actuation": _actuation(robot),
+        "frozen": ", ".join(j for j, _ in robot.setup.frozen) or "-",
+        "capsules": f"{len(robot.capsule_geoms)} ({len(fits)} links fitted)",
+        "overshoot_mm": max((f.gap for f in fits), default=0.0) * 1e3,
+        "validate_ok": all(r.passed for r in rows),
+        "validate_worst": _worst_row(rows),
+        "status": m["status"],
+        "rms_mm": m["rms_tracking_error_m"] * 1e3,
+        "max_mm": m["max_tracking_error_m"] * 1e3,
+        "contacts": m["collisions"],
+        "failures": m["solver_failures"],
+        "joint_limit_steps": m.get("joint_limit_steps"),
+        "min_clearance_mm": (m["min_clearance_m"] or float("nan")) * 1e3,
+        "solve_ms_median": m["solve_time_ms"]["median"],
+        "solve_ms_p95": m["solve_time_ms"]["p95"],
+        "realtime_factor": m["realtime_factor"],
+    }
+
+
+def format_table(rows: list[dict]) -> str:
+    """The rows as the markdown table of docs/notes/arms.md."""
+    head = (
+        "| arm | DOF | actuation -> drive | frozen | capsules | overshoot [mm] | validate's worst "
+        "row | RMS [mm] | contacts | solver failures | joint-limit steps | solve median / p95 "
+        "[ms] | real time |"
+    )
+    lines = [head, "|" + "---|" * 13]
+    for r in rows:
+        lines.append(
+            f"| {r['arm']} | {r['dof']} | {r['actuation']} | {r['frozen']} | {r['capsules']} | "
+            f"{r['overshoot_mm']:.0f} | {r['validate_worst']} | {r['rms_mm']:.1f} | "
+            f"{r['contacts']} | {r['failures']} | {r['joint_limit_steps']} | "
+            f"{r['solve_ms_median']:.2f} / {r['solve_ms_p95']:.2f} | "
+            f"{r['realtime_factor']:.0f}x |"
+        )
+    return "\n".join(lines)
