@@ -377,3 +377,12 @@ def test_a_scenario_says_in_one_line_what_was_frozen(tmp_path):
         parse_scenario(data)
     lines = [str(w.message) for w in caught if "read as it comes" in str(w.message)]
     assert len(lines) == 1 and "froze fl" in lines[0] and "\n" not in lines[0]
+
+
+def test_unreadable_file_says_so_even_as_root(tmp_path, monkeypatch):
+    """A file the process may not read is 'unreadable' (checked by os.access)."""
+    path = tmp_path / "arm.xml"
+    path.write_text(ARM)
+    monkeypatch.setattr(os, "access", lambda p, mode: False)
+    with pytest.raises(ConfigError, match="unreadable"):
+        mjcf_robot(path, "hand")

@@ -177,3 +177,53 @@ def test_mujoco_warnings_of_a_hold_are_counted_not_printed(tmp_path, capfd):
     o, e = capfd.readouterr()
     assert "WARNING" not in o + e
     assert mujoco.mjtWarning  # the warning kinds exist (counted by kind in data.warning)
+
+
+def test_frictionloss_is_compared_like_with_like(tmp_path):
+    """A motor-driven arm with joint frictionloss (arm7dof with 0.5 N m): validate's qdd row
+    compares the planner's smooth friction with the same law applied in MuJoCo, and holds."""
+    text = bundled_robots()["arm7dof"].read_text()
+    text = text.replace(
+        'damping="601.6344086021505"/>', 'damping="601.6344086021505" frictionloss="0.5"/>'
+    )
+    path = tmp_path / "arm7dof_friction.xml"
+    path.write_text(text)
+    robot = mjcf_robot(path)
+    assert robot.drive.kind == "motor" and robot.compiled().dof_frictionloss.max() == 0.5
+    rows = cross_validate(robot=robot, samples=10)
+    qdd = [r for r in rows if r.quantity.startswith("qdd")]
+    assert qdd and all(r.passed for r in rows if r.tolerance is not None), [
+        (r.quantity, r.max_rel_error) for r in rows if not r.passed
+    ]
+
+
+def test_unnamed_motors_work(tmp_path):
+    """An arm whose <motor>s have no names is read (they are named after their joints) and
+    validates."""
+    path = tmp_path / "arm.xml"
+    path.write_text(_arm(MOTORS))
+    robot = mjcf_robot(path, "tool")
+    assert robot.actuator_names == ("j1_actuator", "j2_actuator", "j3_actuator", "j4_actuator")
+    Plant(robot, timestep=robot.drive.timestep).hold(robot.home, 2)
+
+
+def test_a_large_arm_is_said_to_compile_for_minutes(tmp_path):
+    """An arm of more than 12 joints gets one line saying its first run compiles for minutes."""
+    from mjnmpc.scenario.robot import arm_notes
+
+    chain = "".join(
+        f'<body pos="0 0 .05"><joint axis="0 1 0" range="-1 1"/>'
+        f'<geom type="capsule" fromto="0 0 0 0 0 .05" size=".01" mass=".05"/>'
+        for _ in range(14)
+    )
+    acts = "".join(f'<motor joint="j{i}" ctrlrange="-5 5"/>' for i in range(14))
+    chain = chain.replace("<joint ", '<joint name="j{}" ', 14)
+    for i in range(14):
+        chain = chain.replace('name="j{}"', f'name="j{i}"', 1)
+    xml = f'<mujoco><compiler angle="radian"/><worldbody>{chain}<site name="tool"/>{"</body>" * 14}</worldbody><actuator>{acts}</actuator></mujoco>'
+    path = tmp_path / "long.xml"
+    path.write_text(xml)
+    robot = mjcf_robot(path, "tool")
+    notes = arm_notes(robot, {})
+    assert any("14 joints" in n and "minutes" in n for n in notes)
+    assert not any("minutes" in n for n in arm_notes(robot, {"codegen": False}))

@@ -8,7 +8,7 @@ error with a tolerance and a verdict. Rows without a tolerance are informative: 
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -16,6 +16,7 @@ import numpy as np
 from mjnmpc._mujoco import mujoco
 from mjnmpc.model import ArmModel
 from mjnmpc.model.distance import capsule_sphere_distance
+from mjnmpc.model.dynamics import DRY_FRICTION_SMOOTHING
 from mjnmpc.robot import arm4dof as mjcf
 from mjnmpc.robot.params import PAPER_ARM, ArmParams
 from mjnmpc.sim.plant import build_model
@@ -232,8 +233,12 @@ def _sampler(pm, q_half, speed, ctrl):
     return draw
 
 
-def _dynamics_rows(pm, model, data, site_name, qs, qds, vs, *, fk_name, mass_name, qdd_name):
-    """FK, Jacobian, M + armature, bias and qdd of the planner's model vs MuJoCo."""
+def _dynamics_rows(
+    pm, model, data, site_name, qs, qds, vs, *, fk_name, mass_name, qdd_name, friction=None
+):
+    """FK, Jacobian, M + armature, bias and qdd of the planner's model vs MuJoCo. ``friction``:
+    the planner's smooth dry friction f tanh(qd / eps), applied in MuJoCo (whose frictionloss,
+    a constraint, the caller disables) so that qdd compares like with like."""
     site = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, site_name)
     armature = np.asarray(pm.armature)
     to_ctrl = getattr(getattr(pm, "twin", None), "to_mujoco_ctrl", lambda v: v)
@@ -242,6 +247,8 @@ def _dynamics_rows(pm, model, data, site_name, qs, qds, vs, *, fk_name, mass_nam
         data.qpos[:] = q
         data.qvel[:] = qd
         data.ctrl[:] = to_ctrl(v)
+        if friction is not None:
+            data.qfrc_applied[:] = -friction * np.tanh(qd / DRY_FRICTION_SMOOTHING)
         mujoco.mj_forward(model, data)
         fk_a.append(pm.fk(q))
         fk_m.append(data.site_xpos[site].copy())
@@ -291,6 +298,10 @@ def _mjcf_rows(robot, rng, samples, period, substeps) -> list[ValidationRow]:
         damping > 0, np.abs(np.asarray(tw.gear)) * ctrl / np.maximum(damping, 1e-300), 1.0
     )
     speed = np.minimum(speed, 3.0)  # [rad/s or m/s]: the steady speeds the motors reach
+    friction = np.asarray(tw.frictionloss, dtype=float)
+    friction = friction if np.any(friction) else None
+    if friction is not None:  # the twin's tanh stands in for MuJoCo's constraint: like with like
+        model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_FRICTIONLOSS
 
     def draw_q(n):
         return lo + (hi - lo) * rng.uniform(0, 1, (n, pm.nq))
@@ -309,12 +320,18 @@ def _mjcf_rows(robot, rng, samples, period, substeps) -> list[ValidationRow]:
         fk_name=f"FK vs {robot.site}",
         mass_name="M + armature vs mj_fullM",
         qdd_name="qdd of Eq. 7 vs qacc",
+        friction=friction,
     )
+    if friction is not None:
+        data.qfrc_applied[:] = 0.0
 
     def draw(r):
         return draw_q(1)[0], rng.uniform(-1, 1, pm.nq) * speed, rng.uniform(-1, 1, pm.nq) * ctrl
 
-    rows.extend(_prediction_rows(pm, model, data, rng, samples, period, substeps, draw))
+    predicted = _prediction_rows(pm, model, data, rng, samples, period, substeps, draw)
+    if friction is not None:  # MuJoCo steps without it: the RK4 row is informative
+        predicted[0] = replace(predicted[0], tolerance=None, note="MuJoCo without frictionloss")
+    rows.extend(predicted)
     rows.append(
         _distance_row(
             pm, None, robot.capsule_geoms, rng, samples, draw_q, robot=robot.planner_view()
