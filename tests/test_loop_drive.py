@@ -212,8 +212,8 @@ def test_a_large_arm_is_said_to_compile_for_minutes(tmp_path):
     from mjnmpc.scenario.robot import arm_notes
 
     chain = "".join(
-        f'<body pos="0 0 .05"><joint axis="0 1 0" range="-1 1"/>'
-        f'<geom type="capsule" fromto="0 0 0 0 0 .05" size=".01" mass=".05"/>'
+        '<body pos="0 0 .05"><joint axis="0 1 0" range="-1 1"/>'
+        '<geom type="capsule" fromto="0 0 0 0 0 .05" size=".01" mass=".05"/>'
         for _ in range(14)
     )
     acts = "".join(f'<motor joint="j{i}" ctrlrange="-5 5"/>' for i in range(14))

@@ -465,9 +465,10 @@ def test_bad_input_creates_no_folder(capsys, tmp_path):
     assert not (tmp_path / "a").exists()
 
 
-def test_a_plant_that_fails_late_creates_no_folder(capsys, tmp_path):
-    """An arm whose <motor>s have no names passes the scenario's checks and fails when the
-    plant is built: one line, and no output folder (it used to be created first)."""
+def test_unnamed_motors_are_named_for_validate_ik_and_run(capsys, tmp_path):
+    """An arm whose <motor>s have no names is read the same way by validate, ik and run (#24:
+    unnamed elements work; they used to pass validate and ik, then fail the run after its
+    output folder was made): each is named after its joint, and the run completes."""
     import re
     from importlib import resources
 
@@ -478,8 +479,10 @@ def test_a_plant_that_fails_late_creates_no_folder(capsys, tmp_path):
         toml.replace('robot = "arm7dof"', 'robot = { mjcf = "arm.xml" }')
     )
     out = tmp_path / "o"
-    one_line_error(capsys, ["run", str(tmp_path / "s.toml"), *FAST, "--out", str(out)], "")
-    assert not out.exists()
+    assert main(["validate", "--robot", str(tmp_path / "arm.xml"), "--samples", "3"]) == 0
+    assert main(["run", str(tmp_path / "s.toml"), *FAST, "--out", str(out)]) == 0
+    assert (out / "metrics.json").is_file()
+    capsys.readouterr()
 
 
 def test_run_video_refuses_an_existing_file(capsys, tmp_path):
