@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import hashlib
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -82,36 +83,36 @@ class ArmModel(ModelBase):
         )
 
     # -- the robot seam -----------------------------------------------------------------------
-    def tool_and_capsules(self, q):
+    def tool_and_capsules(self, q: Any) -> Any:
         """The end-effector (Eq. 1) and the capsule axes of links 2-4 (shoulder-elbow,
         elbow-wrist, wrist-end-effector), as SX."""
         pts = self.points_fn(q)
         return pts[:, 3], [(pts[:, k], pts[:, k + 1]) for k in range(3)]
 
-    def hold(self, q) -> np.ndarray:
+    def hold(self, q: Any) -> np.ndarray:
         """Gravity-compensating voltages V = G(theta) / (K_T/(r R_a)) [V]."""
         return np.asarray(self.gravity_fn(q)).ravel() / self.arm.motor.gain
 
-    def fk_np(self, q) -> np.ndarray:
+    def fk_np(self, q: Any) -> np.ndarray:
         """End-effector positions (..., 3) for joint angles (..., 4), vectorised numpy."""
         return joint_points_np(self.arm, q)[..., 3, :]
 
-    def capsule_points(self, q) -> np.ndarray:
+    def capsule_points(self, q: Any) -> np.ndarray:
         """Capsule axis end points (..., 3, 2, 3) for joint angles (..., 4)."""
         pts = joint_points_np(self.arm, q)
         return np.stack([pts[..., :-1, :], pts[..., 1:, :]], axis=-2)
 
-    def clearance_np(self, q, centre, radius) -> float:
+    def clearance_np(self, q: Any, centre: Any, radius: Any) -> float:
         """Minimum signed capsule-sphere distance at ``q`` [m]."""
         return float(capsule_clearance(self.arm, joint_points_np(self.arm, q), centre, radius))
 
     # -- numpy conveniences ------------------------------------------------------------------
-    def points(self, q) -> np.ndarray:
+    def points(self, q: Any) -> np.ndarray:
         """Shoulder, elbow, wrist and end-effector positions, shape (4, 3) [m]."""
         return np.asarray(self.points_fn(q)).T
 
     # -- predictors (the rest in `Predictors`) -----------------------------------------------
-    def eq12_step_expr(self, q, v, dt: float):
+    def eq12_step_expr(self, q: Any, v: Any, dt: float) -> Any:
         """The paper's Eq. (12): theta(k+1) = f_d(theta(k), V(k)) with theta_dot ~ dtheta / T.
 
         With theta the only state, Eq. (7)'s inertia term cannot be kept, so this is its

@@ -5,9 +5,10 @@ description calls for."""
 
 from __future__ import annotations
 
-from typing import Protocol, runtime_checkable
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 __all__ = ["RobotModel", "PREDICTORS"]
 
@@ -36,30 +37,30 @@ class RobotModel(Protocol):
     key: str
     home: np.ndarray
 
-    def tool_and_capsules(self, q):
+    def tool_and_capsules(self, q: Any) -> Any:
         """The tool point (3x1 SX) and the capsule axes [(a, b), ...] (3x1 SX each) at ``q``."""
 
-    def step_fn(self, predictor: str, dt: float, substeps: int = 1):
+    def step_fn(self, predictor: str, dt: float, substeps: int = 1) -> Any:
         """``(x, u) -> x_next`` over one period ``dt`` (Eq. 7 by RK4, or Eq. 12)."""
 
-    def hold(self, q) -> np.ndarray:
+    def hold(self, q: Any) -> np.ndarray:
         """Actuator commands that hold the arm against gravity at ``q`` (the safe fallback)."""
 
-    def fk_np(self, q) -> np.ndarray:
+    def fk_np(self, q: Any) -> np.ndarray:
         """Tool positions (..., 3) for joint positions (..., nq)."""
 
-    def capsule_points(self, q) -> np.ndarray:
+    def capsule_points(self, q: Any) -> np.ndarray:
         """Capsule axis end points (..., K, 2, 3) for joint positions (..., nq)."""
 
-    def clearance_np(self, q, centre, radius) -> float:
+    def clearance_np(self, q: Any, centre: Any, radius: Any) -> float:
         """Minimum signed capsule-sphere distance at ``q`` [m]."""
 
     def inverse_kinematics(
         self,
-        target,
-        q0=None,
+        target: Any,
+        q0: Any | None = None,
         *,
-        posture=None,
+        posture: ArrayLike | None = None,
         iterations: int = 200,
         tol: float = 1e-10,
         bounds: np.ndarray | None = None,

@@ -8,6 +8,8 @@ appendix's assumption) with a tiny axial inertia ``arm.axial_inertia`` (MuJoCo n
 
 from __future__ import annotations
 
+from typing import Any
+
 import casadi as ca
 
 from mjnmpc.model.kinematics import link_frames
@@ -43,7 +45,7 @@ def _rod_terms(arm: ArmParams, q):
     return out
 
 
-def mass_matrix(arm: ArmParams, q):
+def mass_matrix(arm: ArmParams, q: Any) -> Any:
     """M(theta) of Eq. (2) [kg m^2], from the kinetic energy: sum m Jv'Jv + Jw' R I R' Jw."""
     qs = q
     m_total = ca.SX.zeros(4, 4) if isinstance(q, ca.SX) else ca.MX.zeros(4, 4)
@@ -60,7 +62,7 @@ def mass_matrix(arm: ArmParams, q):
     return m_total
 
 
-def mass_matrix_closed_form(arm: ArmParams, q):
+def mass_matrix_closed_form(arm: ArmParams, q: Any) -> Any:
     """M(theta) in closed form: the appendix (A.2) with its typos corrected, plus the rods'
     axial inertia (I_a sin^2 of each link's elevation in M(1,1)). Equal to `mass_matrix` (tested)
     but an order of magnitude cheaper to evaluate and differentiate.
@@ -97,12 +99,12 @@ def mass_matrix_closed_form(arm: ArmParams, q):
     )
 
 
-def gravity_forces_closed_form(arm: ArmParams, q):
+def gravity_forces_closed_form(arm: ArmParams, q: Any) -> Any:
     """G(theta) of (A.1) (which is correct as printed) [N m]."""
     return appendix_gravity(arm, q)
 
 
-def gravity_forces(arm: ArmParams, q):
+def gravity_forces(arm: ArmParams, q: Any) -> Any:
     """G(theta) of Eq. (2) [N m]: gradient of the potential energy sum m g z_com."""
     potential = 0
     for m, com, _, _ in _rod_terms(arm, q):
@@ -110,26 +112,28 @@ def gravity_forces(arm: ArmParams, q):
     return ca.gradient(potential, q)
 
 
-def coriolis_forces(arm: ArmParams, q, qd, *, closed_form: bool = False):
+def coriolis_forces(arm: ArmParams, q: Any, qd: Any, *, closed_form: bool = False) -> Any:
     """C(theta, theta_dot) of Eq. (2) [N m]: Mdot qd - 1/2 d(qd' M qd)/dq."""
     m = mass_matrix_closed_form(arm, q) if closed_form else mass_matrix(arm, q)
     mqd = ca.mtimes(m, qd)
     return ca.mtimes(ca.jacobian(mqd, q), qd) - 0.5 * ca.gradient(ca.dot(qd, mqd), q)
 
 
-def bias_forces(arm: ArmParams, q, qd):
+def bias_forces(arm: ArmParams, q: Any, qd: Any) -> Any:
     """C + G [N m] (MuJoCo's ``qfrc_bias``)."""
     return coriolis_forces(arm, q, qd) + gravity_forces(arm, q)
 
 
-def friction_forces(arm: ArmParams, qd):
+def friction_forces(arm: ArmParams, qd: Any) -> Any:
     """D(theta_dot) of Eq. (3) [N m], with sgn smoothed by tanh (zero by default: no values given)."""
     dv = ca.DM(arm.viscous_friction)
     dd = ca.DM(arm.dry_friction)
     return dv * qd + dd * ca.tanh(qd / DRY_FRICTION_SMOOTHING)
 
 
-def joint_acceleration(arm: ArmParams, q, qd, v, *, m=None, bias=None):
+def joint_acceleration(
+    arm: ArmParams, q: Any, qd: Any, v: Any, *, m: Any | None = None, bias: Any | None = None
+) -> Any:
     """theta_ddot [rad/s^2] from Eq. (7) divided by r^2, for voltages ``v`` [V].
 
     ``(J_m/r^2 + M) qdd + (B_m + K_E K_T/R_a)/r^2 qd + C + G + D = K_T/(r R_a) V``.
@@ -172,7 +176,7 @@ def _trig(q):
     )
 
 
-def appendix_mass_matrix(arm: ArmParams, q):
+def appendix_mass_matrix(arm: ArmParams, q: Any) -> Any:
     """M(theta) of (A.2) as printed (typos included)."""
     l1, l2, l3, l4 = arm.lengths
     m1, m2, m3, m4 = arm.masses
@@ -218,7 +222,7 @@ def appendix_mass_matrix(arm: ArmParams, q):
     )
 
 
-def appendix_gravity(arm: ArmParams, q):
+def appendix_gravity(arm: ArmParams, q: Any) -> Any:
     """G(theta) of (A.1) as printed (its second entry is labelled G(1,2))."""
     _, l2, l3, l4 = arm.lengths
     _, m2, m3, m4 = arm.masses
@@ -234,7 +238,7 @@ def appendix_gravity(arm: ArmParams, q):
     return ca.vertcat(0 * q[0], g2, g3, g4)
 
 
-def appendix_coriolis(arm: ArmParams, q, qd):
+def appendix_coriolis(arm: ArmParams, q: Any, qd: Any) -> Any:
     """C(theta, theta_dot) of (A.3) as printed, read term by term.
 
     Where the print is not a well-formed expression (the braces of C(2,1) and C(3,1) end in a stray

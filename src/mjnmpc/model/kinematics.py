@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import casadi as ca
 
 from mjnmpc.robot.params import ArmParams
@@ -20,7 +22,7 @@ def _r_neg_y(a):
     return ca.vertcat(ca.horzcat(c, 0, -s), ca.horzcat(0, 1, 0), ca.horzcat(s, 0, c))
 
 
-def link_frames(arm: ArmParams, q):
+def link_frames(arm: ArmParams, q: Any) -> Any:
     """World rotation and origin of links 2-4: a list of ``(R, origin)``; origins at joints 2-4."""
     l2, l3, l4 = arm.lengths[1:]
     rz = _rz(q[0])
@@ -35,7 +37,7 @@ def link_frames(arm: ArmParams, q):
     return frames
 
 
-def joint_points(arm: ArmParams, q):
+def joint_points(arm: ArmParams, q: Any) -> Any:
     """3x4 matrix of points: shoulder (origin), elbow, wrist, end-effector [m].
 
     Consecutive columns are the axes of the collision capsules of links 2, 3, 4.
@@ -59,7 +61,7 @@ def joint_points(arm: ArmParams, q):
     return ca.horzcat(*cols)
 
 
-def end_effector(arm: ArmParams, q):
+def end_effector(arm: ArmParams, q: Any) -> Any:
     """Eq. (1): end-effector position [m] from joint angles ``q`` [rad]."""
     l2, l3, l4 = arm.lengths[1:]
     c1, s1 = ca.cos(q[0]), ca.sin(q[0])

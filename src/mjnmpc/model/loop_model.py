@@ -16,6 +16,7 @@ from typing import Any
 
 import casadi as ca
 import numpy as np
+from numpy.typing import ArrayLike
 
 from mjnmpc.errors import ConfigError
 from mjnmpc.model.base import PREDICTORS
@@ -49,7 +50,13 @@ class LoopModel(MjcfModel):
     """
 
     def __init__(
-        self, twin: MjcfTwin, drive: Any, *, max_joint_speed=None, key: str = "", home=None
+        self,
+        twin: MjcfTwin,
+        drive: Any,
+        *,
+        max_joint_speed: ArrayLike | None = None,
+        key: str = "",
+        home: ArrayLike | None = None,
     ) -> None:
         super().__init__(twin, max_joint_speed=max_joint_speed, key=key, home=home)
         self.drive = drive
@@ -66,7 +73,7 @@ class LoopModel(MjcfModel):
         )
 
     @classmethod
-    def from_description(cls, robot) -> LoopModel:
+    def from_description(cls, robot: Any) -> LoopModel:
         view = robot.planner_view()
         model = view.compiled()
         return cls(
@@ -111,11 +118,11 @@ class LoopModel(MjcfModel):
             )
         return self._step_cache[key]
 
-    def hold(self, q) -> np.ndarray:
+    def hold(self, q: Any) -> np.ndarray:
         """Set-points that hold the arm where it is: its position, inside the set-point range."""
         return np.clip(np.asarray(q, dtype=float), self.ctrl_range[:, 0], self.ctrl_range[:, 1])
 
-    def eq12_step_expr(self, q, v, dt: float):
+    def eq12_step_expr(self, q: Any, v: Any, dt: float) -> Any:
         Ak, Bk = loop_matrices(
             self.drive.omega, self.drive.zeta, self.drive.timestep, self._steps(dt)
         )

@@ -7,6 +7,7 @@ from typing import Any
 
 import casadi as ca
 import numpy as np
+from numpy.typing import ArrayLike
 
 from mjnmpc.model.mjcf_twin import MjcfTwin, derive_twin
 from mjnmpc.model.predictors import ModelBase
@@ -26,7 +27,14 @@ class MjcfModel(ModelBase):
 
     gravity_fn: Any
 
-    def __init__(self, twin: MjcfTwin, *, max_joint_speed=None, key: str = "", home=None) -> None:
+    def __init__(
+        self,
+        twin: MjcfTwin,
+        *,
+        max_joint_speed: ArrayLike | None = None,
+        key: str = "",
+        home: ArrayLike | None = None,
+    ) -> None:
         self.twin = twin
         self.nq = twin.nq
         self.hinge = np.array([t == "hinge" for t in twin.joint_types])
@@ -52,7 +60,7 @@ class MjcfModel(ModelBase):
         self._batch: dict = {}
 
     @classmethod
-    def from_description(cls, robot) -> MjcfModel:
+    def from_description(cls, robot: Any) -> MjcfModel:
         """The planner's twin of ``robot`` (a `RobotDescription`): its scene compiled with the
         friction the planner knows, without the plant-only mass mismatch."""
         view = robot.planner_view()
@@ -65,17 +73,17 @@ class MjcfModel(ModelBase):
         )
 
     # -- the robot seam -----------------------------------------------------------------------
-    def tool_and_capsules(self, q):
+    def tool_and_capsules(self, q: Any) -> Any:
         """The tool site and the capsule axes, as SX."""
         return self.twin.site_position(q), self.twin.capsule_segments(q)
 
-    def eq12_step_expr(self, q, v, dt: float):
+    def eq12_step_expr(self, q: Any, v: Any, dt: float) -> Any:
         """Eq. (12) read quasi-statically, as for the paper's arm:
         damping (q(k+1) - q(k))/T = gear u - G(q(k))."""
         damping = ca.DM(np.maximum(np.asarray(self.twin.damping, dtype=float), 1e-12))
         return q + dt * (ca.DM(self.twin.gear) * v - self.gravity_fn(q)) / damping
 
-    def hold(self, q) -> np.ndarray:
+    def hold(self, q: Any) -> np.ndarray:
         """Commands that cancel gravity at ``q``, G / gear, within the actuator bounds."""
         u = np.asarray(self.gravity_fn(q)).ravel() / np.asarray(self.twin.gear)
         return np.clip(u, self.ctrl_range[:, 0], self.ctrl_range[:, 1])
@@ -91,19 +99,19 @@ class MjcfModel(ModelBase):
             self._batch[key] = getattr(self, name).map(n)
         return np.asarray(self._batch[key](flat.T)), lead
 
-    def fk_np(self, q) -> np.ndarray:
+    def fk_np(self, q: Any) -> np.ndarray:
         """Tool positions (..., 3) for joint positions (..., nq)."""
         out, lead = self._mapped("fk_fn", q)
         return out.T.reshape(*lead, 3)
 
-    def capsule_points(self, q) -> np.ndarray:
+    def capsule_points(self, q: Any) -> np.ndarray:
         """Capsule axis end points (..., K, 2, 3) for joint positions (..., nq)."""
         out, lead = self._mapped("capsules_fn", q)  # 3 x (2K n), column blocks per point
         k = len(self.capsule_radii)
         pts = out.reshape(3, -1, 2 * k).transpose(1, 2, 0)  # (n, 2K, 3)
         return pts.reshape(*lead, k, 2, 3)
 
-    def clearance_np(self, q, centre, radius) -> float:
+    def clearance_np(self, q: Any, centre: Any, radius: Any) -> float:
         """Minimum signed capsule-sphere distance at ``q`` [m]."""
         from mjnmpc.robot.geometry import segments_clearance
 

@@ -281,12 +281,12 @@ class MjcfTwin:
         rw, pw = frames[node]
         return pw + ca.mtimes(rw, ca.DM(x))
 
-    def site_position(self, q) -> ca.SX:
+    def site_position(self, q: Any) -> ca.SX:
         """World position of the tool site [m], 3x1, for SX joint positions ``q`` [rad or m]."""
         node, x = self._tree.site_frame
         return self._point(self._world_frames(q), node, x)
 
-    def capsule_segments(self, q) -> list[tuple[ca.SX, ca.SX]]:
+    def capsule_segments(self, q: Any) -> list[tuple[ca.SX, ca.SX]]:
         """World end points (a, b) of each collision capsule's axis [m], 3x1 each.
 
         a is MJCF ``fromto``'s `from`, b its `to`; a capsule given by pos/quat/size has a at +z.
@@ -364,19 +364,19 @@ class MjcfTwin:
                 force[lam] = (force[lam][0] + f[0], force[lam][1] + f[1])
         return ca.vertcat(*[ca.SX(t) for t in tau])
 
-    def mass_matrix(self, q) -> ca.SX:
+    def mass_matrix(self, q: Any) -> ca.SX:
         """M(q) by CRBA [kg m^2; kg for slides], nq x nq, links only (no armature)."""
         return ca.blockcat([[ca.SX(e) for e in row] for row in self._crba(self._joint_motions(q))])
 
-    def bias_forces(self, q, qd) -> ca.SX:
+    def bias_forces(self, q: Any, qd: Any) -> ca.SX:
         """C(q, qd) qd + G(q) by RNEA [N m or N] (MuJoCo's ``qfrc_bias``)."""
         return self._rnea(self._joint_motions(q), qd)
 
-    def gravity_forces(self, q) -> ca.SX:
+    def gravity_forces(self, q: Any) -> ca.SX:
         """G(q) [N m or N]: RNEA at rest."""
         return self._rnea(self._joint_motions(q), ca.DM.zeros(self.nq))
 
-    def joint_acceleration(self, q, qd, ctrl) -> ca.SX:
+    def joint_acceleration(self, q: Any, qd: Any, ctrl: Any) -> ca.SX:
         """qdd [rad/s^2 or m/s^2] for controls ``ctrl`` (joint order), as MuJoCo's forward
         dynamics without constraints:
         (M + diag(armature)) qdd = gear ctrl - damping qd - bias - frictionloss tanh(qd / eps).
@@ -398,35 +398,35 @@ class MjcfTwin:
         return _ltdl_solve(h, self._parent, [tau[i] for i in range(self.nq)])
 
     # -- numpy conveniences ----------------------------------------------------------------------
-    def fk(self, q) -> np.ndarray:
+    def fk(self, q: Any) -> np.ndarray:
         """Tool-site position [m], (3,)."""
         return np.asarray(self.fk_fn(q)).ravel()
 
-    def jacobian(self, q) -> np.ndarray:
+    def jacobian(self, q: Any) -> np.ndarray:
         """d(site position)/dq, (3, nq) [m/rad or 1]."""
         return np.asarray(self.jacobian_fn(q))
 
-    def capsule_points(self, q) -> np.ndarray:
+    def capsule_points(self, q: Any) -> np.ndarray:
         """Capsule axis end points [m], (K, 2, 3): [k, 0] is `from`, [k, 1] is `to`."""
         return np.asarray(self.capsules_fn(q)).T.reshape(-1, 2, 3)
 
-    def mass(self, q) -> np.ndarray:
+    def mass(self, q: Any) -> np.ndarray:
         """M(q), links only (no armature), (nq, nq)."""
         return np.asarray(self.mass_fn(q).full())
 
-    def bias(self, q, qd) -> np.ndarray:
+    def bias(self, q: Any, qd: Any) -> np.ndarray:
         """C + G (MuJoCo's qfrc_bias), (nq,)."""
         return np.asarray(self.bias_fn(q, qd)).ravel()
 
-    def gravity_torques(self, q) -> np.ndarray:
+    def gravity_torques(self, q: Any) -> np.ndarray:
         """G(q), (nq,)."""
         return np.asarray(self.gravity_fn(q)).ravel()
 
-    def qdd(self, q, qd, ctrl) -> np.ndarray:
+    def qdd(self, q: Any, qd: Any, ctrl: Any) -> np.ndarray:
         """Joint accelerations for controls ``ctrl`` in joint order, (nq,)."""
         return np.asarray(self.qdd_fn(q, qd, ctrl)).ravel()
 
-    def to_mujoco_ctrl(self, ctrl) -> np.ndarray:
+    def to_mujoco_ctrl(self, ctrl: Any) -> np.ndarray:
         """Controls in joint order -> MuJoCo's ``data.ctrl`` (actuator order), (nq,)."""
         out = np.empty(self.nq)
         out[self.actuator_ids] = np.asarray(ctrl, dtype=float)

@@ -13,6 +13,7 @@ from typing import Any
 
 import casadi as ca
 import numpy as np
+from numpy.typing import ArrayLike
 
 from mjnmpc.errors import ConfigError
 from mjnmpc.model.base import PREDICTORS
@@ -30,7 +31,7 @@ class Predictors:
         """q(k+1) of the paper's Eq. (12) (each model its own)."""
         raise NotImplementedError
 
-    def rk4_step_expr(self, x, v, dt: float, substeps: int):
+    def rk4_step_expr(self, x: Any, v: Any, dt: float, substeps: int) -> Any:
         """Second-order predictor: ``substeps`` RK4 steps of the Eq. (7) ODE over ``dt`` [s]."""
         h = dt / substeps
         for _ in range(substeps):
@@ -68,7 +69,7 @@ class Predictors:
         return self._step_cache[key]
 
     def predict(
-        self, x0, voltages, dt: float, predictor: str = "rk4", substeps: int = 4
+        self, x0: Any, voltages: Any, dt: float, predictor: str = "rk4", substeps: int = 4
     ) -> np.ndarray:
         """Roll the predictor over a (N, nq) command sequence; returns (N+1, 2 nq) states."""
         f = self.step_fn(predictor, dt, substeps)
@@ -88,32 +89,32 @@ class ModelBase(Predictors):
     qdd_fn: Any
     home: np.ndarray
 
-    def fk(self, q) -> np.ndarray:
+    def fk(self, q: Any) -> np.ndarray:
         """Tool position [m], (3,)."""
         return np.asarray(self.fk_fn(q)).ravel()
 
-    def jacobian(self, q) -> np.ndarray:
+    def jacobian(self, q: Any) -> np.ndarray:
         """d(tool position)/dq, (3, nq)."""
         return np.asarray(self.jacobian_fn(q))
 
-    def mass(self, q) -> np.ndarray:
+    def mass(self, q: Any) -> np.ndarray:
         """M(q) of the links (no rotor inertia), (nq, nq)."""
         return np.asarray(self.mass_fn(q))
 
-    def bias(self, q, qd) -> np.ndarray:
+    def bias(self, q: Any, qd: Any) -> np.ndarray:
         """C(q, qd) + G(q), MuJoCo's ``qfrc_bias`` (nq,)."""
         return np.asarray(self.bias_fn(q, qd)).ravel()
 
-    def qdd(self, q, qd, v) -> np.ndarray:
+    def qdd(self, q: Any, qd: Any, v: Any) -> np.ndarray:
         """Joint accelerations of Eq. (7) for commands ``v``, (nq,)."""
         return np.asarray(self.qdd_fn(q, qd, v)).ravel()
 
     def inverse_kinematics(
         self,
-        target,
-        q0=None,
+        target: Any,
+        q0: Any | None = None,
         *,
-        posture=None,
+        posture: ArrayLike | None = None,
         iterations: int = 200,
         tol: float = 1e-10,
         bounds: np.ndarray | None = None,

@@ -212,14 +212,10 @@ def mjcf_robot(
     the others frozen, its actuators read (`mjnmpc.robot.actuators`: what holds it between
     samples, for a plant stepping at ``timestep`` [s]), collision capsules fitted where it has
     none (or read from ``capsules``); what is out of scope is refused in one line."""
-    if not isinstance(path, (str, PathLike)) or not str(path):  # one line, not a TypeError
-        raise ConfigError(field_, path, "the path of an MJCF or URDF file")
+    path = _arm_path(path, field_)
     from mjnmpc.robot.actuators import choose_drive, read_law
     from mjnmpc.robot.tree import read_tree
 
-    path = Path(path)
-    if not path.is_file():
-        raise ConfigError(field_, str(path), "an existing MJCF or URDF file")
     opts = _arm_options(site, tool_offset, capsules)
     scene = RobotScene(path=path, field=field_, arm=opts)
     model = scene.model()  # the file's one parse (and its compiles), shared by every later user
@@ -256,6 +252,15 @@ def mjcf_robot(
         home_qpos=home,
         _key=_file_key(path, opts, timestep),
     )
+
+
+def _arm_path(path: object, field_: str) -> Path:
+    if not isinstance(path, (str, PathLike)) or not str(path):  # one line, not a TypeError
+        raise ConfigError(field_, path, "the path of an MJCF or URDF file")
+    out = Path(path)
+    if not out.is_file():
+        raise ConfigError(field_, str(out), "an existing MJCF or URDF file")
+    return out
 
 
 def _arm_name(path: Path) -> str:

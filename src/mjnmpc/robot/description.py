@@ -21,6 +21,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from mjnmpc.errors import ConfigError
 from mjnmpc.robot.params import PAPER_ARM, ArmParams
@@ -254,7 +255,7 @@ class RobotDescription:
                 f"a scene whose only joints and actuators are the arm's {self.nq}",
             )
 
-    def tune(self, model) -> None:
+    def tune(self, model: Any) -> None:
         """Apply the plant options an MJCF arm cannot carry in its file (friction, mass scale)
         to a compiled model of its scene, in place. The paper arm's are in its generated MJCF."""
         if self.arm is not None:
@@ -378,7 +379,7 @@ class RobotDescription:
         m, _, ids, _ = self._kin
         return m.geom_size[ids, 0].copy()
 
-    def capsule_points(self, q) -> np.ndarray:
+    def capsule_points(self, q: ArrayLike) -> np.ndarray:
         """(K, 2, 3) end points of the capsules' axes at joint positions ``q`` [m]."""
         if self.arm is not None:
             from mjnmpc.robot.geometry import joint_points_np
@@ -394,14 +395,14 @@ class RobotDescription:
         # MuJoCo compiles fromto="a b" with the geom's z axis pointing from b to a
         return np.stack([d.geom_xpos[ids] + half, d.geom_xpos[ids] - half], axis=1)
 
-    def clearance(self, q, centre, radius: float) -> float:
+    def clearance(self, q: ArrayLike, centre: ArrayLike, radius: float) -> float:
         """Minimum signed distance between the capsules at ``q`` and a sphere [m]."""
         from mjnmpc.robot.geometry import segments_clearance
 
         return segments_clearance(self.capsule_points(q), self.capsule_radii, centre, radius)
 
     # -- checks a scenario makes ------------------------------------------------------------
-    def check_point(self, p, field_: str) -> None:
+    def check_point(self, p: ArrayLike, field_: str) -> None:
         """A path point the arm can reach: inside its reach, above its floor."""
         p = np.asarray(p, dtype=float)
         if p.shape != (3,) or not np.all(np.isfinite(p)):
@@ -422,7 +423,7 @@ class RobotDescription:
                 field_, p.tolist(), f"a point above the floor z = {self.floor_z} m (the base)"
             )
 
-    def check_clear_of_base(self, centre, radius: float, field_: str) -> None:
+    def check_clear_of_base(self, centre: ArrayLike, radius: float, field_: str) -> None:
         """An obstacle must clear a base without a collision geom (the paper arm's column)."""
         if self.base_column is None:
             return

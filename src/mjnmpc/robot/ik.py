@@ -8,9 +8,12 @@ farthest from every obstacle, which is what a collision-free start needs most.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from mjnmpc.errors import ConfigError, MjnmpcError
 
@@ -58,7 +61,13 @@ def _starts(robot, n: int, seed: int) -> list[np.ndarray]:
 
 
 def ik_candidates(
-    robot, model, target, obstacles=(), *, starts: int = N_STARTS, seed: int = 0
+    robot: Any,
+    model: Any,
+    target: ArrayLike,
+    obstacles: Sequence[Any] = (),
+    *,
+    starts: int = N_STARTS,
+    seed: int = 0,
 ) -> list[Candidate]:
     """Distinct IK solutions for the tool at ``target`` at least `LIMIT_MARGIN` inside the
     joint ranges, best first: feasible ones, then those at least `LIMIT_PREFERRED` from every
@@ -120,7 +129,12 @@ def _inner(ranges: np.ndarray) -> np.ndarray:
 
 
 def choose_start(
-    robot, model, target, obstacles=(), *, field_: str = "initial_joints"
+    robot: Any,
+    model: Any,
+    target: ArrayLike,
+    obstacles: Sequence[Any] = (),
+    *,
+    field_: str = "initial_joints",
 ) -> Candidate:
     """The best `ik_candidates` solution; `ConfigError` if none is above the floor and clear of
     every obstacle."""

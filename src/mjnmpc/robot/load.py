@@ -99,7 +99,9 @@ def _bad_number(value: str) -> bool:
     return False
 
 
-def check_finite_numbers(path: Path, field: str = "robot.mjcf", _seen=None) -> None:
+def check_finite_numbers(
+    path: Path, field: str = "robot.mjcf", _seen: set[Path] | None = None
+) -> None:
     """Refuse NaN or infinity in any attribute of an MJCF or URDF file and the files it
     includes, in one line naming the element and the attribute (`ConfigError`)."""
     seen = set() if _seen is None else _seen

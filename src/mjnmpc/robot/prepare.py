@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import math
 import xml.etree.ElementTree as ET
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -512,7 +513,7 @@ def prepare_arm(
     model: Any,
     tool: str,
     *,
-    tool_offset=None,
+    tool_offset: Sequence[float] | None = None,
     capsules: Path | None = None,
     field_: str = "robot.mjcf",
 ) -> ArmSetup:

@@ -48,10 +48,12 @@ No CasADi here; controllers never see `mujoco.MjData`, only `Measurement`.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from mjnmpc._mujoco import mujoco, rollout
 from mjnmpc.errors import ConfigError
@@ -91,8 +93,8 @@ def build_model(
     *,
     timestep: float = PLANT_TIMESTEP,
     mjcf_path: str | Path | None = None,
-    extra_geoms=None,
-    shapes=(),
+    extra_geoms: Callable[[Any], None] | None = None,
+    shapes: Sequence[Any] = (),
 ) -> mujoco.MjModel:
     """Compile the scene (see `build_spec`), with the robot's plant options applied."""
     desc = _robot(robot, mjcf_path)
@@ -110,8 +112,8 @@ def build_spec(
     *,
     timestep: float = PLANT_TIMESTEP,
     mjcf_path: str | Path | None = None,
-    extra_geoms=None,
-    shapes=(),
+    extra_geoms: Callable[[Any], None] | None = None,
+    shapes: Sequence[Any] = (),
     keep: tuple[Sequence[int], Sequence[int]] | None = None,
 ) -> mujoco.MjSpec:
     """The robot's scene with ``obstacles`` as mocap spheres and one distance sensor per
@@ -214,7 +216,7 @@ def capsule_bounds(model: mujoco.MjModel, geoms: Sequence[int]) -> tuple[np.ndar
 
 
 def obstacle_bounds(
-    obstacles: Sequence[SphereObstacle], shapes=()
+    obstacles: Sequence[SphereObstacle], shapes: Sequence[Any] = ()
 ) -> tuple[np.ndarray, np.ndarray]:
     """Balls holding each static obstacle: ``(centres (N + S, 3), radii)`` [m], spheres first;
     a moving sphere gets radius inf (it may go anywhere). A shape's ball is centred on the
@@ -284,8 +286,8 @@ class Plant:
         *,
         timestep: float = PLANT_TIMESTEP,
         mjcf_path: str | Path | None = None,
-        extra_geoms=None,
-        shapes=(),
+        extra_geoms: Callable[[Any], None] | None = None,
+        shapes: Sequence[Any] = (),
         cull: bool = True,
     ) -> None:
         if not (np.isfinite(timestep) and timestep > 0):
@@ -394,7 +396,7 @@ class Plant:
     def timestep(self) -> float:
         return float(self.model.opt.timestep)
 
-    def reset(self, q0=None, qd0=None) -> None:
+    def reset(self, q0: ArrayLike | None = None, qd0: ArrayLike | None = None) -> None:
         """Reset to joint angles ``q0`` [rad] (default: the home keyframe) at rest, t = 0."""
         m, d = self.model, self.data
         self._warnings_seen = 0  # mj_resetData clears MuJoCo's warning counters
@@ -431,7 +433,7 @@ class Plant:
         mujoco.mj_forward(self.model, self.data)
         return self.data.sensordata.copy()
 
-    def hold(self, voltages, n_steps: int) -> dict:
+    def hold(self, voltages: ArrayLike, n_steps: int) -> dict:
         """Apply ``voltages`` (the commands: volts for the paper's motors, the actuators' own
         controls for a ``motor`` drive, the joint set-points [rad or m] of a ``loop`` drive)
         for ``n_steps`` physics steps (zero-order hold).

@@ -2,35 +2,33 @@
 
 Each row compares one quantity over random states and reports the max absolute and relative
 error with a tolerance and a verdict. Rows without a tolerance are informative: the paper's Eq.
-(12) approximation and the appendix as printed.
+(12) approximation and the appendix as printed. The rows are made in `mjnmpc.studies.validation`
+(those every model shares) and `mjnmpc.studies.validate_arm` (an MJCF or URDF arm's).
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, replace
-from typing import Any
 
 import numpy as np
 
 from mjnmpc._mujoco import mujoco
 from mjnmpc.model import ArmModel
-from mjnmpc.model.distance import capsule_sphere_distance
-from mjnmpc.model.dynamics import DRY_FRICTION_SMOOTHING
 from mjnmpc.robot import arm4dof as mjcf
+from mjnmpc.robot.description import RobotDescription
 from mjnmpc.robot.params import PAPER_ARM, ArmParams
 from mjnmpc.sim.plant import build_model
-from mjnmpc.world.obstacles import SphereObstacle
+from mjnmpc.studies.validate_arm import mjcf_rows
+from mjnmpc.studies.validation import (
+    PREDICTION_TOL,
+    ValidationRow,
+    _distance_row,
+    _dynamics_rows,
+    _prediction_rows,
+    _row,
+)
 
-__all__ = ["ValidationRow", "cross_validate", "format_report"]
-
-# One-step prediction tolerance for the second-order predictor [rad, rad/s]. Both sides integrate
-# the same ODE with RK4 (MuJoCo at 1 ms, the predictor at T/substeps); the difference is the
-# predictor's truncation error, O(h^4) over the period with h = T/substeps. Measured from
-# random states up to the no-load speeds: 3.6e-7 with 4 substeps (h = 0.125 s), 2.3e-8 with 8.
-# 1e-6 holds for the default 4 and still catches any modelling error: a 1 % inertia error
-# shows as ~1e-4.
-PREDICTION_TOL = 1e-6
+__all__ = ["PREDICTION_TOL", "ValidationRow", "cross_validate", "format_report", "timestep_row"]
 
 # The plant's timestep (#15 item 3): the closed-loop tool path at the default step against a 10x
 # finer one, over the first TIMESTEP_RUN_S of paper-on-path (collision-free: min clearance 172 mm
@@ -46,50 +44,6 @@ TIMESTEP_RUN_S = 5.0  # [s]
 TIMESTEP_SCENARIO = "paper-on-path"
 
 
-@dataclass(frozen=True)
-class ValidationRow:
-    """One line of the report. ``tolerance`` None means informative (always passes)."""
-
-    quantity: str
-    samples: int
-    max_abs_error: float
-    max_rel_error: float
-    tolerance: float | None
-    relative: bool
-    unit: str
-    note: str = ""
-
-    @property
-    def passed(self) -> bool:
-        if self.tolerance is None:
-            return True
-        err = self.max_rel_error if self.relative else self.max_abs_error
-        return bool(err <= self.tolerance)
-
-    @property
-    def verdict(self) -> str:
-        return "info" if self.tolerance is None else ("ok" if self.passed else "FAIL")
-
-    def to_dict(self) -> dict:
-        d = asdict(self)
-        d["verdict"] = self.verdict
-        return d
-
-
-def _errors(a: np.ndarray, b: np.ndarray) -> tuple[float, float]:
-    """Max abs error and max relative error (per sample, inf-norm over the sample's scale)."""
-    a = np.asarray(a, dtype=float).reshape(len(a), -1)
-    b = np.asarray(b, dtype=float).reshape(len(b), -1)
-    diff = np.abs(a - b).max(axis=1)
-    scale = np.maximum(np.abs(b).max(axis=1), 1e-300)
-    return float(diff.max()), float((diff / scale).max())
-
-
-def _row(name, a, b, tol, *, relative, unit, note=""):
-    ab, rel = _errors(a, b)
-    return ValidationRow(name, len(a), ab, rel, tol, relative, unit, note)
-
-
 def cross_validate(
     arm: ArmParams = PAPER_ARM,
     *,
@@ -97,7 +51,7 @@ def cross_validate(
     seed: int = 0,
     period: float = 0.5,
     substeps: int = 4,
-    robot=None,
+    robot: RobotDescription | None = None,
     timestep_run: float | None = TIMESTEP_RUN_S,
 ) -> list[ValidationRow]:
     """Run every comparison; returns the report rows.
@@ -112,7 +66,7 @@ def cross_validate(
     """
     rng = np.random.default_rng(seed)
     if robot is not None and robot.arm is None:
-        return _mjcf_rows(robot, rng, samples, period, substeps)
+        return mjcf_rows(robot, rng, samples, period, substeps)
     return _paper_rows(arm, rng, samples, period, substeps, timestep_run)
 
 
@@ -233,115 +187,6 @@ def _sampler(pm, q_half, speed, ctrl):
     return draw
 
 
-def _dynamics_rows(
-    pm, model, data, site_name, qs, qds, vs, *, fk_name, mass_name, qdd_name, friction=None
-):
-    """FK, Jacobian, M + armature, bias and qdd of the planner's model vs MuJoCo. ``friction``:
-    the planner's smooth dry friction f tanh(qd / eps), applied in MuJoCo (whose frictionloss,
-    a constraint, the caller disables) so that qdd compares like with like."""
-    site = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, site_name)
-    armature = np.asarray(pm.armature)
-    to_ctrl = getattr(getattr(pm, "twin", None), "to_mujoco_ctrl", lambda v: v)
-    fk_a, fk_m, jac_a, jac_m, m_a, m_m, b_a, b_m, qdd_a, qdd_m = ([] for _ in range(10))
-    for q, qd, v in zip(qs, qds, vs):
-        data.qpos[:] = q
-        data.qvel[:] = qd
-        data.ctrl[:] = to_ctrl(v)
-        if friction is not None:
-            data.qfrc_applied[:] = -friction * np.tanh(qd / DRY_FRICTION_SMOOTHING)
-        mujoco.mj_forward(model, data)
-        fk_a.append(pm.fk(q))
-        fk_m.append(data.site_xpos[site].copy())
-        jp = np.zeros((3, model.nv))
-        mujoco.mj_jacSite(model, data, jp, None, site)
-        jac_a.append(pm.jacobian(q))
-        jac_m.append(jp)
-        full = np.zeros((model.nv, model.nv))
-        mujoco.mj_fullM(model, data, full)
-        m_a.append(pm.mass(q) + np.diag(armature))
-        m_m.append(full)
-        b_a.append(pm.bias(q, qd))
-        b_m.append(data.qfrc_bias.copy())
-        qdd_a.append(pm.qdd(q, qd, v))
-        qdd_m.append(data.qacc.copy())
-    return [
-        _row(fk_name, fk_a, fk_m, 1e-12, relative=False, unit="m"),
-        _row("Jacobian vs mj_jacSite", jac_a, jac_m, 1e-12, relative=False, unit="m/rad"),
-        _row(mass_name, m_a, m_m, 1e-10, relative=True, unit="kg m^2"),
-        _row("C + G vs qfrc_bias", b_a, b_m, 1e-8, relative=True, unit="N m"),
-        _row(qdd_name, qdd_a, qdd_m, 1e-8, relative=True, unit="rad/s^2"),
-    ]
-
-
-def _mjcf_rows(robot, rng, samples, period, substeps) -> list[ValidationRow]:
-    """The derived twin of an MJCF arm against MuJoCo: the same rows and tolerances as the
-    paper arm's. Contacts and joint limits are disabled (the twin models neither: random states
-    would trip both), and MuJoCo integrates with RK4 at its own timestep for the predictor row."""
-    from mjnmpc.model import robot_model
-
-    if robot.is_loop:
-        return _arm_rows(robot) + _loop_rows(robot, rng, samples, period)
-    pm: Any = robot_model(robot.planner_view())  # an MjcfModel: its twin is read below
-    model = build_model(robot.planner_view())
-    model.opt.disableflags |= (
-        mujoco.mjtDisableBit.mjDSBL_CONTACT | mujoco.mjtDisableBit.mjDSBL_LIMIT
-    )
-    model.opt.integrator = mujoco.mjtIntegrator.mjINT_RK4
-    data = mujoco.MjData(model)
-    tw = pm.twin
-    ranges = np.asarray(tw.joint_ranges, dtype=float)
-    lo = np.where(np.isfinite(ranges[:, 0]), ranges[:, 0], np.where(pm.hinge, -math.pi, -0.2))
-    hi = np.where(np.isfinite(ranges[:, 1]), ranges[:, 1], np.where(pm.hinge, math.pi, 0.2))
-    ctrl = np.minimum(np.abs(pm.ctrl_range).min(axis=1), 1e3)
-    damping = np.asarray(tw.damping, dtype=float)
-    speed = np.where(
-        damping > 0, np.abs(np.asarray(tw.gear)) * ctrl / np.maximum(damping, 1e-300), 1.0
-    )
-    speed = np.minimum(speed, 3.0)  # [rad/s or m/s]: the steady speeds the motors reach
-    friction = np.asarray(tw.frictionloss, dtype=float)
-    friction = friction if np.any(friction) else None
-    if friction is not None:  # the twin's tanh stands in for MuJoCo's constraint: like with like
-        model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_FRICTIONLOSS
-
-    def draw_q(n):
-        return lo + (hi - lo) * rng.uniform(0, 1, (n, pm.nq))
-
-    qs = draw_q(samples)
-    qds = rng.uniform(-1, 1, (samples, pm.nq)) * speed
-    vs = rng.uniform(-1, 1, (samples, pm.nq)) * ctrl
-    rows = _dynamics_rows(
-        pm,
-        model,
-        data,
-        robot.site,
-        qs,
-        qds,
-        vs,
-        fk_name=f"FK vs {robot.site}",
-        mass_name="M + armature vs mj_fullM",
-        qdd_name="qdd of Eq. 7 vs qacc",
-        friction=friction,
-    )
-    if friction is not None:
-        data.qfrc_applied[:] = 0.0
-
-    def draw(r):
-        return draw_q(1)[0], rng.uniform(-1, 1, pm.nq) * speed, rng.uniform(-1, 1, pm.nq) * ctrl
-
-    predicted = _prediction_rows(pm, model, data, rng, samples, period, substeps, draw)
-    if friction is not None:  # MuJoCo steps without it: the RK4 row is informative
-        predicted[0] = replace(predicted[0], tolerance=None, note="MuJoCo without frictionloss")
-    rows.extend(predicted)
-    rows.append(
-        _distance_row(
-            pm, None, robot.capsule_geoms, rng, samples, draw_q, robot=robot.planner_view()
-        )
-    )
-    if robot.collision_geoms != robot.capsule_geoms and robot.collision_geoms:
-        rows.append(_enclosure_row(pm, robot.planner_view(), rng, samples, draw_q))
-    return _arm_rows(robot) + rows
-
-
 def _no_load_row(arm: ArmParams) -> ValidationRow:
     """Each joint alone at +V_max, gravity off, after 12 motor time constants."""
     model = build_model(arm)
@@ -368,88 +213,6 @@ def _no_load_row(arm: ArmParams) -> ValidationRow:
         True,
         "rad/s",
         note="speeds " + ", ".join(f"{w:.4f}" for w in measured),
-    )
-
-
-def _prediction_rows(am, model, data, rng, samples, period, substeps, draw):
-    n_steps = round(period / model.opt.timestep)
-    nq = am.nq
-    rk4 = am.step_fn("rk4", period, substeps)
-    eq12 = am.step_fn("eq12", period)
-    to_ctrl = getattr(getattr(am, "twin", None), "to_mujoco_ctrl", lambda v: v)
-    truth, pred_rk4, pred_eq12 = [], [], []
-    for _ in range(samples):
-        q, qd, v = draw(rng)
-        mujoco.mj_resetData(model, data)
-        data.qpos[:] = q
-        data.qvel[:] = qd
-        data.ctrl[:] = to_ctrl(v)
-        mujoco.mj_step(model, data, n_steps)
-        truth.append(np.concatenate([data.qpos, data.qvel]))
-        x0 = np.concatenate([q, qd])
-        pred_rk4.append(np.asarray(rk4(x0, v)).ravel())
-        pred_eq12.append(np.asarray(eq12(x0, v)).ravel())
-    states = np.array(truth)
-    return [
-        _row(
-            f"RK4 predictor ({substeps} substeps) vs MuJoCo, T = {period} s",
-            pred_rk4,
-            states,
-            PREDICTION_TOL,
-            relative=False,
-            unit="rad, rad/s",
-            note="integrator difference only",
-        ),
-        _row(
-            f"Eq. 12 predictor vs MuJoCo, theta after T = {period} s",
-            np.array(pred_eq12)[:, :nq],
-            states[:, :nq],
-            None,
-            relative=False,
-            unit="rad",
-            note="the paper's approximation (no inertia)",
-        ),
-    ]
-
-
-def _distance_row(am, arm, geom_names, rng, samples, draw_q, robot=None):
-    import casadi as ca
-
-    a, b, c = ca.SX.sym("a", 3), ca.SX.sym("b", 3), ca.SX.sym("c", 3)
-    r, rc = ca.SX.sym("r"), ca.SX.sym("rc")
-    f = ca.Function("d", [a, b, c, rc, r], [capsule_sphere_distance(a, b, rc, c, r)])
-    spheres = [
-        SphereObstacle(rng.uniform(-0.9, 0.9, 3), rng.uniform(0.03, 0.2), name=f"s{i}")
-        for i in range(3)
-    ]
-    m2 = build_model(robot if robot is not None else arm, spheres)
-    d2 = mujoco.MjData(m2)
-    ana, mj = [], []
-    geoms = [mujoco.mj_name2id(m2, mujoco.mjtObj.mjOBJ_GEOM, g) for g in geom_names]
-    obs = [mujoco.mj_name2id(m2, mujoco.mjtObj.mjOBJ_GEOM, f"obstacle_{i}") for i in range(3)]
-    radii = np.asarray(am.capsule_radii, dtype=float)
-    for _ in range(samples):
-        q = draw_q(1)[0]
-        d2.qpos[:] = q
-        mujoco.mj_forward(m2, d2)
-        caps = am.capsule_points(q)
-        row_a, row_m = [], []
-        for k, g in enumerate(geoms):
-            for i, o in enumerate(obs):
-                row_a.append(
-                    float(f(caps[k, 0], caps[k, 1], spheres[i].centre, radii[k], spheres[i].radius))
-                )
-                row_m.append(mujoco.mj_geomDistance(m2, d2, g, o, 10.0, None))
-        ana.append(row_a)
-        mj.append(row_m)
-    return _row(
-        "capsule-sphere distance vs mj_geomDistance",
-        ana,
-        mj,
-        1e-10,
-        relative=False,
-        unit="m",
-        note=f"signed; {len(geoms) * 3} pairs per state",
     )
 
 
@@ -550,191 +313,3 @@ def format_report(rows: list[ValidationRow]) -> str:
         if r.note:
             lines.append(f"{'':<4}{r.note} [{r.unit}]")
     return "\n".join(lines)
-
-
-# -- arms as they come: the loop drive (mjnmpc.robot.actuators) ------------------------------------
-def _arm_rows(robot) -> list[ValidationRow]:
-    """An informative row saying how the file was read: its drive, what was frozen and fitted."""
-    setup, drive = robot.setup, robot.drive
-    parts = [drive.reason if drive is not None else ""]
-    if drive is not None and drive.is_loop:
-        parts.append(f"loop omega = {drive.omega:.3g} rad/s, zeta = {drive.zeta:g}")
-    if setup is not None and setup.summary():
-        parts.append(setup.summary())
-    note = "; ".join(p for p in parts if p)
-    if not note:
-        return []
-    kind = drive.kind if drive is not None else "motor"
-    return [ValidationRow(f"arm as read: {kind} drive", 1, 0.0, 0.0, None, False, "-", note=note)]
-
-
-def _operating_states(robot, pm, rng, n: int):
-    """States where the planner operates: joints in their set-point range, speeds up to
-    0.3 rad/s (or m/s; the robot's Eq. 14 bounds if lower), set-points within 0.05 rad."""
-    lo, hi = np.asarray(pm.ctrl_range, dtype=float).T
-    speed = np.full(pm.nq, 0.3)
-    if robot.max_joint_speed is not None:
-        speed = np.minimum(speed, np.asarray(robot.max_joint_speed, dtype=float))
-    qs = lo + (hi - lo) * rng.uniform(0, 1, (n, pm.nq))
-    qds = rng.uniform(-1, 1, (n, pm.nq)) * speed
-    rs = np.clip(qs + rng.uniform(-0.05, 0.05, (n, pm.nq)), lo, hi)
-    return qs, qds, rs
-
-
-def _loop_rows(robot, rng, samples: int, period: float) -> list[ValidationRow]:
-    """A loop-driven arm: the twin's kinematics and dynamics against MuJoCo, the loop's
-    acceleration in the plant against its law, the planner's one-period prediction against the
-    plant's loop (friction off: like with like; and as the plant has it), the capsules."""
-    from mjnmpc.model import robot_model
-    from mjnmpc.robot.actuators import JointLoop
-
-    view = robot.planner_view()
-    pm = robot_model(view)
-    model = build_model(view, timestep=robot.drive.timestep)
-    off = mujoco.mjtDisableBit
-    model.opt.disableflags |= off.mjDSBL_CONTACT | off.mjDSBL_LIMIT
-    friction = model.dof_frictionloss.copy()
-    model.dof_frictionloss[:] = 0.0
-    data = mujoco.MjData(model)
-    loop = JointLoop(model, robot.drive)
-    qs, qds, rs = _operating_states(robot, pm, rng, samples)
-    rows = _twin_state_rows(pm, model, data, robot.site, qs, qds)
-    row, free = _loop_acceleration_row(pm, model, data, loop, qs, qds, rs)
-    rows.append(row)
-    states = (qs[free], qds[free], rs[free])
-    rows.append(_loop_prediction_row(pm, model, data, loop, states, period, None))
-    if np.any(friction):
-        model.dof_frictionloss[:] = friction
-        rows.append(_loop_prediction_row(pm, model, data, loop, states, period, friction))
-
-    def draw_q(n):
-        lo, hi = np.asarray(pm.ctrl_range, dtype=float).T
-        return lo + (hi - lo) * rng.uniform(0, 1, (n, pm.nq))
-
-    rows.append(_distance_row(pm, None, robot.capsule_geoms, rng, samples, draw_q, robot=view))
-    if robot.collision_geoms and robot.collision_geoms != robot.capsule_geoms:
-        rows.append(_enclosure_row(pm, view, rng, samples, draw_q))
-    return rows
-
-
-def _loop_acceleration_row(pm, model, data, loop, qs, qds, rs):
-    """The plant's loop makes qacc its law's acceleration (one mj_step1/mj_step2); states with a
-    torque at its limit (where it cannot) are left out, and counted. Returns (row, kept)."""
-    acc_m, acc_a, free = [], [], []
-    for q, qd, r in zip(qs, qds, rs):
-        mujoco.mj_resetData(model, data)
-        data.qpos[:], data.qvel[:] = q, qd
-        mujoco.mj_step1(model, data)
-        tau = loop.set_ctrl(data, r)
-        free.append(not np.any(np.abs(tau) >= loop.limit))
-        acc_a.append(pm.qdd(q, qd, r))
-        mujoco.mj_step2(model, data)
-        # the acceleration the integrator applied (qacc itself is the explicit one, before
-        # Euler's implicit damping)
-        acc_m.append((data.qvel - qd) / model.opt.timestep)
-    kept = np.asarray(free, dtype=bool)
-    if not kept.any():  # every state at a torque limit: compare them all (and fail)
-        kept[:] = True
-    n = len(qs)
-    note = f"{n - int(kept.sum())} of {n} states with a torque at its limit left out"
-    row = _row(
-        "loop acceleration vs the plant's (qvel change / h)",
-        np.array(acc_a)[kept],
-        np.array(acc_m)[kept],
-        1e-8,
-        relative=True,
-        unit="rad/s^2",
-        note=note,
-    )
-    return row, kept
-
-
-def _loop_prediction_row(pm, model, data, loop, states, period: float, friction):
-    """The planner's step over ``period`` against the plant's loop over as many physics steps."""
-    steps = round(period / model.opt.timestep)
-    step = pm.step_fn("rk4", period)
-    truth, pred = [], []
-    for q, qd, r in zip(*states):
-        mujoco.mj_resetData(model, data)
-        data.qpos[:], data.qvel[:] = q, qd
-        for _ in range(steps):
-            mujoco.mj_step1(model, data)
-            loop.set_ctrl(data, r)
-            mujoco.mj_step2(model, data)
-        truth.append(np.concatenate([data.qpos, data.qvel]))
-        pred.append(np.asarray(step(np.concatenate([q, qd]), r)).ravel())
-    label = "friction off" if friction is None else "frictionloss as in the plant"
-    return _row(
-        f"loop predictor vs the plant's loop, T = {period} s ({label})",
-        pred,
-        truth,
-        PREDICTION_TOL if friction is None else None,
-        relative=False,
-        unit="rad, rad/s",
-        note="the loop's exact discrete law"
-        if friction is None
-        else f"frictionloss up to {np.max(friction):.3g} N m: a constraint in MuJoCo, not modelled",
-    )
-
-
-def _twin_state_rows(pm, model, data, site_name, qs, qds) -> list[ValidationRow]:
-    """FK, Jacobian, M + armature and C + G of the twin against MuJoCo."""
-    site = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, site_name)
-    out: dict[str, list] = {k: [] for k in ("fk", "fkm", "j", "jm", "m", "mm", "b", "bm")}
-    for q, qd in zip(qs, qds):
-        data.qpos[:], data.qvel[:] = q, qd
-        mujoco.mj_forward(model, data)
-        out["fk"].append(pm.fk(q))
-        out["fkm"].append(data.site_xpos[site].copy())
-        jp = np.zeros((3, model.nv))
-        mujoco.mj_jacSite(model, data, jp, None, site)
-        out["j"].append(pm.jacobian(q))
-        out["jm"].append(jp)
-        full = np.zeros((model.nv, model.nv))
-        mujoco.mj_fullM(model, data, full)
-        out["m"].append(pm.mass(q) + np.diag(pm.armature))
-        out["mm"].append(full)
-        out["b"].append(pm.bias(q, qd))
-        out["bm"].append(data.qfrc_bias.copy())
-    return [
-        _row(f"FK vs {site_name}", out["fk"], out["fkm"], 1e-12, relative=False, unit="m"),
-        _row("Jacobian vs mj_jacSite", out["j"], out["jm"], 1e-12, relative=False, unit="m/rad"),
-        _row("M + armature vs mj_fullM", out["m"], out["mm"], 1e-10, relative=True, unit="kg m^2"),
-        _row("C + G vs qfrc_bias", out["b"], out["bm"], 1e-8, relative=True, unit="N m"),
-    ]
-
-
-def _enclosure_row(pm, robot, rng, samples: int, draw_q) -> ValidationRow:
-    """The capsules hold the links: each sphere's clearance from the capsules is at most its
-    clearance from the links' own geoms (MuJoCo's distances), over random postures and
-    spheres near the arm."""
-    spheres = [
-        SphereObstacle(rng.uniform(-0.8, 0.8, 3), rng.uniform(0.02, 0.1), name=f"s{i}")
-        for i in range(3)
-    ]
-    m2 = build_model(robot, spheres)
-    d2 = mujoco.MjData(m2)
-    geoms = [mujoco.mj_name2id(m2, mujoco.mjtObj.mjOBJ_GEOM, g) for g in robot.collision_geoms]
-    caps = [mujoco.mj_name2id(m2, mujoco.mjtObj.mjOBJ_GEOM, g) for g in robot.capsule_geoms]
-    obs = [mujoco.mj_name2id(m2, mujoco.mjtObj.mjOBJ_GEOM, f"obstacle_{i}") for i in range(3)]
-    excess, overshoot = [], []
-    for _ in range(samples):
-        d2.qpos[:] = draw_q(1)[0]
-        mujoco.mj_forward(m2, d2)
-        for o in obs:
-            real = min(mujoco.mj_geomDistance(m2, d2, g, o, 10.0, None) for g in geoms)
-            cap = min(mujoco.mj_geomDistance(m2, d2, g, o, 10.0, None) for g in caps)
-            excess.append([max(cap - real, 0.0)])
-            overshoot.append(real - cap)
-    note = (
-        f"mean margin of the capsules {np.mean(overshoot) * 1e3:.1f} mm (capsule vs link clearance)"
-    )
-    return _row(
-        "capsule clearance <= link clearance (enclosing)",
-        excess,
-        np.zeros((len(excess), 1)),
-        1e-9,
-        relative=False,
-        unit="m",
-        note=note,
-    )
