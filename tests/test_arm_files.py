@@ -313,7 +313,7 @@ def test_the_arm_file_is_parsed_once_per_run(monkeypatch):
     for name in ("from_xml_path", "from_xml_string"):
         counted(mujoco.MjModel, name, True)
     counted(mujoco.MjSpec, "compile", False)
-    sc = load_scenario("arm7-workcell", ["duration=0.5"])
+    sc = load_scenario("arm7-workcell", ["duration=0.5", "controller.codegen=false"])
     simulate(sc)
     parses = sum(
         counts[k] for k in ("from_file", "from_string", "from_xml_path", "from_xml_string")
