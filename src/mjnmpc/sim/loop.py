@@ -137,7 +137,7 @@ def _start(scenario: Scenario, controller: Any) -> _Setup:
             scenario.controller["kind"], settings, config=getattr(scenario, "nmpc_config", None)
         )
     signals.check()
-    if scenario.robot is None:  # a Scenario not made by mjnmpc.load_scenario
+    if scenario.robot is None or scenario.planner_robot is None:  # not from load_scenario
         raise ConfigError("robot", None, "a validated scenario (mjnmpc.load_scenario)")
     plant = Plant(
         scenario.robot, scenario.obstacles, timestep=scenario.timestep, shapes=scenario.shapes

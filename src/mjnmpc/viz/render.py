@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -130,16 +131,7 @@ def render_log(
     log_dir = Path(log_dir)
     video = Path(video) if video else log_dir / "video.mp4"
     check_options(speed=speed, width=width, height=height, fps=fps, video=video)
-    log = load_log(log_dir)
-    if len(log["t_fine"]) == 0:
-        raise ConfigError("LOG_DIR", str(log_dir), "a run log with at least one sample")
-    model = plant_model(log_dir, log)
-    if not isinstance(camera, (CameraSpec, type(None))):  # checked before any frame is drawn
-        camera = parse_camera(camera, camera_names(model))
-    tf = log["t_fine"]
-    sim_time = float(tf[-1] + (tf[1] - tf[0] if len(tf) > 1 else 0.0))
-    check_frames(sim_time, speed, fps)
-    times = frame_times(sim_time, speed, fps)
+    log, model, camera, times = _open_run(log_dir, camera, speed, fps)
 
     import mediapy
 
@@ -162,6 +154,23 @@ def render_log(
 
     _write_video(video, write)
     return video
+
+
+def _open_run(
+    log_dir: Path, camera: CameraSpec | str | None, speed: float, fps: int
+) -> tuple[dict[str, np.ndarray], Any, CameraSpec | None, np.ndarray]:
+    """The run's log, its plant model, the camera checked against the model's cameras and the
+    video's frame times; every check made before the first frame is drawn."""
+    log = load_log(log_dir)
+    if len(log["t_fine"]) == 0:
+        raise ConfigError("LOG_DIR", str(log_dir), "a run log with at least one sample")
+    model = plant_model(log_dir, log)
+    if not isinstance(camera, (CameraSpec, type(None))):
+        camera = parse_camera(camera, camera_names(model))
+    tf = log["t_fine"]
+    sim_time = float(tf[-1] + (tf[1] - tf[0] if len(tf) > 1 else 0.0))
+    check_frames(sim_time, speed, fps)
+    return log, model, camera, frame_times(sim_time, speed, fps)
 
 
 def _write_video(video: Path, write: Callable[[str], None]) -> None:

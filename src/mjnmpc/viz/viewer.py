@@ -107,7 +107,7 @@ class LiveViewer(Observer):
             if (b := mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, f"obstacle_{i}")) >= 0
         ]
         self._show(plant.data.qpos, 0.0)
-        from mujoco import viewer  # type: ignore[import-untyped]  # after mjnmpc._mujoco's guard
+        from mujoco import viewer  # after mjnmpc._mujoco's guard
 
         before = set(threading.enumerate())
         self.handle = viewer.launch_passive(
