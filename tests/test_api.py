@@ -237,24 +237,38 @@ def test_docstring_examples():
     assert doctest.testmod(api, optionflags=doctest.ELLIPSIS).failed == 0
 
 
-def test_api_reference_builds_and_covers_every_exported_name(tmp_path):
-    """``python -m pdoc -d google mjnmpc -o DIR`` (the README's command) documents every name
-    of ``mjnmpc.__all__``, each with its docstring."""
+def _docs_site(tmp_path: Path) -> Path:
+    """The docs site: the one `.ci/run` built (``MJNMPC_SITE_DIR``), else built here with
+    warnings as errors (``mkdocs build --strict``, the README's docs command)."""
+    prebuilt = os.environ.get("MJNMPC_SITE_DIR")
+    if prebuilt:
+        return Path(prebuilt)
+    pytest.importorskip(
+        "mkdocs", reason="the docs extra is not installed: pip install -e '.[docs]'"
+    )
+    root = Path(__file__).resolve().parents[1]
     p = subprocess.run(
-        [sys.executable, "-m", "pdoc", "-d", "google", "mjnmpc", "-o", str(tmp_path)],
+        [sys.executable, "-m", "mkdocs", "build", "--strict", "-q", "-d", str(tmp_path / "site")],
         capture_output=True,
         text=True,
+        cwd=root,
+        env={**os.environ, "NO_MKDOCS_2_WARNING": "1"},
     )
-    assert p.returncode == 0, p.stderr
-    page = (tmp_path / "mjnmpc.html").read_text()
-    missing = [n for n in mjnmpc.__all__ if f'id="{n}"' not in page]
+    assert p.returncode == 0, p.stderr[-3000:]
+    return tmp_path / "site"
+
+
+def test_api_reference_covers_every_exported_name(tmp_path):
+    """The docs site's API reference (mkdocstrings) documents every class and function of
+    ``mjnmpc.__all__``, each with its docstring."""
+    site = _docs_site(tmp_path)
+    pages = "".join(p.read_text(encoding="utf-8") for p in (site / "reference").rglob("*.html"))
+    names = [n for n in mjnmpc.__all__ if n != "__version__"]
+    documented = [n for n in names if callable(getattr(mjnmpc, n))]  # classes and functions
+    missing = [n for n in documented if not re.search(rf'id="mjnmpc[\w.]*\.{n}"', pages)]
     assert not missing, missing
-    assert "Run a scenario in closed loop" in page  # a docstring, rendered
-    undocumented = [
-        n
-        for n in mjnmpc.__all__
-        if n != "__version__" and not (getattr(mjnmpc, n).__doc__ or "").strip()
-    ]
+    assert "Run a scenario in closed loop" in pages  # a docstring, rendered
+    undocumented = [n for n in documented if not (getattr(mjnmpc, n).__doc__ or "").strip()]
     assert not undocumented, undocumented
 
 
