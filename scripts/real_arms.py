@@ -1,4 +1,4 @@
-"""The table of real arms as they come (issue #24; docs/notes/arms.md): each corpus arm read
+"""The table of real arms as they come (issue #24; docs/guide/arms.md): each corpus arm read
 unedited, cross-validated and run on the acceptance circle.
 
     python scripts/real_arms.py rows.json            # every arm (1-2 min each cold, ~15 s warm)

@@ -7,7 +7,7 @@ reached.
 The default suite checks one arm of each kind (robosuite's Panda, a URDF with fingers, a URDF with
 COLLADA meshes, Menagerie's servos) and a short closed loop; the full 20 s acceptance runs of
 every arm are marked ``arms`` (``pytest -m arms``, about 1-2 min an arm cold, 15 s warm);
-``scripts/real_arms.py`` runs them and writes the table of docs/notes/arms.md."""
+``scripts/real_arms.py`` runs them and writes the table of docs/guide/arms.md."""
 
 from __future__ import annotations
 

@@ -46,7 +46,9 @@ class LoopModel(MjcfModel):
         twin: The derived twin (kinematics, capsules, M, C + G).
         drive: The arm's `mjnmpc.robot.actuators.Drive` (omega, zeta, the physics step, the
             set-point range).
-        max_joint_speed, key, home: As `MjcfModel`.
+        max_joint_speed: As `MjcfModel`.
+        key: As `MjcfModel`.
+        home: As `MjcfModel`.
     """
 
     def __init__(

@@ -128,7 +128,7 @@ RobotField = Annotated[
         custom_error_type="config",
         custom_error_message="robot",
         custom_error_context={
-            "expected": f"a bundled robot ({_ROBOTS}) or a table {{mjcf, site, max_joint_speed}}"
+            "expected": f"a bundled robot ({_ROBOTS}) or a table {{mjcf, site, tool_offset, capsules, max_joint_speed}}"
         },
     ),
 ]

@@ -272,7 +272,7 @@ def _worst_row(rows) -> str:
 
 
 def acceptance_row(name: str, *, samples: int = 20, **kw) -> dict:
-    """One row of the table in docs/notes/arms.md: the arm as read, its validate report's
+    """One row of the table in docs/guide/arms.md: the arm as read, its validate report's
     worst row, and the acceptance run's metrics."""
     from mjnmpc.robot.catalog import mjcf_robot
     from mjnmpc.studies.validate import cross_validate
@@ -306,7 +306,7 @@ def acceptance_row(name: str, *, samples: int = 20, **kw) -> dict:
 
 
 def format_table(rows: list[dict]) -> str:
-    """The rows as the markdown table of docs/notes/arms.md."""
+    """The rows as the markdown table of docs/guide/arms.md."""
     head = (
         "| arm | DOF | actuation -> drive | frozen | capsules | overshoot [mm] | validate's worst "
         "row | RMS [mm] | contacts | solver failures | joint-limit steps | solve median / p95 "
