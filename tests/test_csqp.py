@@ -31,7 +31,7 @@ def paper(am):
 
 @pytest.fixture(scope="module")
 def dll(paper):
-    return paper.solver._c_sqp._dll
+    return paper.solver._c_sqp.dll
 
 
 def _ptr(a):
@@ -198,7 +198,7 @@ def test_c_loop_beyond_small_reaches_the_python_loops_optimum(am):
     if not pb.solver.compiled:
         pytest.skip("no C compiler")
     assert pb.solver.loop == "c"
-    assert pb.solver._c_sqp._dll.mjnmpc_maxn() == pb.solver.n  # work arrays sized for this n
+    assert pb.solver._c_sqp.dll.mjnmpc_maxn() == pb.solver.n  # work arrays sized for this n
     rng = np.random.default_rng(5)
     solved = 0
     for x0, refs, oc in _instances(am, rng, 4, near=True) + _instances(am, rng, 2):

@@ -208,7 +208,7 @@ def test_the_stage_for_the_occupied_slots_equals_the_full_stage_bit_for_bit(clea
 
     import casadi as ca
 
-    import mjnmpc.control.backends.condensed as condensed
+    import mjnmpc.control.backends.condensed_build as condensed_build
     from mjnmpc.control.config import NmpcConfig
     from mjnmpc.control.problem import NmpcNlp
     from mjnmpc.control.slots import DUMMY_CENTRE, EMPTY_RADIUS, stage_variants
@@ -216,15 +216,15 @@ def test_the_stage_for_the_occupied_slots_equals_the_full_stage_bit_for_bit(clea
     am = ArmModel()
     cfg = replace(NmpcConfig(), min_clearance=clearance)
     k = 8
-    solver = condensed.CondensedSqp(NmpcNlp(am, cfg, k), compile=False)
-    assert solver.stage_variants == stage_variants(k) == (2, 8)
-    switch, cheap = solver._stage_function(am)
-    monkeypatch.setattr(condensed, "stage_variants", lambda n: (n,))
-    plain = condensed.CondensedSqp(NmpcNlp(am, cfg, k), compile=False)
+    build = condensed_build.CondensedBuild(NmpcNlp(am, cfg, k))
+    assert build.stage_variants == stage_variants(k) == (2, 8)
+    switch, cheap = build.stage_function()
+    monkeypatch.setattr(condensed_build, "stage_variants", lambda n: (n,))
+    plain = condensed_build.CondensedBuild(NmpcNlp(am, cfg, k))
     assert plain.stage_variants == (k,)
-    full, full_cheap = plain._stage_function(am)  # built on its own, no switch
+    full, full_cheap = plain.stage_function()  # built on its own, no switch
     r_sym = ca.MX.sym("r", k)
-    index = ca.Function("index", [r_sym], [solver._occupied(r_sym)])
+    index = ca.Function("index", [r_sym], [build.occupied(r_sym)])
     rng = np.random.default_rng(3)
     seen = set()
     for occupied in ([], [0], [0, 1], [1], [0, 1, 2], [0, 5], list(range(8))):

@@ -1,0 +1,172 @@
+"""The condensed SQP's code generation: its CasADi functions (and, for up to ``C_LOOP_MAXN``
+decision variables, the SQP loop of `csqp.c`) as one C library, compiled once with the
+system's C compiler and cached by the hash of its source, flags, CasADi version and CPU
+(`compile_library`); the loop's ctypes entry point (`CSqp`).
+
+The cache is ``$MJNMPC_CACHE``, else ``$XDG_CACHE_HOME/mjnmpc``, else ``~/.cache/mjnmpc``
+(`mjnmpc.cache.cache_dir`). Without a compiler, or if the compile fails, a warning says so and
+the functions stay in CasADi's virtual machine.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import os
+import shutil
+import subprocess
+import tempfile
+import warnings
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import casadi as ca
+
+from mjnmpc.cache import cache_dir, cpu_model
+from mjnmpc.control.backends.condensed_build import SMALL
+
+__all__ = [
+    "CFLAGS",
+    "CFLAGS_LARGE",
+    "LARGE_SOURCE",
+    "C_LOOP_MAXN",
+    "CSQP_SOURCE",
+    "C_STATUS",
+    "CSqp",
+    "Library",
+    "compile_library",
+    "c_maxn",
+]
+
+# -O3 -march=native against -O1, measured side by side on one closed loop's own instances
+# (cold builds; the sources with the 8 obstacle slots and the stage variants, csqp.c included):
+# the paper's shape (Np = 5, Nc = 1, 818 kB of C) 0.065 against 0.075 ms a solve for 8.1 against
+# 5.7 s of compile; Np = Nc = 5 (1.09 MB, 1.21 MB with min_clearance) 0.33 against 0.39 ms
+# for 9.4 against 6.4 s. Larger sources (more slots, the 7-joint arm: 1.8 and 2.5 MB for the
+# bundled workcells) take -O1,
+# whose compile time grows more slowly. The cache key includes the CPU model, so a cache is
+# never shared across CPUs.
+CFLAGS = ("-O3", "-march=native", "-shared", "-fPIC")
+CFLAGS_LARGE = ("-O1", "-shared", "-fPIC")
+LARGE_SOURCE = 1_300_000  # [bytes]
+# Up to this many decision variables the whole SQP loop runs in C (csqp.c): Nc nq <= 64 covers
+# the 7-joint arm at Nc = 5 (35) and the paper arm at Nc = Np = 16. csqp.c's work arrays are on
+# the stack, sized at compile time (-DMJNMPC_MAXN, `c_maxn`): SMALL up to SMALL variables (the
+# paper's shape: the same build as before, to the bit), else the problem's own n -- at most
+# 139 kB of stack at n = 64 (gcc -fstack-usage). Larger problems keep the Python loop with DAQP.
+C_LOOP_MAXN = 64
+CSQP_SOURCE = Path(__file__).with_name("csqp.c")
+# csqp.c's return codes
+C_STATUS = {
+    0: "Solve_Succeeded",
+    1: "Solve_Succeeded (no further decrease)",
+    2: "Maximum_Iterations_Exceeded",
+    3: "non-finite function value",
+    4: "QP failed (dual active set)",
+    5: "line search failed",
+    6: "bad problem size",
+    7: "out of memory",
+}
+
+
+class CSqp:
+    """``mjnmpc_sqp`` of a compiled library (csqp.c) as a ctypes function ``sqp``; ``dll``
+    keeps the library loaded (and gives its other entry points)."""
+
+    def __init__(self, lib: Path) -> None:
+        self.dll = ctypes.CDLL(str(lib))
+        fn = self.dll.mjnmpc_sqp
+        ptr = ctypes.c_void_p
+        i = ctypes.c_int
+        fn.argtypes = [i, i, i, i, i, ptr, ptr, ptr, ptr, ctypes.c_double, i, ptr]
+        fn.restype = ctypes.c_int
+        self.sqp: Callable[..., int] = fn
+
+
+@dataclass(frozen=True)
+class Library:
+    """A compiled library of the condensed SQP's functions.
+
+    Attributes:
+        path: The shared library in the cache.
+        cache_hit: It was there already (not compiled now).
+        c_loop: It holds csqp.c's loop too.
+    """
+
+    path: Path
+    cache_hit: bool
+    c_loop: bool
+
+
+def c_maxn(n: int) -> int:
+    """csqp.c's work-array size for n decision variables (see C_LOOP_MAXN)."""
+    return SMALL if n <= SMALL else n
+
+
+def compiler() -> str | None:
+    """The C compiler: ``$CC``, else gcc, cc or clang on the path (None: none found)."""
+    return (
+        os.environ.get("CC") or shutil.which("gcc") or shutil.which("cc") or shutil.which("clang")
+    )
+
+
+def compile_library(functions: Sequence[ca.Function], n: int, c_loop: bool) -> Library | None:
+    """The C library of ``functions`` for ``n`` decision variables, with csqp.c's loop if
+    ``c_loop`` (and its source is there), from the cache or compiled into it; None (with a
+    warning) without a compiler or if the compile fails."""
+    cc = compiler()
+    if cc is None:
+        warnings.warn(
+            "no C compiler found: the NMPC runs in CasADi's virtual machine (slow)",
+            RuntimeWarning,
+            stacklevel=4,
+        )
+        return None
+    with tempfile.TemporaryDirectory() as tmp:
+        cg = ca.CodeGenerator("nmpc_solver.c", {"with_header": False})
+        for fn in functions:
+            cg.add(fn)
+        cg.generate(tmp + os.sep)
+        sources = [Path(tmp, "nmpc_solver.c")]
+        if c_loop and CSQP_SOURCE.is_file():
+            sources.append(CSQP_SOURCE)  # the loop in C too
+        src = b"".join(f.read_bytes() for f in sources)
+        flags = (
+            *(CFLAGS if len(src) <= LARGE_SOURCE else CFLAGS_LARGE),
+            f"-DMJNMPC_MAXN={c_maxn(n)}",
+        )
+        version = ca.__version__  # type: ignore[attr-defined]  # casadi's stubs omit it
+        key = hashlib.sha256(
+            src + " ".join(flags).encode() + version.encode() + cpu_model().encode()
+        ).hexdigest()[:20]
+        lib = cache_dir() / f"nmpc_{key}.so"
+        cache_hit = lib.is_file()
+        if not cache_hit and not _compile(cc, flags, sources, lib, Path(tmp, "lib.so")):
+            return None
+    return Library(lib, cache_hit, len(sources) > 1)
+
+
+def _compile(cc: str, flags: Sequence[str], sources: list[Path], lib: Path, out: Path) -> bool:
+    """Compile ``sources`` to ``out`` and move it to ``lib`` atomically (False, with a
+    warning, if the compiler fails)."""
+    p = subprocess.run(
+        [cc, *flags, "-o", str(out), *map(str, sources), "-lm"],
+        capture_output=True,
+        text=True,
+    )
+    if p.returncode != 0:
+        first = (p.stderr.strip().splitlines() or ["?"])[0]
+        warnings.warn(
+            f"compiling the NMPC failed ({first}); running in CasADi's VM",
+            RuntimeWarning,
+            stacklevel=5,
+        )
+        return False
+    # another process may be compiling the same key: rename is atomic
+    fd, part = tempfile.mkstemp(dir=lib.parent, suffix=".so.part")
+    os.close(fd)
+    shutil.copyfile(out, part)
+    os.chmod(part, 0o755)
+    os.replace(part, lib)
+    return True
