@@ -17,6 +17,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from mjnmpc.errors import ConfigError, unknown_key
 
@@ -26,6 +27,9 @@ __all__ = [
     "Rule",
     "FuzzySystem",
     "paper_fuzzy_system",
+    "TABLE_V",
+    "TABLE_V_RATES",
+    "WEIGHT_LABELS",
     "AND_OPS",
     "IMPLICATIONS",
     "AGGREGATIONS",
@@ -66,7 +70,7 @@ class MembershipFunction:
             raise ConfigError("membership.gauss", list(p), "sigma > 0")
         object.__setattr__(self, "params", p)
 
-    def __call__(self, x) -> np.ndarray:
+    def __call__(self, x: ArrayLike) -> np.ndarray:
         x = np.asarray(x, dtype=float)
         if self.kind == "gauss":
             m, s = self.params
@@ -186,9 +190,11 @@ class FuzzySystem:
                         raise unknown_key(f"fuzzy.rules[{i}].{side}", var, names)
                     if term not in names[var].terms:
                         raise unknown_key(f"fuzzy.rules[{i}].{side}.{var}", term, names[var].terms)
+        self._defaults: dict[str, float] = {}
         for v in self.outputs.values():
             if v.default is None:
                 raise ConfigError(f"{v.name}.default", None, "a value for when no rule fires")
+            self._defaults[v.name] = v.default
         self.rules = tuple(rules)
         self.and_op, self.implication = and_op, implication
         self.aggregation, self.defuzzification = aggregation, defuzzification
@@ -197,7 +203,7 @@ class FuzzySystem:
             n: {t: mf(self._grid[n]) for t, mf in v.terms.items()} for n, v in self.outputs.items()
         }
 
-    def strengths(self, **inputs) -> np.ndarray:
+    def strengths(self, **inputs: ArrayLike) -> np.ndarray:
         """Firing strength of every rule, shape (n_rules, *input_shape)."""
         missing = set(self.inputs) - set(inputs)
         if missing:
@@ -217,7 +223,7 @@ class FuzzySystem:
             out.append(w)
         return np.array(out)
 
-    def evaluate(self, **inputs) -> dict[str, np.ndarray]:
+    def evaluate(self, **inputs: ArrayLike) -> dict[str, np.ndarray]:
         """Crisp outputs for (broadcast) input arrays; each output has the inputs' shape."""
         w = self.strengths(**inputs)  # (R, *shape)
         shape = w.shape[1:]
@@ -236,7 +242,7 @@ class FuzzySystem:
                     if self.aggregation == "max"
                     else np.minimum(agg + imp, 1.0)
                 )
-            result[name] = self._defuzzify(agg, grid, self.outputs[name].default).reshape(shape)
+            result[name] = self._defuzzify(agg, grid, self._defaults[name]).reshape(shape)
         return result
 
     def _defuzzify(self, agg: np.ndarray, grid: np.ndarray, default: float) -> np.ndarray:
@@ -260,6 +266,18 @@ class FuzzySystem:
         return np.where(empty, default, val)
 
 
+# Table V: the rule base, rows D_o, columns dot D_o (`TABLE_V_RATES`), entries (Q, R)
+TABLE_V: dict[str, tuple[tuple[str, str], ...]] = {
+    "VeryFar": (("VBig", "VSmall"), ("VBig", "VSmall"), ("VBig", "VSmall")),
+    "Far": (("VBig", "VSmall"), ("VBig", "VSmall"), ("Big", "Small")),
+    "Medium": (("Big", "VSmall"), ("Big", "Small"), ("Medium", "Medium")),
+    "Near": (("Big", "Small"), ("Medium", "Big"), ("Small", "Big")),
+    "VeryNear": (("Medium", "Medium"), ("VSmall", "VBig"), ("VSmall", "VBig")),
+}
+TABLE_V_RATES = ("Positive", "Zero", "Negative")  # Table V's columns
+WEIGHT_LABELS = ("VSmall", "Small", "Medium", "Big", "VBig")  # the terms of Q and R
+
+
 def paper_fuzzy_system(
     *, boundary: float = 0.2, defuzzification: str = "lom", implication: str = "prod"
 ) -> FuzzySystem:
@@ -281,8 +299,28 @@ def paper_fuzzy_system(
     b = float(boundary)
     if not (0 < b < 1.2):
         raise ConfigError("fuzzy.boundary", boundary, "a distance in (0, 1.2) m")
-    s = b / 4  # spacing of the inner terms
-    d_o = FuzzyVariable(
+    q = FuzzyVariable("Q", (5.0, 10.0), _five_triangles(5.0, 10.0), default=10.0)
+    r = FuzzyVariable("R", (0.0, 5.0), _five_triangles(0.0, 5.0), default=0.0)
+    rules = [
+        Rule({"Do": d, "dDo": rate}, {"Q": qr[0], "R": qr[1]})
+        for d, row in TABLE_V.items()
+        for rate, qr in zip(TABLE_V_RATES, row)
+    ]
+    return FuzzySystem(
+        [_distance_variable(b), _rate_variable()],
+        [q, r],
+        rules,
+        and_op="min",
+        implication=implication,
+        aggregation="max",
+        defuzzification=defuzzification,
+    )
+
+
+def _distance_variable(boundary: float) -> FuzzyVariable:
+    """D_o [m] on [0, 1.2]: four terms inside ``boundary``, the Far/Very-Far crossover at it."""
+    s = boundary / 4  # spacing of the inner terms
+    return FuzzyVariable(
         "Do",
         (0.0, 1.2),
         {
@@ -294,7 +332,11 @@ def paper_fuzzy_system(
             "VeryFar": MembershipFunction("trap", (3.25 * s, 4.75 * s, 1.2, 1.2)),
         },
     )
-    d_dot = FuzzyVariable(
+
+
+def _rate_variable() -> FuzzyVariable:
+    """Dot D_o [m/s] on [-0.1, 0.1]: Negative, Zero (a +-5 mm/s dead band), Positive."""
+    return FuzzyVariable(
         "dDo",
         (-0.1, 0.1),
         {
@@ -303,36 +345,13 @@ def paper_fuzzy_system(
             "Positive": MembershipFunction("trap", (0.0, 0.005, 0.1, 0.1)),
         },
     )
-    labels = ("VSmall", "Small", "Medium", "Big", "VBig")
 
-    def five(lo, hi):
-        step = (hi - lo) / 4
-        peaks = [lo + k * step for k in range(5)]
-        return {
-            lab: MembershipFunction("tri", (max(lo, p - step), p, min(hi, p + step)))
-            for lab, p in zip(labels, peaks)
-        }
 
-    q = FuzzyVariable("Q", (5.0, 10.0), five(5.0, 10.0), default=10.0)
-    r = FuzzyVariable("R", (0.0, 5.0), five(0.0, 5.0), default=0.0)
-    table = {  # Table V: rows D_o, columns dot D_o (Positive, Zero, Negative)
-        "VeryFar": (("VBig", "VSmall"), ("VBig", "VSmall"), ("VBig", "VSmall")),
-        "Far": (("VBig", "VSmall"), ("VBig", "VSmall"), ("Big", "Small")),
-        "Medium": (("Big", "VSmall"), ("Big", "Small"), ("Medium", "Medium")),
-        "Near": (("Big", "Small"), ("Medium", "Big"), ("Small", "Big")),
-        "VeryNear": (("Medium", "Medium"), ("VSmall", "VBig"), ("VSmall", "VBig")),
+def _five_triangles(lo: float, hi: float) -> dict[str, MembershipFunction]:
+    """`WEIGHT_LABELS` as five triangles peaking evenly from ``lo`` to ``hi``."""
+    step = (hi - lo) / 4
+    peaks = [lo + k * step for k in range(5)]
+    return {
+        lab: MembershipFunction("tri", (max(lo, p - step), p, min(hi, p + step)))
+        for lab, p in zip(WEIGHT_LABELS, peaks)
     }
-    rules = [
-        Rule({"Do": d, "dDo": rate}, {"Q": qr[0], "R": qr[1]})
-        for d, row in table.items()
-        for rate, qr in zip(("Positive", "Zero", "Negative"), row)
-    ]
-    return FuzzySystem(
-        [d_o, d_dot],
-        [q, r],
-        rules,
-        and_op="min",
-        implication=implication,
-        aggregation="max",
-        defuzzification=defuzzification,
-    )

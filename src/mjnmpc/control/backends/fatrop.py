@@ -24,14 +24,18 @@ IPOPT, the benchmark passes 1e-8 and 3000).
 from __future__ import annotations
 
 import time
+from typing import Any
 
 import casadi as ca
 import numpy as np
+from numpy.typing import ArrayLike
 
 from mjnmpc.control.backends.base import SqpResult
 from mjnmpc.control.problem import NmpcNlp, eq11_stage, speed_stage, split_parameters
 
-__all__ = ["FatropBackend", "available"]
+__all__ = ["FatropBackend", "MultipleShooting", "available"]
+
+Expr = Any  # a CasADi SX expression (CasADi's stubs do not follow its operators)
 
 
 def available() -> bool:
@@ -40,6 +44,153 @@ def available() -> bool:
         return bool(ca.has_nlpsol("fatrop"))
     except Exception:  # pragma: no cover - very old CasADi
         return False
+
+
+class MultipleShooting:
+    """The multiple-shooting NLP of the module docstring for ``nlp``, built stage by stage in
+    the order fatrop's structure wants: per stage k the state s_k and move u_k (``w``, with
+    their bounds), then the gap-closing and move-blocking equalities and stage k's path
+    constraints (``g``), with the sizes per stage (``nx``, ``nu``, ``ng``) and the
+    ``equality`` flags.
+
+    Args:
+        nlp: The problem (bounds, parameter layout, model).
+        step: One period of the predictor, ``(x, u) -> x_next`` (``model.step_fn``).
+        P: The parameter vector (SX), laid out as `NmpcNlp.parameters`.
+    """
+
+    def __init__(self, nlp: NmpcNlp, step: ca.Function, P: Expr) -> None:
+        cfg = nlp.config
+        self.nlp, self.step = nlp, step
+        self.Np, self.Nc, self.nq, self.nx = cfg.Np, cfg.Nc, nlp.nq, nlp.nx
+        n_obs = nlp.n_obstacles
+        no = max(n_obs, 1)
+        part = split_parameters(P, nlp.sizes)
+        self.ref: Expr = ca.reshape(part["ref"], 3, self.Np)
+        self.obs_c: Expr = ca.reshape(part["obs_c"], 3, no * self.Np)
+        self.obs_r, self.w_q, self.w_r = part["obs_r"], part["Q"], part["R"]
+        self.floor = part.get("floor")
+        # clearance rows per stage
+        self.ncl = len(nlp.model.capsule_radii) * n_obs if nlp.with_clearance else 0
+        self.ns = ns = (
+            self.nx + self.nq
+        )  # stage state s_k = (x_k, v_k), v_k = u_{k-1}: the last move
+        self.S = [ca.SX.sym(f"s_{k}", ns) for k in range(self.Np + 1)]
+        self.U = [ca.SX.sym(f"u_{k}", self.nq) for k in range(self.Np)]
+        self.w: list[Expr] = []
+        self.lbw: list[float] = []
+        self.ubw: list[float] = []
+        self.g: list[Expr] = []
+        self.lbg: list[float] = []
+        self.ubg: list[float] = []
+        self.eq: list[bool] = []
+        self.nx_l: list[int] = []
+        self.nu_l: list[int] = []
+        self.ng_l: list[int] = []
+        self.cost: Expr = 0
+        self.u_index: list[int] = []  # where each of the Nc moves starts in w
+        self.nw = 0  # the length of w
+        for k in range(self.Np + 1):
+            self._variables(k)
+            self.ng_l.append(self._dynamics(k) + self._stage(k))
+
+    def _variables(self, k: int) -> None:
+        """s_k (x_0 fixed at each solve; Eq. 14 on the joint speeds after) and u_k (Eq. 13)."""
+        nq, ns, nlp = self.nq, self.ns, self.nlp
+        self.w.append(self.S[k])
+        if k == 0:  # x_0 = the measured state, v_0 = 0: bounds set at each solve
+            self.lbw += [0.0] * ns
+            self.ubw += [0.0] * ns
+        else:  # Eq. (14) on the joint speeds of x_k
+            blk = (k - 1) * (nq + self.ncl)
+            self.lbw += [-np.inf] * nq + list(nlp.lbg[blk : blk + nq]) + [-np.inf] * nq
+            self.ubw += [np.inf] * nq + list(nlp.ubg[blk : blk + nq]) + [np.inf] * nq
+        self.nw += ns
+        self.nx_l.append(ns)
+        if k < self.Np:
+            self.w.append(self.U[k])
+            self.lbw += list(np.asarray(nlp.lbx[:nq], float))  # Eq. (13)
+            self.ubw += list(np.asarray(nlp.ubx[:nq], float))
+            if k < self.Nc:
+                self.u_index.append(self.nw)
+            self.nw += nq
+        self.nu_l.append(nq if k < self.Np else 0)
+
+    def _dynamics(self, k: int) -> int:
+        """Stage k's equalities: the gap closing s_{k+1} = (F(x_k, u_k), u_k), and for
+        k >= Nc the move blocking of Eq. (9) (moves after Nc held, u_k = v_k, stage-local).
+        Returns the number of the stage's path constraints among them."""
+        nq, nx, ns = self.nq, self.nx, self.ns
+        xk, vk = self.S[k][:nx], self.S[k][nx:]
+        if k < self.Np:  # gap closing: s_{k+1} = (F(x_k, u_k), u_k)
+            self.g.append(self.S[k + 1] - ca.vertcat(self.step(xk, self.U[k]), self.U[k]))
+            self.lbg += [0.0] * ns
+            self.ubg += [0.0] * ns
+            self.eq += [True] * ns
+        if self.Nc <= k < self.Np:  # Eq. (9): moves after Nc held, u_k = v_k (stage-local)
+            self.g.append(self.U[k] - vk)
+            self.lbg += [0.0] * nq
+            self.ubg += [0.0] * nq
+            self.eq += [True] * nq
+            return nq
+        return 0
+
+    def _stage(self, k: int) -> int:
+        """Prediction step j = k - 1 of Eq. (11) on s_k (k >= 1): its cost, and the hard
+        clearance rows as path inequalities. Returns the number of those rows."""
+        if k == 0:
+            return 0
+        nlp, nq, ncl, n_obs = self.nlp, self.nq, self.ncl, self.nlp.n_obstacles
+        xk = self.S[k][: self.nx]
+        j = k - 1  # prediction step j + 1 of Eq. (11)
+        no = max(n_obs, 1)
+        lj, ds = eq11_stage(
+            nlp.model,
+            nlp.config,
+            xk[:nq],
+            self.ref[:, j],
+            [self.obs_c[:, j * no + i] for i in range(n_obs)],
+            [self.obs_r[i] for i in range(n_obs)],
+            self.w_q[j],
+            self.w_r[j],
+        )
+        self.cost = self.cost + lj
+        ls = speed_stage(nlp.config, xk[nq:])
+        if ls is not None:
+            self.cost = self.cost + ls
+        if not ncl:
+            return 0
+        d = ca.vertcat(*ds)
+        base = j * (nq + ncl) + nq
+        self.g.append(d - self.floor[j] if self.floor is not None else d)
+        self.lbg += list(nlp.lbg[base : base + ncl])
+        self.ubg += list(nlp.ubg[base : base + ncl])
+        self.eq += [False] * ncl
+        return ncl
+
+    def problem(self, P: Expr) -> dict[str, Expr]:
+        """The NLP for ``nlpsol``: ``{x, p, f, g}``."""
+        return {"x": ca.vertcat(*self.w), "p": P, "f": self.cost, "g": ca.vertcat(*self.g)}
+
+    def options(self, tol: float | None, max_iter: int | None) -> dict[str, Any]:
+        """``nlpsol``'s options: the manual structure, fatrop's defaults but ``tol`` and
+        ``max_iter``."""
+        fatrop: dict[str, Any] = {"print_level": 0}
+        if tol is not None:
+            fatrop["tol"] = float(tol)
+        if max_iter is not None:
+            fatrop["max_iter"] = int(max_iter)
+        return {
+            "structure_detection": "manual",
+            "N": self.Np,
+            "nx": self.nx_l,
+            "nu": self.nu_l,
+            "ng": self.ng_l,
+            "equality": self.eq,
+            "expand": True,
+            "print_time": False,
+            "fatrop": fatrop,
+        }
 
 
 class FatropBackend:
@@ -54,121 +205,38 @@ class FatropBackend:
         t0 = time.perf_counter()
         self.config = cfg = nlp.config
         self.shape = nlp
-        model = nlp.model
-        Np, Nc, nq, nx = cfg.Np, cfg.Nc, nlp.nq, nlp.nx
-        n_obs = nlp.n_obstacles
-        no = max(n_obs, 1)
-        step = model.step_fn(cfg.predictor, cfg.period, cfg.substeps)
+        step = nlp.model.step_fn(cfg.predictor, cfg.period, cfg.substeps)
         P = ca.SX.sym("p", nlp.n_p)
-        part = split_parameters(P, nlp.sizes)
-        x0p = part["x0"]
-        ref = ca.reshape(part["ref"], 3, Np)
-        obs_c = ca.reshape(part["obs_c"], 3, no * Np)
-        obs_r, w_q, w_r = part["obs_r"], part["Q"], part["R"]
-        floor = part.get("floor")
-        ncl = len(model.capsule_radii) * n_obs if nlp.with_clearance else 0  # clearance rows
-
-        ctrl_lo = np.asarray(nlp.lbx[:nq], float)
-        ctrl_hi = np.asarray(nlp.ubx[:nq], float)
-        ns = nx + nq  # stage state s_k = (x_k, v_k), v_k = u_{k-1}: the last move
-        S = [ca.SX.sym(f"s_{k}", ns) for k in range(Np + 1)]
-        Uk = [ca.SX.sym(f"u_{k}", nq) for k in range(Np)]
-        w, lbw, ubw, g, lbg, ubg, eq = [], [], [], [], [], [], []
-        nx_l, nu_l, ng_l = [], [], []
-        cost = 0
-        self._u_index, self._x0_index, off = [], 0, 0
-        for k in range(Np + 1):
-            xk, vk = S[k][:nx], S[k][nx:]
-            w.append(S[k])
-            if k == 0:  # x_0 = the measured state, v_0 = 0: bounds set at each solve
-                lbw += [0.0] * ns
-                ubw += [0.0] * ns
-            else:  # Eq. (14) on the joint speeds of x_k
-                blk = (k - 1) * (nq + ncl)
-                lbw += [-np.inf] * nq + list(nlp.lbg[blk : blk + nq]) + [-np.inf] * nq
-                ubw += [np.inf] * nq + list(nlp.ubg[blk : blk + nq]) + [np.inf] * nq
-            off += ns
-            nx_l.append(ns)
-            if k < Np:
-                w.append(Uk[k])
-                lbw += list(ctrl_lo)  # Eq. (13)
-                ubw += list(ctrl_hi)
-                if k < Nc:
-                    self._u_index.append(off)
-                off += nq
-            nu_l.append(nq if k < Np else 0)
-            if k < Np:  # gap closing: s_{k+1} = (F(x_k, u_k), u_k)
-                g.append(S[k + 1] - ca.vertcat(step(xk, Uk[k]), Uk[k]))
-                lbg += [0.0] * ns
-                ubg += [0.0] * ns
-                eq += [True] * ns
-            n_path = 0
-            if Nc <= k < Np:  # Eq. (9): moves after Nc held, u_k = v_k (stage-local)
-                g.append(Uk[k] - vk)
-                lbg += [0.0] * nq
-                ubg += [0.0] * nq
-                eq += [True] * nq
-                n_path += nq
-            if k > 0:
-                j = k - 1  # prediction step j + 1 of Eq. (11)
-                lj, ds = eq11_stage(
-                    model,
-                    cfg,
-                    xk[:nq],
-                    ref[:, j],
-                    [obs_c[:, j * no + i] for i in range(n_obs)],
-                    [obs_r[i] for i in range(n_obs)],
-                    w_q[j],
-                    w_r[j],
-                )
-                cost = cost + lj
-                ls = speed_stage(cfg, xk[nq:])
-                if ls is not None:
-                    cost = cost + ls
-                if ncl:
-                    d = ca.vertcat(*ds)
-                    base = j * (nq + ncl) + nq
-                    g.append(d - floor[j] if floor is not None else d)
-                    lbg += list(nlp.lbg[base : base + ncl])
-                    ubg += list(nlp.ubg[base : base + ncl])
-                    eq += [False] * ncl
-                    n_path += ncl
-            ng_l.append(n_path)
-        self._nw = off
+        ms = MultipleShooting(nlp, step, P)
+        self._u_index = ms.u_index
         self._bounds = dict(
-            lbx=np.array(lbw), ubx=np.array(ubw), lbg=np.array(lbg), ubg=np.array(ubg)
+            lbx=np.array(ms.lbw), ubx=np.array(ms.ubw), lbg=np.array(ms.lbg), ubg=np.array(ms.ubg)
         )
-        prob = {"x": ca.vertcat(*w), "p": P, "f": cost, "g": ca.vertcat(*g)}
-        opts = {
-            "structure_detection": "manual",
-            "N": Np,
-            "nx": nx_l,
-            "nu": nu_l,
-            "ng": ng_l,
-            "equality": eq,
-            "expand": True,
-            "print_time": False,
-            "fatrop": {"print_level": 0},
-        }
-        if tol is not None:
-            opts["fatrop"]["tol"] = float(tol)
-        if max_iter is not None:
-            opts["fatrop"]["max_iter"] = int(max_iter)
-        self.solver = ca.nlpsol("nmpc_fatrop", "fatrop", prob, opts)
-        # the warm start: the moves' rollout -> all of w
+        opts = ms.options(tol, max_iter)
+        self.solver = ca.nlpsol("nmpc_fatrop", "fatrop", ms.problem(P), opts)
+        self._rollout = self._warm_start(step, split_parameters(P, nlp.sizes)["x0"], P)
+        _, self._predict = nlp.flat()
+        self.build_time = time.perf_counter() - t0
+
+    def _warm_start(self, step: ca.Function, x0p: Expr, P: Expr) -> ca.Function:
+        """``rollout(u, p) -> w``: the moves' rollout, all of w, from the other backends'
+        warm start (the Nc moves)."""
+        Np, Nc, nq = self.config.Np, self.config.Nc, self.shape.nq
         U = ca.SX.sym("u", nq * Nc)
-        x, v, parts = x0p, ca.DM.zeros(nq), []
+        x: Expr = x0p
+        v: Expr = ca.DM.zeros(nq)
+        parts: list[Expr] = []
         for k in range(Np + 1):
             parts.append(ca.vertcat(x, v))
             if k < Np:
                 uk = U[nq * min(k, Nc - 1) : nq * min(k, Nc - 1) + nq]
                 parts.append(uk)
                 x, v = step(x, uk), uk
-        self._rollout = ca.Function("rollout", [U, P], [ca.vertcat(*parts)])
-        self._flat, self._predict = nlp.flat()
-        self.build_time = time.perf_counter() - t0
+        return ca.Function("rollout", [U, P], [ca.vertcat(*parts)])
 
-    def solve(self, u0, p) -> SqpResult:
+    def solve(self, u0: ArrayLike, p: np.ndarray) -> SqpResult:
+        """Solve from the moves ``u0`` (Nc nq,) with parameters ``p``; x_0 is fixed to the
+        state in ``p``."""
         w0 = np.asarray(self._rollout(np.asarray(u0, float).ravel(), p)).ravel()
         b = self._bounds
         nx = self.shape.nx
@@ -185,7 +253,7 @@ class FatropBackend:
             float(res["f"]),
         )
 
-    def trajectory(self, u, p):
+    def trajectory(self, u: ArrayLike, p: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
         """Predicted states (Np+1, 2 nq), clearance per step and cost for moves ``u``."""
         states, clear, cost = self._predict(np.asarray(u, dtype=float).ravel(), p)
         return np.asarray(states), np.asarray(clear).ravel(), float(cost)
