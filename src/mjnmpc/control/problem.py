@@ -12,20 +12,33 @@ same `eq11_stage` in pieces.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
+from typing import Any
 
 import casadi as ca
 import numpy as np
+from numpy.typing import ArrayLike
 
 from mjnmpc.control.config import NmpcConfig
 from mjnmpc.model.base import RobotModel
 from mjnmpc.model.distance import capsule_sphere_distance, soft_min
 
-__all__ = ["NmpcNlp", "eq11_stage", "speed_stage", "split_parameters"]
+__all__ = ["NmpcNlp", "eq11_stage", "speed_stage", "split_parameters", "Expr"]
+
+Expr = Any  # a CasADi SX or MX expression (CasADi's stubs do not follow its operators)
 
 
 def eq11_stage(
-    model: RobotModel, cfg: NmpcConfig, q, ref, centres, radii, wq, wr, in_cost: int | None = None
-):
+    model: RobotModel,
+    cfg: NmpcConfig,
+    q: Expr,
+    ref: Expr,
+    centres: Sequence[Expr],
+    radii: Sequence[Expr],
+    wq: Expr,
+    wr: Expr,
+    in_cost: int | None = None,
+) -> tuple[Expr, list[Expr]]:
     """Eq. (11) at one prediction step, as SX: the cost and the capsule-obstacle pair distances.
 
     The one definition every backend uses (the flat NLP of `NmpcNlp.flat`, the condensed stages of
@@ -56,7 +69,7 @@ def eq11_stage(
     return cost, ds
 
 
-def speed_stage(cfg: NmpcConfig, qd):
+def speed_stage(cfg: NmpcConfig, qd: Expr) -> Expr | None:
     """The optional joint-speed penalty at one prediction step (``speed_weight``), or None
     when it is 0 (the paper's Eq. 11 exactly)."""
     if not cfg.speed_weight:
@@ -64,7 +77,7 @@ def speed_stage(cfg: NmpcConfig, qd):
     return cfg.speed_weight / cfg.Np * ca.dot(qd, qd)
 
 
-def split_parameters(p, sizes: dict) -> dict:
+def split_parameters(p: Any, sizes: dict[str, int]) -> dict[str, Any]:
     """The pieces of a parameter vector ``p`` (numpy, SX or MX), by `NmpcNlp.sizes`, flat."""
     out, o = {}, 0
     for key, n in sizes.items():
@@ -126,7 +139,14 @@ class NmpcNlp:
         return np.where(hinge, w, np.inf)
 
     def parameters(
-        self, x0, refs, obstacle_centres, obstacle_radii, Q, R, floor=None
+        self,
+        x0: ArrayLike,
+        refs: ArrayLike,
+        obstacle_centres: ArrayLike | None,
+        obstacle_radii: ArrayLike | None,
+        Q: ArrayLike,
+        R: ArrayLike,
+        floor: ArrayLike | None = None,
     ) -> np.ndarray:
         """Pack the parameter vector.
 
@@ -159,7 +179,7 @@ class NmpcNlp:
             )
         return np.concatenate(parts)
 
-    def flat(self):
+    def flat(self) -> tuple[dict[str, Expr], ca.Function]:
         """The NLP as one SX expression (dynamics inlined), for ``exact-sqp`` and ``ipopt``:
         ``(nlp, predict)`` with ``nlp = {x, p, f, g}`` and ``predict(u, p) -> (states,
         clearances, cost)``."""

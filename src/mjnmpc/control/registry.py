@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 import numbers
+from types import ModuleType
 from typing import TYPE_CHECKING, Any
 
 from pydantic import BaseModel
@@ -21,7 +22,7 @@ if TYPE_CHECKING:
 __all__ = ["check_controller", "controller_class", "controller_options", "make_controller"]
 
 
-def _import_from_cwd_too(module: str):
+def _import_from_cwd_too(module: str) -> ModuleType:
     """Import ``module``, also from the working directory: the ``mjnmpc`` console script does
     not put it on ``sys.path`` as ``python -m`` does, and a user's controller usually sits there."""
     import os

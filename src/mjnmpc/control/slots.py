@@ -28,6 +28,7 @@ import math
 from collections.abc import Sequence
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from mjnmpc.robot.geometry import point_segment_distance_np
 
@@ -74,7 +75,7 @@ class ObstacleArrays:
         self.radii = np.array([o.radius for o in obstacles], dtype=float)
         self.moving = bool(np.any(self.velocities != 0))
 
-    def centres_at(self, ts) -> np.ndarray:
+    def centres_at(self, ts: ArrayLike) -> np.ndarray:
         """Centres (len(ts), n, 3) [m] at times ``ts`` [s]."""
         ts = np.asarray(ts, dtype=float)
         if not self.moving:
@@ -82,7 +83,9 @@ class ObstacleArrays:
         return self.centres[None] + ts[:, None, None] * self.velocities[None]
 
 
-def pair_distances(segments, capsule_radii, centres, radii) -> np.ndarray:
+def pair_distances(
+    segments: ArrayLike, capsule_radii: ArrayLike, centres: ArrayLike, radii: ArrayLike
+) -> np.ndarray:
     """Signed capsule-sphere distances [m]: ``segments`` (S, K, 2, 3) capsule axes at S steps,
     ``centres`` (S, n, 3) sphere centres at the same steps -> (S, K, n). The models' own
     point-segment distance (`clearance_np`'s), broadcast over steps, capsules and spheres."""

@@ -14,8 +14,10 @@ from collections import OrderedDict
 from dataclasses import dataclass, field
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from mjnmpc.control.backends import make_backend
+from mjnmpc.control.backends.base import Backend
 from mjnmpc.control.config import NmpcConfig
 from mjnmpc.control.problem import NmpcNlp
 from mjnmpc.model.base import RobotModel
@@ -102,26 +104,33 @@ class NmpcProblem:
         self.solver_name = solver or config.solver
         t0 = time.perf_counter()
         self.shape = NmpcNlp(model, config, self.n_obstacles)
-        self.solver = make_backend(self.solver_name, self.shape)
+        self.solver: Backend = make_backend(self.solver_name, self.shape)
         self.nlp = getattr(self.solver, "nlp", None)  # the flat backends' SX NLP
         self.build_time = time.perf_counter() - t0
         s = self.shape
         self._lbx, self._ubx, self._lbg, self._ubg = s.lbx, s.ubx, s.lbg, s.ubg
 
     def parameters(
-        self, x0, refs, obstacle_centres, obstacle_radii, Q, R, floor=None
+        self,
+        x0: ArrayLike,
+        refs: ArrayLike,
+        obstacle_centres: ArrayLike | None,
+        obstacle_radii: ArrayLike | None,
+        Q: ArrayLike,
+        R: ArrayLike,
+        floor: ArrayLike | None = None,
     ) -> np.ndarray:
         """Pack the parameter vector (see `NmpcNlp.parameters`)."""
         return self.shape.parameters(x0, refs, obstacle_centres, obstacle_radii, Q, R, floor)
 
-    def predict(self, u, p) -> tuple[np.ndarray, np.ndarray, float]:
+    def predict(self, u: ArrayLike, p: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
         """Predicted states (Np+1, 2 nq), clearances (Np,) and cost for moves ``u`` (Nc, nq)."""
         states, clear, cost = self.solver.trajectory(u, p)
         if not self.n_obstacles:
             clear = np.full(self.config.Np, np.inf)
         return states, clear, cost
 
-    def solve(self, p: np.ndarray, u_init) -> NmpcSolution:
+    def solve(self, p: np.ndarray, u_init: ArrayLike) -> NmpcSolution:
         """Solve from the initial guess ``u_init`` (Nc, nq) with parameters ``p``."""
         u0 = np.clip(np.asarray(u_init, dtype=float).ravel(), self._lbx, self._ubx)
         shape = (self.config.Nc, self.shape.nq)

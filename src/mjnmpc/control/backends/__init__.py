@@ -14,6 +14,7 @@ from __future__ import annotations
 
 from importlib import import_module
 
+from mjnmpc.control.backends.base import Backend
 from mjnmpc.control.config import SOLVERS
 from mjnmpc.control.problem import NmpcNlp
 from mjnmpc.errors import ConfigError
@@ -29,7 +30,7 @@ assert tuple(BACKENDS) == SOLVERS
 BASELINES = {"fatrop": "mjnmpc.control.backends.fatrop:FatropBackend"}  # benchmark only
 
 
-def make_backend(name: str, nlp: NmpcNlp):
+def make_backend(name: str, nlp: NmpcNlp) -> Backend:
     """The backend ``name`` built for ``nlp`` (imported only when asked for)."""
     known = {**BACKENDS, **BASELINES}
     if name not in known:

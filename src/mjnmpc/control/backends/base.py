@@ -9,10 +9,15 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
+from numpy.typing import ArrayLike
 
-__all__ = ["SqpResult", "clip_eigenvalues", "FlatBackend"]
+if TYPE_CHECKING:  # the backends import the problem; this module needs it for types only
+    from mjnmpc.control.problem import NmpcNlp
+
+__all__ = ["SqpResult", "Backend", "clip_eigenvalues", "FlatBackend"]
 
 
 def clip_eigenvalues(h: np.ndarray, floor: float) -> np.ndarray:
@@ -34,6 +39,22 @@ class SqpResult:
     f: float
 
 
+class Backend(Protocol):
+    """What `mjnmpc.control.solver.NmpcProblem` needs of a backend (the module docstring)."""
+
+    compiled: bool
+    cache_hit: bool
+    build_time: float
+
+    def solve(self, u0: np.ndarray, p: np.ndarray) -> SqpResult:
+        """Solve from the moves ``u0`` (Nc nq,) with the parameter vector ``p``."""
+        ...
+
+    def trajectory(self, u: ArrayLike, p: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+        """Predicted states (Np+1, 2 nq), clearance per step (Np,) and cost for moves ``u``."""
+        ...
+
+
 class FlatBackend:
     """A backend on the flat SX NLP of `NmpcNlp.flat` (dynamics inlined): subclasses set
     ``self.solver`` in `_build` and implement ``solve``."""
@@ -41,17 +62,17 @@ class FlatBackend:
     compiled = False
     cache_hit = False
 
-    def __init__(self, nlp) -> None:
+    def __init__(self, nlp: NmpcNlp) -> None:
         t0 = time.perf_counter()
         self.nlp, self._predict = nlp.flat()
         self.config = nlp.config
         self._build(nlp)
         self.build_time = time.perf_counter() - t0
 
-    def _build(self, nlp) -> None:
+    def _build(self, nlp: NmpcNlp) -> None:
         raise NotImplementedError
 
-    def trajectory(self, u, p):
+    def trajectory(self, u: ArrayLike, p: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
         """Predicted states (Np+1, 2 nq), clearance per step and cost for moves ``u``."""
         states, clear, cost = self._predict(np.asarray(u, dtype=float).ravel(), p)
         return np.asarray(states), np.asarray(clear).ravel(), float(cost)

@@ -19,7 +19,13 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from mjnmpc.control.problem import NmpcNlp, eq11_stage, speed_stage, split_parameters
+from mjnmpc.control.problem import (
+    Expr,
+    NmpcNlp,
+    eq11_stage,
+    speed_stage,
+    split_parameters,
+)
 from mjnmpc.control.slots import stage_variants
 
 __all__ = ["CondensedBuild", "newton_step", "SMALL", "EXPANDED_STEP_LIMIT"]
@@ -35,7 +41,6 @@ SMALL = 12
 # (10 951) stays expanded, so its generated code and results are those of before.
 EXPANDED_STEP_LIMIT = 30_000
 
-Expr = Any  # a CasADi SX or MX expression (CasADi's stubs do not follow its operators)
 StageCall = Callable[..., Any]  # (j, q[, stage function]) -> the stage's outputs at step j
 
 
@@ -200,9 +205,10 @@ class CondensedBuild:
         q, ref, oc, orad, wq, wr = ins
         centres, radii = [oc[:, i] for i in range(n_obs)], [orad[i] for i in range(n_obs)]
         cost, ds = eq11_stage(model, cfg, q, ref, centres, radii, wq, wr, in_cost)
-        outs_d = [ca.SX.zeros(0, 1), ca.SX.zeros(0, nq), ca.SX(ca.inf)]
+        outs_d: list[Expr] = [ca.SX.zeros(0, 1), ca.SX.zeros(0, nq), ca.SX(ca.inf)]
         if n_obs:
-            dsv = ca.vertcat(*ds)
+            dsv: Expr = ca.vertcat(*ds)
+            jac: Expr
             if not self.with_clearance:
                 jac = ca.SX(dsv.numel(), nq)
             elif in_cost is None or in_cost == n_obs:

@@ -11,9 +11,10 @@ from __future__ import annotations
 
 import casadi as ca
 import numpy as np
+from numpy.typing import ArrayLike
 
 from mjnmpc.control.backends.base import FlatBackend, SqpResult, clip_eigenvalues
-from mjnmpc.control.problem import NmpcNlp
+from mjnmpc.control.problem import Expr, NmpcNlp
 
 __all__ = ["SqpSolver", "ExactSqpBackend"]
 
@@ -34,7 +35,15 @@ class SqpSolver:
     """
 
     def __init__(
-        self, f, g, x, p, *, max_iter: int = 50, tol: float = 1e-8, hessian_floor: float = 1e-8
+        self,
+        f: Expr,
+        g: Expr,
+        x: Expr,
+        p: Expr,
+        *,
+        max_iter: int = 50,
+        tol: float = 1e-8,
+        hessian_floor: float = 1e-8,
     ) -> None:
         self.n = x.numel()
         self.m = g.numel()
@@ -48,17 +57,26 @@ class SqpSolver:
         sp = {"h": ca.Sparsity.dense(self.n, self.n), "a": ca.Sparsity.dense(self.m, self.n)}
         self._qp = ca.conic("sqp_qp", "daqp", sp, {"error_on_fail": False})
 
-    def _violation(self, g, lbg, ubg) -> float:
+    def _violation(self, g: np.ndarray, lbg: np.ndarray, ubg: np.ndarray) -> float:
         return float(np.sum(np.maximum(0, g - ubg)) + np.sum(np.maximum(0, lbg - g)))
 
-    def solve(self, x0, p, lbx, ubx, lbg, ubg) -> SqpResult:
+    def solve(
+        self,
+        x0: ArrayLike,
+        p: np.ndarray,
+        lbx: np.ndarray,
+        ubx: np.ndarray,
+        lbg: np.ndarray,
+        ubg: np.ndarray,
+    ) -> SqpResult:
+        """Solve from ``x0`` (clipped to the bounds) with parameters ``p``."""
         x = np.clip(np.asarray(x0, dtype=float).ravel(), lbx, ubx)
         mu = 10.0
         status = "Maximum_Iterations_Exceeded"
         f = np.nan
         for it in range(1, self.max_iter + 1):
-            f, grad, hess, g, jg = (np.asarray(v) for v in self._fgh(x, p))
-            f = float(f.ravel()[0])
+            fa, grad, hess, g, jg = (np.asarray(v) for v in self._fgh(x, p))
+            f = float(fa.ravel()[0])
             if not (np.isfinite(f) and np.all(np.isfinite(grad)) and np.all(np.isfinite(hess))):
                 return SqpResult(x, False, it, "non-finite function value", f)
             grad = grad.ravel()
@@ -113,5 +131,5 @@ class ExactSqpBackend(FlatBackend):
             tol=nlp.config.tol,
         )
 
-    def solve(self, u0, p) -> SqpResult:
+    def solve(self, u0: np.ndarray, p: np.ndarray) -> SqpResult:
         return self.solver.solve(u0, p, *self._bounds)

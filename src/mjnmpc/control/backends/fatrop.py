@@ -31,11 +31,15 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from mjnmpc.control.backends.base import SqpResult
-from mjnmpc.control.problem import NmpcNlp, eq11_stage, speed_stage, split_parameters
+from mjnmpc.control.problem import (
+    Expr,
+    NmpcNlp,
+    eq11_stage,
+    speed_stage,
+    split_parameters,
+)
 
 __all__ = ["FatropBackend", "MultipleShooting", "available"]
-
-Expr = Any  # a CasADi SX expression (CasADi's stubs do not follow its operators)
 
 
 def available() -> bool:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import casadi as ca
 import numpy as np
 
@@ -16,7 +18,7 @@ class IpoptBackend(FlatBackend):
 
     def _build(self, nlp: NmpcNlp) -> None:
         self._bounds = dict(lbx=nlp.lbx, ubx=nlp.ubx, lbg=nlp.lbg, ubg=nlp.ubg)
-        opts = {
+        opts: dict[str, Any] = {
             "ipopt.print_level": 0,
             "print_time": False,
             "ipopt.sb": "yes",
@@ -25,7 +27,7 @@ class IpoptBackend(FlatBackend):
         }
         self.solver = ca.nlpsol("nmpc_ipopt", "ipopt", self.nlp, opts)
 
-    def solve(self, u0, p) -> SqpResult:
+    def solve(self, u0: np.ndarray, p: np.ndarray) -> SqpResult:
         res = self.solver(x0=u0, p=p, **self._bounds)
         stats = self.solver.stats()
         return SqpResult(

@@ -16,6 +16,7 @@ from dataclasses import replace
 
 import numpy as np
 
+from mjnmpc.control.base import Task
 from mjnmpc.control.config import NmpcConfig
 from mjnmpc.control.controllers.fuzzy_options import FUZZY_UPDATES, FuzzyOptions
 from mjnmpc.control.controllers.nmpc import NmpcController
@@ -63,7 +64,7 @@ class FuzzyNmpcController(NmpcController):
             implication=opts.implication,
         )
 
-    def reset(self, task) -> None:
+    def reset(self, task: Task) -> None:
         super().reset(task)
         self.unsettled = 0
 
@@ -87,7 +88,8 @@ class FuzzyNmpcController(NmpcController):
         _, clear, _ = self.problem.predict(u, p)
         now = self._clearance_now(m)
         q_w, r_w = self.weights_for(now, clear)
-        total_time, total_iter, sol = 0.0, 0, None
+        total_time, total_iter = 0.0, 0
+        sol: NmpcSolution | None = None
         for _ in range(self.fuzzy_iterations):
             sol, p = self._solve_params(x0, refs, centres, radii, q_w, r_w, u)
             total_time += sol.solve_time
@@ -103,6 +105,7 @@ class FuzzyNmpcController(NmpcController):
             q_w, r_w = q_new, r_new
         else:
             self.unsettled += 1
+        assert sol is not None  # fuzzy_iterations >= 1 (FuzzyOptions)
         # a new object: the problem's own solution keeps its single-solve time and iterations
         return replace(sol, solve_time=total_time, iterations=total_iter), q_w, r_w
 
@@ -110,9 +113,9 @@ class FuzzyNmpcController(NmpcController):
         """The measured D_o(k): every obstacle, not only those in the slots."""
         if not self._obs.n:
             return np.inf
-        segs = self._model.capsule_points(m.q)[None]
+        segs = self.model.capsule_points(m.q)[None]
         return float(
             pair_distances(
-                segs, self._model.capsule_radii, self._obs.centres_at([m.t]), self._obs.radii
+                segs, self.model.capsule_radii, self._obs.centres_at([m.t]), self._obs.radii
             ).min()
         )

@@ -8,6 +8,7 @@ import warnings
 from dataclasses import replace
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from mjnmpc.control.base import Controller, Task
 from mjnmpc.control.config import MAX_SLOTS, NmpcConfig, NmpcOptions
@@ -50,9 +51,23 @@ class NmpcController(Controller):
         # a scenario has built its NmpcConfig from the validated options already: use it
         self.config = config if config is not None else NmpcConfig.from_settings(self.settings)
         self.period = self.config.period
-        self._model = model
-        self.problem: NmpcProblem | None = None
+        self._model = model  # the one given, else the task's (at reset)
+        self._problem: NmpcProblem | None = None
         self.failures = 0
+
+    @property
+    def model(self) -> RobotModel:
+        """The planner's model: the one given, else the last task's (`reset`)."""
+        if self._model is None:
+            raise RuntimeError(f"{type(self).__name__}: reset(task) first (no planner model yet)")
+        return self._model
+
+    @property
+    def problem(self) -> NmpcProblem:
+        """The NLP with its solver for the present obstacle slots (built by `reset`)."""
+        if self._problem is None:
+            raise RuntimeError(f"{type(self).__name__}: reset(task) first (no problem yet)")
+        return self._problem
 
     def reset(self, task: Task) -> None:
         self.task = task
@@ -60,25 +75,28 @@ class NmpcController(Controller):
         if self._model is None or self._model.key != model.key:
             self._model = model
         self._obs = ObstacleArrays(task.obstacles)
-        n_caps = len(self._model.capsule_radii)
+        n_caps = len(self.model.capsule_radii)
         self._band = band_for(self.config.Do_sharpness, n_caps * self._obs.n)
         # every run starts with the configured slots, so its result does not depend on history
         self._use_slots(self.config.obstacle_slots if self._obs.n else 0)
-        self._u_prev = np.zeros((self.config.Nc, self._model.nq))
-        self._plan_states = None
+        self._u_prev = np.zeros((self.config.Nc, self.model.nq))
+        self._plan_states: np.ndarray | None = None
         self._plan_age = 0
         self.failures = 0
         self.slot_resolves = 0
         self.restorations = 0  # solves with the clearance floor lowered (_solve_params)
         self._t = 0.0
-        self.last_slots = None  # the obstacles (task indices) in the slots of the last solve
+        # the obstacles (task indices) in the slots of the last solve
+        self.last_slots: np.ndarray | None = None
         self.last_info = ControlInfo()
 
     def _use_slots(self, k: int) -> None:
         """The problem with ``k`` obstacle slots (built once per shape: `shared_problem`)."""
-        self.problem = shared_problem(self._model, self.config, k)
+        self._problem = shared_problem(self.model, self.config, k)
 
-    def _problem_data(self, m: Measurement):
+    def _problem_data(
+        self, m: Measurement
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None]:
         """x0, the references (Np, 3) and *all* obstacles' centres (Np, n, 3) and radii (n,)
         at k+1..k+Np (None without obstacles)."""
         cfg = self.config
@@ -90,7 +108,7 @@ class NmpcController(Controller):
         x0 = np.concatenate([m.q, m.qd])
         return x0, refs, centres, radii
 
-    def _guess_states(self, x0) -> np.ndarray:
+    def _guess_states(self, x0: np.ndarray) -> np.ndarray:
         """Predicted states (Np+1, 2 nq) to choose the slots on: the last plan shifted by one
         sample, or the present state held."""
         if self._plan_states is None:
@@ -98,16 +116,27 @@ class NmpcController(Controller):
         s = self._plan_states
         return np.vstack([x0[None], s[2:], s[-1:]])
 
-    def _needed(self, states, centres, radii) -> np.ndarray:
+    def _needed(self, states: np.ndarray, centres: np.ndarray, radii: np.ndarray) -> np.ndarray:
         """The obstacles that can matter on ``states`` (`mjnmpc.control.slots.select`)."""
-        segs = self._model.capsule_points(states[1:, : self._model.nq])
-        return select(pair_distances(segs, self._model.capsule_radii, centres, radii), self._band)
+        model = self.model
+        segs = model.capsule_points(states[1:, : model.nq])
+        return select(pair_distances(segs, model.capsule_radii, centres, radii), self._band)
 
-    def _fill(self, x0, refs, centres, radii, Q, R, idx, floor=None) -> np.ndarray:
+    def _fill(
+        self,
+        x0: np.ndarray,
+        refs: np.ndarray,
+        centres: np.ndarray | None,
+        radii: np.ndarray | None,
+        Q: ArrayLike,
+        R: ArrayLike,
+        idx: np.ndarray | None,
+        floor: ArrayLike | None = None,
+    ) -> np.ndarray:
         """The parameter vector with obstacles ``idx`` in the slots (unused: 1 km away) and
         the clearance ``floor`` (default ``min_clearance``)."""
         pb = self.problem
-        if centres is None:
+        if centres is None or radii is None or idx is None:  # no obstacles (`_slot_choice`)
             return pb.parameters(x0, refs, None, None, Q, R)
         k = pb.n_obstacles
         c = np.full((self.config.Np, k, 3), DUMMY_CENTRE)
@@ -116,9 +145,11 @@ class NmpcController(Controller):
         r[: len(idx)] = radii[idx]
         return pb.parameters(x0, refs, c, r, Q, R, floor)
 
-    def _slot_choice(self, x0, centres, radii) -> np.ndarray | None:
+    def _slot_choice(
+        self, x0: np.ndarray, centres: np.ndarray | None, radii: np.ndarray | None
+    ) -> np.ndarray | None:
         """Obstacles for the slots, growing the slots if more can matter (None: no obstacles)."""
-        if centres is None:
+        if centres is None or radii is None:
             return None
         n = self._obs.n
         if n <= self.problem.n_obstacles:  # all fit, in scene order
@@ -149,7 +180,16 @@ class NmpcController(Controller):
         )
         self._use_slots(new)
 
-    def _solve_params(self, x0, refs, centres, radii, Q, R, u_init):
+    def _solve_params(
+        self,
+        x0: np.ndarray,
+        refs: np.ndarray,
+        centres: np.ndarray | None,
+        radii: np.ndarray | None,
+        Q: ArrayLike,
+        R: ArrayLike,
+        u_init: np.ndarray,
+    ) -> tuple[NmpcSolution, np.ndarray]:
         """Solve with the slots filled, and again while the solution brings an omitted
         obstacle into the band (the bound of `mjnmpc.control.slots`). Returns (solution, p);
         the solution's time and iterations are the sum over its solves.
@@ -164,10 +204,11 @@ class NmpcController(Controller):
         floor = None
         p = self._fill(x0, refs, centres, radii, Q, R, idx)
         sol = self.problem.solve(p, u_init)
-        if not sol.found and self.problem.shape.with_clearance:
+        min_clear = self.config.min_clearance  # not None with the clearance rows
+        if not sol.found and self.problem.shape.with_clearance and min_clear is not None:
             _, warm, _ = self.problem.predict(u_init, p)
-            floor = np.minimum(self.config.min_clearance, warm)
-            if np.any(floor < self.config.min_clearance):
+            floor = np.minimum(min_clear, warm)
+            if np.any(floor < min_clear):
                 p = self._fill(x0, refs, centres, radii, Q, R, idx, floor)
                 again = self.problem.solve(p, u_init)
                 self.restorations += 1
@@ -178,7 +219,9 @@ class NmpcController(Controller):
                     extras={**again.extras, "restored": True},
                 )
         self.last_slots = idx
-        if idx is None or self._obs.n <= self.problem.n_obstacles:
+        if idx is None or centres is None or radii is None:  # no obstacles
+            return sol, p
+        if self._obs.n <= self.problem.n_obstacles:
             return sol, p
         total, iters = sol.solve_time, sol.iterations
         for _ in range(SLOT_ROUNDS):
@@ -224,7 +267,7 @@ class NmpcController(Controller):
                 v = self._u_prev[self._plan_age]
             else:
                 v = self.safe_hold(m)
-        lim = np.asarray(self._model.ctrl_range)
+        lim = np.asarray(self.model.ctrl_range)
         v = np.clip(np.asarray(v, dtype=float), lim[:, 0], lim[:, 1])
         self.last_info = ControlInfo(
             solve_time=sol.solve_time,
@@ -245,4 +288,4 @@ class NmpcController(Controller):
 
     def safe_hold(self, m: Measurement) -> np.ndarray:
         """Gravity-compensating commands for the measured posture."""
-        return self._model.hold(m.q)
+        return self.model.hold(m.q)

@@ -38,6 +38,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from mjnmpc.control.base import Task
 from mjnmpc.control.controllers.fuzzy_nmpc import FuzzyNmpcController
 from mjnmpc.control.controllers.fuzzy_options import TUNER_DEFAULTS, PredictiveFuzzyOptions
 from mjnmpc.control.fuzzy import FuzzySystem, FuzzyVariable, MembershipFunction, Rule
@@ -109,7 +110,7 @@ class PredictiveFuzzyNmpcController(FuzzyNmpcController):
         self.tuning = {k: float(getattr(opts, k)) for k in TUNER_KEYS}
         self.tuner = predictive_fuzzy_system(self.tuning["near_R"])
 
-    def reset(self, task) -> None:
+    def reset(self, task: Task) -> None:
         super().reset(task)
         mot = getattr(getattr(task, "arm", None), "motor", None)
         if mot is not None:  # Table III: the slowest motor's time constant [s]
@@ -117,8 +118,7 @@ class PredictiveFuzzyNmpcController(FuzzyNmpcController):
             self.tau_m = float(np.max(np.asarray(mot.J_m) / (np.asarray(mot.B_m) + km)))
         else:
             self.tau_m = 0.0
-        self._d_prev = None
-        self.boundary_log = []
+        self._d_prev: float | None = None  # the last solution's horizon-minimum clearance [m]
 
     def boundary(self, rate: float) -> float:
         """Where "near" begins [m]: the base plus the stopping distance at the closing rate."""
@@ -134,7 +134,9 @@ class PredictiveFuzzyNmpcController(FuzzyNmpcController):
         r = float(self.tuner.evaluate(c=c, rate=rate)["R"]) if c > 0 else 0.0
         return np.full(n, t["Q_far"]), np.full(n, r)
 
-    def weights_for(self, clearance_now: float, predicted: np.ndarray):
+    def weights_for(
+        self, clearance_now: float, predicted: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
         d_min = float(np.min(predicted)) if len(predicted) else np.inf
         prev = self._d_prev if self._d_prev is not None else d_min
         rate = (
