@@ -1,6 +1,7 @@
 """NMPC solver backends, one module each, chosen by name (``controller.solver``):
 
-* ``sqp``: `condensed.CondensedSqp`, the fast condensed SQP (compiled; its loop in C);
+* ``sqp``: `condensed.CondensedSqp`, the fast condensed SQP (compiled; its loop in C), its
+  functions built by `condensed_build` and compiled by `condensed_codegen`;
 * ``exact-sqp``: `exact_sqp.ExactSqpBackend`, an exact-Hessian SQP on the flat NLP;
 * ``ipopt``: `ipopt.IpoptBackend`, CasADi + IPOPT on the flat NLP (the baseline);
 * ``fatrop``: `fatrop.FatropBackend`, CasADi + fatrop on the multiple-shooting form of the same
