@@ -1,6 +1,7 @@
 """NMPC solver backends, one module each, chosen by name (``controller.solver``):
 
-* ``sqp``: `condensed.CondensedSqp`, the fast condensed SQP (compiled; its loop in C);
+* ``sqp``: `condensed.CondensedSqp`, the fast condensed SQP (compiled; its loop in C), its
+  functions built by `condensed_build` and compiled by `condensed_codegen`;
 * ``exact-sqp``: `exact_sqp.ExactSqpBackend`, an exact-Hessian SQP on the flat NLP;
 * ``ipopt``: `ipopt.IpoptBackend`, CasADi + IPOPT on the flat NLP (the baseline);
 * ``fatrop``: `fatrop.FatropBackend`, CasADi + fatrop on the multiple-shooting form of the same
@@ -14,6 +15,7 @@ from __future__ import annotations
 
 from importlib import import_module
 
+from mjnmpc.control.backends.base import Backend
 from mjnmpc.control.config import SOLVERS
 from mjnmpc.control.problem import NmpcNlp
 from mjnmpc.errors import ConfigError
@@ -29,7 +31,7 @@ assert tuple(BACKENDS) == SOLVERS
 BASELINES = {"fatrop": "mjnmpc.control.backends.fatrop:FatropBackend"}  # benchmark only
 
 
-def make_backend(name: str, nlp: NmpcNlp):
+def make_backend(name: str, nlp: NmpcNlp) -> Backend:
     """The backend ``name`` built for ``nlp`` (imported only when asked for)."""
     known = {**BACKENDS, **BASELINES}
     if name not in known:
