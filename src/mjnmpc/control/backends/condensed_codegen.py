@@ -17,7 +17,8 @@ import shutil
 import subprocess
 import tempfile
 import warnings
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -142,9 +143,31 @@ def compile_library(functions: Sequence[ca.Function], n: int, c_loop: bool) -> L
         ).hexdigest()[:20]
         lib = cache_dir() / f"nmpc_{key}.so"
         cache_hit = lib.is_file()
-        if not cache_hit and not _compile(cc, flags, sources, lib, Path(tmp, "lib.so")):
-            return None
+        if not cache_hit:
+            with _compile_lock(lib):  # one compile per key, however many processes want it
+                cache_hit = lib.is_file()  # made by another process while this one waited
+                if not cache_hit and not _compile(cc, flags, sources, lib, Path(tmp, "lib.so")):
+                    return None
     return Library(lib, cache_hit, len(sources) > 1)
+
+
+@contextmanager
+def _compile_lock(lib: Path) -> Iterator[None]:
+    """An exclusive lock on ``lib``'s key (``nmpc_KEY.lock`` beside it): processes that need
+    the same library at once (a sweep's workers, the test suite's) wait for one compile
+    instead of each compiling it. Where file locks are not available it does nothing (the
+    atomic rename keeps concurrent compiles safe, only wasteful)."""
+    try:
+        import fcntl
+    except ImportError:  # not POSIX
+        yield
+        return
+    with open(lib.with_suffix(".lock"), "a") as fh:
+        fcntl.flock(fh, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(fh, fcntl.LOCK_UN)
 
 
 def _compile(cc: str, flags: Sequence[str], sources: list[Path], lib: Path, out: Path) -> bool:
