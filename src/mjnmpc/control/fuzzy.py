@@ -42,6 +42,7 @@ AGGREGATIONS = ("max", "sum")
 DEFUZZIFIERS = ("lom", "som", "mom", "centroid")
 MF_KINDS = {"tri": 3, "trap": 4, "gauss": 2}
 TIE_RTOL = 1e-12  # lom/som/mom: points within this share of the aggregate's height are maxima
+EVAL_BLOCK = 256  # input points evaluated at once (`FuzzySystem.evaluate`)
 
 
 @dataclass(frozen=True)
@@ -230,20 +231,27 @@ class FuzzySystem:
         w = w.reshape(len(self.rules), -1)  # (R, N)
         result = {}
         for name, grid in self._grid.items():
-            agg = np.zeros((w.shape[1], grid.size))
-            for i, r in enumerate(self.rules):
-                if name not in r.consequent:
-                    continue
-                mf = self._sets[name][r.consequent[name]][None, :]
-                s = w[i][:, None]
-                imp = s * mf if self.implication == "prod" else np.minimum(s, mf)
-                agg = (
-                    np.maximum(agg, imp)
-                    if self.aggregation == "max"
-                    else np.minimum(agg + imp, 1.0)
-                )
-            result[name] = self._defuzzify(agg, grid, self._defaults[name]).reshape(shape)
+            # in blocks of input points: each point's aggregate (a row of `resolution` values)
+            # is its own, so the result is the same to the bit, while the work stays in the CPU's
+            # cache (the 90 000 points of test_fuzzy's dense grid: 78 s at once, 5 s in blocks)
+            parts = [
+                self._crisp(name, grid, w[:, i : i + EVAL_BLOCK])
+                for i in range(0, w.shape[1], EVAL_BLOCK)
+            ]
+            result[name] = (np.concatenate(parts) if parts else np.zeros(0)).reshape(shape)
         return result
+
+    def _crisp(self, name: str, grid: np.ndarray, w: np.ndarray) -> np.ndarray:
+        """Output ``name`` at the points whose rule strengths are the columns of ``w``."""
+        agg = np.zeros((w.shape[1], grid.size))
+        for i, r in enumerate(self.rules):
+            if name not in r.consequent:
+                continue
+            mf = self._sets[name][r.consequent[name]][None, :]
+            s = w[i][:, None]
+            imp = s * mf if self.implication == "prod" else np.minimum(s, mf)
+            agg = np.maximum(agg, imp) if self.aggregation == "max" else np.minimum(agg + imp, 1.0)
+        return self._defuzzify(agg, grid, self._defaults[name])
 
     def _defuzzify(self, agg: np.ndarray, grid: np.ndarray, default: float) -> np.ndarray:
         top = agg.max(axis=1)
