@@ -82,6 +82,7 @@ def test_the_loop_model_is_the_plant(loop_arm):
     planner's model says (1e-9)."""
     plant = Plant(loop_arm, timestep=loop_arm.drive.timestep)
     model = robot_model(loop_arm)
+    assert model.position_limits is None  # its set-points are bounded instead (Eq. 13)
     q0 = loop_arm.home + 0.1
     plant.reset(q0)
     r = q0 + np.array([0.05, -0.04, 0.03, 0.1])

@@ -109,6 +109,10 @@ class NmpcOptions(Table):
     )
     rti: Bool = F(False, "true or false")
     speed_weight: NonNegative = F(0.0, "a number >= 0 [s^2/rad^2]")
+    joint_limit_weight: NonNegative = F(1e3, "a number >= 0 (0: off) [1/rad^2 or 1/m^2]")
+    joint_limit_margin: Annotated[NonNegative, Field(le=1.0)] = F(
+        0.05, "a number in [0, 1] [rad or m]"
+    )
     obstacle_slots: Annotated[Int, Field(ge=1, le=MAX_SLOTS), INTEGRAL] = F(
         8, f"an integer from 1 to {MAX_SLOTS} (obstacle slots of the compiled NLP)"
     )
@@ -178,6 +182,16 @@ class NmpcConfig:
             iterate is applied if it satisfies the constraints (violation <= tol) instead of
             counting as a failure. The plan is then not converged; the next sample's iterations
             continue from it (the warm start).
+        joint_limit_weight: Weight w_L of the soft joint limits added to Eq. (11) for a model
+            whose joint ranges its commands do not bound (`position_limits`: a motor-driven
+            MJCF arm such as arm7dof; not the paper's arm, which has no ranges, nor a loop-driven
+            arm, whose set-points the ranges bound): w_L / Np * sum_i (max(0, lo_i + m_i -
+            q_i)^2 + max(0, q_i - hi_i + m_i)^2) at every predicted step. Not in the paper. A
+            penalty, not a constraint, so a start at or past a limit stays feasible; 0 turns it
+            off. At 1e3 a joint 0.05 rad into its margin costs 2.5 / Np, against at most Q = 10
+            for the whole tracking term.
+        joint_limit_margin: m: where inside each range the soft limit starts [rad or m]; at
+            most a tenth of the range (m_i = min(m, (hi_i - lo_i) / 10)).
         obstacle_slots: Obstacle slots k of the compiled NLP (not in the paper): the shape is
             compiled once per robot, horizon and k, and each sample fills the slots with the
             obstacles that can matter over the horizon (`mjnmpc.control.slots`: D_o within
@@ -208,6 +222,8 @@ class NmpcConfig:
     time_budget: float | None = _DEFAULTS["time_budget"]
     rti: bool = _DEFAULTS["rti"]
     speed_weight: float = _DEFAULTS["speed_weight"]
+    joint_limit_weight: float = _DEFAULTS["joint_limit_weight"]
+    joint_limit_margin: float = _DEFAULTS["joint_limit_margin"]
     obstacle_slots: int = _DEFAULTS["obstacle_slots"]
 
     def __post_init__(self) -> None:

@@ -23,7 +23,7 @@ from mjnmpc.control.config import NmpcConfig
 from mjnmpc.model.base import RobotModel
 from mjnmpc.model.distance import capsule_sphere_distance, soft_min
 
-__all__ = ["NmpcNlp", "eq11_stage", "speed_stage", "split_parameters", "Expr"]
+__all__ = ["NmpcNlp", "eq11_stage", "limit_stage", "speed_stage", "split_parameters", "Expr"]
 
 Expr = Any  # a CasADi SX or MX expression (CasADi's stubs do not follow its operators)
 
@@ -66,7 +66,31 @@ def eq11_stage(
         # Eq. (11), obstacle term
         d_o = soft_min(ds if in_cost is None else ds[: len(radii_c) * in_cost], cfg.Do_sharpness)
         cost = cost + wr * (ca.exp(-d_o) - math.exp(-do_hi)) / (math.exp(-do_lo) - math.exp(-do_hi))
+    limits = limit_stage(model, cfg, q)
+    if limits is not None:
+        cost = cost + limits
     return cost, ds
+
+
+def limit_stage(model: RobotModel, cfg: NmpcConfig, q: Expr) -> Expr | None:
+    """The soft joint limits at one prediction step (``joint_limit_weight``, not in the
+    paper), or None where the model's commands keep its joints in range or it has no ranges
+    (``position_limits`` None) or the weight is 0: w_L / Np times the squared depth of each
+    limited joint inside its margin (`NmpcConfig.joint_limit_margin`)."""
+    lim = getattr(model, "position_limits", None)
+    if lim is None or not cfg.joint_limit_weight:
+        return None
+    lim = np.asarray(lim, dtype=float)
+    terms = []
+    for i, (lo, hi) in enumerate(lim):
+        m = min(cfg.joint_limit_margin, (hi - lo) / 10)  # one-sided: the margin itself
+        if np.isfinite(lo):
+            terms.append(ca.fmax(0, lo + m - q[i]) ** 2)
+        if np.isfinite(hi):
+            terms.append(ca.fmax(0, q[i] - (hi - m)) ** 2)
+    if not terms:
+        return None
+    return cfg.joint_limit_weight / cfg.Np * sum(terms[1:], terms[0])
 
 
 def speed_stage(cfg: NmpcConfig, qd: Expr) -> Expr | None:

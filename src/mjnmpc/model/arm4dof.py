@@ -36,6 +36,7 @@ class ArmModel(ModelBase):
         # -- the robot seam (mjnmpc.robot.description.RobotModel) --
         self.nq = 4
         self.hinge = np.ones(4, dtype=bool)
+        self.position_limits = None  # the paper gives no joint ranges (Table I)
         self.capsule_radii = np.full(3, arm.capsule_radius)  # links 2-4
         vmax = np.asarray(arm.motor.V_max)
         self.ctrl_range = np.stack([-vmax, vmax], axis=1)  # Eq. (13)

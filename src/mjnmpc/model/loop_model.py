@@ -63,6 +63,9 @@ class LoopModel(MjcfModel):
         super().__init__(twin, max_joint_speed=max_joint_speed, key=key, home=home)
         self.drive = drive
         self.ctrl_range = np.asarray(drive.setpoint_range, dtype=float)
+        # the set-points are bounded a margin inside the ranges (Eq. 13 on the commands), which
+        # keeps the loop's joints inside them (tests/test_loop_drive.py): no soft limits on top
+        self.position_limits = None
         w, z, n = float(drive.omega), float(drive.zeta), self.nq
         x, r = ca.SX.sym("x", 2 * n), ca.SX.sym("r", n)
         acc = w * w * (r - x[:n]) - 2 * z * w * x[n:]

@@ -23,6 +23,11 @@ class MjcfModel(ModelBase):
         home: The IK's default start (the scene's ``home`` keyframe).
         max_joint_speed: Optional (nq,) Eq. (14) bounds of the robot [rad/s or m/s].
         key: Identifies the model for caches.
+
+    Attributes:
+        position_limits: (nq, 2) joint ranges [rad or m], +-inf where a joint is not limited;
+            None if none is. The planner keeps the predicted joints inside them by a soft
+            penalty (`mjnmpc.control.problem.limit_stage`).
     """
 
     gravity_fn: Any
@@ -44,6 +49,10 @@ class MjcfModel(ModelBase):
             None if max_joint_speed is None else np.asarray(max_joint_speed, float)
         )
         self.armature = np.asarray(twin.armature, dtype=float)
+        # the joint ranges the planner keeps to (softly: `mjnmpc.control.problem.limit_stage`);
+        # None where no joint is limited
+        ranges = np.asarray(twin.joint_ranges, dtype=float)
+        self.position_limits = ranges if np.isfinite(ranges).any() else None
         self.key = key or f"mjcf-{id(twin)}"
         self.home = np.zeros(self.nq) if home is None else np.asarray(home, dtype=float)
         for name in (
