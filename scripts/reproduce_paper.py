@@ -54,7 +54,7 @@ def main(argv=None) -> int:
     )
     args = ap.parse_args(argv)
 
-    from mjnmpc.cli.commands import _frames_progress, _progress  # the CLI's own progress lines
+    from mjnmpc.cli.progress import frames_progress, sim_progress  # the CLI's own progress lines
     from mjnmpc.errors import MjnmpcError
     from mjnmpc.runlog.write import write_outputs
     from mjnmpc.scenario.load import load_scenario
@@ -68,7 +68,7 @@ def main(argv=None) -> int:
         for name, figs in CASES:
             t0 = time.perf_counter()
             sc = load_scenario(name, [f"duration={args.duration!r}"] if args.duration else [])
-            result = simulate(sc, progress=_progress(sys.stderr, f"{name}: "))
+            result = simulate(sc, progress=sim_progress(sys.stderr, f"{name}: "))
             if sys.stderr.isatty():
                 sys.stderr.write("\n")
             run = out / name
@@ -78,7 +78,7 @@ def main(argv=None) -> int:
             if not args.no_video:
                 made.append(
                     render_log(
-                        run, speed=args.speed, progress=_frames_progress(sys.stderr, f"{name}: ")
+                        run, speed=args.speed, progress=frames_progress(sys.stderr, f"{name}: ")
                     )
                 )
                 made.append(still(run, 0.45 * sc.duration))

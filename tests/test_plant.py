@@ -11,7 +11,7 @@ import tomllib
 from mjnmpc._mujoco import mujoco
 from mjnmpc.robot.catalog import bundled_robots, robot_named
 from mjnmpc.scenario.load import bundled_scenarios, load_scenario
-from mjnmpc.sim.plant import EXACT_BELOW, Plant, _far_bound, capsule_bounds
+from mjnmpc.sim.plant import EXACT_BELOW, Plant, capsule_bounds, reachable_obstacles
 from mjnmpc.world.obstacles import SphereObstacle
 from mjnmpc.world.shapes import parse_shape
 
@@ -160,7 +160,7 @@ def test_no_bundled_scenario_leaves_anything_out():
         if not tomllib.loads(path.read_text()).get("obstacles"):
             continue  # (loading the others costs seconds: IK starts)
         sc = load_scenario(path)
-        keep_s, keep_k, bound = _far_bound(sc.robot, sc.obstacles, sc.shapes, EXACT_BELOW)
+        keep_s, keep_k, bound = reachable_obstacles(sc.robot, sc.obstacles, sc.shapes, EXACT_BELOW)
         assert (keep_s, keep_k) == (
             tuple(range(len(sc.obstacles))),
             tuple(range(len(sc.shapes))),

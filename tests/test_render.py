@@ -398,23 +398,23 @@ class _Stream:
 def test_progress_off_a_terminal_is_lines_every_ten_percent():
     """Off a terminal: one line per 10 % (simulating ... (21 %)); on a terminal: one line
     rewritten in place, as before."""
-    from mjnmpc.cli.commands import _frames_progress, _progress
+    from mjnmpc.cli.progress import frames_progress, sim_progress
 
     s = _Stream(False)
-    show = _progress(s)
+    show = sim_progress(s)
     for k in range(1, 113):
         show(k * 0.5 - 1e-9, 56.0)  # the plant's clock: sums of timesteps
     lines = s.text.splitlines()
     assert len(lines) == 10 and "\r" not in s.text
     assert lines[1] == "  simulating 11.5 / 56.0 s (20 %)" and lines[-1].endswith("(100 %)")
     s = _Stream(False)
-    show = _frames_progress(s)
+    show = frames_progress(s)
     for i in range(1, 841):
         show(i, 840)
     lines = s.text.splitlines()
     assert len(lines) == 10 and lines[1] == "  rendering frame 168 / 840 (20 %)"
     t = _Stream(True)
-    show = _progress(t)
+    show = sim_progress(t)
     for k in range(1, 113):
         show(k * 0.5, 56.0)
     assert t.text.startswith("\r  simulating") and "\n" not in t.text

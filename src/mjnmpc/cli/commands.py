@@ -8,7 +8,7 @@ import json
 import sys
 from pathlib import Path
 
-from mjnmpc.cli.progress import frames_progress, sim_progress, video_options
+from mjnmpc.cli.progress import frames_progress, video_options
 from mjnmpc.errors import ConfigError
 
 __all__ = ["register"]
@@ -16,7 +16,6 @@ __all__ = ["register"]
 
 MAX_WORKERS = 256  # local worker processes: each imports MuJoCo and CasADi (~300 MB); more than
 #                    this is a typo, not a machine (a cluster is --scheduler)
-_progress, _frames_progress = sim_progress, frames_progress  # the names scripts/ used
 
 
 def _cmd_compare(args) -> int:

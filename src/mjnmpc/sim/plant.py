@@ -71,6 +71,7 @@ __all__ = [
     "build_spec",
     "capsule_bounds",
     "obstacle_bounds",
+    "reachable_obstacles",
 ]
 
 DISTANCE_CUTOFF = 10.0  # [m] beyond any distance in the workspace; MuJoCo caps at this.
@@ -233,7 +234,9 @@ def obstacle_bounds(
     return np.asarray(centres, dtype=float).reshape(-1, 3), np.asarray(radii, dtype=float)
 
 
-def _far_bound(robot: RobotDescription, obstacles, shapes, threshold: float):
+def reachable_obstacles(
+    robot: RobotDescription, obstacles: Any, shapes: Any, threshold: float
+) -> tuple[tuple[int, ...], tuple[int, ...], float]:
     """Which obstacles can come within ``threshold`` of a capsule: ``(kept spheres, kept shapes,
     bound)``, bound the least distance any left-out obstacle can reach (inf if none; else
     > threshold)."""
@@ -298,7 +301,7 @@ class Plant:
         self.shapes = tuple(shapes)
         self._timestep, self._extra_geoms = timestep, extra_geoms
         if cull:
-            keep_s, keep_k, self.far_bound = _far_bound(
+            keep_s, keep_k, self.far_bound = reachable_obstacles(
                 desc, self.obstacles, self.shapes, EXACT_BELOW
             )
         else:
