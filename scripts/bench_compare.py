@@ -14,11 +14,12 @@ and compare the medians (``replay_median_ms``, ``solve_median_ms``) of the runs 
 import json
 
 import mjnmpc
-from mjnmpc.studies.bench.suite import PAPER, _closed_loop, _solver_section
+from mjnmpc.studies.bench.replay import closed_loop, solver_section
+from mjnmpc.studies.bench.suite import PAPER
 
 if __name__ == "__main__":
-    res, recs = _closed_loop(PAPER, [])
-    s = _solver_section(res, recs, 2)
+    res, recs = closed_loop(PAPER, [])
+    s = solver_section(res, recs, 2)
     print(
         json.dumps(
             {

@@ -10,8 +10,8 @@ import json
 import sys
 from pathlib import Path
 
+from mjnmpc.studies.bench.horizon import plot_horizon
 from mjnmpc.studies.bench.scale import plot_scale
-from mjnmpc.studies.bench.suite import plot_horizon
 
 
 def main(argv) -> int:

@@ -51,11 +51,11 @@ def test_bench_only_names_the_allowed_sections():
 def test_bench_horizon_cell_has_every_key(tmp_path):
     """The horizon section (#15) on its smallest cell, quick: ours, IPOPT and fatrop replayed on
     the same recorded instances; the keys the README and issue name, and its figure."""
-    from mjnmpc.studies.bench.suite import _horizon_section, horizon_cells, plot_horizon
+    from mjnmpc.studies.bench.horizon import horizon_cells, horizon_section, plot_horizon
 
     cells = horizon_cells()
     assert len(cells) == 11 and (5, 5) in cells and (40, 40) in cells  # Nc = 5 = Np once
-    h = _horizon_section(True, cells=[(5, 1)], duration=4.0)
+    h = horizon_section(True, cells=[(5, 1)], duration=4.0)
     c = h["Np=5,Nc=1"]
     for key in ("solve_ms", "ipopt_ms", "fatrop_ms"):
         assert c[key]["median"] > 0

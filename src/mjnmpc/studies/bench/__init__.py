@@ -8,7 +8,7 @@ from mjnmpc._lazy import lazy_exports
 
 _NAMES = {
     "run_benchmark": "mjnmpc.studies.bench.suite",
-    "format_table": "mjnmpc.studies.bench.suite",
+    "format_table": "mjnmpc.studies.bench.table",
     "SECTIONS": "mjnmpc.studies.bench.suite",
     "scale_section": "mjnmpc.studies.bench.scale",
 }
@@ -17,4 +17,5 @@ __getattr__, __dir__ = lazy_exports(__name__, _NAMES)
 
 if TYPE_CHECKING:
     from mjnmpc.studies.bench.scale import scale_section
-    from mjnmpc.studies.bench.suite import SECTIONS, format_table, run_benchmark
+    from mjnmpc.studies.bench.suite import SECTIONS, run_benchmark
+    from mjnmpc.studies.bench.table import format_table

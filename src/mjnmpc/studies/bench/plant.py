@@ -10,6 +10,8 @@ prints nothing and writes nothing.
 from __future__ import annotations
 
 import time
+from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
@@ -40,8 +42,45 @@ def _time_hold(plant: Plant, n_steps: int) -> float:
     return (time.perf_counter() - t) / n_steps * 1e6
 
 
+def _step_cost_row(
+    n: int, empty: Plant, n_steps: int, repeats: int, timestep: float
+) -> tuple[dict[str, Any], list[float]]:
+    """`plant_step_cost`'s row for ``n`` far spheres, and the times of the plant without
+    obstacles (``empty``) taken in the same rotation."""
+    spheres = far_spheres(n)
+    old = Plant(obstacles=spheres, timestep=timestep, cull=False)
+    new = Plant(obstacles=spheres, timestep=timestep)
+    old.reset(START)
+    new.reset(START)
+    same = bool(np.array_equal(old.hold(VOLTAGES, 200)["q"], new.hold(VOLTAGES, 200)["q"]))
+    runs: dict[str, list[float]] = {"old": [], "new": [], "none": []}
+    for _ in range(repeats):
+        for name, plant in (("old", old), ("new", new), ("none", empty)):
+            runs[name].append(_time_hold(plant, n_steps))
+    row: dict[str, Any] = {
+        name: {
+            "us_per_step": float(np.median(runs[name])),
+            "runs": runs[name],
+            "sensors": int(p.n_distances),
+        }
+        for name, p in (("old", old), ("new", new))
+    }
+    row.update(
+        kept_spheres=len(new.kept[0]),
+        far_bound_m=float(new.far_bound),
+        same_path=same,
+        no_obstacles_us_per_step=float(np.median(runs["none"])),
+        ratio_new_to_no_obstacles=row["new"]["us_per_step"] / float(np.median(runs["none"])),
+    )
+    return row, runs["none"]
+
+
 def plant_step_cost(
-    ns=(1, 2, 8, 64, 256), *, n_steps: int = 2000, repeats: int = 7, timestep: float = 1e-3
+    ns: Sequence[int] = (1, 2, 8, 64, 256),
+    *,
+    n_steps: int = 2000,
+    repeats: int = 7,
+    timestep: float = 1e-3,
 ) -> dict:
     """µs per physics step of `Plant.hold`, old (all pairs) vs new, for N far spheres.
 
@@ -66,72 +105,51 @@ def plant_step_cost(
         "timestep_s": timestep,
         "n_steps": n_steps,
         "repeats": repeats,
-        "placement": " ".join(far_spheres.__doc__.split(":")[0].split()),
+        "placement": " ".join((far_spheres.__doc__ or "").split(":")[0].split()),
     }
     for n in ns:
-        spheres = far_spheres(n)
-        old = Plant(obstacles=spheres, timestep=timestep, cull=False)
-        new = Plant(obstacles=spheres, timestep=timestep)
-        old.reset(START)
-        new.reset(START)
-        same = bool(np.array_equal(old.hold(VOLTAGES, 200)["q"], new.hold(VOLTAGES, 200)["q"]))
-        runs: dict[str, list[float]] = {"old": [], "new": [], "none": []}
-        for _ in range(repeats):
-            for name, plant in (("old", old), ("new", new), ("none", empty)):
-                runs[name].append(_time_hold(plant, n_steps))
-        base += runs["none"]
-        row = {
-            name: {
-                "us_per_step": float(np.median(runs[name])),
-                "runs": runs[name],
-                "sensors": int(p.n_distances),
-            }
-            for name, p in (("old", old), ("new", new))
-        }
-        row.update(
-            kept_spheres=len(new.kept[0]),
-            far_bound_m=float(new.far_bound),
-            same_path=same,
-            no_obstacles_us_per_step=float(np.median(runs["none"])),
-            ratio_new_to_no_obstacles=row["new"]["us_per_step"] / float(np.median(runs["none"])),
-        )
-        out[f"N{n}"] = row
+        out[f"N{n}"], none = _step_cost_row(n, empty, n_steps, repeats, timestep)
+        base += none
     out["no_obstacles"] = {"us_per_step": float(np.median(base)), "runs": base}
     return out
 
 
-def _alternative(kind: str, spheres, margin: float):
-    """A compiled model of one of the mechanisms `alternatives_step_cost` compares."""
-    from mjnmpc._mujoco import mujoco
-    from mjnmpc.sim.plant import build_spec, paper_robot
+_CONTACT = dict(  # a CONTACT sensor's settings: data "found dist", reduce mindist, num 1
+    intprm=[1 | 8, 1, 1]
+)
 
-    if kind == "all_pairs":
-        return Plant(obstacles=spheres, cull=False).model
-    if kind == "left_out":
-        return Plant(obstacles=spheres).model
-    robot = paper_robot()
+
+def _mocap_alternative(kind: str, robot: Any, spheres: list[SphereObstacle], margin: float) -> Any:
+    """``broad_phase_only`` and ``contacts_mocap``: the plant's spec (mocap spheres) without its
+    distance sensors; for ``contacts_mocap`` margin contacts and a CONTACT sensor per capsule."""
+    from mjnmpc._mujoco import mujoco
+    from mjnmpc.sim.plant import build_spec
+
+    spec = build_spec(robot, spheres)
+    for sensor in list(spec.sensors):
+        spec.delete(sensor)
+    if kind == "contacts_mocap":
+        for g in spec.geoms:
+            if g.name.startswith("obstacle_"):
+                g.margin = g.gap = margin  # detected within margin, active only at margin - gap = 0
+        for c in robot.capsule_geoms:
+            spec.add_sensor(
+                name=f"c_{c}",
+                type=mujoco.mjtSensor.mjSENS_CONTACT,
+                objtype=mujoco.mjtObj.mjOBJ_GEOM,
+                objname=c,
+                reftype=mujoco.mjtObj.mjOBJ_UNKNOWN,
+                **_CONTACT,
+            )
+    return spec.compile()
+
+
+def _static_alternative(kind: str, robot: Any, spheres: list[SphereObstacle], margin: float) -> Any:
+    """``static_geomdist`` and ``static_contacts``: the spheres as geoms of one static body, one
+    sensor per capsule matched by that body (GEOMDIST, or CONTACT with margin contacts)."""
+    from mjnmpc._mujoco import mujoco
+
     S, Obj = mujoco.mjtSensor, mujoco.mjtObj
-    contact = dict(type=S.mjSENS_CONTACT, intprm=[1 | 8, 1, 1])  # data "found dist", mindist, num 1
-    if kind in ("broad_phase_only", "contacts_mocap"):
-        spec = build_spec(robot, spheres)
-        for sensor in list(spec.sensors):
-            spec.delete(sensor)
-        if kind == "contacts_mocap":
-            for g in spec.geoms:
-                if g.name.startswith("obstacle_"):
-                    g.margin = g.gap = (
-                        margin  # detected within margin, active only at margin - gap = 0
-                    )
-            for c in robot.capsule_geoms:
-                spec.add_sensor(
-                    name=f"c_{c}",
-                    objtype=Obj.mjOBJ_GEOM,
-                    objname=c,
-                    reftype=Obj.mjOBJ_UNKNOWN,
-                    **contact,
-                )
-        return spec.compile()
-    # the spheres as geoms of one static body, one sensor per capsule matched by that body
     spec = robot.spec()
     body = spec.worldbody.add_body(name="obstacles")
     m = margin if kind == "static_contacts" else 0.0
@@ -146,27 +164,26 @@ def _alternative(kind: str, spheres, margin: float):
             margin=m,
             gap=m,
         )
+    ref = dict(objtype=Obj.mjOBJ_GEOM, reftype=Obj.mjOBJ_BODY, refname="obstacles")
     for c in robot.capsule_geoms:
         if kind == "static_contacts":
-            spec.add_sensor(
-                name=f"c_{c}",
-                objtype=Obj.mjOBJ_GEOM,
-                objname=c,
-                reftype=Obj.mjOBJ_BODY,
-                refname="obstacles",
-                **contact,
-            )
+            spec.add_sensor(name=f"c_{c}", type=S.mjSENS_CONTACT, objname=c, **ref, **_CONTACT)
         else:
-            spec.add_sensor(
-                name=f"d_{c}",
-                type=S.mjSENS_GEOMDIST,
-                objtype=Obj.mjOBJ_GEOM,
-                objname=c,
-                reftype=Obj.mjOBJ_BODY,
-                refname="obstacles",
-                cutoff=10.0,
-            )
+            spec.add_sensor(name=f"d_{c}", type=S.mjSENS_GEOMDIST, objname=c, cutoff=10.0, **ref)
     return spec.compile()
+
+
+def _alternative(kind: str, spheres: list[SphereObstacle], margin: float) -> Any:
+    """A compiled model of one of the mechanisms `alternatives_step_cost` compares."""
+    from mjnmpc.sim.plant import paper_robot
+
+    if kind == "all_pairs":
+        return Plant(obstacles=spheres, cull=False).model
+    if kind == "left_out":
+        return Plant(obstacles=spheres).model
+    if kind in ("broad_phase_only", "contacts_mocap"):
+        return _mocap_alternative(kind, paper_robot(), spheres, margin)
+    return _static_alternative(kind, paper_robot(), spheres, margin)
 
 
 ALTERNATIVES = (
@@ -180,7 +197,7 @@ ALTERNATIVES = (
 
 
 def alternatives_step_cost(
-    ns=(8, 64, 256), *, n_steps: int = 2000, repeats: int = 5, margin: float = 0.5
+    ns: Sequence[int] = (8, 64, 256), *, n_steps: int = 2000, repeats: int = 5, margin: float = 0.5
 ) -> dict:
     """µs per physics step of a bare `mujoco.rollout` (RK4, 1 ms) of the mechanisms considered
     for #15 item 2, with N far spheres (`far_spheres`), interleaved, medians:
@@ -197,9 +214,7 @@ def alternatives_step_cost(
 
     Returns ``{"margin_m", "n_steps", "repeats", "N<n>": {kind: us_per_step}}``.
     """
-    from mujoco import rollout
-
-    from mjnmpc._mujoco import mujoco
+    from mjnmpc._mujoco import mujoco, rollout
 
     out: dict = {"margin_m": margin, "n_steps": n_steps, "repeats": repeats}
     spec_ = mujoco.mjtState.mjSTATE_FULLPHYSICS

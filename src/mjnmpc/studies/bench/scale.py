@@ -19,6 +19,8 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Callable
+from os import PathLike
 
 import numpy as np
 
@@ -71,21 +73,23 @@ def _worker(n: int, duration: float) -> dict:
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         run = simulate(sc, ctrl)
-    m = run.metrics
+    m, pb = run.metrics, ctrl.problem
+    if pb is None:  # a controller that ran a loop has built its problem
+        raise RuntimeError("the scale scene's controller built no problem")
     # the problem's construction, compile (cold) or cache load (warm) included: NmpcProblem's own
     return {
-        "build_s": ctrl.problem.build_time,
+        "build_s": pb.build_time,
         "import_and_parse_s": t_import,
         "solve_ms": {"median": m["solve_time_ms"]["median"], "max": m["solve_time_ms"]["max"]},
         "realtime_factor": m["realtime_factor"],
         "rss_mb": _peak_rss_mb(),
-        "slots": int(ctrl.problem.n_obstacles),
+        "slots": int(pb.n_obstacles),
         "slot_resolves": int(ctrl.slot_resolves),
         "slot_warnings": sum("obstacle_slots" in str(w.message) for w in caught),
         "rms_tracking_error_m": m["rms_tracking_error_m"],
         "status": m["status"],
-        "compiled": bool(getattr(ctrl.problem.solver, "compiled", False)),
-        "cache_hit": bool(getattr(ctrl.problem.solver, "cache_hit", False)),
+        "compiled": bool(getattr(pb.solver, "compiled", False)),
+        "cache_hit": bool(getattr(pb.solver, "cache_hit", False)),
     }
 
 
@@ -105,7 +109,7 @@ def _run(n: int, duration: float, cache: str) -> dict:
     return json.loads(p.stdout.strip().splitlines()[-1])
 
 
-def scale_section(quick: bool = False, say=lambda msg: None) -> dict:
+def scale_section(quick: bool = False, say: Callable[[str], None] = lambda msg: None) -> dict:
     """``scale.N<n>``: build (cold, warm from another scene), solve median and max, closed-loop
     real-time factor, peak RSS, for N spheres (module doc)."""
     ns = (2, 64) if quick else SCALE_N
@@ -144,7 +148,7 @@ def scale_section(quick: bool = False, say=lambda msg: None) -> dict:
     return out
 
 
-def plot_scale(scale: dict, path) -> None:
+def plot_scale(scale: dict, path: str | PathLike) -> None:
     """The README's figure of the scale section: against N (log x), the solve median and max,
     the cold and warm builds, the closed loop's real-time factor and the peak RSS."""
     import matplotlib
