@@ -2,8 +2,18 @@
 thresholds here: those are judged from the benchmark's output, not in tests)."""
 
 import json
+import os
+import shutil
 import subprocess
 import sys
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+# the generated peer compiles minutes of C for the paper's NLP: the end-to-end tests skip it
+# (it is tested on a small NLP below, and measured by the benchmark itself)
+NO_GENERATED = {"MJNMPC_BENCH_PEER_MAX_MB": "0"}
 
 
 def test_bench_quick_json_has_every_key():
@@ -16,6 +26,7 @@ def test_bench_quick_json_has_every_key():
         capture_output=True,
         text=True,
         timeout=900,
+        env=dict(os.environ, **NO_GENERATED),
     )
     assert p.returncode == 0, p.stderr[-2000:]
     b = json.loads(p.stdout)
@@ -30,6 +41,11 @@ def test_bench_quick_json_has_every_key():
         assert s["replay_reproduces_loop_max_du_V"] == 0.0
         assert s["per_nlp_solve"]["ours_ms"]["n"] >= s["replay_ms"]["n"]
         assert s["failures"] == 0
+        called, generated = s["peer"]["called"], s["peer"]["generated"]
+        assert called["ms"]["median"] > 0 and called["speedup"] > 0
+        assert called["same_optimum"]["instances"] > 0 and called["build"][0]["nlpsol_s"] > 0
+        assert "MB limit" in generated["skipped"]
+    assert b["peer"]["options"]["qpsol"] == "daqp" and b["peer"]["options"]["tol_du"] == 1e-4
     assert b["closed_loop"]["realtime_factor"] > 0
     assert set(b["closed_loop"]["share"]) == {"solver", "controller_glue", "mujoco", "loop_glue"}
     assert b["build_s"]["cold"] > b["build_s"]["warm"] > 0 and b["build_s"]["warm_cache_hit"]
@@ -48,11 +64,12 @@ def test_bench_only_names_the_allowed_sections():
     assert p.returncode == 2 and len(lines) == 1 and "--only" in lines[0] and "scale" in lines[0]
 
 
-def test_bench_horizon_cell_has_every_key(tmp_path):
+def test_bench_horizon_cell_has_every_key(tmp_path, monkeypatch):
     """The horizon section (#15) on its smallest cell, quick: ours, IPOPT and fatrop replayed on
     the same recorded instances; the keys the README and issue name, and its figure."""
     from mjnmpc.studies.bench.horizon import horizon_cells, horizon_section, plot_horizon
 
+    monkeypatch.setenv("MJNMPC_BENCH_PEER_MAX_MB", "0")
     cells = horizon_cells()
     assert len(cells) == 11 and (5, 5) in cells and (40, 40) in cells  # Nc = 5 = Np once
     h = horizon_section(True, cells=[(5, 1)], duration=4.0)
@@ -62,5 +79,49 @@ def test_bench_horizon_cell_has_every_key(tmp_path):
     assert c["speedup"] > 0 and c["speedup_vs_fatrop"] > 0
     assert 3 <= c["replayed"] <= c["samples"] and c["failures"] == 0
     assert c["same_optimum_ipopt"]["instances"] > 0
+    assert c["peer"]["called"]["ms"]["n"] == c["replayed"] and c["peer"]["called"]["speedup"] > 0
     plot_horizon(h, tmp_path / "horizon.png")
     assert (tmp_path / "horizon.png").stat().st_size > 0
+
+
+def test_the_peer_reaches_our_optimum_on_the_quick_paper_instances(monkeypatch):
+    """CasADi's sqpmethod + DAQP with the issue's options (#27), on IPOPT's NLP, replayed on a
+    few instances of the --quick paper section (paper-workspace, 20 s, every 8th sample)
+    beside ours: it solves them and its cost is ours (1e-6 relative) on most, its moves
+    within the bounds."""
+    from mjnmpc.studies.bench.replay import closed_loop, peer_replay
+    from mjnmpc.studies.bench.suite import PAPER
+
+    monkeypatch.setenv("MJNMPC_BENCH_PEER_MAX_MB", "0")
+    _, recs = closed_loop(PAPER[:1], ["duration=20.0"])
+    out = peer_replay(recs, every=8)
+    called = out["called"]
+    assert called["same_optimum"]["instances"] >= 4
+    assert called["same_optimum"]["share_within_1e-6"] >= 0.75
+    assert called["success_share"] >= 0.75 and called["feasible_share"] >= 0.75
+    assert "MB limit" in out["generated"]["skipped"]
+
+
+@pytest.mark.skipif(shutil.which("gcc") is None, reason="needs gcc")
+def test_the_generated_peer_is_the_called_one_compiled_and_cached(tmp_path, monkeypatch):
+    """On a small NLP with a parameter, bounds and a constraint, the generated variant (whole
+    sqpmethod + DAQP in C, gcc -O3) gives the called variant's solution; a second build takes
+    the library from the compile cache, with its compile time."""
+    import casadi as ca
+
+    from mjnmpc.studies.bench.peer import PeerSqp
+
+    monkeypatch.setenv("MJNMPC_CACHE", str(tmp_path))
+    x, p = ca.SX.sym("x", 2), ca.SX.sym("p")
+    nlp = {"x": x, "p": p, "f": (x[0] - p) ** 2 + 10 * (x[1] - x[0] ** 2) ** 2, "g": x[0] + x[1]}
+    shape = SimpleNamespace(lbx=[-2.0, -2.0], ubx=[2.0, 0.9], lbg=[-np.inf], ubg=[1.5])
+    called = PeerSqp(nlp, shape, "called")
+    generated = PeerSqp(nlp, shape, "generated")
+    assert generated.skipped is None and not generated.build["cache_hit"]
+    for u0, par in (([0.0, 0.0], 1.2), ([1.0, 0.5], 0.3)):
+        a, b = called.solve(u0, np.array([par])), generated.solve(u0, np.array([par]))
+        assert a.success and a.violation <= 1e-6 and b.violation <= 1e-6 and b.success is None
+        assert np.abs(a.x - b.x).max() < 1e-8
+    again = PeerSqp(nlp, shape, "generated")
+    assert again.build["cache_hit"] and again.build["compile_s"] == generated.build["compile_s"]
+    assert list(tmp_path.glob("peer_*.so"))

@@ -3,10 +3,11 @@ against CasADi + IPOPT and CasADi + fatrop on the same recorded instances, and i
 
 Each cell runs a closed loop of `HORIZON_BASE` at (Np, Nc) and records its NLPs; then ours,
 IPOPT and fatrop (both at tol 1e-8, max_iter 3000) solve the same instances from the same warm
-starts, in interleaved blocks (ours, IPOPT, fatrop on each block). Where a baseline is slow only
-a subset is replayed: the middle sample first, then evenly spaced ones, as many as the slower
-baseline's time on the first fits in a budget (``replayed``); IPOPT is capped at
-``ipopt_cap_s`` a solve (``ipopt_capped`` counts the solves that hit it).
+starts, in interleaved blocks (ours, IPOPT, fatrop, then the strongest peer's two variants on
+IPOPT's NLP, `mjnmpc.studies.bench.peer`, on each block). Where a baseline is slow only a subset
+is replayed: the middle sample first, then evenly spaced ones, as many as the slowest solver's
+time on the first fits in a budget (``replayed``); IPOPT is capped at ``ipopt_cap_s`` a solve
+(``ipopt_capped`` counts the solves that hit it).
 """
 
 from __future__ import annotations
@@ -20,7 +21,8 @@ from typing import Any
 
 import numpy as np
 
-from mjnmpc.studies.bench.replay import REPLAY_BLOCK, by_sample, closed_loop, stats
+from mjnmpc.studies.bench.peer import PeerTally
+from mjnmpc.studies.bench.replay import REPLAY_BLOCK, Say, by_sample, closed_loop, stats
 
 __all__ = ["HORIZON_NP", "HORIZON_BASE", "horizon_cells", "horizon_section", "plot_horizon"]
 
@@ -52,11 +54,11 @@ class _Baseline:
         return SimpleNamespace(found=r.success, cost=cost, solve_time=dt, status=r.status)
 
 
-def _baselines(pb: Any, config: Any, cap_s: float) -> tuple[_Baseline, _Baseline, dict]:
+def _baselines(pb: Any, config: Any, cap_s: float) -> tuple[_Baseline, _Baseline, dict, Any]:
     """IPOPT (`IpoptBackend`: CasADi's defaults but ``max_iter`` and ``tol``, here with a wall-time
     cap per solve, ``ipopt.max_wall_time``: at Np = Nc = 40 one solve takes 1.5-6 min; a capped
     solve counts with the cap as its time, a lower bound, so the speedup is one too) and fatrop,
-    built for ``config`` on the recorded problem's shape."""
+    built for ``config`` on the recorded problem's shape; and that `NmpcNlp`."""
     import casadi as ca
 
     from mjnmpc.control.backends import make_backend
@@ -81,15 +83,17 @@ def _baselines(pb: Any, config: Any, cap_s: float) -> tuple[_Baseline, _Baseline
     ipopt = _Baseline(pb, Capped(nlp))
     t1 = time.perf_counter()
     fatrop = _Baseline(pb, make_backend("fatrop", nlp))
-    return ipopt, fatrop, {"ipopt": t1 - t0, "fatrop": time.perf_counter() - t1}
+    return ipopt, fatrop, {"ipopt": t1 - t0, "fatrop": time.perf_counter() - t1}, nlp
 
 
 @dataclass
 class _CellReplay:
     """The solvers of one cell and what their replays gave: per-sample times [ms] and, per
-    baseline, our relative cost gaps to it (where both found a solution)."""
+    baseline, our relative cost gaps to it (where both found a solution); the peer's variants
+    after the baselines on every block (``peers``)."""
 
     solvers: dict[str, Any]  # name -> object with solve(p, u0); "ours": None (the loop's own)
+    peers: PeerTally
     times: dict[str, list[float]] = field(default_factory=dict)
     gaps: dict[str, list[float]] = field(default_factory=dict)
     capped: int = 0
@@ -117,6 +121,13 @@ class _CellReplay:
                 for (fo, co), (ft, ct) in zip(mine, theirs):
                     if fo and ft:
                         self.gaps[name].append((co - ct) / max(abs(ct), 1e-12))
+        self.peers.block(block, sols["ours"])
+
+    def probe_s(self) -> float:
+        """The slowest baseline's (or peer's) time on the first sample [s]."""
+        firsts = [self.times[b][0] for b in BASELINES]
+        firsts += [t[0] for t in self.peers.times.values() if t]
+        return 1e-3 * max(firsts)
 
 
 def _subset(n_samples: int, probe_s: float, budget_s: float) -> list[int]:
@@ -137,7 +148,9 @@ def _same_optimum(gaps: list[float]) -> dict:
     }
 
 
-def _horizon_cell(n_p: int, n_c: int, quick: bool, duration: float | None = None) -> dict:
+def _horizon_cell(
+    n_p: int, n_c: int, quick: bool, duration: float | None = None, say: Say = lambda m: None
+) -> dict:
     """One horizon cell (module doc): ``duration`` [s] of closed loop (default: 10 s quick,
     56 s up to Np = 10, 20 s beyond: IPOPT's flat NLP takes seconds a solve there)."""
     from dataclasses import replace
@@ -152,44 +165,46 @@ def _horizon_cell(n_p: int, n_c: int, quick: bool, duration: float | None = None
     base = replace(pb.config, tol=1e-8, max_iter=3000)  # the baselines' own default tolerance
     cap = 10.0 if quick else 20.0  # [s] IPOPT's wall time a solve
     budget = 2.0 if quick else 8.0  # [s] per baseline and cell
-    ipopt, fatrop, build_s = _baselines(pb, base, cap)
-    cell = _CellReplay({"ours": None, "ipopt": ipopt, "fatrop": fatrop})
+    ipopt, fatrop, build_s, nlp = _baselines(pb, base, cap)
+    peers = PeerTally(lambda _: (ipopt.backend.nlp, nlp), say)  # the peer on IPOPT's NLP
+    cell = _CellReplay({"ours": None, "ipopt": ipopt, "fatrop": fatrop}, peers)
     mid = len(samples) // 2
     cell.block([samples[mid]])  # the first block: one sample, which sizes the subset
-    rest = _subset(len(samples), 1e-3 * max(cell.times[b][0] for b in BASELINES), budget)
+    rest = _subset(len(samples), cell.probe_s(), budget)
     for b in range(0, len(rest), REPLAY_BLOCK):
         cell.block([samples[i] for i in rest[b : b + REPLAY_BLOCK]])
+    out: dict[str, Any] = {"Np": n_p, "Nc": n_c, "n": int(getattr(pb.solver, "n", 0))}
+    out.update(_cell_summary(cell, pb, res[0], len(samples), duration))
+    out.update(ipopt_cap_s=cap, ipopt_capped=int(cell.capped))
+    out.update(speedup_is_lower_bound=bool(cell.capped), build_s=build_s)
+    out["rms_tracking_error_mm"] = 1e3 * res[0].metrics["rms_tracking_error_m"]
+    out["failures"] = int(res[0].metrics["solver_failures"])
+    for name in BASELINES:
+        out[f"same_optimum_{name}"] = _same_optimum(cell.gaps[name])
+    out["peer"] = cell.peers.summary(cell.times["ours"])
+    return out
+
+
+def _cell_summary(cell: _CellReplay, pb: Any, run: Any, n_samples: int, duration: float) -> dict:
+    """The cell's times: ours, the baselines', the closed loop's, and the ratios."""
     med = {k: float(np.median(v)) for k, v in cell.times.items()}
-    loop_ms = np.asarray(res[0].log["solve_time"]) * 1e3
-    out = {
-        "Np": n_p,
-        "Nc": n_c,
-        "n": int(getattr(pb.solver, "n", 0)),
+    return {
         "loop": getattr(pb.solver, "loop", None),
-        "samples": len(samples),
+        "samples": n_samples,
         "replayed": len(cell.times["ours"]),
         "closed_loop_s": duration,
         "solve_ms": stats(cell.times["ours"]),
         "ipopt_ms": stats(cell.times["ipopt"]),
         "fatrop_ms": stats(cell.times["fatrop"]),
-        "closed_loop_solve_ms": stats(loop_ms),
+        "closed_loop_solve_ms": stats(np.asarray(run.log["solve_time"]) * 1e3),
         "speedup": med["ipopt"] / med["ours"],
         "speedup_vs_fatrop": med["fatrop"] / med["ours"],
-        "ipopt_cap_s": cap,
-        "ipopt_capped": int(cell.capped),
-        "speedup_is_lower_bound": bool(cell.capped),
-        "build_s": build_s,
-        "rms_tracking_error_mm": 1e3 * res[0].metrics["rms_tracking_error_m"],
-        "failures": int(res[0].metrics["solver_failures"]),
     }
-    for name in BASELINES:
-        out[f"same_optimum_{name}"] = _same_optimum(cell.gaps[name])
-    return out
 
 
 def horizon_section(
     quick: bool,
-    say: Callable[[str], None] = lambda msg: None,
+    say: Say = lambda msg: None,
     cells: Sequence[tuple[int, int]] | None = None,
     duration: float | None = None,
 ) -> dict:
@@ -202,7 +217,7 @@ def horizon_section(
     for n_p, n_c in cells:
         say(f"horizon Np={n_p}, Nc={n_c}")
         t0 = time.perf_counter()
-        cell = _horizon_cell(n_p, n_c, quick, duration)
+        cell = _horizon_cell(n_p, n_c, quick, duration, say)
         cell["wall_s"] = time.perf_counter() - t0
         out[f"Np={n_p},Nc={n_c}"] = cell
     return out

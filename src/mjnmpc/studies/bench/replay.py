@@ -4,8 +4,10 @@ records every NLP it solves, then the solvers replay exactly those instances sid
 How the comparison is made: the closed loop runs with the project's solver and every NLP it
 solves is recorded (parameters and warm start). Then the solvers solve exactly those instances
 from the same warm starts, side by side in blocks of samples: ours (the loop's own problem
-object), then IPOPT (CasADi defaults, exact Hessian, the flat SX NLP with the dynamics inlined).
-The speedup is the ratio of those two medians. The closed-loop solve times are reported too
+object), then IPOPT (CasADi defaults, exact Hessian, the flat SX NLP with the dynamics inlined),
+then the strongest peer on IPOPT's NLP (`mjnmpc.studies.bench.peer`: CasADi's sqpmethod with
+DAQP, called and generated to C; ``peer``). The speedup is the ratio of IPOPT's median to ours
+(``peer.<variant>.speedup`` the peer's). The closed-loop solve times are reported too
 (``solve_ms``: the acceptance figures), and their ratio to IPOPT's replayed times
 (``speedup_vs_closed_loop_times``), which is lower: inside the loop MuJoCo's steps evict the
 solver's code and data from the caches between samples. Per-sample times for the fuzzy
@@ -15,14 +17,23 @@ controller are the sum over its inner solves, for both.
 from __future__ import annotations
 
 import contextlib
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from typing import Any
 
 import numpy as np
 
-__all__ = ["closed_loop", "recording", "solver_section", "stats", "REPLAY_BLOCK"]
+from mjnmpc.studies.bench.peer import PeerTally
 
-REPLAY_BLOCK = 16  # samples per block: ours solves a block, then IPOPT the same block
+__all__ = ["closed_loop", "recording", "solver_section", "peer_replay", "stats", "REPLAY_BLOCK"]
+
+Say = Callable[[str], None]
+
+
+def _quiet(msg: str) -> None:
+    """No progress messages."""
+
+
+REPLAY_BLOCK = 16  # samples per block: ours solves a block, then IPOPT, then the peer
 
 
 def stats(ms: Any) -> dict:
@@ -87,16 +98,28 @@ def by_sample(records: Sequence[list], every: int = 1) -> list[list]:
     return samples
 
 
-def _replay(records: Sequence[list], every: int = 1) -> dict:
-    """Both solvers on the recorded NLP instances, side by side: blocks of samples, each solved
-    first by our solver (the problem object of the loop, same warm start) and then by IPOPT
-    (CasADi defaults, exact Hessian, the flat SX NLP), so both meet the same instances under the
-    same conditions. Per-sample times [ms] are sums over a sample's solves."""
+def _ipopt_for(ipopt: dict, pb: Any) -> Any:
+    """IPOPT's problem for the recorded problem ``pb`` (built at its first instance, kept in
+    ``ipopt``): CasADi's defaults, tol 1e-8, max_iter 3000, on the flat SX NLP."""
     from dataclasses import replace
 
     from mjnmpc.control.solver import NmpcProblem
 
+    key = (pb.config, pb.n_obstacles)
+    if key not in ipopt:
+        cfg = replace(pb.config, solver="ipopt", tol=1e-8, max_iter=3000)
+        ipopt[key] = NmpcProblem(pb.model, cfg, pb.n_obstacles)
+    return ipopt[key]
+
+
+def _replay(records: Sequence[list], every: int = 1, say: Say = _quiet) -> tuple[dict, PeerTally]:
+    """The solvers on the recorded NLP instances, side by side: blocks of samples, each solved
+    first by our solver (the problem object of the loop, same warm start), then by IPOPT
+    (CasADi defaults, exact Hessian, the flat SX NLP), then by the peer's variants on IPOPT's
+    NLP (`mjnmpc.studies.bench.peer`), so all meet the same instances under the same
+    conditions. Per-sample times [ms] are sums over a sample's solves."""
     ipopt: dict = {}
+    peers = PeerTally(lambda pb: (_ipopt_for(ipopt, pb).nlp, _ipopt_for(ipopt, pb).shape), say)
     out: dict[str, list[float]] = {
         k: [] for k in ("ours", "ipopt", "ours_nlp", "ipopt_nlp", "gaps", "du", "loop_du")
     }
@@ -107,15 +130,7 @@ def _replay(records: Sequence[list], every: int = 1) -> dict:
         for solves, sols in zip(block, mine):
             t_o = t_i = 0.0
             for (pb, p, u0, loop_sol), sol in zip(solves, sols):
-                key = (pb.config, pb.n_obstacles)
-                if key not in ipopt:
-                    # IPOPT's own defaults: tol 1e-8, max_iter 3000
-                    ipopt[key] = NmpcProblem(
-                        pb.model,
-                        replace(pb.config, solver="ipopt", tol=1e-8, max_iter=3000),
-                        pb.n_obstacles,
-                    )
-                ref = ipopt[key].solve(p, u0)
+                ref = _ipopt_for(ipopt, pb).solve(p, u0)
                 t_o += sol.solve_time
                 t_i += ref.solve_time
                 out["ours_nlp"].append(1e3 * sol.solve_time)
@@ -126,7 +141,24 @@ def _replay(records: Sequence[list], every: int = 1) -> dict:
                     out["du"].append(float(np.abs(sol.u - ref.u).max()))
             out["ours"].append(1e3 * t_o)
             out["ipopt"].append(1e3 * t_i)
-    return out
+        peers.block(block, [[(s.found, s.cost) for s in sols] for sols in mine])
+    return out, peers
+
+
+def peer_replay(records: Sequence[list], every: int = 1, say: Say = _quiet) -> dict:
+    """Ours and the peer only (no IPOPT) on the recorded instances, side by side in blocks:
+    ``{"replay_ms": ours, "called": ..., "generated": ...}`` (`PeerTally.summary`); the peer's
+    NLP is the one IPOPT would solve (`NmpcNlp.flat` of the recorded problem's shape: the
+    baselines' tolerances do not enter it)."""
+    peers = PeerTally(lambda pb: (pb.shape.flat()[0], pb.shape), say)
+    ours: list[float] = []
+    samples = by_sample(records, every)
+    for b in range(0, len(samples), REPLAY_BLOCK):
+        block = samples[b : b + REPLAY_BLOCK]
+        mine = [[pb.solve(p, u0) for pb, p, u0, _ in solves] for solves in block]
+        ours += [1e3 * sum(s.solve_time for s in sols) for sols in mine]
+        peers.block(block, [[(s.found, s.cost) for s in sols] for sols in mine])
+    return {"replay_ms": stats(ours), **peers.summary(ours)}
 
 
 def _same_optimum(gaps: list[float], du: list[float]) -> dict:
@@ -141,12 +173,14 @@ def _same_optimum(gaps: list[float], du: list[float]) -> dict:
     }
 
 
-def solver_section(results: Sequence[Any], records: Sequence[list], ipopt_every: int) -> dict:
+def solver_section(
+    results: Sequence[Any], records: Sequence[list], ipopt_every: int, say: Say = _quiet
+) -> dict:
     """One solver section: the closed loops' own solve times and outcome, and the replay of
     every ``ipopt_every``-th sample side by side (module doc)."""
     ours = np.concatenate([r.log["solve_time"] for r in results]) * 1e3
     iters = np.concatenate([r.log["iterations"] for r in results])
-    rp = _replay(records, ipopt_every)
+    rp, peers = _replay(records, ipopt_every, say)
     return {
         "solve_ms": stats(ours),
         "iterations": {"median": float(np.median(iters)), "max": int(iters.max())},
@@ -168,4 +202,6 @@ def solver_section(results: Sequence[Any], records: Sequence[list], ipopt_every:
         "failures": int(sum(r.metrics["solver_failures"] for r in results)),
         "collisions": int(sum(r.metrics["collisions"] for r in results)),
         "rms_tracking_error_mm": [1e3 * r.metrics["rms_tracking_error_m"] for r in results],
+        # the strongest peer, sqpmethod + DAQP called and generated, on IPOPT's NLP (#27)
+        "peer": peers.summary(rp["ours"]),
     }

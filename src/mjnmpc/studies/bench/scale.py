@@ -7,7 +7,9 @@ Each N runs in fresh processes: ``cold`` with an empty compile cache, ``warm`` w
 *different* scene (N = 1) left, so it measures whether a new scene reuses the compiled problem.
 A process builds the scenario, the plant and the controller (``build_s``: the problem's
 construction and compile included), runs the closed loop (solve times, real-time factor) and
-reports its peak resident memory.
+reports its peak resident memory. Then, in the benchmark's own process, the scene's closed loop
+is recorded once more and ours and the strongest peer (`mjnmpc.studies.bench.peer`) replay its
+instances side by side (``peer``).
 """
 
 from __future__ import annotations
@@ -21,6 +23,7 @@ import tempfile
 import time
 from collections.abc import Callable
 from os import PathLike
+from typing import Any
 
 import numpy as np
 
@@ -53,21 +56,38 @@ def _peak_rss_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 
 
-def _worker(n: int, duration: float) -> dict:
-    """One scene in this process: build time, closed loop, peak RSS."""
-    import warnings
-
-    t0 = time.perf_counter()
+def _scene(n: int, duration: float) -> Any:
+    """The scale scene: the ``free`` path (R = 0.8) with ``n`` `far_spheres`, ``duration`` [s]."""
     from mjnmpc.api import load_scenario
-    from mjnmpc.control.controllers.nmpc import NmpcController
-    from mjnmpc.sim.loop import simulate
 
     sc = load_scenario(
         "free", [f"duration={duration}", 'controller.kind="fixed"', "controller.R=0.8"]
     )
     raw = dict(sc.raw)
     raw["obstacles"] = far_spheres(n)
-    sc = load_scenario(raw, [f"duration={duration}"])
+    return load_scenario(raw, [f"duration={duration}"])
+
+
+def _peer_on_scene(n: int, duration: float, say: Callable[[str], None]) -> dict:
+    """Ours and the strongest peer replayed side by side on the instances of the scene's closed
+    loop (in this process, after the timed ones: `mjnmpc.studies.bench.replay.peer_replay`)."""
+    from mjnmpc.sim.loop import simulate
+    from mjnmpc.studies.bench.replay import peer_replay, recording
+
+    with recording() as (rec, sample_done):
+        simulate(_scene(n, duration), progress=sample_done)
+    return peer_replay([rec], 1, say)
+
+
+def _worker(n: int, duration: float) -> dict:
+    """One scene in this process: build time, closed loop, peak RSS."""
+    import warnings
+
+    t0 = time.perf_counter()
+    from mjnmpc.control.controllers.nmpc import NmpcController
+    from mjnmpc.sim.loop import simulate
+
+    sc = _scene(n, duration)
     t_import = time.perf_counter() - t0
     ctrl = NmpcController(dict(sc.controller), config=sc.nmpc_config)
     with warnings.catch_warnings(record=True) as caught:
@@ -136,6 +156,8 @@ def scale_section(quick: bool = False, say: Callable[[str], None] = lambda msg: 
                 "slot_warnings": cold["slot_warnings"],
                 "rms_tracking_error_m": cold["rms_tracking_error_m"],
                 "status": cold["status"],
+                # the strongest peer on this scene's instances, ours replayed beside it (#27)
+                "peer": _peer_on_scene(n, duration, say),
             }
     lo = out["N2"]  # the acceptance's reference row
     for n in ns:

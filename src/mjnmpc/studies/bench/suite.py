@@ -1,5 +1,7 @@
 """``mjnmpc bench``: solver speed against CasADi + IPOPT on the same NLPs, closed-loop throughput,
-solver build time, memory and render throughput -- measured side by side in one process.
+solver build time, memory and render throughput -- measured side by side in one process; in
+every section that solves NLPs, the strongest peer too (CasADi's sqpmethod with DAQP, called
+and generated to C: `mjnmpc.studies.bench.peer`).
 
 The runner: `run_benchmark` runs the sections of `SECTIONS` asked for and returns one dict;
 `format_table` prints it. The sections live by concept: `mjnmpc.studies.bench.replay` (the
@@ -21,6 +23,7 @@ import time
 from collections.abc import Callable, Iterable
 
 from mjnmpc.studies.bench.horizon import horizon_cells, horizon_section, plot_horizon
+from mjnmpc.studies.bench.peer import peer_description
 from mjnmpc.studies.bench.replay import closed_loop, recording, solver_section
 from mjnmpc.studies.bench.table import format_table
 
@@ -32,6 +35,7 @@ _closed_loop, _recording, _solver_section = closed_loop, recording, solver_secti
 PAPER = ("paper-workspace", "paper-on-path")
 EXTENDED_SETS = ["controller.period=0.1", "controller.Np=20", "controller.Nc=20"]
 ARM7 = ("arm7-workcell",)
+PEER_SECTIONS = ("paper", "paper_fuzzy", "extended", "arm7", "horizon", "scale")
 Say = Callable[[str], None]
 
 _BUILD = """
@@ -103,7 +107,7 @@ def _paper(quick: bool, say: Say) -> dict:
     res, recs = closed_loop(PAPER, ["duration=20.0"] if quick else [])
     m = res[0].metrics
     return {
-        "paper": solver_section(res, recs, 4 if quick else 1),
+        "paper": solver_section(res, recs, 4 if quick else 1, say),
         "closed_loop": {
             "scenario": PAPER[0],
             "realtime_factor": m["realtime_factor"],
@@ -117,20 +121,20 @@ def _paper(quick: bool, say: Say) -> dict:
 def _paper_fuzzy(quick: bool, say: Say) -> dict:
     say("paper configuration, fuzzy weights")
     res, recs = closed_loop(PAPER, ["duration=20.0"] if quick else [], controller="fuzzy")
-    return {"paper_fuzzy": solver_section(res, recs, 4 if quick else 1)}
+    return {"paper_fuzzy": solver_section(res, recs, 4 if quick else 1, say)}
 
 
 def _extended(quick: bool, say: Say) -> dict:
     say("extended configuration (Np=Nc=20, T=0.1 s, RK4 second-order model)")
     res, recs = closed_loop(PAPER[:1], EXTENDED_SETS + (["duration=10.0"] if quick else []))
     every = 20 if quick else 5
-    return {"extended": {**solver_section(res, recs, every), "ipopt_every_nth_sample": every}}
+    return {"extended": {**solver_section(res, recs, every, say), "ipopt_every_nth_sample": every}}
 
 
 def _arm7(quick: bool, say: Say) -> dict:
     say("7-DOF arm (arm7-workcell: Np=5, Nc=1, T=0.5 s, the derived MJCF twin)")
     res, recs = closed_loop(ARM7, ["duration=10.0"] if quick else [])
-    return {"arm7": solver_section(res, recs, 4 if quick else 1)}
+    return {"arm7": solver_section(res, recs, 4 if quick else 1, say)}
 
 
 def _horizon(quick: bool, say: Say) -> dict:
@@ -202,6 +206,8 @@ def run_benchmark(
     for name in SECTIONS:
         if name in want:
             out.update(_RUN[name](quick, say))
+    if want & set(PEER_SECTIONS):  # the peer's settings, once (#27)
+        out["peer"] = peer_description()
     out["memory"] = {
         "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
         "peak_child_rss_mb": resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024,

@@ -108,6 +108,70 @@ def _scale_rows(sc: dict) -> list[str]:
     return rows
 
 
+def _peer_cases(b: dict) -> list[tuple[str, float, dict]]:
+    """(label, our replayed median [ms], peer) for every section, cell and scene with a peer."""
+    cases = [
+        (k, b[k]["replay_ms"]["median"], b[k]["peer"])
+        for k in SOLVER_SECTIONS
+        if k in b and "peer" in b[k]
+    ]
+    for key, c in b.get("horizon", {}).items():
+        if "peer" in c:
+            cases.append((f"horizon {key}", c["solve_ms"]["median"], c["peer"]))
+    for key, c in b.get("scale", {}).items():
+        if key.startswith("N") and "peer" in c:
+            cases.append((f"scale {key}", c["peer"]["replay_ms"]["median"], c["peer"]))
+    return cases
+
+
+def _peer_variant(v: dict) -> str:
+    """Median, the peer's median over ours, the share at our optimum; or ``skipped``."""
+    if "skipped" in v:
+        return f"{'skipped (*)':>27}"
+    share = 100 * v["same_optimum"]["share_within_1e-6"]
+    return f"{v['ms']['median']:>9.3f} {v['speedup']:>7.1f}x {share:>8.1f}%"
+
+
+def _compile_s(v: dict) -> str:
+    """The generated variant's gcc time (measured when compiled), each library once."""
+    built = [x for x in v.get("build", []) if x.get("compile_s") is not None]
+    libs = {x["library"]: x for x in built}
+    if not libs:
+        return f"{'-':>9}"
+    cached = all(x.get("cache_hit") for x in built)  # no compile in this run
+    return f"{sum(x['compile_s'] for x in libs.values()):>7.0f} s{' (cached)' if cached else ''}"
+
+
+def _peer_rows(b: dict) -> list[str]:
+    """The strongest peer (#27) beside ours in every case that has it, its options once."""
+    cases = _peer_cases(b)
+    if not cases:
+        return []
+    opts = b.get("peer", {}).get("options", {})
+    rows = [
+        "",
+        "strongest peer: CasADi sqpmethod on IPOPT's NLP, "
+        + ", ".join(f"{k}={v}" for k, v in opts.items()),
+        f"{'[ms a sample]':<22} {'ours':>9} | {'called':>9} {'vs ours':>8} {'same opt':>9} |"
+        f" {'generated':>9} {'vs ours':>8} {'same opt':>9} {'compile':>9}",
+    ]
+    reasons: list[str] = []
+    for label, ours, peer in cases:
+        gen = peer["generated"]
+        if "skipped" in gen and gen["skipped"] not in reasons:
+            reasons.append(gen["skipped"])
+        rows.append(
+            f"{label:<22} {ours:>9.3f} | {_peer_variant(peer['called'])} |"
+            f" {_peer_variant(gen)} {_compile_s(gen)}"
+        )
+    rows.append(
+        "  vs ours: the peer's median over ours (ours faster by); same opt: share of the "
+        "instances where the peer's cost is within 1e-6 (relative) of ours"
+    )
+    rows += [f"  (*) {r}" for r in reasons]
+    return rows
+
+
 def format_table(b: dict) -> str:
     """The benchmark ``b`` (`mjnmpc.studies.bench.suite.run_benchmark`'s dict) as text."""
     rows = [f"machine: {b['machine']}", ""]
@@ -125,4 +189,5 @@ def format_table(b: dict) -> str:
         rows += _horizon_rows(b["horizon"])
     if "scale" in b:
         rows += _scale_rows(b["scale"])
+    rows += _peer_rows(b)
     return "\n".join(rows)

@@ -1,0 +1,337 @@
+"""The strongest peer measured (#27 item 1): CasADi's own ``sqpmethod`` with DAQP on the SAME
+flat NLP the IPOPT baseline solves (`mjnmpc.control.problem.NmpcNlp.flat`: the Nc moves as the
+variables, the dynamics inlined, Eq. 14 as the constraints), with `PEER_OPTIONS`, in two
+variants:
+
+- ``called``: ``nlpsol("sqpmethod")`` over the SX expressions, its loop in CasADi's VM;
+- ``generated``: that whole solver (loop, DAQP and the expressions) generated to C with CasADi's
+  ``CodeGenerator``, compiled with ``gcc`` `CFLAGS` against the DAQP shipped in CasADi's wheel
+  (``casadi/include/daqp``, ``libdaqpstat.a``) into a shared library loaded with
+  ``casadi.external``. The library is kept in the project's compile cache
+  (`mjnmpc.cache.cache_dir`) under the hash of its source, the flags, CasADi's version and the
+  CPU model -- the recipe of the condensed solver's library -- with its compile time beside it.
+
+The generated source grows with the NLP's Hessian (measured: the paper's Np = 5, Nc = 1 with
+8 obstacle slots 9.3 MB, 134 s of gcc -O3 on this loaded 2-core machine; Np = Nc = 5 23 MB;
+the 7-joint arm 63 MB; Np = Nc = 20 326 MB), so the generated variant is built only up to
+`generated_max_mb` (``$MJNMPC_BENCH_PEER_MAX_MB``, default `GENERATED_MAX_MB`); beyond it the
+variant says why it was skipped and the called one stands.
+
+The generated function returns no statistics: its success is unknown (None); both variants are
+judged the same way against ours: the cost of their moves under our predictor within 1e-6
+(relative) of our cost ("same optimum"), and their constraint violation within ``tol_pr``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import shutil
+import subprocess
+import tempfile
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+__all__ = [
+    "PEER_OPTIONS",
+    "VARIANTS",
+    "CFLAGS",
+    "GENERATED_MAX_MB",
+    "PeerSqp",
+    "PeerSolve",
+    "PeerTally",
+    "generated_max_mb",
+    "peer_description",
+]
+
+# the issue's configuration (#27): the fastest that reaches our optimum on most instances
+PEER_OPTIONS: dict[str, Any] = {
+    "qpsol": "daqp",
+    "hessian_approximation": "exact",
+    "convexify_strategy": "eigen-clip",
+    "tol_pr": 1e-6,
+    "tol_du": 1e-4,
+    "max_iter": 50,
+    "max_iter_ls": 10,
+    "beta": 0.5,
+    "min_step_size": 1e-10,
+}
+_QUIET = dict(print_header=False, print_iteration=False, print_status=False, print_time=False)
+VARIANTS = ("called", "generated")
+CFLAGS = ("-O3", "-march=native", "-shared", "-fPIC")
+GENERATED_MAX_MB = 25.0  # [MB] of C: the paper shapes and Np = Nc = 5 (2-6 min of gcc each)
+_BYTES_PER_INSTRUCTION = 30.0  # measured 31-41 B of C per Hessian instruction: a pre-check
+_NAME = "mjnmpc_peer"
+
+
+def generated_max_mb() -> float:
+    """The largest generated source compiled [MB]: ``$MJNMPC_BENCH_PEER_MAX_MB`` or the default."""
+    raw = os.environ.get("MJNMPC_BENCH_PEER_MAX_MB")
+    return float(raw) if raw else GENERATED_MAX_MB
+
+
+def peer_description() -> dict:
+    """The peer's settings, once for the benchmark's output."""
+    return {
+        "solver": "casadi.nlpsol('sqpmethod') on the flat NLP the IPOPT baseline solves",
+        "options": {**PEER_OPTIONS, "print": "off"},
+        "variants": {
+            "called": "nlpsol over the SX expressions (the loop in CasADi's VM)",
+            "generated": "the whole solver generated to C, gcc " + " ".join(CFLAGS[:2]),
+        },
+        "generated_max_mb": generated_max_mb(),
+        "same_optimum": "cost of the peer's moves within 1e-6 (relative) of ours",
+    }
+
+
+@dataclass
+class PeerSolve:
+    """One solve of the peer: the moves ``x``, the constraint violation, the solver's success
+    (None: the generated function reports none), iterations (None likewise) and wall time [s]."""
+
+    x: np.ndarray
+    violation: float
+    success: bool | None
+    iterations: int | None
+    solve_time: float
+
+
+def _compiler() -> str | None:
+    return os.environ.get("CC") or shutil.which("gcc") or shutil.which("cc")
+
+
+def _daqp_flags() -> list[str]:
+    """Include path and library of the DAQP that CasADi's wheel ships."""
+    import casadi as ca
+
+    root = Path(ca.__file__).parent
+    static = root / "libdaqpstat.a"
+    lib = [str(static)] if static.is_file() else [f"-L{root}", "-ldaqp", f"-Wl,-rpath,{root}"]
+    return [f"-I{root / 'include'}", *lib]
+
+
+def _compile_cached(source: bytes, tmp: str, say: Callable[[str], None]) -> tuple[Path, dict]:
+    """The library of ``source`` from the compile cache, compiled on a miss (atomic rename:
+    another process may compile the same key)."""
+    import casadi as ca
+
+    from mjnmpc.cache import cache_dir, cpu_model
+
+    version = str(getattr(ca, "__version__", ""))
+    key = hashlib.sha256(
+        source + " ".join(CFLAGS).encode() + version.encode() + cpu_model().encode()
+    ).hexdigest()[:20]
+    lib, meta = cache_dir() / f"peer_{key}.so", cache_dir() / f"peer_{key}.json"
+    if lib.is_file():
+        info = json.loads(meta.read_text()) if meta.is_file() else {}
+        return lib, {**info, "cache_hit": True}
+    cc = _compiler()
+    if cc is None:
+        raise RuntimeError("no C compiler found (gcc, cc or $CC)")
+    say(f"  peer: gcc {' '.join(CFLAGS[:2])} on {len(source) / 1e6:.1f} MB of generated C")
+    src, out = Path(tmp, f"{_NAME}.c"), Path(tmp, "lib.so")
+    t0 = time.perf_counter()
+    p = subprocess.run(
+        [cc, *CFLAGS, "-o", str(out), str(src), *_daqp_flags(), "-lm"],
+        capture_output=True,
+        text=True,
+    )
+    if p.returncode != 0:
+        raise RuntimeError(f"gcc failed: {(p.stderr.strip().splitlines() or ['?'])[0]}")
+    info = {"compile_s": time.perf_counter() - t0, "compiler": cc, "flags": list(CFLAGS)}
+    fd, part = tempfile.mkstemp(dir=lib.parent, suffix=".so.part")
+    os.close(fd)
+    shutil.copyfile(out, part)
+    os.chmod(part, 0o755)
+    meta.write_text(json.dumps(info))
+    os.replace(part, lib)
+    return lib, {**info, "cache_hit": False}
+
+
+class PeerSqp:
+    """CasADi's ``sqpmethod`` with `PEER_OPTIONS` on the flat NLP ``nlp`` (``{x, p, f, g}``)
+    with the bounds of ``shape`` (an `NmpcNlp`), as ``variant`` (module doc).
+
+    ``build`` holds what building it took [s] (and for ``generated`` the source size, the
+    compile time -- measured when the library was compiled, kept beside it in the cache --
+    and ``cache_hit``); ``skipped`` says why a generated variant was not built (then `solve`
+    must not be called)."""
+
+    def __init__(
+        self,
+        nlp: dict,
+        shape: Any,
+        variant: str,
+        say: Callable[[str], None] = lambda msg: None,
+    ) -> None:
+        import casadi as ca
+
+        if variant not in VARIANTS:
+            raise ValueError(f"variant {variant!r}: one of {VARIANTS}")
+        self.variant = variant
+        self.lbx, self.ubx = np.asarray(shape.lbx, float), np.asarray(shape.ubx, float)
+        self.lbg, self.ubg = np.asarray(shape.lbg, float), np.asarray(shape.ubg, float)
+        self.skipped: str | None = None
+        t0 = time.perf_counter()
+        self.solver = ca.nlpsol(_NAME, "sqpmethod", nlp, {**PEER_OPTIONS, **_QUIET})
+        self.build: dict[str, Any] = {"nlpsol_s": time.perf_counter() - t0}
+        self._generated: Any = None
+        if variant == "generated":
+            self._generate(say)
+
+    def _generate(self, say: Callable[[str], None]) -> None:
+        """Generate the whole solver to C, compile it (or take it from the cache), load it."""
+        import casadi as ca
+
+        limit = generated_max_mb()
+        n_hess = self.solver.get_function("nlp_hess_l").n_instructions()
+        estimate = n_hess * _BYTES_PER_INSTRUCTION / 1e6
+        if estimate > limit:  # not even generated: the source alone takes a minute at 300 MB
+            self.skipped = (
+                f"generated source ~{estimate:.0f} MB ({n_hess} Hessian instructions) above "
+                f"the {limit:g} MB limit ($MJNMPC_BENCH_PEER_MAX_MB)"
+            )
+            return
+        t0 = time.perf_counter()
+        with tempfile.TemporaryDirectory() as tmp:
+            cg = ca.CodeGenerator(f"{_NAME}.c", {"with_header": False})
+            cg.add(self.solver)
+            cg.generate(tmp + os.sep)
+            source = Path(tmp, f"{_NAME}.c").read_bytes()
+            self.build.update(generate_s=time.perf_counter() - t0, source_mb=len(source) / 1e6)
+            if len(source) / 1e6 > limit:
+                self.skipped = (
+                    f"generated source {len(source) / 1e6:.1f} MB above the {limit:g} MB "
+                    "limit ($MJNMPC_BENCH_PEER_MAX_MB)"
+                )
+                return
+            try:
+                lib, info = _compile_cached(source, tmp, say)
+            except RuntimeError as exc:
+                self.skipped = str(exc)
+                return
+        self.build.update(info, library=str(lib))
+        self._generated = ca.external(_NAME, str(lib))
+
+    def _violation(self, x: np.ndarray, g: np.ndarray) -> float:
+        """The largest violation of the bounds on ``x`` and on the constraints ``g``."""
+        parts = [self.lbx - x, x - self.ubx, self.lbg - g, g - self.ubg, np.zeros(1)]
+        return float(np.max(np.concatenate(parts)))
+
+    def solve(self, u0: Any, p: np.ndarray) -> PeerSolve:
+        """Solve from the moves ``u0`` (clipped to their bounds) with parameters ``p``."""
+        x0 = np.clip(np.asarray(u0, dtype=float).ravel(), self.lbx, self.ubx)
+        b = (self.lbx, self.ubx, self.lbg, self.ubg)
+        t0 = time.perf_counter()
+        try:
+            if self._generated is not None:
+                out = self._generated(x0, p, *b, 0, 0)
+                x, g, success, iters = out[0], out[2], None, None
+            else:
+                r = self.solver(x0=x0, p=p, lbx=b[0], ubx=b[1], lbg=b[2], ubg=b[3])
+                st = self.solver.stats()
+                x, g = r["x"], r["g"]
+                success, iters = bool(st.get("success", False)), int(st.get("iter_count", 0))
+        except RuntimeError:  # CasADi raises on NaN in evaluation etc.
+            return PeerSolve(x0, float("inf"), False, 0, time.perf_counter() - t0)
+        dt = time.perf_counter() - t0
+        x = np.asarray(x, dtype=float).ravel()
+        return PeerSolve(x, self._violation(x, np.asarray(g, float).ravel()), success, iters, dt)
+
+
+def _share(flags: Sequence[bool]) -> float:
+    return float(np.mean(flags)) if len(flags) else float("nan")
+
+
+class PeerTally:
+    """Both variants of the peer on replayed instances, against ours: per-sample and per-NLP
+    times [ms], the relative gap of their cost (under our predictor) to ours where ours found a
+    solution, their successes and constraint violations.
+
+    Args:
+        nlp_for: ``problem -> (flat NLP, NmpcNlp)``: the NLP the IPOPT baseline solves for a
+            recorded problem (one peer per problem shape, built at its first instance).
+        say: Progress messages (a compile takes minutes).
+    """
+
+    def __init__(
+        self,
+        nlp_for: Callable[[Any], tuple[dict, Any]],
+        say: Callable[[str], None] = lambda msg: None,
+    ) -> None:
+        self.nlp_for, self.say = nlp_for, say
+        self.peers: dict[tuple, dict[str, PeerSqp]] = {}
+        self.times: dict[str, list[float]] = {v: [] for v in VARIANTS}
+        self.nlp_times: dict[str, list[float]] = {v: [] for v in VARIANTS}
+        self.gaps: dict[str, list[float]] = {v: [] for v in VARIANTS}
+        self.success: dict[str, list[bool]] = {v: [] for v in VARIANTS}
+        self.violations: dict[str, list[float]] = {v: [] for v in VARIANTS}
+
+    def _peers(self, pb: Any) -> dict[str, PeerSqp]:
+        key = (pb.config, pb.n_obstacles)
+        if key not in self.peers:
+            nlp, shape = self.nlp_for(pb)
+            self.peers[key] = {v: PeerSqp(nlp, shape, v, self.say) for v in VARIANTS}
+        return self.peers[key]
+
+    def block(self, block: Sequence[list], ours: Sequence[Sequence[tuple[bool, float]]]) -> None:
+        """Each variant in turn on the samples of ``block`` (``[(problem, p, u_init, _), ...]``
+        per sample), ``ours`` our (found, cost) for each of their solves."""
+        for v in VARIANTS:
+            for solves, mine in zip(block, ours):
+                t, skipped = 0.0, False
+                for (pb, p, u0, _), (found, cost) in zip(solves, mine):
+                    peer = self._peers(pb)[v]
+                    if peer.skipped:
+                        skipped = True
+                        break
+                    r = peer.solve(u0, p)
+                    t += r.solve_time
+                    self.nlp_times[v].append(1e3 * r.solve_time)
+                    c = float(pb.predict(r.x.reshape(pb.config.Nc, -1), p)[2])
+                    if found:
+                        self.gaps[v].append((c - cost) / max(abs(cost), 1e-12))
+                    if r.success is not None:
+                        self.success[v].append(r.success)
+                    self.violations[v].append(r.violation)
+                if not skipped:
+                    self.times[v].append(1e3 * t)
+
+    def _variant(self, v: str, ours_median: float) -> dict:
+        from mjnmpc.studies.bench.replay import stats
+
+        builds = [peers[v].build for peers in self.peers.values()]
+        skipped = [peers[v].skipped for peers in self.peers.values() if peers[v].skipped]
+        if skipped or not self.times[v]:
+            return {"skipped": skipped[0] if skipped else "no instances", "build": builds}
+        g = np.abs(self.gaps[v])
+        nan = float("nan")
+        return {
+            "ms": stats(self.times[v]),
+            "per_nlp_ms": stats(self.nlp_times[v]),
+            "speedup": float(np.median(self.times[v])) / ours_median,
+            "same_optimum": {
+                "instances": int(g.size),
+                "share_within_1e-6": float(np.mean(g <= 1e-6)) if g.size else nan,
+                "share_peer_lower": float(np.mean(np.asarray(self.gaps[v]) < -1e-6))
+                if g.size
+                else nan,
+                "median_abs_rel_cost_gap": float(np.median(g)) if g.size else nan,
+            },
+            "success_share": _share(self.success[v]) if self.success[v] else None,
+            "feasible_share": _share([x <= PEER_OPTIONS["tol_pr"] for x in self.violations[v]]),
+            "build": builds,
+        }
+
+    def summary(self, ours_ms: Sequence[float]) -> dict:
+        """``{variant: {"ms", "per_nlp_ms", "speedup" (the peer's median over ours: how many
+        times ours is faster), "same_optimum", "success_share", "feasible_share", "build"}}``,
+        or ``{"skipped", "build"}`` for a variant not built."""
+        med = float(np.median(ours_ms))
+        return {v: self._variant(v, med) for v in VARIANTS}
