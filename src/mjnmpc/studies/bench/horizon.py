@@ -22,7 +22,8 @@ from typing import Any
 import numpy as np
 
 from mjnmpc.studies.bench.peer import PeerTally
-from mjnmpc.studies.bench.replay import REPLAY_BLOCK, Say, by_sample, closed_loop, stats
+from mjnmpc.studies.bench.replay import REPLAY_BLOCK, Say, by_sample, closed_loop
+from mjnmpc.studies.bench.timing import stats
 
 __all__ = ["HORIZON_NP", "HORIZON_BASE", "horizon_cells", "horizon_section", "plot_horizon"]
 

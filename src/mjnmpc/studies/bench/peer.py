@@ -17,9 +17,11 @@ the 7-joint arm 63 MB; Np = Nc = 20 326 MB), so the generated variant is built o
 `generated_max_mb` (``$MJNMPC_BENCH_PEER_MAX_MB``, default `GENERATED_MAX_MB`); beyond it the
 variant says why it was skipped and the called one stands.
 
-The generated function returns no statistics: its success is unknown (None); both variants are
-judged the same way against ours: the cost of their moves under our predictor within 1e-6
-(relative) of our cost ("same optimum"), and their constraint violation within ``tol_pr``.
+The generated function returns no statistics: its success is unknown (None) unless it raised
+(its runtime returns -1000 when DAQP does not solve a QP to optimality, where CasADi's own
+``sqpmethod`` goes on: ``error_share``). Both variants are judged the same way against ours:
+the cost of their moves under our predictor within 1e-6 (relative) of our cost ("same
+optimum"), and their constraint violation within ``tol_pr``.
 """
 
 from __future__ import annotations
@@ -37,6 +39,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from mjnmpc.studies.bench.timing import stats
 
 __all__ = [
     "PEER_OPTIONS",
@@ -68,6 +72,7 @@ CFLAGS = ("-O3", "-march=native", "-shared", "-fPIC")
 GENERATED_MAX_MB = 25.0  # [MB] of C: the paper shapes and Np = Nc = 5 (2-6 min of gcc each)
 _BYTES_PER_INSTRUCTION = 30.0  # measured 31-41 B of C per Hessian instruction: a pre-check
 _NAME = "mjnmpc_peer"
+SAME_OPTIMUM = 1e-6  # relative cost gap to ours counted as the same optimum
 
 
 def generated_max_mb() -> float:
@@ -93,13 +98,17 @@ def peer_description() -> dict:
 @dataclass
 class PeerSolve:
     """One solve of the peer: the moves ``x``, the constraint violation, the solver's success
-    (None: the generated function reports none), iterations (None likewise) and wall time [s]."""
+    (None: the generated function reports none), iterations (None likewise), wall time [s]
+    and whether it raised (``error``: CasADi's "Evaluation failed" -- the generated runtime
+    returns -1000 when DAQP's QP is not solved to optimality -- or NaN; ``x`` is then the warm
+    start)."""
 
     x: np.ndarray
     violation: float
     success: bool | None
     iterations: int | None
     solve_time: float
+    error: bool = False
 
 
 def _compiler() -> str | None:
@@ -224,6 +233,16 @@ class PeerSqp:
         parts = [self.lbx - x, x - self.ubx, self.lbg - g, g - self.ubg, np.zeros(1)]
         return float(np.max(np.concatenate(parts)))
 
+    def _stats(self) -> tuple[bool | None, int | None]:
+        """Success and iterations of the last called solve; (None, None) where CasADi 3.8.2's
+        ``stats()`` throws ("basic_string: construction from null": an exit without a status
+        name; seen on every Np = Nc = 20 instance, whose solution is returned all the same)."""
+        try:
+            st = self.solver.stats()
+        except RuntimeError:
+            return None, None
+        return bool(st.get("success", False)), int(st.get("iter_count", 0))
+
     def solve(self, u0: Any, p: np.ndarray) -> PeerSolve:
         """Solve from the moves ``u0`` (clipped to their bounds) with parameters ``p``."""
         x0 = np.clip(np.asarray(u0, dtype=float).ravel(), self.lbx, self.ubx)
@@ -235,12 +254,13 @@ class PeerSqp:
                 x, g, success, iters = out[0], out[2], None, None
             else:
                 r = self.solver(x0=x0, p=p, lbx=b[0], ubx=b[1], lbg=b[2], ubg=b[3])
-                st = self.solver.stats()
                 x, g = r["x"], r["g"]
-                success, iters = bool(st.get("success", False)), int(st.get("iter_count", 0))
-        except RuntimeError:  # CasADi raises on NaN in evaluation etc.
-            return PeerSolve(x0, float("inf"), False, 0, time.perf_counter() - t0)
+        except RuntimeError:  # a failed QP in the generated runtime, NaN in evaluation
+            failed = None if self._generated is not None else False
+            return PeerSolve(x0, float("inf"), failed, 0, time.perf_counter() - t0, error=True)
         dt = time.perf_counter() - t0
+        if self._generated is None:
+            success, iters = self._stats()
         x = np.asarray(x, dtype=float).ravel()
         return PeerSolve(x, self._violation(x, np.asarray(g, float).ravel()), success, iters, dt)
 
@@ -272,6 +292,8 @@ class PeerTally:
         self.gaps: dict[str, list[float]] = {v: [] for v in VARIANTS}
         self.success: dict[str, list[bool]] = {v: [] for v in VARIANTS}
         self.violations: dict[str, list[float]] = {v: [] for v in VARIANTS}
+        self.errors: dict[str, list[bool]] = {v: [] for v in VARIANTS}
+        self.same_ms: dict[str, list[float]] = {v: [] for v in VARIANTS}  # at our optimum
 
     def _peers(self, pb: Any) -> dict[str, PeerSqp]:
         key = (pb.config, pb.n_obstacles)
@@ -297,6 +319,9 @@ class PeerTally:
                     c = float(pb.predict(r.x.reshape(pb.config.Nc, -1), p)[2])
                     if found:
                         self.gaps[v].append((c - cost) / max(abs(cost), 1e-12))
+                        if abs(self.gaps[v][-1]) <= SAME_OPTIMUM:
+                            self.same_ms[v].append(1e3 * r.solve_time)
+                    self.errors[v].append(r.error)
                     if r.success is not None:
                         self.success[v].append(r.success)
                     self.violations[v].append(r.violation)
@@ -304,8 +329,6 @@ class PeerTally:
                     self.times[v].append(1e3 * t)
 
     def _variant(self, v: str, ours_median: float) -> dict:
-        from mjnmpc.studies.bench.replay import stats
-
         builds = [peers[v].build for peers in self.peers.values()]
         skipped = [peers[v].skipped for peers in self.peers.values() if peers[v].skipped]
         if skipped or not self.times[v]:
@@ -318,20 +341,25 @@ class PeerTally:
             "speedup": float(np.median(self.times[v])) / ours_median,
             "same_optimum": {
                 "instances": int(g.size),
-                "share_within_1e-6": float(np.mean(g <= 1e-6)) if g.size else nan,
-                "share_peer_lower": float(np.mean(np.asarray(self.gaps[v]) < -1e-6))
+                "share_within_1e-6": float(np.mean(g <= SAME_OPTIMUM)) if g.size else nan,
+                "share_within_1e-5": float(np.mean(g <= 1e-5)) if g.size else nan,  # as IPOPT's
+                "share_peer_lower": float(np.mean(np.asarray(self.gaps[v]) < -SAME_OPTIMUM))
                 if g.size
                 else nan,
                 "median_abs_rel_cost_gap": float(np.median(g)) if g.size else nan,
             },
+            # per NLP, the solves that reached our optimum only (a failed solve may be quick)
+            "per_nlp_ms_at_same_optimum": stats(self.same_ms[v]) if self.same_ms[v] else None,
             "success_share": _share(self.success[v]) if self.success[v] else None,
+            "error_share": _share(self.errors[v]),
             "feasible_share": _share([x <= PEER_OPTIONS["tol_pr"] for x in self.violations[v]]),
             "build": builds,
         }
 
     def summary(self, ours_ms: Sequence[float]) -> dict:
         """``{variant: {"ms", "per_nlp_ms", "speedup" (the peer's median over ours: how many
-        times ours is faster), "same_optimum", "success_share", "feasible_share", "build"}}``,
-        or ``{"skipped", "build"}`` for a variant not built."""
+        times ours is faster), "same_optimum", "per_nlp_ms_at_same_optimum", "success_share"
+        (None for the generated variant), "error_share", "feasible_share", "build"}}``, or
+        ``{"skipped", "build"}`` for a variant not built."""
         med = float(np.median(ours_ms))
         return {v: self._variant(v, med) for v in VARIANTS}

@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 
 from mjnmpc.studies.bench.peer import PeerTally
+from mjnmpc.studies.bench.timing import stats
 
 __all__ = ["closed_loop", "recording", "solver_section", "peer_replay", "stats", "REPLAY_BLOCK"]
 
@@ -34,17 +35,6 @@ def _quiet(msg: str) -> None:
 
 
 REPLAY_BLOCK = 16  # samples per block: ours solves a block, then IPOPT, then the peer
-
-
-def stats(ms: Any) -> dict:
-    """Median, 95th percentile, maximum and count of the times ``ms`` [ms]."""
-    ms = np.asarray(ms, dtype=float)
-    return {
-        "median": float(np.median(ms)),
-        "p95": float(np.percentile(ms, 95)),
-        "max": float(ms.max()),
-        "n": int(ms.size),
-    }
 
 
 @contextlib.contextmanager

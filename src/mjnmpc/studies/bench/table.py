@@ -156,7 +156,11 @@ def _peer_rows(b: dict) -> list[str]:
         f" {'generated':>9} {'vs ours':>8} {'same opt':>9} {'compile':>9}",
     ]
     reasons: list[str] = []
+    errors = []
     for label, ours, peer in cases:
+        for v in ("called", "generated"):
+            if peer[v].get("error_share"):
+                errors.append(f"{label} {v} {100 * peer[v]['error_share']:.0f} %")
         gen = peer["generated"]
         if "skipped" in gen and gen["skipped"] not in reasons:
             reasons.append(gen["skipped"])
@@ -168,6 +172,9 @@ def _peer_rows(b: dict) -> list[str]:
         "  vs ours: the peer's median over ours (ours faster by); same opt: share of the "
         "instances where the peer's cost is within 1e-6 (relative) of ours"
     )
+    if errors:
+        rows.append("  raised (a QP not solved to optimality; counted, at the warm start): ")
+        rows[-1] += ", ".join(errors)
     rows += [f"  (*) {r}" for r in reasons]
     return rows
 
