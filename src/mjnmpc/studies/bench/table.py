@@ -155,15 +155,15 @@ def _peer_rows(b: dict) -> list[str]:
         f"{'[ms a sample]':<22} {'ours':>9} | {'called':>9} {'vs ours':>8} {'same opt':>9} |"
         f" {'generated':>9} {'vs ours':>8} {'same opt':>9} {'compile':>9}",
     ]
-    reasons: list[str] = []
+    reasons: dict[str, list[str]] = {}  # why the generated variant was skipped: the rows
     errors = []
     for label, ours, peer in cases:
         for v in ("called", "generated"):
             if peer[v].get("error_share"):
                 errors.append(f"{label} {v} {100 * peer[v]['error_share']:.0f} %")
         gen = peer["generated"]
-        if "skipped" in gen and gen["skipped"] not in reasons:
-            reasons.append(gen["skipped"])
+        if "skipped" in gen:
+            reasons.setdefault(gen["skipped"], []).append(label)
         rows.append(
             f"{label:<22} {ours:>9.3f} | {_peer_variant(peer['called'])} |"
             f" {_peer_variant(gen)} {_compile_s(gen)}"
@@ -175,7 +175,7 @@ def _peer_rows(b: dict) -> list[str]:
     if errors:
         rows.append("  raised (a QP not solved to optimality; counted, at the warm start): ")
         rows[-1] += ", ".join(errors)
-    rows += [f"  (*) {r}" for r in reasons]
+    rows += [f"  (*) {', '.join(labels)}: {r}" for r, labels in reasons.items()]
     return rows
 
 
