@@ -7,7 +7,9 @@ Each N runs in fresh processes: ``cold`` with an empty compile cache, ``warm`` w
 *different* scene (N = 1) left, so it measures whether a new scene reuses the compiled problem.
 A process builds the scenario, the plant and the controller (``build_s``: the problem's
 construction and compile included), runs the closed loop (solve times, real-time factor) and
-reports its peak resident memory.
+reports its peak resident memory. Then, in the benchmark's own process, the scene's closed loop
+is recorded once more and ours and the strongest peer (`mjnmpc.studies.bench.peer`) replay its
+instances side by side (``peer``).
 """
 
 from __future__ import annotations
@@ -19,6 +21,9 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Callable
+from os import PathLike
+from typing import Any
 
 import numpy as np
 
@@ -51,41 +56,60 @@ def _peak_rss_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 
 
-def _worker(n: int, duration: float) -> dict:
-    """One scene in this process: build time, closed loop, peak RSS."""
-    import warnings
-
-    t0 = time.perf_counter()
+def _scene(n: int, duration: float) -> Any:
+    """The scale scene: the ``free`` path (R = 0.8) with ``n`` `far_spheres`, ``duration`` [s]."""
     from mjnmpc.api import load_scenario
-    from mjnmpc.control.controllers.nmpc import NmpcController
-    from mjnmpc.sim.loop import simulate
 
     sc = load_scenario(
         "free", [f"duration={duration}", 'controller.kind="fixed"', "controller.R=0.8"]
     )
     raw = dict(sc.raw)
     raw["obstacles"] = far_spheres(n)
-    sc = load_scenario(raw, [f"duration={duration}"])
+    return load_scenario(raw, [f"duration={duration}"])
+
+
+def _peer_on_scene(n: int, duration: float, say: Callable[[str], None]) -> dict:
+    """Ours and the strongest peer replayed side by side on the instances of the scene's closed
+    loop (in this process, after the timed ones: `mjnmpc.studies.bench.replay.peer_replay`)."""
+    from mjnmpc.sim.loop import simulate
+    from mjnmpc.studies.bench.replay import peer_replay, recording
+
+    with recording() as (rec, sample_done):
+        simulate(_scene(n, duration), progress=sample_done)
+    return peer_replay([rec], 1, say)
+
+
+def _worker(n: int, duration: float) -> dict:
+    """One scene in this process: build time, closed loop, peak RSS."""
+    import warnings
+
+    t0 = time.perf_counter()
+    from mjnmpc.control.controllers.nmpc import NmpcController
+    from mjnmpc.sim.loop import simulate
+
+    sc = _scene(n, duration)
     t_import = time.perf_counter() - t0
     ctrl = NmpcController(dict(sc.controller), config=sc.nmpc_config)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         run = simulate(sc, ctrl)
-    m = run.metrics
+    m, pb = run.metrics, ctrl.problem
+    if pb is None:  # a controller that ran a loop has built its problem
+        raise RuntimeError("the scale scene's controller built no problem")
     # the problem's construction, compile (cold) or cache load (warm) included: NmpcProblem's own
     return {
-        "build_s": ctrl.problem.build_time,
+        "build_s": pb.build_time,
         "import_and_parse_s": t_import,
         "solve_ms": {"median": m["solve_time_ms"]["median"], "max": m["solve_time_ms"]["max"]},
         "realtime_factor": m["realtime_factor"],
         "rss_mb": _peak_rss_mb(),
-        "slots": int(ctrl.problem.n_obstacles),
+        "slots": int(pb.n_obstacles),
         "slot_resolves": int(ctrl.slot_resolves),
         "slot_warnings": sum("obstacle_slots" in str(w.message) for w in caught),
         "rms_tracking_error_m": m["rms_tracking_error_m"],
         "status": m["status"],
-        "compiled": bool(getattr(ctrl.problem.solver, "compiled", False)),
-        "cache_hit": bool(getattr(ctrl.problem.solver, "cache_hit", False)),
+        "compiled": bool(getattr(pb.solver, "compiled", False)),
+        "cache_hit": bool(getattr(pb.solver, "cache_hit", False)),
     }
 
 
@@ -105,7 +129,7 @@ def _run(n: int, duration: float, cache: str) -> dict:
     return json.loads(p.stdout.strip().splitlines()[-1])
 
 
-def scale_section(quick: bool = False, say=lambda msg: None) -> dict:
+def scale_section(quick: bool = False, say: Callable[[str], None] = lambda msg: None) -> dict:
     """``scale.N<n>``: build (cold, warm from another scene), solve median and max, closed-loop
     real-time factor, peak RSS, for N spheres (module doc)."""
     ns = (2, 64) if quick else SCALE_N
@@ -132,6 +156,8 @@ def scale_section(quick: bool = False, say=lambda msg: None) -> dict:
                 "slot_warnings": cold["slot_warnings"],
                 "rms_tracking_error_m": cold["rms_tracking_error_m"],
                 "status": cold["status"],
+                # the strongest peer on this scene's instances, ours replayed beside it (#27)
+                "peer": _peer_on_scene(n, duration, say),
             }
     lo = out["N2"]  # the acceptance's reference row
     for n in ns:
@@ -144,7 +170,7 @@ def scale_section(quick: bool = False, say=lambda msg: None) -> dict:
     return out
 
 
-def plot_scale(scale: dict, path) -> None:
+def plot_scale(scale: dict, path: str | PathLike) -> None:
     """The README's figure of the scale section: against N (log x), the solve median and max,
     the cold and warm builds, the closed loop's real-time factor and the peak RSS."""
     import matplotlib
