@@ -11,6 +11,11 @@ variants:
   (`mjnmpc.cache.cache_dir`) under the hash of its source, the flags, CasADi's version and the
   CPU model -- the recipe of the condensed solver's library -- with its compile time beside it.
 
+The peer's NLP holds as many obstacles as occupy a slot of the instances (the scene's own, up to
+``obstacle_slots``; `PeerTally._peers`): our solver is compiled for its slots and skips the
+empty ones at run time, a solver without slots solves the NLP of the scene's obstacles, so the
+peer gets that -- its best case (the same cost function: an empty slot adds exactly 0).
+
 The generated source grows with the NLP's Hessian (measured: the paper's Np = 5, Nc = 1 with
 8 obstacle slots 9.3 MB, 134 s of gcc -O3 on this loaded 2-core machine; Np = Nc = 5 23 MB;
 the 7-joint arm 63 MB; Np = Nc = 20 326 MB), so the generated variant is built only up to
@@ -40,6 +45,7 @@ from typing import Any
 
 import numpy as np
 
+from mjnmpc.control.problem import NmpcNlp, split_parameters
 from mjnmpc.studies.bench.timing import stats
 
 __all__ = [
@@ -276,17 +282,26 @@ class PeerTally:
 
     Args:
         nlp_for: ``problem -> (flat NLP, NmpcNlp)``: the NLP the IPOPT baseline solves for a
-            recorded problem (one peer per problem shape, built at its first instance).
+            recorded problem; the peer solves it with as many obstacles as occupy a slot
+            (`_peers`), one peer per problem shape and obstacle count.
         say: Progress messages (a compile takes minutes).
+        variants: The variants run (default both).
+        why_not: Why the others are not (said in the summary).
     """
 
     def __init__(
         self,
         nlp_for: Callable[[Any], tuple[dict, Any]],
         say: Callable[[str], None] = lambda msg: None,
+        variants: Sequence[str] = VARIANTS,
+        why_not: str = "",
     ) -> None:
-        self.nlp_for, self.say = nlp_for, say
+        self._nlp_for, self.say = nlp_for, say
+        self._nlps: dict[int, tuple[dict, Any]] = {}
+        self.variants, self.why_not = tuple(variants), why_not
         self.peers: dict[tuple, dict[str, PeerSqp]] = {}
+        self.shapes: dict[tuple, Any] = {}
+        self.k: dict[int, int] = {}  # the peer's obstacle count per problem (by id)
         self.times: dict[str, list[float]] = {v: [] for v in VARIANTS}
         self.nlp_times: dict[str, list[float]] = {v: [] for v in VARIANTS}
         self.gaps: dict[str, list[float]] = {v: [] for v in VARIANTS}
@@ -295,25 +310,65 @@ class PeerTally:
         self.errors: dict[str, list[bool]] = {v: [] for v in VARIANTS}
         self.same_ms: dict[str, list[float]] = {v: [] for v in VARIANTS}  # at our optimum
 
-    def _peers(self, pb: Any) -> dict[str, PeerSqp]:
-        key = (pb.config, pb.n_obstacles)
+    def _peers(self, pb: Any, p: np.ndarray, k: int) -> tuple[dict[str, PeerSqp], np.ndarray]:
+        """The peer for ``pb``'s instance ``p`` on the NLP with ``k`` obstacles (the most that
+        occupy a slot in the block: the scene's own obstacles, without our empty slots), and
+        ``p`` in that NLP's layout, the instance's occupied slots first and empty ones after
+        (`mjnmpc.control.slots`: a sphere 1 km away with radius -1, which adds exactly 0).
+        Our solver is compiled for ``obstacle_slots`` and skips empty slots at run time (its
+        stage variants); the peer gets the NLP a solver without slots would solve."""
+        nlp, shape = self.nlp_for(pb)
+        if k == shape.n_obstacles:
+            key = (pb.config, shape.n_obstacles, k)
+            if key not in self.peers:
+                self.peers[key] = {v: PeerSqp(nlp, shape, v, self.say) for v in self.variants}
+            return self.peers[key], p
+        key = (pb.config, shape.n_obstacles, k)
         if key not in self.peers:
-            nlp, shape = self.nlp_for(pb)
-            self.peers[key] = {v: PeerSqp(nlp, shape, v, self.say) for v in VARIANTS}
-        return self.peers[key]
+            fewer = NmpcNlp(shape.model, shape.config, k)
+            flat = fewer.flat()[0]
+            self.peers[key] = {v: PeerSqp(flat, fewer, v, self.say) for v in self.variants}
+            self.shapes[key] = fewer
+        part = split_parameters(np.asarray(p, dtype=float), shape.sizes)
+        Np, no = shape.config.Np, shape.n_obstacles
+        order = np.argsort(~(part["obs_r"] > 0), kind="stable")[:k]  # occupied slots first
+        centres = part["obs_c"].reshape(Np, no, 3)[:, order]
+        radii = part["obs_r"][order]
+        refs = part["ref"].reshape(Np, 3)
+        p_k = self.shapes[key].parameters(
+            part["x0"], refs, centres, radii, part["Q"], part["R"], part.get("floor")
+        )
+        return self.peers[key], p_k
+
+    def _occupied(self, block: Sequence[list]) -> dict[int, int]:
+        """The most occupied slots over the block's instances, per problem (by id)."""
+        most: dict[int, int] = {}
+        for solves in block:
+            for pb, p, _, _ in solves:
+                shape = self.nlp_for(pb)[1]
+                n = int(shape.n_obstacles)
+                if not n:
+                    most[id(pb)] = 0
+                    continue
+                r = split_parameters(np.asarray(p, dtype=float), shape.sizes)["obs_r"]
+                most[id(pb)] = max(most.get(id(pb), 0), int((r > 0).sum()))
+        return most
 
     def block(self, block: Sequence[list], ours: Sequence[Sequence[tuple[bool, float]]]) -> None:
         """Each variant in turn on the samples of ``block`` (``[(problem, p, u_init, _), ...]``
         per sample), ``ours`` our (found, cost) for each of their solves."""
-        for v in VARIANTS:
+        for key, n in self._occupied(block).items():  # a block with more: a peer for more
+            self.k[key] = max(self.k.get(key, 0), n)
+        for v in self.variants:
             for solves, mine in zip(block, ours):
                 t, skipped = 0.0, False
                 for (pb, p, u0, _), (found, cost) in zip(solves, mine):
-                    peer = self._peers(pb)[v]
+                    peers, p_peer = self._peers(pb, p, self.k[id(pb)])
+                    peer = peers[v]
                     if peer.skipped:
                         skipped = True
                         break
-                    r = peer.solve(u0, p)
+                    r = peer.solve(u0, p_peer)
                     t += r.solve_time
                     self.nlp_times[v].append(1e3 * r.solve_time)
                     c = float(pb.predict(r.x.reshape(pb.config.Nc, -1), p)[2])
@@ -328,7 +383,15 @@ class PeerTally:
                 if not skipped:
                     self.times[v].append(1e3 * t)
 
+    def nlp_for(self, pb: Any) -> tuple[dict, Any]:
+        """``nlp_for(pb)``, once per problem (building a flat NLP takes a while)."""
+        if id(pb) not in self._nlps:
+            self._nlps[id(pb)] = self._nlp_for(pb)
+        return self._nlps[id(pb)]
+
     def _variant(self, v: str, ours_median: float) -> dict:
+        if v not in self.variants:
+            return {"skipped": self.why_not or "not run in this section", "build": []}
         builds = [peers[v].build for peers in self.peers.values()]
         skipped = [peers[v].skipped for peers in self.peers.values() if peers[v].skipped]
         if skipped or not self.times[v]:

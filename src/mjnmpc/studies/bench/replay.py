@@ -135,12 +135,12 @@ def _replay(records: Sequence[list], every: int = 1, say: Say = _quiet) -> tuple
     return out, peers
 
 
-def peer_replay(records: Sequence[list], every: int = 1, say: Say = _quiet) -> dict:
+def peer_replay(records: Sequence[list], every: int = 1, say: Say = _quiet, **tally: Any) -> dict:
     """Ours and the peer only (no IPOPT) on the recorded instances, side by side in blocks:
     ``{"replay_ms": ours, "called": ..., "generated": ...}`` (`PeerTally.summary`); the peer's
     NLP is the one IPOPT would solve (`NmpcNlp.flat` of the recorded problem's shape: the
     baselines' tolerances do not enter it)."""
-    peers = PeerTally(lambda pb: (pb.shape.flat()[0], pb.shape), say)
+    peers = PeerTally(lambda pb: (pb.shape.flat()[0], pb.shape), say, **tally)
     ours: list[float] = []
     samples = by_sample(records, every)
     for b in range(0, len(samples), REPLAY_BLOCK):

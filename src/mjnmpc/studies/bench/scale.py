@@ -76,7 +76,10 @@ def _peer_on_scene(n: int, duration: float, say: Callable[[str], None]) -> dict:
 
     with recording() as (rec, sample_done):
         simulate(_scene(n, duration), progress=sample_done)
-    return peer_replay([rec], 1, say)
+    # called only: the scenes fill 1 to 6 slots, and a generated peer per obstacle count is
+    # 2-6 min of gcc each (the paper and horizon sections have it)
+    why = "scale: a generated peer per obstacle count (1-6) is 2-6 min of gcc each"
+    return peer_replay([rec], 1, say, variants=("called",), why_not=why)
 
 
 def _worker(n: int, duration: float) -> dict:
