@@ -13,12 +13,12 @@ from dataclasses import replace
 import numpy as np
 
 from mjnmpc.control.solver import NmpcProblem
-from mjnmpc.studies.bench.suite import _closed_loop
+from mjnmpc.studies.bench.replay import closed_loop
 
 sets = sys.argv[1].split(",") if len(sys.argv) > 1 else ["controller.Nc=5"]
 scen = sys.argv[2] if len(sys.argv) > 2 else "paper-workspace"
 every = int(sys.argv[3]) if len(sys.argv) > 3 else 4
-res, recs = _closed_loop([scen], sets)
+res, recs = closed_loop([scen], sets)
 rec = recs[0]
 print(
     "samples",

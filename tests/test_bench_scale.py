@@ -2,14 +2,14 @@
 
 import numpy as np
 
-from mjnmpc.studies.bench.scale import _worker, far_spheres
+from mjnmpc.studies.bench.scale import far_spheres, scene_worker
 
 
 def test_the_far_spheres_fit_the_default_slots_and_leave_the_tracking_alone():
     """64 spheres behind the arm fill at most the default 8 slots without a recompile, and the
     path is the one of a single sphere to 0.1 mm (the README's resolution)."""
-    many = _worker(64, 3.0)
-    one = _worker(1, 3.0)
+    many = scene_worker(64, 3.0)
+    one = scene_worker(1, 3.0)
     assert many["status"] == one["status"] == "completed"
     assert many["slots"] == 8 and many["slot_warnings"] == 0
     assert abs(many["rms_tracking_error_m"] - one["rms_tracking_error_m"]) < 1e-4

@@ -207,10 +207,10 @@ def test_fuzzy_weight_iteration_settles_or_is_counted(update):
         "paper-on-path",
         ['controller.kind="fuzzy"', "duration=25.0", f'controller.fuzzy_update="{update}"'],
     )
-    from mjnmpc.studies.bench.suite import _recording
+    from mjnmpc.studies.bench.replay import recording
 
     c = make_controller("fuzzy", {k: v for k, v in sc.controller.items() if k != "kind"})
-    with _recording() as (rec, sample_done):
+    with recording() as (rec, sample_done):
         r = simulate(sc, controller=c, progress=sample_done)
     assert r.metrics["solver_failures"] == 0
     passes = {}

@@ -27,7 +27,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["scale_section", "far_spheres", "plot_scale", "SCALE_N"]
+__all__ = ["scale_section", "scene_worker", "far_spheres", "plot_scale", "SCALE_N"]
 
 SCALE_N = (1, 2, 8, 64, 256)
 
@@ -82,7 +82,7 @@ def _peer_on_scene(n: int, duration: float, say: Callable[[str], None]) -> dict:
     return peer_replay([rec], 1, say, variants=("called",), why_not=why)
 
 
-def _worker(n: int, duration: float) -> dict:
+def scene_worker(n: int, duration: float) -> dict:
     """One scene in this process: build time, closed loop, peak RSS."""
     import warnings
 
@@ -119,8 +119,8 @@ def _worker(n: int, duration: float) -> dict:
 def _run(n: int, duration: float, cache: str) -> dict:
     env = dict(os.environ, MJNMPC_CACHE=cache)
     code = (
-        "import json, sys; from mjnmpc.studies.bench.scale import _worker; "
-        "print(json.dumps(_worker(int(sys.argv[1]), float(sys.argv[2]))))"
+        "import json, sys; from mjnmpc.studies.bench.scale import scene_worker; "
+        "print(json.dumps(scene_worker(int(sys.argv[1]), float(sys.argv[2]))))"
     )
     p = subprocess.run(
         [sys.executable, "-c", code, str(n), str(duration)],

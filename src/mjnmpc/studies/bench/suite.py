@@ -24,13 +24,10 @@ from collections.abc import Callable, Iterable
 
 from mjnmpc.studies.bench.horizon import horizon_cells, horizon_section, plot_horizon
 from mjnmpc.studies.bench.peer import peer_description
-from mjnmpc.studies.bench.replay import closed_loop, recording, solver_section
+from mjnmpc.studies.bench.replay import closed_loop, solver_section
 from mjnmpc.studies.bench.table import format_table
 
 __all__ = ["run_benchmark", "format_table", "SECTIONS", "horizon_cells", "plot_horizon"]
-
-# the names other code imports from here (tests/test_fuzzy.py, scripts/c_loop_vs_python.py)
-_closed_loop, _recording, _solver_section = closed_loop, recording, solver_section
 
 PAPER = ("paper-workspace", "paper-on-path")
 EXTENDED_SETS = ["controller.period=0.1", "controller.Np=20", "controller.Nc=20"]
