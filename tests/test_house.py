@@ -133,3 +133,27 @@ def test_readme_is_a_front_page_whose_links_resolve():
     links = re.findall(r"\]\(([^)#]+)(?:#[^)]*)?\)", text)
     missing = [x for x in links if "://" not in x and not (root / x).exists()]
     assert not missing, missing
+
+
+MAX_FILE_LINES = 600  # issue #23: no file in src/ over 600 lines (generated C aside: not .py)
+MAX_FUNCTION_LINES = 60  # issue #23: no function over 60 lines, its docstring included
+
+
+def test_no_file_over_600_lines():
+    long = {
+        str(p.relative_to(SRC)): n
+        for p in SRC.rglob("*.py")
+        if (n := p.read_text(encoding="utf-8").count("\n")) > MAX_FILE_LINES
+    }
+    assert not long, f"files over {MAX_FILE_LINES} lines: {long}"
+
+
+def test_no_function_over_60_lines():
+    long = {}
+    for p in SRC.rglob("*.py"):
+        for node in ast.walk(ast.parse(p.read_text(encoding="utf-8"))):
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                n = node.end_lineno - node.lineno + 1
+                if n > MAX_FUNCTION_LINES:
+                    long[f"{p.relative_to(SRC)}:{node.lineno} {node.name}"] = n
+    assert not long, f"functions over {MAX_FUNCTION_LINES} lines: {long}"
