@@ -233,9 +233,25 @@ def _annotate_capped(ax: Any, horizon: dict, keys: list[str], nps: list[int], ys
             )
 
 
+def _plot_peer(ax: Any, horizon: dict, keys: list[str], nps: list[int]) -> None:
+    """The strongest peer's variants (#27) where the cells have them (a variant not built in a
+    cell leaves a gap)."""
+    for variant, name, style in (
+        ("called", "sqpmethod + DAQP, called", "d-."),
+        ("generated", "sqpmethod + DAQP, generated C", "v-"),
+    ):
+        pts = [
+            (a, horizon[k]["peer"][variant]["ms"]["median"])
+            for a, k in zip(nps, keys)
+            if "ms" in horizon[k].get("peer", {}).get(variant, {})
+        ]
+        if pts:
+            ax.plot(*zip(*pts), style, label=name, markersize=5)
+
+
 def plot_horizon(horizon: dict, path: str | PathLike) -> None:
-    """Solve median vs Np, one panel per Nc (1, 5, Np), three solvers, log y: the README's
-    figure of the horizon section."""
+    """Solve median vs Np, one panel per Nc (1, 5, Np), ours, the two baselines and the
+    strongest peer's variants, log y: the figure of the horizon section."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -259,6 +275,7 @@ def plot_horizon(horizon: dict, path: str | PathLike) -> None:
             ax.plot(nps, ys, style, label=name)
             if key == "ipopt_ms":
                 _annotate_capped(ax, horizon, keys, nps, ys)
+        _plot_peer(ax, horizon, keys, nps)
         ax.set_yscale("log")
         ax.set_xscale("log", base=2)
         ax.set_xticks(list(HORIZON_NP), [str(a) for a in HORIZON_NP])
@@ -266,10 +283,11 @@ def plot_horizon(horizon: dict, path: str | PathLike) -> None:
         ax.set_title(label)
         ax.grid(True, which="both", alpha=0.3)
     axes[0].set_ylabel("solve time, median [ms]")
-    axes[0].legend(fontsize=8)
+    handles, labels = axes[0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="lower center", ncol=len(labels), fontsize=8)  # off the data
     fig.suptitle(
         "paper-workspace, T = 0.5 s: the same NLP instances replayed side by side", fontsize=10
     )
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, 0.07, 1, 1))
     fig.savefig(path, dpi=120)
     plt.close(fig)
