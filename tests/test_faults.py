@@ -250,7 +250,9 @@ def _signal_at(sig: int, t: float, out: Path) -> tuple:
     as its handlers exist. Returns the signal, the moment it was sent [s], the exit code, stderr
     and the output folder."""
     t0 = time.perf_counter()
-    p = _start(["run", "paper-workspace", "--set", "duration=600.0"], out)
+    # the longest run allowed (an hour: 6-7 s of wall time at ~540x real time), so that a signal
+    # 3 s after launch still finds it running on a quiet machine
+    p = _start(["run", "paper-workspace", "--set", "duration=3600.0"], out)
     time.sleep(max(0.0, t - (time.perf_counter() - t0)))
     while not _handles_sigterm(p.pid) and p.poll() is None:
         time.sleep(0.001)  # Python's own start-up, before mjnmpc's first line: no handler yet
