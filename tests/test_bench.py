@@ -46,7 +46,9 @@ def test_bench_quick_json_has_every_key():
         assert called["same_optimum"]["instances"] > 0 and called["build"][0]["nlpsol_s"] > 0
         assert "MB limit" in generated["skipped"]
     assert b["peer"]["options"]["qpsol"] == "daqp" and b["peer"]["options"]["tol_du"] == 1e-4
-    assert b["closed_loop"]["realtime_factor"] > 0
+    cl = b["closed_loop"]
+    assert cl["realtime_factor"] > 0 and cl["realtime_factor_first_run"] > 0
+    assert cl["realtime_factor"] == sorted(cl["realtime_factor_runs"])[1]  # the median of 3
     assert set(b["closed_loop"]["share"]) == {"solver", "controller_glue", "mujoco", "loop_glue"}
     assert b["build_s"]["cold"] > b["build_s"]["warm"] > 0 and b["build_s"]["warm_cache_hit"]
     assert "render" not in b and "arm7" not in b

@@ -101,17 +101,31 @@ def _render_fps(duration: float) -> dict:
 # -- the sections: each returns the top-level keys it adds ---------------------------------------
 def _paper(quick: bool, say: Say) -> dict:
     say("paper configuration, fixed weights (Np=5, Nc=1, T=0.5 s)")
-    res, recs = closed_loop(PAPER, ["duration=20.0"] if quick else [])
-    m = res[0].metrics
+    sets = ["duration=20.0"] if quick else []
+    res, recs = closed_loop(PAPER, sets)
     return {
         "paper": solver_section(res, recs, 4 if quick else 1, say),
-        "closed_loop": {
-            "scenario": PAPER[0],
-            "realtime_factor": m["realtime_factor"],
-            "sim_time_s": m["sim_time_s"],
-            "wall_time_s": m["wall_time_s"],
-            "share": {k: v / m["wall_time_s"] for k, v in m["wall_time_split_s"].items()},
-        },
+        "closed_loop": _throughput(res[0].metrics, sets),
+    }
+
+
+def _throughput(first: dict, sets: list[str], runs: int = 3) -> dict:
+    """The closed loop's real-time factor: the median of ``runs`` plain runs (no recording)
+    after the section's first, recording one in this process, whose figure -- caches cold, as a
+    single ``mjnmpc run`` has them -- is kept beside it (``realtime_factor_first_run``)."""
+    from mjnmpc.scenario.load import load_scenario
+    from mjnmpc.sim.loop import simulate
+
+    ms = [simulate(load_scenario(PAPER[0], sets)).metrics for _ in range(runs)]
+    m = sorted(ms, key=lambda x: x["realtime_factor"])[runs // 2]
+    return {
+        "scenario": PAPER[0],
+        "realtime_factor": m["realtime_factor"],
+        "realtime_factor_runs": [x["realtime_factor"] for x in ms],
+        "realtime_factor_first_run": first["realtime_factor"],
+        "sim_time_s": m["sim_time_s"],
+        "wall_time_s": m["wall_time_s"],
+        "share": {k: v / m["wall_time_s"] for k, v in m["wall_time_split_s"].items()},
     }
 
 

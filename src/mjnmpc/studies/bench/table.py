@@ -43,8 +43,10 @@ def _system_rows(b: dict) -> list[str]:
         cl = b["closed_loop"]
         share = ", ".join(f"{k} {100 * v:.0f} %" for k, v in cl["share"].items())
         rows.append(
-            f"closed loop {cl['scenario']}: {cl['realtime_factor']:.0f}x real time "
-            f"({cl['sim_time_s']:.0f} s in {cl['wall_time_s']:.2f} s; {share})"
+            f"closed loop {cl['scenario']}: {cl['realtime_factor']:.0f}x real time, the median "
+            f"of {len(cl.get('realtime_factor_runs', [0]))} runs "
+            f"({cl['sim_time_s']:.0f} s in {cl['wall_time_s']:.3f} s; {share}); the first, "
+            f"recording run: {cl.get('realtime_factor_first_run', float('nan')):.0f}x"
         )
     if "build_s" in b:
         bs = b["build_s"]
