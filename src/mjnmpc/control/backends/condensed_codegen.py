@@ -37,6 +37,9 @@ __all__ = [
     "CSqp",
     "Library",
     "compile_library",
+    "compile_lock",
+    "compiler",
+    "install_library",
     "c_maxn",
 ]
 
@@ -144,7 +147,7 @@ def compile_library(functions: Sequence[ca.Function], n: int, c_loop: bool) -> L
         lib = cache_dir() / f"nmpc_{key}.so"
         cache_hit = lib.is_file()
         if not cache_hit:
-            with _compile_lock(lib):  # one compile per key, however many processes want it
+            with compile_lock(lib):  # one compile per key, however many processes want it
                 cache_hit = lib.is_file()  # made by another process while this one waited
                 if not cache_hit and not _compile(cc, flags, sources, lib, Path(tmp, "lib.so")):
                     return None
@@ -152,7 +155,7 @@ def compile_library(functions: Sequence[ca.Function], n: int, c_loop: bool) -> L
 
 
 @contextmanager
-def _compile_lock(lib: Path) -> Iterator[None]:
+def compile_lock(lib: Path) -> Iterator[None]:
     """An exclusive lock on ``lib``'s key (``nmpc_KEY.lock`` beside it): processes that need
     the same library at once (a sweep's workers, the test suite's) wait for one compile
     instead of each compiling it. Where file locks are not available it does nothing (the
@@ -186,10 +189,15 @@ def _compile(cc: str, flags: Sequence[str], sources: list[Path], lib: Path, out:
             stacklevel=5,
         )
         return False
-    # another process may be compiling the same key: rename is atomic
+    install_library(out, lib)
+    return True
+
+
+def install_library(out: Path, lib: Path) -> None:
+    """Put the compiled ``out`` at ``lib`` in the cache atomically (a copy beside it, renamed):
+    a process loading ``lib`` never sees a partial file."""
     fd, part = tempfile.mkstemp(dir=lib.parent, suffix=".so.part")
     os.close(fd)
     shutil.copyfile(out, part)
     os.chmod(part, 0o755)
     os.replace(part, lib)
-    return True

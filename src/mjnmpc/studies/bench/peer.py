@@ -34,7 +34,6 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-import shutil
 import subprocess
 import tempfile
 import time
@@ -45,6 +44,8 @@ from typing import Any
 
 import numpy as np
 
+from mjnmpc.control.backends.condensed_codegen import CFLAGS as CONDENSED_CFLAGS
+from mjnmpc.control.backends.condensed_codegen import compile_lock, compiler, install_library
 from mjnmpc.control.problem import NmpcNlp, split_parameters
 from mjnmpc.studies.bench.timing import stats
 
@@ -74,7 +75,7 @@ PEER_OPTIONS: dict[str, Any] = {
 }
 _QUIET = dict(print_header=False, print_iteration=False, print_status=False, print_time=False)
 VARIANTS = ("called", "generated")
-CFLAGS = ("-O3", "-march=native", "-shared", "-fPIC")
+CFLAGS = CONDENSED_CFLAGS  # the issue's -O3 -march=native: the flags our solver compiles with
 GENERATED_MAX_MB = 25.0  # [MB] of C: the paper shapes and Np = Nc = 5 (2-6 min of gcc each)
 _BYTES_PER_INSTRUCTION = 30.0  # measured 31-41 B of C per Hessian instruction: a pre-check
 _NAME = "mjnmpc_peer"
@@ -117,10 +118,6 @@ class PeerSolve:
     error: bool = False
 
 
-def _compiler() -> str | None:
-    return os.environ.get("CC") or shutil.which("gcc") or shutil.which("cc")
-
-
 def _daqp_flags() -> list[str]:
     """Include path and library of the DAQP that CasADi's wheel ships."""
     import casadi as ca
@@ -143,12 +140,22 @@ def _compile_cached(source: bytes, tmp: str, say: Callable[[str], None]) -> tupl
         source + " ".join(CFLAGS).encode() + version.encode() + cpu_model().encode()
     ).hexdigest()[:20]
     lib, meta = cache_dir() / f"peer_{key}.so", cache_dir() / f"peer_{key}.json"
-    if lib.is_file():
-        info = json.loads(meta.read_text()) if meta.is_file() else {}
-        return lib, {**info, "cache_hit": True}
-    cc = _compiler()
+    if not lib.is_file():
+        with compile_lock(lib):  # one compile per key (the condensed solver's lock)
+            if not lib.is_file():
+                return lib, _compile_peer(source, tmp, lib, meta, say)
+    info = json.loads(meta.read_text()) if meta.is_file() else {}
+    return lib, {**info, "cache_hit": True}
+
+
+def _compile_peer(
+    source: bytes, tmp: str, lib: Path, meta: Path, say: Callable[[str], None]
+) -> dict:
+    """Compile the generated ``source`` (written in ``tmp``) into ``lib``, its compile time in
+    ``meta``; `RuntimeError` without a compiler or if it fails."""
+    cc = compiler()
     if cc is None:
-        raise RuntimeError("no C compiler found (gcc, cc or $CC)")
+        raise RuntimeError("no C compiler found (gcc, cc, clang or $CC)")
     say(f"  peer: gcc {' '.join(CFLAGS[:2])} on {len(source) / 1e6:.1f} MB of generated C")
     src, out = Path(tmp, f"{_NAME}.c"), Path(tmp, "lib.so")
     t0 = time.perf_counter()
@@ -160,13 +167,9 @@ def _compile_cached(source: bytes, tmp: str, say: Callable[[str], None]) -> tupl
     if p.returncode != 0:
         raise RuntimeError(f"gcc failed: {(p.stderr.strip().splitlines() or ['?'])[0]}")
     info = {"compile_s": time.perf_counter() - t0, "compiler": cc, "flags": list(CFLAGS)}
-    fd, part = tempfile.mkstemp(dir=lib.parent, suffix=".so.part")
-    os.close(fd)
-    shutil.copyfile(out, part)
-    os.chmod(part, 0o755)
     meta.write_text(json.dumps(info))
-    os.replace(part, lib)
-    return lib, {**info, "cache_hit": False}
+    install_library(out, lib)
+    return {**info, "cache_hit": False}
 
 
 class PeerSqp:
