@@ -321,17 +321,16 @@ class PeerTally:
         Our solver is compiled for ``obstacle_slots`` and skips empty slots at run time (its
         stage variants); the peer gets the NLP a solver without slots would solve."""
         nlp, shape = self.nlp_for(pb)
-        if k == shape.n_obstacles:
-            key = (pb.config, shape.n_obstacles, k)
-            if key not in self.peers:
-                self.peers[key] = {v: PeerSqp(nlp, shape, v, self.say) for v in self.variants}
-            return self.peers[key], p
         key = (pb.config, shape.n_obstacles, k)
         if key not in self.peers:
-            fewer = NmpcNlp(shape.model, shape.config, k)
-            flat = fewer.flat()[0]
-            self.peers[key] = {v: PeerSqp(flat, fewer, v, self.say) for v in self.variants}
-            self.shapes[key] = fewer
+            own = shape  # every slot occupied: the recorded NLP itself
+            if k != shape.n_obstacles:
+                own = NmpcNlp(shape.model, shape.config, k)
+                nlp = own.flat()[0]
+            self.peers[key] = {v: PeerSqp(nlp, own, v, self.say) for v in self.variants}
+            self.shapes[key] = own
+        if k == shape.n_obstacles:
+            return self.peers[key], p
         part = split_parameters(np.asarray(p, dtype=float), shape.sizes)
         Np, no = shape.config.Np, shape.n_obstacles
         order = np.argsort(~(part["obs_r"] > 0), kind="stable")[:k]  # occupied slots first
