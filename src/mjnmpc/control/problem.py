@@ -7,12 +7,19 @@ obstacle centres and radii, the weights Q_j and R_j -- is a parameter, packed by
 predicted joint speed, the optional hard clearance) and builds the flat SX NLP that the
 ``exact-sqp`` and ``ipopt`` backends take; the condensed backend assembles the same NLP from the
 same `eq11_stage` in pieces.
+
+The pass over the horizon is written once, in `Horizon`: the moves held after Nc (Eq. 9), the
+predictor applied step after step (Eq. 8), the stage costs summed in one order (Eq. 11) and the
+rows of g in the order of the bounds (Eq. 14, the clearance). Every backend runs it: the flat NLP
+(`NmpcNlp.flat`), the condensed SQP's plain and sensitivity passes
+(`mjnmpc.control.backends.condensed_build`), fatrop's stages and warm start (its multiple
+shooting closes the gaps as constraints instead of rolling out, but its stages are these).
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Iterator, Sequence
 from typing import Any
 
 import casadi as ca
@@ -23,9 +30,20 @@ from mjnmpc.control.config import NmpcConfig
 from mjnmpc.model.base import RobotModel
 from mjnmpc.model.distance import capsule_sphere_distance, soft_min
 
-__all__ = ["NmpcNlp", "eq11_stage", "limit_stage", "speed_stage", "split_parameters", "Expr"]
+__all__ = [
+    "NmpcNlp",
+    "Horizon",
+    "eq11_stage",
+    "limit_stage",
+    "speed_stage",
+    "split_parameters",
+    "Expr",
+]
 
 Expr = Any  # a CasADi SX or MX expression (CasADi's stubs do not follow its operators)
+# One period of a backend's predictor on what it carries along the horizon (the state, or the
+# state with its sensitivities): (carried, u_j, j, c) -> carried at j + 1, with u_j the move c.
+Step = Callable[[Any, Expr, int, int], Any]
 
 
 def eq11_stage(
@@ -110,6 +128,82 @@ def split_parameters(p: Any, sizes: dict[str, int]) -> dict[str, Any]:
     return out
 
 
+class Horizon:
+    """One solve's parameters laid out per prediction step, and the pass over the horizon that
+    every backend runs (the module docstring).
+
+    Args:
+        nlp: The problem (settings, model, obstacle slots, the bounds' order).
+        part: The pieces of a parameter vector laid out as `NmpcNlp.parameters`
+            (`split_parameters`; SX or MX).
+    """
+
+    def __init__(self, nlp: NmpcNlp, part: dict[str, Expr]) -> None:
+        self.config = cfg = nlp.config
+        self.model = nlp.model
+        self.nq, self.n_obstacles = nlp.nq, nlp.n_obstacles
+        self.with_clearance = nlp.with_clearance
+        self.slots = no = max(nlp.n_obstacles, 1)  # the parameter columns per step
+        self.x0: Expr = part["x0"]
+        self.ref: Expr = ca.reshape(part["ref"], 3, cfg.Np)  # reference points at k+1..k+Np
+        self.obs_c: Expr = ca.reshape(part["obs_c"], 3, no * cfg.Np)  # obstacle centres
+        self.obs_r: Expr = part["obs_r"]
+        self.w_q: Expr = part["Q"]
+        self.w_r: Expr = part["R"]
+        self.floor: Expr | None = part.get("floor")  # the clearance floor (min_clearance)
+
+    def rollout(self, carried: Any, U: Expr, step: Step) -> Iterator[tuple[int, Any]]:
+        """Eqs. (8)-(9): ``(j, carried at j + 1)`` for j = 0 .. Np-1 from ``carried`` at 0,
+        one ``step`` a period with the move u_c, c = min(j, Nc - 1), of the moves ``U``
+        (nq Nc,): the moves after Nc are held."""
+        nq, Nc = self.nq, self.config.Nc
+        for j in range(self.config.Np):
+            c = min(j, Nc - 1)
+            carried = step(carried, U[nq * c : nq * c + nq], j, c)
+            yield j, carried
+
+    def stage_parameters(self, j: int) -> tuple[Expr, Expr, Expr, Expr, Expr]:
+        """Step j's reference, obstacle centres (3, slots), radii and weights Q_j, R_j."""
+        no = self.slots
+        centres = self.obs_c[:, j * no : (j + 1) * no]
+        return self.ref[:, j], centres, self.obs_r, self.w_q[j], self.w_r[j]
+
+    def stage(self, j: int, q: Expr) -> tuple[Expr, list[Expr]]:
+        """`eq11_stage` at step j, inlined: l_j(q) and the pair distances."""
+        ref, centres, radii, wq, wr = self.stage_parameters(j)
+        n = self.n_obstacles
+        return eq11_stage(
+            self.model,
+            self.config,
+            q,
+            ref,
+            [centres[:, i] for i in range(n)],
+            [radii[i] for i in range(n)],
+            wq,
+            wr,
+        )
+
+    def add_cost(self, f: Expr, lj: Expr, x: Expr) -> Expr:
+        """Eq. (11)'s sum: ``f`` + l_j + the optional speed penalty at the state x_j, in the
+        order every backend adds them."""
+        f = f + lj
+        ls = speed_stage(self.config, x[self.nq :])
+        return f if ls is None else f + ls
+
+    def rows(self, j: int, speeds: Expr, distances: Expr, shift: bool = True) -> list[Expr]:
+        """Step j's rows of g in the order of `NmpcNlp`'s bounds: Eq. (14)'s joint speeds,
+        then with ``min_clearance`` the pair distances less the floor (``shift`` False: as
+        given, for their Jacobian rows)."""
+        if not self.with_clearance:
+            return [speeds]
+        return [speeds, self.clearance_row(j, distances) if shift else distances]
+
+    def clearance_row(self, j: int, distances: Expr) -> Expr:
+        """The hard clearance's rows at step j: the pair distances less the floor."""
+        assert self.floor is not None  # NmpcNlp.sizes has it with the clearance
+        return distances - self.floor[j]
+
+
 class NmpcNlp:
     """Shape, bounds and parameter vector of the NLP for one robot, configuration and number of
     obstacle slots; `flat` builds it as one SX expression.
@@ -132,7 +226,7 @@ class NmpcNlp:
         # (min_clearance, lowered by the controller's feasibility restoration)
         self.with_clearance = cfg.min_clearance is not None and n_obs > 0
         lbg, ubg = [], []
-        for _ in range(cfg.Np):
+        for _ in range(cfg.Np):  # the order of Horizon.rows
             lbg += list(-wmax)  # Eq. (14)
             ubg += list(wmax)
             if self.with_clearance:
@@ -207,47 +301,24 @@ class NmpcNlp:
         """The NLP as one SX expression (dynamics inlined), for ``exact-sqp`` and ``ipopt``:
         ``(nlp, predict)`` with ``nlp = {x, p, f, g}`` and ``predict(u, p) -> (states,
         clearances, cost)``."""
-        cfg, am = self.config, self.model
-        Np, Nc, n_obs, nq = cfg.Np, cfg.Nc, self.n_obstacles, self.nq
-        u = ca.SX.sym("u", nq, Nc)
-        x0 = ca.SX.sym("x0", self.nx)
-        ref = ca.SX.sym("ref", 3, Np)
-        obs_c = ca.SX.sym("obs_c", 3, max(n_obs, 1) * Np)  # obstacle centres at k+1..k+Np
-        obs_r = ca.SX.sym("obs_r", max(n_obs, 1))
-        w_q = ca.SX.sym("Q", Np)
-        w_r = ca.SX.sym("R", Np)
-        floor = ca.SX.sym("floor", Np if self.with_clearance else 0)
-        step = am.step_fn(cfg.predictor, cfg.period, cfg.substeps)
+        nq, n_obs = self.nq, self.n_obstacles
+        u = ca.SX.sym("u", nq * self.config.Nc)
+        p = ca.SX.sym("p", self.n_p)
+        hz = Horizon(self, split_parameters(p, self.sizes))
+        step = self.model.step_fn(self.config.predictor, self.config.period, self.config.substeps)
         cost = 0
-        g, states, clearances = [], [x0], []
-        x = x0
-        for j in range(Np):
-            x = step(x, u[:, min(j, Nc - 1)])
+        g, states, clearances = [], [hz.x0], []
+        for j, x in hz.rollout(hz.x0, u, lambda x, uj, j, c: step(x, uj)):
             states.append(x)
-            lj, ds = eq11_stage(
-                am,
-                cfg,
-                x[:nq],
-                ref[:, j],
-                [obs_c[:, j * n_obs + i] for i in range(n_obs)],
-                [obs_r[i] for i in range(n_obs)],
-                w_q[j],
-                w_r[j],
-            )
-            cost = cost + lj
-            ls = speed_stage(cfg, x[nq:])
-            if ls is not None:
-                cost = cost + ls
-            g.append(x[nq:])  # Eq. (14)
+            lj, ds = hz.stage(j, x[:nq])
+            cost = hz.add_cost(cost, lj, x)
+            g += hz.rows(j, x[nq:], ca.vertcat(*ds))
             if n_obs:
                 clearances.append(ca.mmin(ca.vertcat(*ds)))
-                if self.with_clearance:  # same order as the bounds
-                    g.append(ca.vertcat(*ds) - floor[j])
-        p = ca.vertcat(x0, ca.vec(ref), ca.vec(obs_c), obs_r, w_q, w_r, floor)
-        nlp = {"x": ca.vec(u), "p": p, "f": cost, "g": ca.vertcat(*g)}
+        nlp = {"x": u, "p": p, "f": cost, "g": ca.vertcat(*g)}
         predict = ca.Function(
             "predict",
-            [ca.vec(u), p],
+            [u, p],
             [
                 ca.horzcat(*states).T,
                 ca.vertcat(*clearances) if clearances else ca.DM.zeros(0, 1),

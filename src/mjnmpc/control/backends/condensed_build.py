@@ -21,9 +21,9 @@ import numpy as np
 
 from mjnmpc.control.problem import (
     Expr,
+    Horizon,
     NmpcNlp,
     eq11_stage,
-    speed_stage,
     split_parameters,
 )
 from mjnmpc.control.slots import stage_variants
@@ -243,23 +243,19 @@ class CondensedBuild:
         step_plain = self.model.step_fn(cfg.predictor, cfg.period, cfg.substeps)
         U = ca.MX.sym("u", self.n)
         P = ca.MX.sym("p", self.nlp.n_p)  # the layout of NmpcNlp.parameters
-        part = split_parameters(P, self.nlp.sizes)
-        stage_at = self._stage_caller(part, stage)
-        ev = self._eval_function(U, P, part, kind, step, stage_at)
-        fg, traj = self._plain_functions(U, P, part, step_plain, stage_at, stage_cost)
+        hz = Horizon(self.nlp, split_parameters(P, self.nlp.sizes))
+        stage_at = self._stage_caller(hz, stage)
+        ev = self._eval_function(U, P, hz, kind, step, stage_at)
+        fg, traj = self._plain_functions(U, P, hz, step_plain, stage_at, stage_cost)
         return ev, fg, traj
 
-    def _stage_caller(self, part: dict[str, Expr], stage: ca.Function) -> StageCall:
+    def _stage_caller(self, hz: Horizon, stage: ca.Function) -> StageCall:
         """``stage_at(j, q, fn=stage)``: a stage function at prediction step j, with step j's
         reference, obstacles and weights from the parameters (and the occupied-slot switch)."""
-        Np, no = self.config.Np, max(self.n_obs, 1)
-        ref: Expr = ca.reshape(part["ref"], 3, Np)
-        obs_c: Expr = ca.reshape(part["obs_c"], 3, no * Np)
-        obs_r, w_q, w_r = part["obs_r"], part["Q"], part["R"]
-        variant = self.occupied(obs_r) if len(self.stage_variants) > 1 else None
+        variant = self.occupied(hz.obs_r) if len(self.stage_variants) > 1 else None
 
         def stage_at(j: int, q: Expr, fn: ca.Function = stage) -> Any:
-            args = (q, ref[:, j], obs_c[:, j * no : (j + 1) * no], obs_r, w_q[j], w_r[j])
+            args = (q, *hz.stage_parameters(j))
             return fn(*args) if variant is None else fn(variant, *args)
 
         return stage_at
@@ -270,62 +266,63 @@ class CondensedBuild:
         return ca.sum1(ca.fmax(gg - ubg, 0) + ca.fmax(lbg - gg, 0)) if gg.numel() else ca.MX(0)
 
     def _condense(
-        self, U: Expr, part: dict[str, Expr], kind: str, step: ca.Function, stage_at: StageCall
+        self, U: Expr, hz: Horizon, kind: str, step: ca.Function, stage_at: StageCall
     ) -> tuple[Expr, Expr, Expr, Expr, list[Expr], list[Expr], Expr, Expr]:
         """One pass over the horizon with sensitivities: f, grad, g, dg/du, and per stage
         S_q,j = dq_j/du and d2 l_j/dq2 (large n), or their condensed sum (small n), and the
         speed penalty's exact condensed Hessian."""
         cfg, nq, nx, nd = self.config, self.nq, self.nx, self.n
-        Np, Nc = cfg.Np, cfg.Nc
-        x0, floor = part["x0"], part.get("floor")  # the clearance floor (with min_clearance)
-        x, S = x0, ca.MX(nx, nd)  # structurally zero: causality keeps S_j's later columns empty
         f, grad, g, jg, sqs, hqs = 0, ca.MX.zeros(nd, 1), [], [], [], []
         hess = ca.MX.zeros(nd, nd)
         hspeed = ca.MX.zeros(nd, nd)
-        for j in range(Np):
-            c = min(j, Nc - 1)
-            uj = U[nq * c : nq * c + nq]
-            E = ca.DM(
-                ca.Sparsity.triplet(nq, nd, list(range(nq)), list(range(nq * c, nq * c + nq))), 1.0
-            )
-            if kind == "fwd":
-                x, S = step(x, uj, S, E)
-            elif j == 0:
-                assert self._step_b is not None  # built with the "ab" step
-                x, B = self._step_b(x, uj)
-                S = B @ E
-            else:
-                x, A, B = step(x, uj)
-                S = A @ S + B @ E
+        # carried: (x_j, S_j = dx_j/du), S_0 structurally zero (x_0 is a parameter); causality
+        # keeps S_j's later columns empty
+        for j, (x, S) in hz.rollout((hz.x0, ca.MX(nx, nd)), U, self._sensitivity_step(kind, step)):
             lj, gq, hq, dj, jdj, _ = stage_at(j, x[:nq])
             sq = S[:nq, :]
-            f = f + lj
+            f = hz.add_cost(f, lj, x)
             grad = grad + sq.T @ gq
             if self.small:
                 hess = hess + sq.T @ hq @ sq
             else:
                 sqs.append(ca.densify(sq))
                 hqs.append(hq)
-            ls = speed_stage(cfg, x[nq:])
-            if ls is not None:  # quadratic in theta_dot: its condensed Hessian is exact
+            if cfg.speed_weight:  # quadratic in theta_dot: its condensed Hessian is exact
                 sqd = S[nq:, :]
-                w = 2 * cfg.speed_weight / Np
-                f = f + ls
+                w = 2 * cfg.speed_weight / cfg.Np
                 grad = grad + w * (sqd.T @ x[nq:])
                 hspeed = hspeed + w * (sqd.T @ sqd)
-            g.append(x[nq:])  # Eq. (14)
-            jg.append(S[nq:, :])
-            if self.with_clearance:
-                assert floor is not None  # NmpcNlp.sizes has it with the clearance
-                g.append(dj - floor[j])
-                jg.append(jdj @ sq)
+            g += hz.rows(j, x[nq:], dj)
+            jg += hz.rows(j, S[nq:, :], jdj @ sq, shift=False)
         return f, grad, ca.vertcat(*g), ca.vertcat(*jg), sqs, hqs, hess, hspeed
+
+    def _sensitivity_step(self, kind: str, step: ca.Function) -> Any:
+        """The rollout's step with sensitivities, (x, S), u_j, j, c -> (x+, S+): the ``fwd``
+        step propagates S's directions, the ``ab`` step multiplies by its Jacobians (the first
+        without A_0, which multiplies S_0 = 0); E_c selects the move c's columns."""
+        nq, nd = self.nq, self.n
+
+        def advance(xs: tuple[Expr, Expr], uj: Expr, j: int, c: int) -> tuple[Expr, Expr]:
+            x, S = xs
+            cols = list(range(nq * c, nq * c + nq))
+            E = ca.DM(ca.Sparsity.triplet(nq, nd, list(range(nq)), cols), 1.0)
+            if kind == "fwd":
+                xn, sn = step(x, uj, S, E)
+                return xn, sn
+            if j == 0:
+                assert self._step_b is not None  # built with the "ab" step
+                x, B = self._step_b(x, uj)
+                return x, B @ E
+            x, A, B = step(x, uj)
+            return x, A @ S + B @ E
+
+        return advance
 
     def _eval_function(
         self,
         U: Expr,
         P: Expr,
-        part: dict[str, Expr],
+        hz: Horizon,
         kind: str,
         step: ca.Function,
         stage_at: StageCall,
@@ -337,7 +334,7 @@ class CondensedBuild:
         Hessian first (batched in numpy). The transposed Jacobian's column-major buffer is
         the row-major (m, n) array DAQP takes."""
         nd = self.n
-        f, grad, g, jg, sqs, hqs, hess, hspeed = self._condense(U, part, kind, step, stage_at)
+        f, grad, g, jg, sqs, hqs, hess, hspeed = self._condense(U, hz, kind, step, stage_at)
         lbg, ubg = (ca.DM(b) for b in (self.nlp.lbg, self.nlp.ubg))
         lbx, ubx = (ca.DM(b) for b in (self.nlp.lbx, self.nlp.ubx))
         qp_lo = ca.vertcat(lbx - U, lbg - g)  # the QP's bounds on the step
@@ -362,29 +359,20 @@ class CondensedBuild:
         self,
         U: Expr,
         P: Expr,
-        part: dict[str, Expr],
+        hz: Horizon,
         step_plain: ca.Function,
         stage_at: StageCall,
         stage_cost: ca.Function,
     ) -> tuple[ca.Function, ca.Function]:
         """``nmpc_fg`` and ``nmpc_traj``: one pass without sensitivities, for f and g (the
         line search) and the trajectory (prediction, clearance)."""
-        cfg, nq = self.config, self.nq
-        x0, floor = part["x0"], part.get("floor")
-        x, f, g2, xs, clear = x0, 0, [], [x0], []
-        for j in range(cfg.Np):
-            c = min(j, cfg.Nc - 1)
-            x = step_plain(x, U[nq * c : nq * c + nq])
+        nq = self.nq
+        f, g2, xs, clear = 0, [], [hz.x0], []
+        for j, x in hz.rollout(hz.x0, U, lambda x, uj, j, c: step_plain(x, uj)):
             xs.append(x)
             lj, dj, cl = stage_at(j, x[:nq], stage_cost)
-            f = f + lj
-            ls = speed_stage(cfg, x[nq:])
-            if ls is not None:
-                f = f + ls
-            g2.append(x[nq:])
-            if self.with_clearance:  # the rows of nmpc_eval's g, so both measure the same
-                assert floor is not None
-                g2.append(dj - floor[j])
+            f = hz.add_cost(f, lj, x)
+            g2 += hz.rows(j, x[nq:], dj)  # the rows of nmpc_eval's g, so both measure the same
             clear.append(cl)
         fg = ca.Function("nmpc_fg", [U, P], [f, self._violation(ca.vertcat(*g2))])
         traj = ca.Function("nmpc_traj", [U, P], [ca.horzcat(*xs).T, ca.vertcat(*clear), f])

@@ -33,9 +33,8 @@ from numpy.typing import ArrayLike
 from mjnmpc.control.backends.base import SqpResult
 from mjnmpc.control.problem import (
     Expr,
+    Horizon,
     NmpcNlp,
-    eq11_stage,
-    speed_stage,
     split_parameters,
 )
 
@@ -68,12 +67,7 @@ class MultipleShooting:
         self.nlp, self.step = nlp, step
         self.Np, self.Nc, self.nq, self.nx = cfg.Np, cfg.Nc, nlp.nq, nlp.nx
         n_obs = nlp.n_obstacles
-        no = max(n_obs, 1)
-        part = split_parameters(P, nlp.sizes)
-        self.ref: Expr = ca.reshape(part["ref"], 3, self.Np)
-        self.obs_c: Expr = ca.reshape(part["obs_c"], 3, no * self.Np)
-        self.obs_r, self.w_q, self.w_r = part["obs_r"], part["Q"], part["R"]
-        self.floor = part.get("floor")
+        self.horizon = Horizon(nlp, split_parameters(P, nlp.sizes))
         # clearance rows per stage
         self.ncl = len(nlp.model.capsule_radii) * n_obs if nlp.with_clearance else 0
         self.ns = ns = (
@@ -144,29 +138,15 @@ class MultipleShooting:
         clearance rows as path inequalities. Returns the number of those rows."""
         if k == 0:
             return 0
-        nlp, nq, ncl, n_obs = self.nlp, self.nq, self.ncl, self.nlp.n_obstacles
+        nlp, nq, ncl, hz = self.nlp, self.nq, self.ncl, self.horizon
         xk = self.S[k][: self.nx]
         j = k - 1  # prediction step j + 1 of Eq. (11)
-        no = max(n_obs, 1)
-        lj, ds = eq11_stage(
-            nlp.model,
-            nlp.config,
-            xk[:nq],
-            self.ref[:, j],
-            [self.obs_c[:, j * no + i] for i in range(n_obs)],
-            [self.obs_r[i] for i in range(n_obs)],
-            self.w_q[j],
-            self.w_r[j],
-        )
-        self.cost = self.cost + lj
-        ls = speed_stage(nlp.config, xk[nq:])
-        if ls is not None:
-            self.cost = self.cost + ls
+        lj, ds = hz.stage(j, xk[:nq])
+        self.cost = hz.add_cost(self.cost, lj, xk)
         if not ncl:
             return 0
-        d = ca.vertcat(*ds)
         base = j * (nq + ncl) + nq
-        self.g.append(d - self.floor[j] if self.floor is not None else d)
+        self.g.append(hz.clearance_row(j, ca.vertcat(*ds)))
         self.lbg += list(nlp.lbg[base : base + ncl])
         self.ubg += list(nlp.ubg[base : base + ncl])
         self.eq += [False] * ncl
@@ -218,24 +198,18 @@ class FatropBackend:
         )
         opts = ms.options(tol, max_iter)
         self.solver = ca.nlpsol("nmpc_fatrop", "fatrop", ms.problem(P), opts)
-        self._rollout = self._warm_start(step, split_parameters(P, nlp.sizes)["x0"], P)
+        self._rollout = self._warm_start(step, ms.horizon, P)
         _, self._predict = nlp.flat()
         self.build_time = time.perf_counter() - t0
 
-    def _warm_start(self, step: ca.Function, x0p: Expr, P: Expr) -> ca.Function:
+    def _warm_start(self, step: ca.Function, hz: Horizon, P: Expr) -> ca.Function:
         """``rollout(u, p) -> w``: the moves' rollout, all of w, from the other backends'
         warm start (the Nc moves)."""
-        Np, Nc, nq = self.config.Np, self.config.Nc, self.shape.nq
-        U = ca.SX.sym("u", nq * Nc)
-        x: Expr = x0p
-        v: Expr = ca.DM.zeros(nq)
-        parts: list[Expr] = []
-        for k in range(Np + 1):
-            parts.append(ca.vertcat(x, v))
-            if k < Np:
-                uk = U[nq * min(k, Nc - 1) : nq * min(k, Nc - 1) + nq]
-                parts.append(uk)
-                x, v = step(x, uk), uk
+        U = ca.SX.sym("u", self.shape.nq * self.config.Nc)
+        parts: list[Expr] = [ca.vertcat(hz.x0, ca.DM.zeros(self.shape.nq))]  # (x_0, v_0 = 0)
+        # carried: (x_j, u_{j-1}); s_j = (x_j, v_j) with v_j = u_{j-1}, the last move
+        for _, (x, uj) in hz.rollout((hz.x0, None), U, lambda xu, uj, j, c: (step(xu[0], uj), uj)):
+            parts += [uj, ca.vertcat(x, uj)]  # u_j, then s_{j+1}
         return ca.Function("rollout", [U, P], [ca.vertcat(*parts)])
 
     def solve(self, u0: ArrayLike, p: np.ndarray) -> SqpResult:
