@@ -5,9 +5,11 @@ from __future__ import annotations
 
 import os
 import tempfile
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
-__all__ = ["cache_dir", "cpu_model"]
+__all__ = ["cache_dir", "cpu_model", "entry_lock"]
 
 
 def cache_dir() -> Path:
@@ -45,3 +47,22 @@ def cpu_model() -> str:
     except OSError:
         pass
     return platform.processor() + platform.machine()
+
+
+@contextmanager
+def entry_lock(entry: Path) -> Iterator[None]:
+    """An exclusive lock on a cache entry (``<entry>.lock`` beside it): processes that need the
+    same entry at once (a sweep's workers, the test suite's) wait for one of them to make it
+    instead of each making it. Where file locks are not available it does nothing (entries are
+    written atomically, so concurrent makers are only wasteful)."""
+    try:
+        import fcntl
+    except ImportError:  # not POSIX
+        yield
+        return
+    with open(entry.with_suffix(entry.suffix + ".lock"), "a") as fh:
+        fcntl.flock(fh, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(fh, fcntl.LOCK_UN)

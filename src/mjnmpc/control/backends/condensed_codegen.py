@@ -17,14 +17,14 @@ import shutil
 import subprocess
 import tempfile
 import warnings
-from collections.abc import Callable, Iterator, Sequence
-from contextlib import contextmanager
+from collections.abc import Callable, Sequence
+from contextlib import AbstractContextManager
 from dataclasses import dataclass
 from pathlib import Path
 
 import casadi as ca
 
-from mjnmpc.cache import cache_dir, cpu_model
+from mjnmpc.cache import cache_dir, cpu_model, entry_lock
 from mjnmpc.control.backends.condensed_build import SMALL
 
 __all__ = [
@@ -154,23 +154,11 @@ def compile_library(functions: Sequence[ca.Function], n: int, c_loop: bool) -> L
     return Library(lib, cache_hit, len(sources) > 1)
 
 
-@contextmanager
-def compile_lock(lib: Path) -> Iterator[None]:
-    """An exclusive lock on ``lib``'s key (``nmpc_KEY.lock`` beside it): processes that need
-    the same library at once (a sweep's workers, the test suite's) wait for one compile
-    instead of each compiling it. Where file locks are not available it does nothing (the
-    atomic rename keeps concurrent compiles safe, only wasteful)."""
-    try:
-        import fcntl
-    except ImportError:  # not POSIX
-        yield
-        return
-    with open(lib.with_suffix(".lock"), "a") as fh:
-        fcntl.flock(fh, fcntl.LOCK_EX)
-        try:
-            yield
-        finally:
-            fcntl.flock(fh, fcntl.LOCK_UN)
+def compile_lock(lib: Path) -> AbstractContextManager[None]:
+    """An exclusive lock on ``lib``'s key (`mjnmpc.cache.entry_lock`): processes that need the
+    same library at once (a sweep's workers, the test suite's) wait for one compile instead of
+    each compiling it."""
+    return entry_lock(lib)
 
 
 def _compile(cc: str, flags: Sequence[str], sources: list[Path], lib: Path, out: Path) -> bool:
