@@ -144,7 +144,9 @@ def _tool_at(xml_path: Path, q, site: str = "ee_site") -> np.ndarray:
 
 
 def _arm5_scenario(xml_path: Path) -> dict:
-    """A polyline from the tool's start (7 cm at 2 cm/s), an obstacle away from it."""
+    """A polyline from the tool's start (7 cm at 2 cm/s), an obstacle away from it; the solver
+    in CasADi's VM (a shape no other test needs: the description and the loop are under test,
+    not the compiled code)."""
     p0 = _tool_at(xml_path, ARM5_Q0)
     waypoints = [p0, p0 + [0.0, -0.04, 0.0], p0 + [0.0, -0.04, 0.03]]
     return {
@@ -154,6 +156,7 @@ def _arm5_scenario(xml_path: Path) -> dict:
         "robot": {"mjcf": xml_path.name},  # relative to the scenario file
         "path": {"waypoints": [list(map(float, w)) for w in waypoints], "speed": 0.02},
         "obstacles": [{"centre": ARM5_OBSTACLE[0], "radius": ARM5_OBSTACLE[1]}],
+        "controller": {"codegen": False},
     }
 
 
@@ -295,7 +298,8 @@ def test_arm5_outputs_write_and_plot(arm5_run, tmp_path):
 
 def test_arm7dof_plant_tool_is_the_twin_fk(tmp_path):
     """3 s of the bundled arm7dof on a 5 cm line completes, and the plant's tool (MuJoCo's
-    ee_site) equals the planner twin's FK at every logged state to 1e-9 m."""
+    ee_site) equals the planner twin's FK at every logged state to 1e-9 m. (The solver in
+    CasADi's VM: a shape of its own, not the property under test.)"""
     xml = bundled_robots()["arm7dof"]
     m = mujoco.MjModel.from_xml_path(str(xml))
     q0 = [float(x) for x in m.key_qpos[0]]  # the home keyframe (Franka's ready pose)
@@ -308,6 +312,7 @@ def test_arm7dof_plant_tool_is_the_twin_fk(tmp_path):
                 "robot": "arm7dof",
                 "initial_joints": q0,
                 "path": {"waypoints": [list(p0), list(p0 + [0.0, 0.05, 0.0])], "speed": 0.02},
+                "controller": {"codegen": False},
             }
         )
     )

@@ -59,12 +59,14 @@ def test_expansion_is_deterministic(spec):
 
 def test_process_pool_and_dask_give_the_same_table(tmp_path):
     """The bundled fuzzy-vs-fixed sweep (its first 4 draws, 3 s runs, 4 settings) on a local process pool and
-    on a Dask LocalCluster: identical rows (timing columns aside), invalid draws recorded."""
+    on a Dask LocalCluster: identical rows (timing columns aside), invalid draws recorded. (The
+    solver in CasADi's VM: the executors are under test, not the compiled solver, whose shape
+    no other test needs.)"""
     from dask.distributed import Client, LocalCluster
 
     spec = load_sweep("fuzzy-vs-fixed")
     spec.draws = 4
-    spec.common = ["duration=3.0"]
+    spec.common = ["duration=3.0", "controller.codegen=false"]
     s1 = run_sweep(spec, tmp_path / "pool", workers=2)
     with (
         LocalCluster(
