@@ -258,6 +258,10 @@ def reachable_obstacles(
     return keep_s, keep_k, float(low[far].min()) if far.any() else np.inf
 
 
+def _ignore_warning(text: str) -> None:
+    """MuJoCo's warning callback during a hold: its counters keep the count (`Plant.hold`)."""
+
+
 def _compile(spec: mujoco.MjSpec, robot: RobotDescription) -> mujoco.MjModel:
     field_ = "plant.mjcf" if robot.arm is not None else "robot.mjcf"
     return compile_spec(spec, field_, str(robot.mjcf or "<generated>"))
@@ -353,9 +357,19 @@ class Plant:
             else mujoco.mjtState.mjSTATE_CTRL
         )
         self._state_spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+        self._nstate = mujoco.mj_stateSize(m, self._state_spec)
+        self._ncontrol = mujoco.mj_stateSize(m, self._spec)
+        # one rollout object per plant, called without the wrapper's per-call checks, tiling and
+        # allocation (`_hold_rollout` passes arrays of the exact shapes): the same C rollout
+        self._roller = rollout.Rollout(nthread=0)
+        # the kept spheres' centres and velocities, for their mocap positions at a time t
+        self._mocap_c = np.array([ob.centre for ob in self._kept_obstacles], dtype=float)
+        self._mocap_v = np.array([ob.velocity for ob in self._kept_obstacles], dtype=float)
+        self._warning_counts = self.data.warning.number  # a live view of MuJoCo's counters
         # the joints' ranges in qpos order (hinge and slide joints only: nq = njnt)
         limited = m.jnt_limited.astype(bool)[:, None]
         self._ranges = np.where(limited, m.jnt_range, [-np.inf, np.inf])
+        self._lo, self._hi = self._ranges[:, 0], self._ranges[:, 1]
         self._loop = None
         if robot.is_loop:
             from mjnmpc.robot.actuators import JointLoop
@@ -416,18 +430,24 @@ class Plant:
         mujoco.mj_forward(m, d)
 
     def _set_mocap(self, t: float) -> None:
-        for i, ob in zip(self._obstacle_mocap, self._kept_obstacles):
-            self.data.mocap_pos[i] = ob.centre_at(t)
+        """The kept spheres' mocap bodies at time ``t`` [s]: `SphereObstacle.centre_at`'s
+        centre + t velocity, for all of them in one expression."""
+        if self._obstacle_mocap:
+            self.data.mocap_pos[self._obstacle_mocap] = self._mocap_c + t * self._mocap_v
 
     @property
     def time(self) -> float:
         return float(self.data.time)
 
-    def measure(self) -> Measurement:
-        """Current state as a controller sees it."""
+    def measure(self, t: float | None = None) -> Measurement:
+        """Current state as a controller sees it, at MuJoCo's time or at ``t`` [s] (the loop's
+        sample clock)."""
         d = self.data
         return Measurement(
-            t=float(d.time), q=d.qpos.copy(), qd=d.qvel.copy(), ee=d.site_xpos[self.ee_site].copy()
+            t=float(d.time) if t is None else t,
+            q=d.qpos.copy(),
+            qd=d.qvel.copy(),
+            ee=d.site_xpos[self.ee_site].copy(),
         )
 
     def distances(self) -> np.ndarray:
@@ -448,27 +468,29 @@ class Plant:
         of it that is itself >= `EXACT_BELOW` (see the module's notes); ``joint_limit``: whether
         a joint is at or past its range (bool per step).
         """
-        from mjnmpc.robot.load import quiet_mujoco
-
         m, d = self.model, self.data
         # MuJoCo's warnings (an unstable simulation) are counted (`warnings`), not printed
-        with quiet_mujoco():
+        # (`mjnmpc.robot.load.quiet_mujoco`, without its per-call generator and list)
+        previous = mujoco.get_mju_user_warning()
+        mujoco.set_mju_user_warning(_ignore_warning)
+        try:
             if self.robot.is_loop:
                 t, q, qd, sensors = self._hold_loop(np.asarray(voltages, dtype=float), n_steps)
             else:
                 t, q, qd, sensors = self._hold_rollout(self._to_ctrl(voltages), n_steps)
             self._set_mocap(float(d.time))
             mujoco.mj_forward(m, d)
+        finally:
+            mujoco.set_mju_user_warning(previous)
         clearance = sensors.min(axis=1) if self.n_distances else np.full(n_steps, np.inf)
         if self.far_bound < np.inf:
             np.minimum(clearance, self.far_bound, out=clearance)
-        lo, hi = self._ranges[:, 0], self._ranges[:, 1]
         return {
             "t": t,
             "q": q,
             "qd": qd,
             "clearance": clearance,
-            "joint_limit": np.any((q <= lo) | (q >= hi), axis=1),
+            "joint_limit": np.logical_or.reduce((q <= self._lo) | (q >= self._hi), axis=1),
             "warnings": self._new_warnings(),
         }
 
@@ -480,25 +502,38 @@ class Plant:
         return mocap
 
     def _hold_rollout(self, v: np.ndarray, n_steps: int):
-        """The held controls through `mujoco.rollout`: (t, q, qd, sensors) before each step."""
+        """The held controls through `mujoco.rollout`: (t, q, qd, sensors) before each step.
+        Row 0 of the states is the state before the hold, rows 1..n the rollout's (it writes
+        them in place): the rows before each step are the first n, the state after it the last."""
         m, d = self.model, self.data
-        nstate = mujoco.mj_stateSize(m, self._state_spec)
-        x0 = np.empty(nstate)
-        mujoco.mj_getState(m, d, x0, self._state_spec)
-        control = np.tile(v, (n_steps, 1))
+        nu = m.nu
+        if v.shape != (nu,):
+            raise ValueError(f"Plant.hold: {nu} controls expected, got shape {v.shape}")
+        states = np.empty((n_steps + 1, self._nstate))
+        mujoco.mj_getState(m, d, states[0], self._state_spec)
+        control = np.empty((1, n_steps, self._ncontrol))
+        control[0, :, :nu] = v  # zero-order hold
         if self._mocap_moving:
             ts = float(d.time) + np.arange(n_steps) * m.opt.timestep
-            control = np.concatenate([control, self._mocap_at(ts)], axis=1)
-        states, sensors = rollout.rollout(
-            m, d, x0[None], control[None], control_spec=self._spec, nstep=n_steps
+            control[0, :, nu:] = self._mocap_at(ts)
+        sensors = np.empty((1, n_steps, m.nsensordata))
+        self._roller.rollout(
+            [m],
+            [d],
+            states[None, 0],
+            control,
+            control_spec=int(self._spec),
+            skip_checks=True,
+            nstep=n_steps,
+            state=states[None, 1:],
+            sensordata=sensors,
         )
-        states, sensors = states[0], sensors[0]
         mujoco.mj_setState(m, d, states[-1], self._state_spec)
         d.ctrl[:] = v
         # state layout of mjSTATE_FULLPHYSICS: time, qpos, qvel, act, ...
         nq, nv = m.nq, m.nv
-        before = np.vstack([x0[None], states[:-1]])
-        return before[:, 0], before[:, 1 : 1 + nq], before[:, 1 + nq : 1 + nq + nv], sensors
+        before = states[:-1]
+        return before[:, 0], before[:, 1 : 1 + nq], before[:, 1 + nq : 1 + nq + nv], sensors[0]
 
     def _hold_loop(self, r: np.ndarray, n_steps: int):
         """The joint-impedance loop of a ``loop`` drive (`mjnmpc.robot.actuators`) at every
@@ -525,8 +560,8 @@ class Plant:
 
     def _new_warnings(self) -> int:
         """MuJoCo warnings (instability resets, full contact buffers, ...) since the last call.
-        Indexed, not iterated: iterating the list builds every entry anew (~80 us a call)."""
-        w = self.data.warning
-        total = sum(int(w[i].number) for i in range(len(w)))
+        Read from one view of the counters: indexing ``data.warning`` builds an object per
+        entry (~8 us a call), iterating it more (~80 us)."""
+        total = sum(self._warning_counts.tolist())
         new, self._warnings_seen = total - self._warnings_seen, total
         return new
