@@ -74,12 +74,16 @@ class ObstacleArrays:
         self.velocities = np.array([o.velocity for o in obstacles], dtype=float).reshape(-1, 3)
         self.radii = np.array([o.radius for o in obstacles], dtype=float)
         self.moving = bool(np.any(self.velocities != 0))
+        self._still: dict[int, np.ndarray] = {}  # read-only views, by number of times
 
     def centres_at(self, ts: ArrayLike) -> np.ndarray:
-        """Centres (len(ts), n, 3) [m] at times ``ts`` [s]."""
+        """Centres (len(ts), n, 3) [m] at times ``ts`` [s] (read-only when none moves)."""
         ts = np.asarray(ts, dtype=float)
-        if not self.moving:
-            return np.broadcast_to(self.centres, (len(ts), self.n, 3))
+        if not self.moving:  # the same view at every sample
+            view = self._still.get(len(ts))
+            if view is None:
+                view = self._still[len(ts)] = np.broadcast_to(self.centres, (len(ts), self.n, 3))
+            return view
         return self.centres[None] + ts[:, None, None] * self.velocities[None]
 
 

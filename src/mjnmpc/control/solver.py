@@ -132,7 +132,7 @@ class NmpcProblem:
 
     def solve(self, p: np.ndarray, u_init: ArrayLike) -> NmpcSolution:
         """Solve from the initial guess ``u_init`` (Nc, nq) with parameters ``p``."""
-        u0 = np.clip(np.asarray(u_init, dtype=float).ravel(), self._lbx, self._ubx)
+        u0 = np.asarray(u_init, dtype=float).ravel().clip(self._lbx, self._ubx)  # np.clip's ufunc
         shape = (self.config.Nc, self.shape.nq)
         t0 = time.perf_counter()
         try:
@@ -142,7 +142,7 @@ class NmpcProblem:
             u, found, status, iters = u0, False, f"error: {str(exc).splitlines()[0]}", 0
         elapsed = time.perf_counter() - t0
         u = u.reshape(shape)
-        if not np.all(np.isfinite(u)):
+        if not np.isfinite(u).all():
             found, status = False, "non-finite solution"
             u = u0.reshape(shape)
         if self.config.time_budget is not None and elapsed > self.config.time_budget:

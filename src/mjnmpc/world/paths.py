@@ -154,6 +154,9 @@ class PathReference(Reference):
     )  # the vertices, the first again when closed [m]
     _seg: np.ndarray = field(init=False, repr=False, compare=False)  # segment lengths [m]
     _t: np.ndarray = field(init=False, repr=False, compare=False)  # the time at each vertex [s]
+    # per segment, for `position_at`: the vertex-to-vertex vectors [m] and times [s]
+    _step: np.ndarray = field(init=False, repr=False, compare=False)
+    _dt: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         w = np.asarray(self.waypoints, dtype=float)
@@ -178,7 +181,10 @@ class PathReference(Reference):
         object.__setattr__(self, "waypoints", w)
         object.__setattr__(self, "_pts", pts)
         object.__setattr__(self, "_seg", seg)
-        object.__setattr__(self, "_t", np.concatenate([[0.0], np.cumsum(times)]))
+        t = np.concatenate([[0.0], np.cumsum(times)])
+        object.__setattr__(self, "_t", t)
+        object.__setattr__(self, "_step", pts[1:] - pts[:-1])
+        object.__setattr__(self, "_dt", t[1:] - t[:-1])
 
     @property
     def period(self) -> float:
@@ -205,10 +211,13 @@ class PathReference(Reference):
         a closed path goes round again.
         """
         tt = _arc_time(t, self.period, self.closed)
-        k = np.clip(np.searchsorted(self._t, tt, side="right") - 1, 0, len(self._t) - 2)
-        frac = (tt - self._t[k]) / (self._t[k + 1] - self._t[k])
-        a, b = self._pts[k], self._pts[k + 1]
-        return a + frac[..., None] * (b - a)
+        # the segment: an integer clip, as min(max()); its differences precomputed, the same
+        # subtractions (_t[k + 1] - _t[k], _pts[k + 1] - _pts[k]) done once (called per sample)
+        k = np.minimum(
+            np.maximum(np.searchsorted(self._t, tt, side="right") - 1, 0), len(self._dt) - 1
+        )
+        frac = (tt - self._t[k]) / self._dt[k]
+        return self._pts[k] + frac[..., None] * self._step[k]
 
     def distance_to_path(self, p: ArrayLike) -> np.ndarray:
         """Distance [m] from point(s) ``p`` to the polyline (not to the moving reference)."""

@@ -80,6 +80,11 @@ class NmpcController(Controller):
         # every run starts with the configured slots, so its result does not depend on history
         self._use_slots(self.config.obstacle_slots if self._obs.n else 0)
         self._u_prev = np.zeros((self.config.Nc, self.model.nq))
+        # per sample: the prediction steps' times after the sample's (k+1..k+Np) [s] and the
+        # commands' range, computed once
+        self._ahead = self.config.period * np.arange(1, self.config.Np + 1)
+        lim = np.asarray(self.model.ctrl_range)
+        self._v_lo, self._v_hi = lim[:, 0], lim[:, 1]
         self._plan_states: np.ndarray | None = None
         self._plan_age = 0
         self.failures = 0
@@ -99,8 +104,7 @@ class NmpcController(Controller):
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None]:
         """x0, the references (Np, 3) and *all* obstacles' centres (Np, n, 3) and radii (n,)
         at k+1..k+Np (None without obstacles)."""
-        cfg = self.config
-        ts = m.t + cfg.period * np.arange(1, cfg.Np + 1)
+        ts = m.t + self._ahead
         refs = self.task.reference.position_at(ts)
         obs = self._obs
         centres = obs.centres_at(ts) if obs.n else None
@@ -267,8 +271,7 @@ class NmpcController(Controller):
                 v = self._u_prev[self._plan_age]
             else:
                 v = self.safe_hold(m)
-        lim = np.asarray(self.model.ctrl_range)
-        v = np.clip(np.asarray(v, dtype=float), lim[:, 0], lim[:, 1])
+        v = np.asarray(v, dtype=float).clip(self._v_lo, self._v_hi)  # np.clip's ufunc
         self.last_info = ControlInfo(
             solve_time=sol.solve_time,
             iterations=sol.iterations,
