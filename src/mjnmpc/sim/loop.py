@@ -228,8 +228,7 @@ def _sample(s: _Setup, k: int, clock: dict) -> Mapping:
     """One control sample: measure, decide, hold; its row recorded. Returns the hold."""
     rec, plant, controller = s.recorder, s.plant, s.controller
     # Sample times are k T exactly (MuJoCo's time accumulates rounding over steps).
-    p = plant.measure()
-    m = Measurement(t=rec.t[k], q=p.q, qd=p.qd, ee=p.ee)
+    m = plant.measure(rec.t[k])
     before = _last_info(controller, rec)
     tc = time.perf_counter()
     v, crashed = _compute(controller, m, rec)

@@ -366,6 +366,7 @@ class Plant:
         self._mocap_c = np.array([ob.centre for ob in self._kept_obstacles], dtype=float)
         self._mocap_v = np.array([ob.velocity for ob in self._kept_obstacles], dtype=float)
         self._warning_counts = self.data.warning.number  # a live view of MuJoCo's counters
+        self._mocap_pos = self.data.mocap_pos  # a live view (each attribute access makes one)
         # the joints' ranges in qpos order (hinge and slide joints only: nq = njnt)
         limited = m.jnt_limited.astype(bool)[:, None]
         self._ranges = np.where(limited, m.jnt_range, [-np.inf, np.inf])
@@ -433,7 +434,7 @@ class Plant:
         """The kept spheres' mocap bodies at time ``t`` [s]: `SphereObstacle.centre_at`'s
         centre + t velocity, for all of them in one expression."""
         if self._obstacle_mocap:
-            self.data.mocap_pos[self._obstacle_mocap] = self._mocap_c + t * self._mocap_v
+            self._mocap_pos[self._obstacle_mocap] = self._mocap_c + t * self._mocap_v
 
     @property
     def time(self) -> float:
@@ -482,7 +483,10 @@ class Plant:
             mujoco.mj_forward(m, d)
         finally:
             mujoco.set_mju_user_warning(previous)
-        clearance = sensors.min(axis=1) if self.n_distances else np.full(n_steps, np.inf)
+        # (np.minimum.reduce is what ndarray.min calls)
+        clearance = (
+            np.minimum.reduce(sensors, axis=1) if self.n_distances else np.full(n_steps, np.inf)
+        )
         if self.far_bound < np.inf:
             np.minimum(clearance, self.far_bound, out=clearance)
         return {

@@ -202,6 +202,21 @@ class CondensedSqp:
                 "hi": np.ascontiguousarray(self._bounds_x[1]),
             }
             c.update({f"{k}_ptr": c[k].ctypes.data for k in ("u", "p", "info", "lo", "hi")})
+            # the eval outputs' layout: small (nq = 0) or per stage (nq joints, Np stages)
+            nq, ns = (0, 0) if self.small else (self.nq, self.config.Np)
+            speed = int(self._speed_hessian and not self.small)
+            # mjnmpc_sqp's fixed arguments, before the tolerance and the iteration limit
+            c["head"] = (
+                self.n,
+                self.m,
+                nq,
+                ns,
+                speed,
+                c["p_ptr"],
+                c["u_ptr"],
+                c["lo_ptr"],
+                c["hi_ptr"],
+            )
             self._c_args = c
 
     def _call(
@@ -390,22 +405,7 @@ class CondensedSqp:
         assert c_sqp is not None  # loop == "c" only with the C loop compiled in
         c["u"][:] = np.asarray(x0, dtype=float).ravel()
         c["p"][:] = np.asarray(p, dtype=float).ravel()
-        # the eval outputs' layout: small (nq = 0) or per stage (nq joints, Np stages)
-        nq, ns = (0, 0) if self.small else (self.nq, self.config.Np)
-        code = c_sqp.sqp(
-            self.n,
-            self.m,
-            nq,
-            ns,
-            int(self._speed_hessian and not self.small),
-            c["p_ptr"],
-            c["u_ptr"],
-            c["lo_ptr"],
-            c["hi_ptr"],
-            self.tol,
-            self.max_iter,
-            c["info_ptr"],
-        )
+        code = c_sqp.sqp(*c["head"], self.tol, self.max_iter, c["info_ptr"])
         f, iters = float(c["info"][0]), int(c["info"][1])
         if code == 2 and self.rti and c["info"][3] <= self.tol:
             return SqpResult(c["u"].copy(), True, iters, RTI_STATUS, f)

@@ -75,6 +75,9 @@ class NmpcController(Controller):
         if self._model is None or self._model.key != model.key:
             self._model = model
         self._obs = ObstacleArrays(task.obstacles)
+        self._all_slots = np.arange(self._obs.n)
+        self._all_slots.flags.writeable = False  # shared by every sample's `last_slots`
+        self._filled: tuple | None = None  # `_slots_filled`'s last slots
         n_caps = len(self.model.capsule_radii)
         self._band = band_for(self.config.Do_sharpness, n_caps * self._obs.n)
         # every run starts with the configured slots, so its result does not depend on history
@@ -142,12 +145,25 @@ class NmpcController(Controller):
         pb = self.problem
         if centres is None or radii is None or idx is None:  # no obstacles (`_slot_choice`)
             return pb.parameters(x0, refs, None, None, Q, R)
-        k = pb.n_obstacles
+        c, r = self._slots_filled(centres, radii, idx, pb.n_obstacles)
+        return pb.parameters(x0, refs, c, r, Q, R, floor)
+
+    def _slots_filled(
+        self, centres: np.ndarray, radii: np.ndarray, idx: np.ndarray, k: int
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """The ``k`` slots' centres (Np, k, 3) and radii (k,): obstacles ``idx``, the rest
+        unused. Kept while the same still obstacles' view and the same index array come back
+        (every sample when all fit the slots); read only: `NmpcNlp.parameters` copies them."""
+        last = self._filled
+        if last is not None and last[0] is centres and last[1] is idx and last[2] == k:
+            return last[3], last[4]
         c = np.full((self.config.Np, k, 3), DUMMY_CENTRE)
         r = np.full(k, EMPTY_RADIUS)
         c[:, : len(idx)] = centres[:, idx]
         r[: len(idx)] = radii[idx]
-        return pb.parameters(x0, refs, c, r, Q, R, floor)
+        # moving obstacles' centres are new arrays each sample: nothing to keep
+        self._filled = None if self._obs.moving else (centres, idx, k, c, r)
+        return c, r
 
     def _slot_choice(
         self, x0: np.ndarray, centres: np.ndarray | None, radii: np.ndarray | None
@@ -156,8 +172,8 @@ class NmpcController(Controller):
         if centres is None or radii is None:
             return None
         n = self._obs.n
-        if n <= self.problem.n_obstacles:  # all fit, in scene order
-            return np.arange(n)
+        if n <= self.problem.n_obstacles:  # all fit, in scene order (one array: `_slots_filled`)
+            return self._all_slots
         if self.last_slots is not None:
             # the set checked on the last plan: the solution is checked again (_solve_params),
             # so one distance evaluation a sample suffices where the set holds
