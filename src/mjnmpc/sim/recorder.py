@@ -227,7 +227,7 @@ class Recorder:
         clear = hold["clearance"]
         self.collision_steps += int(np.count_nonzero(clear <= 0))
         self.joint_limit_steps += int(np.count_nonzero(hold.get("joint_limit", ())))
-        i_min = int(np.argmin(clear))
+        i_min = int(clear.argmin())
         if clear[i_min] < self.min_clear:  # the first physics step at the run's minimum
             # on the sample clock (k T + i dt; MuJoCo's time accumulates rounding)
             self.min_clear = float(clear[i_min])

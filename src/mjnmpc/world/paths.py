@@ -154,7 +154,9 @@ class PathReference(Reference):
     )  # the vertices, the first again when closed [m]
     _seg: np.ndarray = field(init=False, repr=False, compare=False)  # segment lengths [m]
     _t: np.ndarray = field(init=False, repr=False, compare=False)  # the time at each vertex [s]
-    # per segment, for `position_at`: the vertex-to-vertex vectors [m] and times [s]
+    # for `position_at`: the inner vertices' times [s]; per segment the vertex-to-vertex
+    # vectors [m] and times [s]
+    _inner: np.ndarray = field(init=False, repr=False, compare=False)
     _step: np.ndarray = field(init=False, repr=False, compare=False)
     _dt: np.ndarray = field(init=False, repr=False, compare=False)
 
@@ -183,6 +185,7 @@ class PathReference(Reference):
         object.__setattr__(self, "_seg", seg)
         t = np.concatenate([[0.0], np.cumsum(times)])
         object.__setattr__(self, "_t", t)
+        object.__setattr__(self, "_inner", t[1:-1])
         object.__setattr__(self, "_step", pts[1:] - pts[:-1])
         object.__setattr__(self, "_dt", t[1:] - t[:-1])
 
@@ -211,11 +214,10 @@ class PathReference(Reference):
         a closed path goes round again.
         """
         tt = _arc_time(t, self.period, self.closed)
-        # the segment: an integer clip, as min(max()); its differences precomputed, the same
-        # subtractions (_t[k + 1] - _t[k], _pts[k + 1] - _pts[k]) done once (called per sample)
-        k = np.minimum(
-            np.maximum(np.searchsorted(self._t, tt, side="right") - 1, 0), len(self._dt) - 1
-        )
+        # the segment k in [0, n - 1]: how many inner vertices are <= tt (clip(searchsorted(_t,
+        # tt, "right") - 1, 0, n - 1) in one call); the differences _t[k + 1] - _t[k] and
+        # _pts[k + 1] - _pts[k] precomputed (the same subtractions, done once)
+        k = np.searchsorted(self._inner, tt, side="right")
         frac = (tt - self._t[k]) / self._dt[k]
         return self._pts[k] + frac[..., None] * self._step[k]
 
