@@ -367,9 +367,11 @@ class Plant:
         self._mocap_v = np.array([ob.velocity for ob in self._kept_obstacles], dtype=float)
         self._warning_counts = self.data.warning.number  # a live view of MuJoCo's counters
         self._mocap_pos = self.data.mocap_pos  # a live view (each attribute access makes one)
-        ids = self._obstacle_mocap  # their rows of mocap_pos: a slice when they are in order
-        in_order = ids == list(range(ids[0], ids[0] + len(ids))) if ids else False
-        self._mocap_rows = slice(ids[0], ids[0] + len(ids)) if in_order else np.array(ids, int)
+        rows = self._obstacle_mocap  # their rows of mocap_pos: a slice when they are in order
+        in_order = rows == list(range(rows[0], rows[0] + len(rows))) if rows else False
+        self._mocap_rows: slice | np.ndarray = (
+            slice(rows[0], rows[0] + len(rows)) if in_order else np.array(rows, dtype=int)
+        )
         # the joints' ranges in qpos order (hinge and slide joints only: nq = njnt)
         limited = m.jnt_limited.astype(bool)[:, None]
         self._ranges = np.where(limited, m.jnt_range, [-np.inf, np.inf])

@@ -18,7 +18,7 @@ import numpy as np
 from mjnmpc.errors import ConfigError, first_line
 from mjnmpc.robot.params import FUZZY_BOUNDARY  # [m] Section V
 from mjnmpc.scenario.model import Scenario
-from mjnmpc.types import Measurement
+from mjnmpc.types import ControlInfo, Measurement
 
 __all__ = ["FINE_PERIOD", "MAX_ITERATIONS", "MAX_WEIGHTS", "Info", "Recorder", "read_info"]
 
@@ -76,8 +76,8 @@ def _real(x: object) -> float | None:
 
 def _weights(info: object, name: str, errors: list[str]) -> np.ndarray:
     x = getattr(info, name, [np.nan])
-    if type(x) is np.ndarray and x.ndim == 1 and x.dtype == np.float64 and x.size <= MAX_WEIGHTS:
-        return x  # what np.atleast_1d(np.asarray(x, dtype=float)) returns for it
+    if _plain_weights(x):
+        return x  # type: ignore[return-value]  # (an ndarray: _plain_weights checks it)
     try:
         if isinstance(x, (str, bytes)):
             raise TypeError
@@ -101,6 +101,10 @@ def read_info(info: object, before: object, compute_time: float) -> Info:
             ``solve_time`` is an earlier sample's, and ``compute_time`` is recorded.
         compute_time: The wall time of ``compute`` [s].
     """
+    if type(info) is ControlInfo and info is not before:  # the bundled controllers' reports
+        plain = _plain_info(info)
+        if plain is not None:
+            return plain
     errors: list[str] = []
     try:
         fresh = info is not None and info is not before and hasattr(info, "solve_time")
@@ -117,6 +121,37 @@ def read_info(info: object, before: object, compute_time: float) -> Info:
     return Info(
         solve_time, iterations, success and whole, fallback, q, r, None if whole else errors[0]
     )
+
+
+def _plain_info(info: ControlInfo) -> Info | None:
+    """A fresh `ControlInfo` whose fields all have the types and ranges `read_info`'s checks
+    pass unchanged (a float time >= 0, an int count, bools, 1-D float64 weights): its `Info`
+    at once, the same as those checks give; None for anything else (checked field by field)."""
+    t, n, ok, fb, q, r = (
+        info.solve_time,
+        info.iterations,
+        info.success,
+        info.fallback,
+        info.Q,
+        info.R,
+    )
+    if (
+        type(t) is float
+        and 0 <= t < math.inf
+        and type(n) is int
+        and 0 <= n <= MAX_ITERATIONS
+        and (ok is True or ok is False)
+        and (fb is True or fb is False)
+        and _plain_weights(q)
+        and _plain_weights(r)
+    ):
+        return Info(t, n, ok, fb, q, r, None)
+    return None
+
+
+def _plain_weights(x: object) -> bool:
+    """What `_weights` returns as it is: np.atleast_1d(np.asarray(x, dtype=float)) is x."""
+    return type(x) is np.ndarray and x.ndim == 1 and x.dtype == np.float64 and x.size <= MAX_WEIGHTS
 
 
 def _solve_time(info: object, compute_time: float, errors: list[str]) -> float:

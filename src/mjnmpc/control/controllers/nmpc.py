@@ -86,6 +86,8 @@ class NmpcController(Controller):
         # per sample: the prediction steps' times after the sample's (k+1..k+Np) [s] and the
         # commands' range, computed once
         self._ahead = self.config.period * np.arange(1, self.config.Np + 1)
+        cfg = self.config
+        self._fixed_weights = (np.full(cfg.Np, cfg.Q), np.full(cfg.Np, cfg.R))  # Q_j, R_j (fixed)
         lim = np.asarray(self.model.ctrl_range)
         self._v_lo, self._v_hi = lim[:, 0], lim[:, 1]
         self._plan_states: np.ndarray | None = None
@@ -265,7 +267,10 @@ class NmpcController(Controller):
 
     def _solve(self, m: Measurement) -> tuple[NmpcSolution, np.ndarray, np.ndarray]:
         x0, refs, centres, radii = self._problem_data(m)
-        q_w, r_w = np.full(self.config.Np, self.config.Q), np.full(self.config.Np, self.config.R)
+        q_w, r_w = (
+            self._fixed_weights[0].copy(),
+            self._fixed_weights[1].copy(),
+        )  # the report keeps them
         sol, _ = self._solve_params(x0, refs, centres, radii, q_w, r_w, self._warm_start())
         return sol, q_w, r_w
 
