@@ -154,6 +154,11 @@ class PathReference(Reference):
     )  # the vertices, the first again when closed [m]
     _seg: np.ndarray = field(init=False, repr=False, compare=False)  # segment lengths [m]
     _t: np.ndarray = field(init=False, repr=False, compare=False)  # the time at each vertex [s]
+    # for `position_at`: the inner vertices' times [s]; per segment the vertex-to-vertex
+    # vectors [m] and times [s]
+    _inner: np.ndarray = field(init=False, repr=False, compare=False)
+    _step: np.ndarray = field(init=False, repr=False, compare=False)
+    _dt: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         w = np.asarray(self.waypoints, dtype=float)
@@ -178,7 +183,11 @@ class PathReference(Reference):
         object.__setattr__(self, "waypoints", w)
         object.__setattr__(self, "_pts", pts)
         object.__setattr__(self, "_seg", seg)
-        object.__setattr__(self, "_t", np.concatenate([[0.0], np.cumsum(times)]))
+        t = np.concatenate([[0.0], np.cumsum(times)])
+        object.__setattr__(self, "_t", t)
+        object.__setattr__(self, "_inner", t[1:-1])
+        object.__setattr__(self, "_step", pts[1:] - pts[:-1])
+        object.__setattr__(self, "_dt", t[1:] - t[:-1])
 
     @property
     def period(self) -> float:
@@ -205,10 +214,12 @@ class PathReference(Reference):
         a closed path goes round again.
         """
         tt = _arc_time(t, self.period, self.closed)
-        k = np.clip(np.searchsorted(self._t, tt, side="right") - 1, 0, len(self._t) - 2)
-        frac = (tt - self._t[k]) / (self._t[k + 1] - self._t[k])
-        a, b = self._pts[k], self._pts[k + 1]
-        return a + frac[..., None] * (b - a)
+        # the segment k in [0, n - 1]: how many inner vertices are <= tt (clip(searchsorted(_t,
+        # tt, "right") - 1, 0, n - 1) in one call); the differences _t[k + 1] - _t[k] and
+        # _pts[k + 1] - _pts[k] precomputed (the same subtractions, done once)
+        k = np.searchsorted(self._inner, tt, side="right")
+        frac = (tt - self._t[k]) / self._dt[k]
+        return self._pts[k] + frac[..., None] * self._step[k]
 
     def distance_to_path(self, p: ArrayLike) -> np.ndarray:
         """Distance [m] from point(s) ``p`` to the polyline (not to the moving reference)."""

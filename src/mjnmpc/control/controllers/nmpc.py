@@ -75,11 +75,21 @@ class NmpcController(Controller):
         if self._model is None or self._model.key != model.key:
             self._model = model
         self._obs = ObstacleArrays(task.obstacles)
+        self._all_slots = np.arange(self._obs.n)
+        self._all_slots.flags.writeable = False  # shared by every sample's `last_slots`
+        self._filled: tuple | None = None  # `_slots_filled`'s last slots
         n_caps = len(self.model.capsule_radii)
         self._band = band_for(self.config.Do_sharpness, n_caps * self._obs.n)
         # every run starts with the configured slots, so its result does not depend on history
         self._use_slots(self.config.obstacle_slots if self._obs.n else 0)
         self._u_prev = np.zeros((self.config.Nc, self.model.nq))
+        # per sample: the prediction steps' times after the sample's (k+1..k+Np) [s] and the
+        # commands' range, computed once
+        self._ahead = self.config.period * np.arange(1, self.config.Np + 1)
+        cfg = self.config
+        self._fixed_weights = (np.full(cfg.Np, cfg.Q), np.full(cfg.Np, cfg.R))  # Q_j, R_j (fixed)
+        lim = np.asarray(self.model.ctrl_range)
+        self._v_lo, self._v_hi = lim[:, 0], lim[:, 1]
         self._plan_states: np.ndarray | None = None
         self._plan_age = 0
         self.failures = 0
@@ -99,8 +109,7 @@ class NmpcController(Controller):
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None]:
         """x0, the references (Np, 3) and *all* obstacles' centres (Np, n, 3) and radii (n,)
         at k+1..k+Np (None without obstacles)."""
-        cfg = self.config
-        ts = m.t + cfg.period * np.arange(1, cfg.Np + 1)
+        ts = m.t + self._ahead
         refs = self.task.reference.position_at(ts)
         obs = self._obs
         centres = obs.centres_at(ts) if obs.n else None
@@ -138,12 +147,25 @@ class NmpcController(Controller):
         pb = self.problem
         if centres is None or radii is None or idx is None:  # no obstacles (`_slot_choice`)
             return pb.parameters(x0, refs, None, None, Q, R)
-        k = pb.n_obstacles
+        c, r = self._slots_filled(centres, radii, idx, pb.n_obstacles)
+        return pb.parameters(x0, refs, c, r, Q, R, floor)
+
+    def _slots_filled(
+        self, centres: np.ndarray, radii: np.ndarray, idx: np.ndarray, k: int
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """The ``k`` slots' centres (Np, k, 3) and radii (k,): obstacles ``idx``, the rest
+        unused. Kept while the same still obstacles' view and the same index array come back
+        (every sample when all fit the slots); read only: `NmpcNlp.parameters` copies them."""
+        last = self._filled
+        if last is not None and last[0] is centres and last[1] is idx and last[2] == k:
+            return last[3], last[4]
         c = np.full((self.config.Np, k, 3), DUMMY_CENTRE)
         r = np.full(k, EMPTY_RADIUS)
         c[:, : len(idx)] = centres[:, idx]
         r[: len(idx)] = radii[idx]
-        return pb.parameters(x0, refs, c, r, Q, R, floor)
+        # moving obstacles' centres are new arrays each sample: nothing to keep
+        self._filled = None if self._obs.moving else (centres, idx, k, c, r)
+        return c, r
 
     def _slot_choice(
         self, x0: np.ndarray, centres: np.ndarray | None, radii: np.ndarray | None
@@ -152,8 +174,8 @@ class NmpcController(Controller):
         if centres is None or radii is None:
             return None
         n = self._obs.n
-        if n <= self.problem.n_obstacles:  # all fit, in scene order
-            return np.arange(n)
+        if n <= self.problem.n_obstacles:  # all fit, in scene order (one array: `_slots_filled`)
+            return self._all_slots
         if self.last_slots is not None:
             # the set checked on the last plan: the solution is checked again (_solve_params),
             # so one distance evaluation a sample suffices where the set holds
@@ -245,7 +267,10 @@ class NmpcController(Controller):
 
     def _solve(self, m: Measurement) -> tuple[NmpcSolution, np.ndarray, np.ndarray]:
         x0, refs, centres, radii = self._problem_data(m)
-        q_w, r_w = np.full(self.config.Np, self.config.Q), np.full(self.config.Np, self.config.R)
+        q_w, r_w = (
+            self._fixed_weights[0].copy(),
+            self._fixed_weights[1].copy(),
+        )  # the report keeps them
         sol, _ = self._solve_params(x0, refs, centres, radii, q_w, r_w, self._warm_start())
         return sol, q_w, r_w
 
@@ -267,8 +292,7 @@ class NmpcController(Controller):
                 v = self._u_prev[self._plan_age]
             else:
                 v = self.safe_hold(m)
-        lim = np.asarray(self.model.ctrl_range)
-        v = np.clip(np.asarray(v, dtype=float), lim[:, 0], lim[:, 1])
+        v = np.asarray(v, dtype=float).clip(self._v_lo, self._v_hi)  # np.clip's ufunc
         self.last_info = ControlInfo(
             solve_time=sol.solve_time,
             iterations=sol.iterations,
