@@ -178,3 +178,19 @@ def test_validate_timestep_row():
     row = timestep_row(1.0)
     assert row.tolerance == TIMESTEP_TOL == 1e-4 and row.passed, row
     assert row.samples >= 100 and "links move <=" in row.note
+
+
+def test_warnings_are_counted_per_hold():
+    """MuJoCo's warnings (here a NaN voltage, which MuJoCo zeroes and warns of) count once in
+    the hold that raised them and not again, nor negatively, in the holds after: a hold split
+    into pieces (`mjnmpc.sim.loop`'s HOLD_CHUNK) sums to the warnings it raised."""
+    plant = Plant()
+    good = np.zeros(plant.robot.nq)
+    assert plant.hold(good, 10)["warnings"] == 0
+    bad = good.copy()
+    bad[0] = np.nan
+    assert plant.hold(bad, 10)["warnings"] >= 1
+    assert plant.hold(good, 10)["warnings"] == 0
+    assert plant.hold(good, 10)["warnings"] == 0
+    pieces = [plant.hold(bad, 5)["warnings"], plant.hold(good, 5)["warnings"]]
+    assert pieces[0] >= 1 and sum(pieces) == pieces[0]

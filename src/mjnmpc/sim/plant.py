@@ -483,6 +483,10 @@ class Plant:
             if self.robot.is_loop:
                 t, q, qd, sensors = self._hold_loop(np.asarray(voltages, dtype=float), n_steps)
             else:
+                # the rollout clears MuJoCo's warning counters when it starts: what they hold
+                # after it is new (counting from before would make a warning's next hold -1,
+                # and a hold in pieces would sum a real warning away)
+                self._warnings_seen = 0
                 t, q, qd, sensors = self._hold_rollout(self._to_ctrl(voltages), n_steps)
             self._set_mocap(float(d.time))
             mujoco.mj_forward(m, d)
