@@ -245,6 +245,8 @@ class NmpcNlp:
         if self.with_clearance:
             self.sizes["floor"] = cfg.Np  # [m] the clearance floor per prediction step
         self.n_p = sum(self.sizes.values())
+        ends = np.cumsum(list(self.sizes.values()))
+        self._slices = {k: slice(e - n, e) for (k, n), e in zip(self.sizes.items(), ends)}
 
     def joint_speed_bounds(self) -> np.ndarray:
         """Eq. (14) per joint: the robot's own bounds if it has them, else
@@ -277,25 +279,22 @@ class NmpcNlp:
             floor: With ``min_clearance``: the clearance floor, a scalar or (Np,) [m]
                 (default ``min_clearance``); ignored without it.
         """
-        Np, n = self.config.Np, self.n_obstacles
-        refs = np.asarray(refs, dtype=float).reshape(Np, 3)
+        Np, n, at = self.config.Np, self.n_obstacles, self._slices
+        out = np.empty(self.n_p)  # written in place: the sample's hot path
+        out[at["x0"]] = np.asarray(x0, dtype=float).ravel()
+        out[at["ref"]] = np.asarray(refs, dtype=float).reshape(Np, 3).ravel()
         if n:
-            oc = np.asarray(obstacle_centres, dtype=float).reshape(Np * n, 3)
-            orad = np.asarray(obstacle_radii, dtype=float).reshape(n)
-        else:
-            oc = np.full((Np, 3), 1e3)
-            orad = np.ones(1)
-        q = np.broadcast_to(np.asarray(Q, dtype=float), (Np,))
-        r = np.broadcast_to(np.asarray(R, dtype=float), (Np,))
-        parts = [np.asarray(x0, dtype=float).ravel(), refs.ravel(), oc.ravel(), orad, q, r]
+            out[at["obs_c"]] = np.asarray(obstacle_centres, dtype=float).reshape(Np * n, 3).ravel()
+            out[at["obs_r"]] = np.asarray(obstacle_radii, dtype=float).reshape(n)
+        else:  # no obstacle: one far slot (the stage has no obstacle term)
+            out[at["obs_c"]] = 1e3
+            out[at["obs_r"]] = 1.0
+        out[at["Q"]] = np.broadcast_to(np.asarray(Q, dtype=float), (Np,))
+        out[at["R"]] = np.broadcast_to(np.asarray(R, dtype=float), (Np,))
         if self.with_clearance:
-            parts.append(
-                np.broadcast_to(
-                    np.asarray(self.config.min_clearance if floor is None else floor, dtype=float),
-                    (Np,),
-                )
-            )
-        return np.concatenate(parts)
+            floor = self.config.min_clearance if floor is None else floor
+            out[at["floor"]] = np.broadcast_to(np.asarray(floor, dtype=float), (Np,))
+        return out
 
     def flat(self) -> tuple[dict[str, Expr], ca.Function]:
         """The NLP as one SX expression (dynamics inlined), for ``exact-sqp`` and ``ipopt``:
