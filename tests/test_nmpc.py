@@ -216,22 +216,28 @@ def test_arm7_speed_weight_same_optimum_as_ipopt(Nc):
     Hessian and the Python loop with DAQP) and IPOPT on the flat NLP reach the same optimum from
     the same warm start (the same cost; the same predicted motion): the penalty is the same term
     in every backend, with an exact Hessian."""
+    from mjnmpc.control.slots import DUMMY_CENTRE, EMPTY_RADIUS
     from mjnmpc.model import robot_model
     from mjnmpc.scenario.load import load_scenario
 
     sc = load_scenario("arm7-workcell")
     model = robot_model(sc.planner_robot)
     cfg = dict(Nc=Nc, speed_weight=1.0, codegen=Nc == 1)
-    fast = NmpcProblem(model, NmpcConfig(**cfg), 2)
-    ipopt = NmpcProblem(model, NmpcConfig(solver="ipopt", **cfg), 2)
+    # Nc = 1 is the scenario's own problem, its 8 obstacle slots with 6 empty (the solver the
+    # closed loop compiles); Nc = 2 two slots (CasADi's VM: its evaluations grow with slots)
+    k = sc.nmpc_config.obstacle_slots if Nc == 1 else 2
+    fast = NmpcProblem(model, NmpcConfig(**cfg), k)
+    ipopt = NmpcProblem(model, NmpcConfig(solver="ipopt", **cfg), k)
     assert fast.solver.loop == ("c" if Nc == 1 else "python")
     rng = np.random.default_rng(7)
     ts = 0.5 * np.arange(1, 6)
     refs = sc.reference.position_at(ts)
-    oc = np.stack([o.centre_at(ts) for o in sc.obstacles], axis=1)
+    oc = np.full((5, k, 3), DUMMY_CENTRE)  # the empty slots: far away, negative radius
+    oc[:, :2] = np.stack([o.centre_at(ts) for o in sc.obstacles], axis=1)
+    radii = np.r_[[0.05, 0.05], np.full(k - 2, EMPTY_RADIUS)]
     for _ in range(3):
         x0 = np.r_[sc.initial_joints + rng.uniform(-0.05, 0.05, 7), rng.uniform(-0.02, 0.02, 7)]
-        p = fast.parameters(x0, refs, oc, [0.05, 0.05], 10.0, 0.8)
+        p = fast.parameters(x0, refs, oc, radii, 10.0, 0.8)
         u0 = rng.uniform(-3, 3, (Nc, 7))
         a, b = fast.solve(p, u0), ipopt.solve(p, u0)
         assert a.found and b.found
