@@ -91,3 +91,20 @@ def test_acceptance_run(name):
     assert m["collisions"] == 0 and m["solver_failures"] == 0
     assert m.get("joint_limit_steps", 0) == 0
     assert m["rms_tracking_error_m"] <= 0.010, m["rms_tracking_error_m"]
+
+
+def test_fetch_all_says_which_wheels_could_not_be_had(monkeypatch, tmp_path):
+    """`fetch_all` (what `.ci/run` starts in the background) fetches every wheel and reports,
+    instead of raising, the ones the registry did not give."""
+    from mjnmpc.studies import arms
+
+    def fake(wheel, root=None):
+        if wheel == "erd":
+            raise CorpusUnavailable("pip download example-robot-data==6.0.0 failed: offline")
+        return tmp_path / wheel
+
+    monkeypatch.setattr(arms, "fetch", fake)
+    out = arms.fetch_all(tmp_path)
+    assert set(out) == set(arms.WHEELS)
+    assert out["erd"].startswith("unavailable: ") and "offline" in out["erd"]
+    assert out["robosuite"] == str(tmp_path / "robosuite")
