@@ -11,7 +11,9 @@ from __future__ import annotations
 import threading
 import time
 from collections import OrderedDict
+from collections.abc import Callable
 from dataclasses import dataclass, field
+from functools import partial
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -22,7 +24,7 @@ from mjnmpc.control.config import NmpcConfig
 from mjnmpc.control.problem import NmpcNlp
 from mjnmpc.model.base import RobotModel
 
-__all__ = ["NmpcProblem", "NmpcSolution", "shared_problem", "SlotWarning"]
+__all__ = ["NmpcProblem", "NmpcSolution", "PredictionExtras", "shared_problem", "SlotWarning"]
 
 
 _PROBLEMS: OrderedDict = OrderedDict()  # (thread, model, config, slots) -> NmpcProblem
@@ -57,15 +59,18 @@ class SlotWarning(UserWarning):
 class NmpcSolution:
     """Result of one solve (after pink/qpsolvers' ``Solution``).
 
+    The prediction along ``u`` (``states``, ``clearance``, ``cost``) is evaluated when first
+    read (`NmpcProblem.solve` passes its ``predict``; ~10 us a solve that only some callers
+    read): the same arrays as evaluating it at once, since ``u`` and the parameters it is
+    evaluated at are kept unchanged. Like the problem's buffers, not for another thread.
+
     Attributes:
         u: (Nc, nq) command moves [V for the paper's motors].
         found: Whether the solver reports success.
         solve_time: Wall time [s].
         iterations: Solver iterations.
         status: Solver status text.
-        cost: Objective value.
-        states: (Np+1, 2 nq) predicted states, the first being x0.
-        clearance: (Np,) predicted minimum link-obstacle distance [m] (inf without obstacles).
+        prediction: ``(states, clearance, cost)``, or a callable that returns them.
         extras: Anything else.
     """
 
@@ -74,10 +79,72 @@ class NmpcSolution:
     solve_time: float
     iterations: int
     status: str
-    cost: float
-    states: np.ndarray
-    clearance: np.ndarray
+    prediction: tuple[np.ndarray, np.ndarray, float] | Callable[[], tuple] = field(repr=False)
     extras: dict = field(default_factory=dict)
+
+    def _predicted(self) -> tuple[np.ndarray, np.ndarray, float]:
+        pred = self.prediction
+        if callable(pred):
+            pred = self.prediction = pred()
+        return pred
+
+    @property
+    def states(self) -> np.ndarray:
+        """(Np+1, 2 nq) predicted states, the first being x0."""
+        return self._predicted()[0]
+
+    @property
+    def clearance(self) -> np.ndarray:
+        """(Np,) predicted minimum link-obstacle distance [m] (inf without obstacles)."""
+        return self._predicted()[1]
+
+    @property
+    def cost(self) -> float:
+        """Objective value."""
+        return self._predicted()[2]
+
+
+class PredictionExtras(dict):
+    """A report's ``extras`` whose prediction entries (``predicted_clearance``, ``cost``,
+    ``states``) come from a lazy `NmpcSolution` when first read: the keys are there, in their
+    order, from the start; reading, iterating, copying, comparing or writing it fills them
+    first (a plain dict after that). Holds ``slots`` and anything passed in ``more``."""
+
+    def __init__(self, sol: NmpcSolution, slots: object, **more: object) -> None:
+        super().__init__(predicted_clearance=None, cost=None, slots=slots, states=None, **more)
+        self._sol: NmpcSolution | None = sol
+
+    def _fill(self) -> None:
+        sol = self._sol
+        if sol is not None:
+            self._sol = None
+            states, clear, cost = sol._predicted()
+            dict.update(self, predicted_clearance=clear, cost=cost, states=states)
+
+    def __reduce__(self) -> tuple:  # copies and pickles are plain dicts, filled
+        self._fill()
+        return dict, (dict(self),)
+
+
+def _filling(name: str) -> Callable:
+    base = getattr(dict, name)
+
+    def method(self: PredictionExtras, *args: object, **kwargs: object) -> object:
+        self._fill()
+        return base(self, *args, **kwargs)
+
+    method.__name__ = method.__qualname__ = name
+    return method
+
+
+# every dict method that reads or writes a value (and __iter__: `{**d}`, `dict(d)` and
+# `f(**d)` then take the generic path through keys() and __getitem__, not the dict's storage)
+for _name in (
+    "__getitem__", "get", "items", "values", "__iter__", "copy", "pop", "popitem", "setdefault",
+    "__setitem__", "__delitem__", "update", "clear", "__eq__", "__ne__", "__repr__", "__or__",
+    "__ror__", "__ior__",
+):  # fmt: skip
+    setattr(PredictionExtras, _name, _filling(_name))
 
 
 class NmpcProblem:
@@ -147,17 +214,7 @@ class NmpcProblem:
             u = u0.reshape(shape)
         if self.config.time_budget is not None and elapsed > self.config.time_budget:
             found, status = False, f"time budget exceeded ({elapsed * 1e3:.1f} ms)"
-        states, clear, cost = self.predict(u, p)
-        sol = NmpcSolution(
-            u=u,
-            found=found,
-            solve_time=elapsed,
-            iterations=iters,
-            status=status,
-            cost=cost,
-            states=states,
-            clearance=clear,
-        )
+        sol = NmpcSolution(u, found, elapsed, iters, status, partial(self.predict, u, p))
         for hook in self.solve_hooks:
             hook(self, p, u_init, sol)
         return sol

@@ -20,7 +20,13 @@ from mjnmpc.control.slots import (
     pair_distances,
     select,
 )
-from mjnmpc.control.solver import NmpcProblem, NmpcSolution, SlotWarning, shared_problem
+from mjnmpc.control.solver import (
+    NmpcProblem,
+    NmpcSolution,
+    PredictionExtras,
+    SlotWarning,
+    shared_problem,
+)
 from mjnmpc.model.base import RobotModel
 from mjnmpc.types import ControlInfo, Measurement
 
@@ -90,7 +96,7 @@ class NmpcController(Controller):
         self._fixed_weights = (np.full(cfg.Np, cfg.Q), np.full(cfg.Np, cfg.R))  # Q_j, R_j (fixed)
         lim = np.asarray(self.model.ctrl_range)
         self._v_lo, self._v_hi = lim[:, 0], lim[:, 1]
-        self._plan_states: np.ndarray | None = None
+        self._plan: NmpcSolution | None = None  # the last solution found (its states)
         self._plan_age = 0
         self.failures = 0
         self.slot_resolves = 0
@@ -120,9 +126,9 @@ class NmpcController(Controller):
     def _guess_states(self, x0: np.ndarray) -> np.ndarray:
         """Predicted states (Np+1, 2 nq) to choose the slots on: the last plan shifted by one
         sample, or the present state held."""
-        if self._plan_states is None:
+        if self._plan is None:
             return np.tile(x0, (self.config.Np + 1, 1))
-        s = self._plan_states
+        s = self._plan.states
         return np.vstack([x0[None], s[2:], s[-1:]])
 
     def _needed(self, states: np.ndarray, centres: np.ndarray, radii: np.ndarray) -> np.ndarray:
@@ -280,13 +286,13 @@ class NmpcController(Controller):
         if sol.found:
             v = sol.u[0]
             self._u_prev = sol.u
-            self._plan_states = sol.states
+            self._plan = sol
             self._plan_age = 0
             fallback = False
         else:
             self.failures += 1
             fallback = True
-            self._plan_states = None
+            self._plan = None
             if self._plan_age + 1 < len(self._u_prev):
                 self._plan_age += 1
                 v = self._u_prev[self._plan_age]
@@ -301,12 +307,7 @@ class NmpcController(Controller):
             fallback=fallback,
             Q=q_w,
             R=r_w,
-            extras={
-                "predicted_clearance": sol.clearance,
-                "cost": sol.cost,
-                "slots": self.last_slots,
-                "states": sol.states,
-            },
+            extras=PredictionExtras(sol, self.last_slots),  # the prediction read if asked for
         )
         return v
 
