@@ -289,11 +289,11 @@ class NmpcNlp:
         else:  # no obstacle: one far slot (the stage has no obstacle term)
             out[at["obs_c"]] = 1e3
             out[at["obs_r"]] = 1.0
-        out[at["Q"]] = np.broadcast_to(np.asarray(Q, dtype=float), (Np,))
-        out[at["R"]] = np.broadcast_to(np.asarray(R, dtype=float), (Np,))
+        out[at["Q"]] = _per_step(Q, Np)
+        out[at["R"]] = _per_step(R, Np)
         if self.with_clearance:
             floor = self.config.min_clearance if floor is None else floor
-            out[at["floor"]] = np.broadcast_to(np.asarray(floor, dtype=float), (Np,))
+            out[at["floor"]] = _per_step(floor, Np)
         return out
 
     def flat(self) -> tuple[dict[str, Expr], ca.Function]:
@@ -325,3 +325,11 @@ class NmpcNlp:
             ],
         )
         return nlp, predict
+
+
+def _per_step(x: ArrayLike, Np: int) -> np.ndarray:
+    """``x`` (a scalar or (Np,)) as (Np,) floats: an (Np,) float64 array as it is (the
+    controllers' weights, every sample: np.broadcast_to costs ~2 us a call)."""
+    if type(x) is np.ndarray and x.dtype == np.float64 and x.shape == (Np,):
+        return x
+    return np.broadcast_to(np.asarray(x, dtype=float), (Np,))

@@ -12,6 +12,7 @@ from numpy.typing import ArrayLike
 
 from mjnmpc.control.base import Controller, Task
 from mjnmpc.control.config import MAX_SLOTS, NmpcConfig, NmpcOptions
+from mjnmpc.control.controllers.reference_rows import ReferenceRows
 from mjnmpc.control.slots import (
     DUMMY_CENTRE,
     EMPTY_RADIUS,
@@ -92,6 +93,7 @@ class NmpcController(Controller):
         # per sample: the prediction steps' times after the sample's (k+1..k+Np) [s] and the
         # commands' range, computed once
         self._ahead = self.config.period * np.arange(1, self.config.Np + 1)
+        self._refs = ReferenceRows(task.reference, self.config.period, self._ahead)
         cfg = self.config
         self._fixed_weights = (np.full(cfg.Np, cfg.Q), np.full(cfg.Np, cfg.R))  # Q_j, R_j (fixed)
         lim = np.asarray(self.model.ctrl_range)
@@ -115,10 +117,9 @@ class NmpcController(Controller):
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None]:
         """x0, the references (Np, 3) and *all* obstacles' centres (Np, n, 3) and radii (n,)
         at k+1..k+Np (None without obstacles)."""
-        ts = m.t + self._ahead
-        refs = self.task.reference.position_at(ts)
+        refs = self._refs.at(m.t)  # read only
         obs = self._obs
-        centres = obs.centres_at(ts) if obs.n else None
+        centres = obs.centres_at(m.t + self._ahead) if obs.n else None
         radii = obs.radii if obs.n else None
         x0 = np.concatenate([m.q, m.qd])
         return x0, refs, centres, radii
