@@ -327,7 +327,7 @@ class NmpcNlp:
         return nlp, predict
 
 
-def _per_step(x: ArrayLike, Np: int) -> np.ndarray:
+def _per_step(x: ArrayLike | None, Np: int) -> np.ndarray:
     """``x`` (a scalar or (Np,)) as (Np,) floats: an (Np,) float64 array as it is (the
     controllers' weights, every sample: np.broadcast_to costs ~2 us a call)."""
     if type(x) is np.ndarray and x.dtype == np.float64 and x.shape == (Np,):
