@@ -376,6 +376,7 @@ class Plant:
         limited = m.jnt_limited.astype(bool)[:, None]
         self._ranges = np.where(limited, m.jnt_range, [-np.inf, np.inf])
         self._lo, self._hi = self._ranges[:, 0], self._ranges[:, 1]
+        self._unlimited = not limited.any()  # only q = +-inf reaches a range of (-inf, inf)
         self._loop = None
         if robot.is_loop:
             from mjnmpc.robot.actuators import JointLoop
@@ -503,9 +504,16 @@ class Plant:
             "q": q,
             "qd": qd,
             "clearance": clearance,
-            "joint_limit": np.logical_or.reduce((q <= self._lo) | (q >= self._hi), axis=1),
+            "joint_limit": self._at_limits(q),
             "warnings": self._new_warnings(),
         }
+
+    def _at_limits(self, q: np.ndarray) -> np.ndarray:
+        """Per step (row of ``q``): whether a joint is at or past its range. Without limited
+        joints, finite angles are never: all False at once (the comparisons cost ~3 us)."""
+        if self._unlimited and np.isfinite(q).all():
+            return np.zeros(len(q), dtype=bool)
+        return np.logical_or.reduce((q <= self._lo) | (q >= self._hi), axis=1)
 
     def _mocap_at(self, ts: np.ndarray) -> np.ndarray:
         """(len(ts), 3 nmocap) mocap positions of the kept moving spheres at times ``ts``."""

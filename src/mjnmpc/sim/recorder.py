@@ -225,6 +225,21 @@ class Recorder:
             "q_fine": np.empty((rows, nq)),
             "clearance_fine": np.empty(rows),
         }
+        self._row_arrays = tuple(  # (the dicts' arrays, for `add`'s every sample)
+            self.rows[key]
+            for key in (
+                "q",
+                "qd",
+                "voltages",
+                "ee",
+                "solve_time",
+                "iterations",
+                "success",
+                "fallback",
+                "clearance",
+            )
+        )
+        self._fine_arrays = tuple(self.fine.values())
         self.collision_steps = 0
         self.joint_limit_steps = 0  # plant steps with a joint at or past its range (#24 item 7)
         self.min_clear = np.inf
@@ -246,35 +261,36 @@ class Recorder:
         """Sample ``k`` is complete: its measurement ``m``, command ``v`` [V], the checked
         report ``info``, whether it counts as a success (``ok``), and the hold's per-step
         arrays (`mjnmpc.sim.plant.Plant.hold`)."""
-        rows = self.rows
-        rows["q"][k] = m.q
-        rows["qd"][k] = m.qd
-        rows["voltages"][k] = v
-        rows["ee"][k] = m.ee
-        rows["solve_time"][k] = info.solve_time
-        rows["iterations"][k] = info.iterations
-        rows["success"][k] = ok
-        rows["fallback"][k] = info.fallback
+        q, qd, volts, ee, solve_time, iterations, success, fallback, clearance = self._row_arrays
+        q[k] = m.q
+        qd[k] = m.qd
+        volts[k] = v
+        ee[k] = m.ee
+        solve_time[k] = info.solve_time
+        iterations[k] = info.iterations
+        success[k] = ok
+        fallback[k] = info.fallback
         self.Q.append(info.Q)
         self.R.append(info.R)
         self.failures += 0 if ok else 1
         self.warnings += hold["warnings"]
         clear = hold["clearance"]
-        self.collision_steps += int(np.count_nonzero(clear <= 0))
-        self.joint_limit_steps += int(np.count_nonzero(hold.get("joint_limit", ())))
         i_min = int(clear.argmin())
-        if clear[i_min] < self.min_clear:  # the first physics step at the run's minimum
+        least = clear[i_min]
+        if not least > 0:  # some step touches (or NaN): count them (none when the least is > 0)
+            self.collision_steps += int(np.count_nonzero(clear <= 0))
+        self.joint_limit_steps += int(np.count_nonzero(hold.get("joint_limit", ())))
+        if least < self.min_clear:  # the first physics step at the run's minimum
             # on the sample clock (k T + i dt; MuJoCo's time accumulates rounding)
-            self.min_clear = float(clear[i_min])
+            self.min_clear = float(least)
             self.min_clear_t = round(float(self.t[k]) + i_min * self.timestep, 9)
-        rows["clearance"][k] = clear[i_min]
+        clearance[k] = least
         fine = slice(k * self.n_per, (k + 1) * self.n_per)
-        self.fine["t_fine"][fine] = hold["t"][self._every]
-        self.fine["q_fine"][fine] = hold["q"][self._every]
+        t_fine, q_fine, clearance_fine = self._fine_arrays
+        t_fine[fine] = hold["t"][self._every]
+        q_fine[fine] = hold["q"][self._every]
         # the least clearance of each fine row's physics steps (each step its own at n_fine 1)
-        self.fine["clearance_fine"][fine] = (
-            clear if self._one else np.minimum.reduceat(clear, self.fine_at)
-        )
+        clearance_fine[fine] = clear if self._one else np.minimum.reduceat(clear, self.fine_at)
         self.done = k + 1
 
     def final_state(self, clear: np.ndarray, period: float) -> None:
