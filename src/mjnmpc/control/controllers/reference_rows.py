@@ -42,6 +42,8 @@ class ReferenceRows:
         self._k0 = 0
         self._t: np.ndarray = np.empty(0)  # the block's sample times
         self._rows: np.ndarray = np.empty((0, len(ahead), 3))
+        if self._blocks:  # the run's first block, at reset (start-up, not the first sample)
+            self._fill(0)
 
     def at(self, t: float) -> np.ndarray:
         """The reference at ``t + ahead`` (Np, 3) [m]."""
