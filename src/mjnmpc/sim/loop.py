@@ -81,6 +81,7 @@ class _Setup:
     recorder: Recorder
     lo: np.ndarray  # [V] the motors' range
     hi: np.ndarray
+    bounds: tuple[list[float], list[float]] = ([], [])  # lo, hi as floats (`_command`)
 
 
 def simulate(
@@ -165,7 +166,8 @@ def _start(scenario: Scenario, controller: Any) -> _Setup:
     robot = plant.robot  # the scenario's (`Scenario.robot`)
     recorder = Recorder(n_samples, period, robot.nq, n_hold, plant.timestep)
     lo, hi = robot.ctrl_min, robot.ctrl_max
-    return _Setup(scenario, controller, plant, model, period, n_hold, recorder, lo, hi)
+    bounds = (np.asarray(lo, dtype=float).tolist(), np.asarray(hi, dtype=float).tolist())
+    return _Setup(scenario, controller, plant, model, period, n_hold, recorder, lo, hi, bounds)
 
 
 def _what(exc: BaseException) -> str:
@@ -273,8 +275,9 @@ def _command(v: np.ndarray | None, s: _Setup) -> np.ndarray:
     """The voltages [V] to hold: ``v`` if it is one per joint and finite, clipped to the
     motors' range; zero otherwise (counted as an invalid command)."""
     rec, nq, lo, hi = s.recorder, len(s.lo), s.lo, s.hi
-    if v is not None and v.shape == (nq,) and ((v >= lo) & (v <= hi)).all():
-        return v  # finite and in range: the usual case, checked once (NaN fails both)
+    if v is not None and v.shape == (nq,):  # the usual case, checked once (NaN fails both)
+        if all(a <= x <= b for a, x, b in zip(s.bounds[0], v.tolist(), s.bounds[1])):
+            return v  # finite and in range (compared as floats: ~1 us less than as arrays)
     if v is not None and v.shape != (nq,):
         if v.ndim == 0 and nq == 1:
             v = v.reshape(1)

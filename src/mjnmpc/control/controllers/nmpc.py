@@ -119,7 +119,9 @@ class NmpcController(Controller):
         at k+1..k+Np (None without obstacles)."""
         refs = self._refs.at(m.t)  # read only
         obs = self._obs
-        centres = obs.centres_at(m.t + self._ahead) if obs.n else None
+        # (still obstacles: the same view for any times of that number)
+        ts = m.t + self._ahead if obs.moving else self._ahead
+        centres = obs.centres_at(ts) if obs.n else None
         radii = obs.radii if obs.n else None
         x0 = np.concatenate([m.q, m.qd])
         return x0, refs, centres, radii
