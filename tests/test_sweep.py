@@ -20,7 +20,7 @@ name = "tiny"
 base = "paper-on-path"
 seed = 3
 draws = 3
-set = ["duration=2.0"]
+set = ["duration=2.0", "controller.codegen=false"]  # the sweep machinery under test: CasADi's VM
 [random]
 "obstacles.0.centre" = { uniform = [[0.55, -0.30, -0.25], [0.85, 0.30, 0.25]] }
 "obstacles.0.radius" = { uniform = [0.03, 0.06] }
@@ -261,7 +261,7 @@ def test_summary_refuses_an_unknown_baseline(tmp_path):
             "{ choice = [...] } or { normal = [mean, sd] }",
         ),
         (
-            ('set = ["duration=2.0"]', 'set = ["duration"]'),
+            ('set = ["duration=2.0", ', 'set = ["duration", '),
             "set[0]: got 'duration'; expected 'section.key=value'",
         ),
         (
