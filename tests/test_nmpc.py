@@ -311,3 +311,17 @@ def test_a_reused_problem_gives_the_results_of_a_new_one():
     t.start()
     t.join()
     assert other[0] is not pb
+
+
+def test_a_solutions_prediction_is_of_its_own_parameters(problems):
+    """`NmpcSolution`'s prediction, evaluated when first read, is that of the parameters the
+    solve had, even if the caller changes its parameter array before reading it."""
+    fast, _, am = problems
+    x0, refs, oc = _sample_problem(am, np.random.default_rng(9))
+    p = fast.parameters(x0, refs, oc, [0.05, 0.05], 10.0, 0.8)
+    a = fast.solve(p, np.zeros((1, 4)))
+    at_once = fast.solve(p.copy(), np.zeros((1, 4)))
+    at_once_states = at_once.states.copy()
+    p[: am.nq] += 0.3  # another initial state in the same array
+    np.testing.assert_array_equal(a.states, at_once_states)
+    assert a.cost == at_once.cost

@@ -62,7 +62,8 @@ class NmpcSolution:
     The prediction along ``u`` (``states``, ``clearance``, ``cost``) is evaluated when first
     read (`NmpcProblem.solve` passes its ``predict``; ~10 us a solve that only some callers
     read): the same arrays as evaluating it at once, since ``u`` and the parameters it is
-    evaluated at are kept unchanged. Like the problem's buffers, not for another thread.
+    evaluated at (a copy of the solve's) are kept unchanged. Like the problem's buffers, not for
+    another thread.
 
     Attributes:
         u: (Nc, nq) command moves [V for the paper's motors].
@@ -214,7 +215,9 @@ class NmpcProblem:
             u = u0.reshape(shape)
         if self.config.time_budget is not None and elapsed > self.config.time_budget:
             found, status = False, f"time budget exceeded ({elapsed * 1e3:.1f} ms)"
-        sol = NmpcSolution(u, found, elapsed, iters, status, partial(self.predict, u, p))
+        # the prediction is evaluated when read, at a copy of p: a caller may reuse its array
+        at = np.array(p, dtype=float)
+        sol = NmpcSolution(u, found, elapsed, iters, status, partial(self.predict, u, at))
         for hook in self.solve_hooks:
             hook(self, p, u_init, sol)
         return sol
