@@ -30,7 +30,13 @@ def limited_arm(tmp_path_factory) -> Path:
 
 
 def _run(xml: Path, weight: float):
-    sets = {"robot": {"mjcf": str(xml)}, "controller.joint_limit_weight": weight, "duration": 20.0}
+    # the solver in CasADi's VM: the penalty is under test, and its shapes no other test needs
+    sets = {
+        "robot": {"mjcf": str(xml)},
+        "controller.joint_limit_weight": weight,
+        "controller.codegen": False,
+        "duration": 20.0,
+    }
     return mjnmpc.run(mjnmpc.load_scenario("free", sets))
 
 
