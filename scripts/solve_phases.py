@@ -1,8 +1,10 @@
 """Where a paper solve's time goes: the closed loop's own NLP instances (paper-workspace), each
 solved by the compiled C loop, against the compiled evaluations that loop calls, each timed alone
-(best of 7): ``eval`` (f, its gradient, the condensed exact Hessian and its Newton step) and
-``fg`` (the line search's f and violation). Timed alone, a call includes a ctypes call's
-overhead (a few us) that the C loop's calls do not pay, so the shares are upper bounds.
+(best of 7): ``eval`` (f, its gradient, the condensed exact Hessian and its Newton step), which
+the loop calls once at the start and once at each full step's trial point (the trial's eval is
+the next iteration's), and ``fg`` (f and the violation), which it calls only when backtracking.
+Timed alone, a call includes a ctypes call's overhead (a few us) that the C loop's calls do not
+pay, so the share is an upper bound.
 
 Run: ``MUJOCO_GL=egl python scripts/solve_phases.py``.
 """
@@ -43,18 +45,17 @@ def main() -> None:
         solver._call("eval", u, p)  # the parameters set for the lone calls
         rows.append((t_solve, best_of(ev), best_of(fg), r.iterations))
     t, t_ev, t_fg, iters = (np.array(c, float) for c in zip(*rows))
-    # one eval per iteration (the first at the start), one fg per step taken (iterations - 1)
+    # one eval per iteration: the first at the start, the others at the full steps' trial
+    # points (fg only where a step is cut back, which adds to the rest)
     share_ev = iters * t_ev / t
-    share_fg = (iters - 1) * t_fg / t
     print(
         f"{len(rec)} instances; medians: C solve {1e6 * np.median(t):.1f} us, "
         f"{np.median(iters):.0f} iterations, eval {1e6 * np.median(t_ev):.1f} us alone, "
         f"fg {1e6 * np.median(t_fg):.1f} us alone"
     )
     print(
-        f"share of the solve (upper bounds): evals {100 * np.median(share_ev):.0f} %, "
-        f"fg {100 * np.median(share_fg):.0f} %, the rest "
-        f"{100 * np.median(1 - share_ev - share_fg):.0f} %"
+        f"share of the solve (an upper bound): the evals {100 * np.median(share_ev):.0f} %, "
+        f"the rest {100 * np.median(1 - share_ev):.0f} %"
     )
 
 
