@@ -81,7 +81,7 @@ class _Setup:
     recorder: Recorder
     lo: np.ndarray  # [V] the motors' range
     hi: np.ndarray
-    bounds: tuple[list[float], list[float]] = ([], [])  # lo, hi as floats (`_command`)
+    bounds: tuple[list[float], list[float]]  # lo, hi as floats (`_command`)
 
 
 def simulate(

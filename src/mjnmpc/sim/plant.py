@@ -517,10 +517,10 @@ class Plant:
 
     def _mocap_at(self, ts: np.ndarray) -> np.ndarray:
         """(len(ts), 3 nmocap) mocap positions of the kept moving spheres at times ``ts``."""
-        mocap = np.tile(self.data.mocap_pos.ravel(), (len(ts), 1))  # other mocap bodies stay put
-        for i, ob in zip(self._obstacle_mocap, self._kept_obstacles):
-            mocap[:, 3 * i : 3 * i + 3] = ob.centre_at(ts)
-        return mocap
+        mocap = np.tile(self.data.mocap_pos, (len(ts), 1, 1))  # other mocap bodies stay put
+        # the same centre + t velocity as `_set_mocap`, at every time
+        mocap[:, self._mocap_rows] = self._mocap_c + ts[:, None, None] * self._mocap_v
+        return mocap.reshape(len(ts), -1)
 
     def _hold_rollout(self, v: np.ndarray, n_steps: int):
         """The held controls through `mujoco.rollout`: (t, q, qd, sensors) before each step.
