@@ -18,7 +18,6 @@ import subprocess
 import tempfile
 import warnings
 from collections.abc import Callable, Sequence
-from contextlib import AbstractContextManager
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -37,7 +36,6 @@ __all__ = [
     "CSqp",
     "Library",
     "compile_library",
-    "compile_lock",
     "compiler",
     "install_library",
     "c_maxn",
@@ -147,18 +145,11 @@ def compile_library(functions: Sequence[ca.Function], n: int, c_loop: bool) -> L
         lib = cache_dir() / f"nmpc_{key}.so"
         cache_hit = lib.is_file()
         if not cache_hit:
-            with compile_lock(lib):  # one compile per key, however many processes want it
+            with entry_lock(lib):  # one compile per key, however many processes want it
                 cache_hit = lib.is_file()  # made by another process while this one waited
                 if not cache_hit and not _compile(cc, flags, sources, lib, Path(tmp, "lib.so")):
                     return None
     return Library(lib, cache_hit, len(sources) > 1)
-
-
-def compile_lock(lib: Path) -> AbstractContextManager[None]:
-    """An exclusive lock on ``lib``'s key (`mjnmpc.cache.entry_lock`): processes that need the
-    same library at once (a sweep's workers, the test suite's) wait for one compile instead of
-    each compiling it."""
-    return entry_lock(lib)
 
 
 def _compile(cc: str, flags: Sequence[str], sources: list[Path], lib: Path, out: Path) -> bool:

@@ -44,8 +44,9 @@ from typing import Any
 
 import numpy as np
 
+from mjnmpc.cache import entry_lock
 from mjnmpc.control.backends.condensed_codegen import CFLAGS as CONDENSED_CFLAGS
-from mjnmpc.control.backends.condensed_codegen import compile_lock, compiler, install_library
+from mjnmpc.control.backends.condensed_codegen import compiler, install_library
 from mjnmpc.control.problem import NmpcNlp, split_parameters
 from mjnmpc.studies.bench.timing import stats
 
@@ -141,7 +142,7 @@ def _compile_cached(source: bytes, tmp: str, say: Callable[[str], None]) -> tupl
     ).hexdigest()[:20]
     lib, meta = cache_dir() / f"peer_{key}.so", cache_dir() / f"peer_{key}.json"
     if not lib.is_file():
-        with compile_lock(lib):  # one compile per key (the condensed solver's lock)
+        with entry_lock(lib):  # one compile per key (the condensed solver's lock)
             if not lib.is_file():
                 return lib, _compile_peer(source, tmp, lib, meta, say)
     info = json.loads(meta.read_text()) if meta.is_file() else {}
