@@ -67,6 +67,7 @@ from mjnmpc.control.backends.condensed_codegen import (
     CFLAGS,
     CSqp,
     compile_library,
+    lanes_enabled,
 )
 from mjnmpc.control.problem import NmpcNlp
 
@@ -103,6 +104,9 @@ class CondensedSqp:
         c_loop: For up to ``C_LOOP_MAXN`` decision variables, run the whole SQP loop in C
             (`csqp.c`, compiled into the same library); False keeps the loop in Python (the
             reference implementation; the tests compare the two).
+        lanes: Compiled, run the steps' sensitivities four directions at a time in vector
+            lanes where the compiler has AVX2 (`mjnmpc.control.backends.lanes`); False keeps
+            CasADi's scalar code (the reference the tests compare the lanes with).
         max_iter, tol: Iteration limit; stop when the constraint violation is below ``tol``
             and the QP's predicted decrease is below ``tol * (1 + |f|)``.
 
@@ -120,6 +124,7 @@ class CondensedSqp:
         tol: float = 1e-6,
         c_loop: bool = True,
         rti: bool = False,
+        lanes: bool = True,
     ) -> None:
         self.config = nlp.config
         self._bounds_x = (nlp.lbx, nlp.ubx)
@@ -127,6 +132,7 @@ class CondensedSqp:
         self.max_iter = int(max_iter)
         self.tol = float(tol)
         self.rti = bool(rti)
+        self.lanes = bool(lanes)
         self.n = nlp.n
         self.small = self.n <= SMALL
         self._speed_hessian = bool(nlp.config.speed_weight)
@@ -134,6 +140,7 @@ class CondensedSqp:
         self.build = CondensedBuild(nlp)
         self._eval, self._fg, self._traj = self.build.functions()
         self.compiled = False
+        self.lanes_active = False  # the compiled steps run in vector lanes
         self.cache_hit = False
         self.library: Path | None = None
         self._c_sqp: CSqp | None = None
@@ -154,6 +161,7 @@ class CondensedSqp:
             (self._eval, self._fg, self._traj),
             self.n,
             c_loop=self.n <= C_LOOP_MAXN and self._dense_outputs(),
+            lanes=self.build.lane_sources() if self.lanes else None,
         )
         if lib is None:
             return
@@ -163,6 +171,7 @@ class CondensedSqp:
         self._traj = ca.external("nmpc_traj", str(lib.path))
         self.compiled = True
         self.library = lib.path
+        self.lanes_active = lanes_enabled(lib.path)
         if lib.c_loop:
             self._c_sqp = CSqp(lib.path)
 

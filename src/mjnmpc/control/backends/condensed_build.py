@@ -19,6 +19,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from mjnmpc.control.backends.lanes import lane_step_source
 from mjnmpc.control.problem import (
     Expr,
     Horizon,
@@ -108,6 +109,9 @@ class CondensedBuild:
         n_obs = self.n_obs
         self.stage_variants = stage_variants(n_obs) if n_obs > 1 else (n_obs,)
         self._step_b: ca.Function | None = None  # the first step, without A_0 (``ab``)
+        # the generated step with sensitivities that runs in vector lanes when compiled (the
+        # expanded ``fwd`` step; set by step_functions)
+        self.lane_steps: list[ca.Function] = []
 
     # -- one period of the predictor -----------------------------------------------------------
     def step_functions(self) -> tuple[str, ca.Function]:
@@ -125,12 +129,27 @@ class CondensedBuild:
             fwd = ca.Function("nmpc_step_fwd", [x, v, sx, su], [xn, sn])
             if cfg.predictor == "rk4" and fwd.n_instructions() > EXPANDED_STEP_LIMIT:
                 fwd = self.rk4_fwd_called(model)
+            else:
+                self.lane_steps = [fwd]
             return "fwd", fwd
         # the first step's A_0 multiplies S_0 = 0 (x0 is a parameter): nmpc_step_b leaves it out
         self._step_b = ca.Function("nmpc_step_b", [x, v], [xn, ca.jacobian(xn, v)])
         return "ab", ca.Function(
             "nmpc_step_ab", [x, v], [xn, ca.jacobian(xn, x), ca.jacobian(xn, v)]
         )
+
+    def lane_sources(self) -> dict[str, str]:
+        """C sources of the steps of `lane_steps` in vector lanes (`lanes.lane_step_source`),
+        for `condensed_codegen.compile_library` to call where the compiler has AVX2; a step
+        the rewrite does not apply to keeps its scalar code. Call after `functions`."""
+        cfg = self.config
+        step = self.model.step_fn(cfg.predictor, cfg.period, cfg.substeps)
+        out = {}
+        for fn in self.lane_steps:
+            code = lane_step_source(step, self.n, fn)
+            if code is not None:
+                out[fn.name()] = code
+        return out
 
     def rk4_fwd_called(self, model: Any) -> ca.Function:
         """The step with its forward sensitivities for large models: RK4 applied to the ODE and

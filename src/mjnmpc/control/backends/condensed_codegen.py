@@ -17,7 +17,7 @@ import shutil
 import subprocess
 import tempfile
 import warnings
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -25,6 +25,7 @@ import casadi as ca
 
 from mjnmpc.cache import cache_dir, cpu_model, entry_lock
 from mjnmpc.control.backends.condensed_build import SMALL
+from mjnmpc.control.backends.lanes import replace_bodies
 
 __all__ = [
     "CFLAGS",
@@ -39,6 +40,7 @@ __all__ = [
     "compiler",
     "install_library",
     "c_maxn",
+    "lanes_enabled",
 ]
 
 # -O3 -march=native against -O1, measured side by side on one closed loop's own instances
@@ -101,6 +103,17 @@ class Library:
     c_loop: bool
 
 
+def lanes_enabled(lib: Path) -> bool:
+    """The compiled library ``lib`` runs its steps in vector lanes (`lanes.replace_bodies`:
+    built with lanes by a compiler with AVX2)."""
+    try:
+        fn = ctypes.CDLL(str(lib)).mjnmpc_lanes_enabled
+    except AttributeError:  # built without lanes
+        return False
+    fn.restype = ctypes.c_int
+    return bool(fn())
+
+
 def c_maxn(n: int) -> int:
     """csqp.c's work-array size for n decision variables (see C_LOOP_MAXN)."""
     return SMALL if n <= SMALL else n
@@ -113,10 +126,16 @@ def compiler() -> str | None:
     )
 
 
-def compile_library(functions: Sequence[ca.Function], n: int, c_loop: bool) -> Library | None:
+def compile_library(
+    functions: Sequence[ca.Function],
+    n: int,
+    c_loop: bool,
+    lanes: Mapping[str, str] | None = None,
+) -> Library | None:
     """The C library of ``functions`` for ``n`` decision variables, with csqp.c's loop if
     ``c_loop`` (and its source is there), from the cache or compiled into it; None (with a
-    warning) without a compiler or if the compile fails."""
+    warning) without a compiler or if the compile fails. ``lanes``: generated functions that
+    run in vector lanes where the compiler has AVX2 (`lanes.replace_bodies`)."""
     cc = compiler()
     if cc is None:
         warnings.warn(
@@ -131,6 +150,8 @@ def compile_library(functions: Sequence[ca.Function], n: int, c_loop: bool) -> L
             cg.add(fn)
         cg.generate(tmp + os.sep)
         sources = [Path(tmp, "nmpc_solver.c")]
+        if lanes:
+            sources[0].write_text(replace_bodies(sources[0].read_text(), lanes))
         if c_loop and CSQP_SOURCE.is_file():
             sources.append(CSQP_SOURCE)  # the loop in C too
         src = b"".join(f.read_bytes() for f in sources)

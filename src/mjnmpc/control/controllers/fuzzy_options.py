@@ -45,6 +45,13 @@ class FuzzyOptions(NmpcOptions):
     fuzzy_update: Literal[FUZZY_UPDATES] = F(  # type: ignore[valid-type]
         "fixed-point", f"one of {', '.join(repr(u) for u in FUZZY_UPDATES)}"
     )
+    # Finer than the NMPC's 1e-6: the weights come from a discontinuous map (Table IV's rules,
+    # largest-of-maximum) of each solution, so solutions that agree to 1e-6 can pick other
+    # weights. Measured on paper-fuzzy (2026-12-25): at 1e-6 the scalar C build gave 4.99 mm
+    # RMS, the lane build and CasADi's VM with DAQP 34.01 and 34.02 mm; at 1e-7, 1e-8 and
+    # 1e-9 all three give 5.00 mm (paper-on-path with the fuzzy tuner: 2635 contact steps in
+    # both C builds at 1e-7, 2624 and 2641 at 1e-6).
+    tol: Positive = F(1e-7, "a number > 0")
 
 
 class PredictiveFuzzyOptions(NmpcOptions):
