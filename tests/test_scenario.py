@@ -280,7 +280,10 @@ def test_nmpc_config_is_built_once(base, monkeypatch):
     assert sc.controller == {"kind": "fixed", "period": 0.5, "Np": 5, "Nc": 1, "Q": 7.0, "R": 0.8}
     assert sc.controller.options.R == 0.8 and sc.controller.options.Do_sharpness == 100.0
     fz = _parse(apply_overrides(base, ['controller.kind="fuzzy"', "controller.boundary=0.3"]))
-    assert fz.nmpc_config == NmpcConfig(Q=10.0, R=0.8) and fz.controller["boundary"] == 0.3
+    # the fuzzy tuner solves to tol 1e-7 (FuzzyOptions)
+    assert (
+        fz.nmpc_config == NmpcConfig(Q=10.0, R=0.8, tol=1e-7) and fz.controller["boundary"] == 0.3
+    )
 
 
 def test_scenario_is_frozen_all_the_way_down(base):

@@ -29,7 +29,8 @@ def _start(tmp_path, *args, cache=None):
 
 
 def _compiler_started(pid: int, timeout: float) -> bool:
-    """A child process of ``pid`` (the C compiler of the solver) appears within ``timeout``."""
+    """A child process of ``pid`` that is a C compiler (gcc, cc, clang: not, say, the
+    ``ldconfig`` that ctypes' find_library runs at start-up) appears within ``timeout``."""
     from pathlib import Path
 
     end = time.time() + timeout
@@ -37,7 +38,9 @@ def _compiler_started(pid: int, timeout: float) -> bool:
         for d in Path("/proc").iterdir():
             if d.name.isdigit():
                 try:
-                    if int((d / "stat").read_text().rsplit(")", 1)[1].split()[1]) == pid:
+                    stat = (d / "stat").read_text()
+                    name, rest = stat.split("(", 1)[1].rsplit(")", 1)
+                    if int(rest.split()[1]) == pid and ("cc" in name or "clang" in name):
                         return True
                 except (OSError, IndexError, ValueError):
                     continue
@@ -59,6 +62,24 @@ def test_sigterm_during_the_cold_compile_is_one_line_and_writes_no_log(tmp_path)
     assert time.time() - t0 < 10  # not the whole compile
     lines = [x for x in (stdout + stderr).splitlines() if x.strip()]
     assert len(lines) == 1 and "interrupted" in lines[0] and "nothing was written" in lines[0]
+    assert not out.exists()
+
+
+def test_signal_while_the_scenario_loads_says_nothing_was_written(tmp_path, monkeypatch, capsys):
+    """A signal raised while the scenario is read (where the handler may raise at once: the
+    main thread waiting for a child process, as ctypes' find_library's ldconfig at start-up):
+    exit 130, one line saying nothing was written, and no output folder."""
+    from mjnmpc import api, signals
+    from mjnmpc.cli import main
+
+    def interrupted(*args, **kwargs):
+        raise signals.Interrupted(signal.SIGTERM)
+
+    monkeypatch.setattr(api, "load_scenario", interrupted)
+    out = tmp_path / "out"
+    assert main(["run", "paper-workspace", "--out", str(out)]) == 130
+    err = [x for x in capsys.readouterr().err.splitlines() if x.strip()]
+    assert len(err) == 1 and "interrupted" in err[0] and "nothing was written" in err[0], err
     assert not out.exists()
 
 

@@ -189,12 +189,8 @@ def _failed(exc: ControllerError, out: Path) -> int:
     return EXIT_FAILED
 
 
-def cmd_run(args: Any) -> int:
-    """``mjnmpc run``: the exit code (0, 3 failed, 130 interrupted; input errors raise)."""
-    from mjnmpc import api
-    from mjnmpc.cli.progress import sim_progress
-    from mjnmpc.runlog.write import RUN_FILES, remove_stale
-
+def _prepare(args: Any) -> tuple[Any, Path, Path | None, Any]:
+    """The scenario, the output folder, the video path and the live viewer, checked."""
     scenario = _scenario(args)
     _safe_point()  # parsing (MuJoCo's and CasADi's imports, IK) is done
     out = Path(args.out) if args.out is not None else _default_out(scenario)
@@ -208,6 +204,21 @@ def cmd_run(args: Any) -> int:
     elif args.viewer_speed is not None:
         raise ConfigError("--viewer-speed", args.viewer_speed, "only with --viewer")
     _check_disk(args, scenario, out, video)
+    return scenario, out, video, viewer
+
+
+def cmd_run(args: Any) -> int:
+    """``mjnmpc run``: the exit code (0, 3 failed, 130 interrupted; input errors raise)."""
+    from mjnmpc import api
+    from mjnmpc.cli.progress import sim_progress
+    from mjnmpc.runlog.write import RUN_FILES, remove_stale
+
+    try:  # nothing is written before api.run
+        scenario, out, video, viewer = _prepare(args)
+    except KeyboardInterrupt:
+        # the handler raises where the main thread waits for a child process, and start-up
+        # has such waits outside the safe points (ctypes' find_library runs ldconfig)
+        raise RunInterrupted("interrupted during start-up: nothing was written") from None
     watchers = [_Banner(getattr(args, "ready", lambda: None)), *([viewer] if viewer else [])]
     try:
         run = api.run(scenario, progress=sim_progress(sys.stderr), observers=watchers)
