@@ -127,3 +127,32 @@ def test_the_generated_peer_is_the_called_one_compiled_and_cached(tmp_path, monk
     again = PeerSqp(nlp, shape, "generated")
     assert again.build["cache_hit"] and again.build["compile_s"] == generated.build["compile_s"]
     assert list(tmp_path.glob("peer_*.so"))
+
+
+def test_bench_real_arms_section_has_the_peer_and_the_table(monkeypatch):
+    """The real-arms section on robosuite's Panda as it comes (3 s, CasADi's VM: no compile
+    here): a solver section like the others, with IPOPT and the called peer on the same
+    instances, and its rows in the table; an arm whose file cannot be had is ``skipped``."""
+    from mjnmpc.studies import arms
+    from mjnmpc.studies.bench import suite
+    from mjnmpc.studies.bench.table import format_table
+
+    monkeypatch.setenv("MJNMPC_BENCH_PEER_MAX_MB", "0")
+    monkeypatch.setattr(suite, "REAL_ARMS", ("rs_panda", "not_there"))
+    real = arms.acceptance_scenario
+
+    def scenario(name, **kw):
+        if name == "not_there":
+            raise arms.CorpusUnavailable("the corpus wheel 'x' could not be downloaded")
+        return real(name, **{**kw, "duration": 3.0, "controller": {"codegen": False}})
+
+    monkeypatch.setattr(arms, "acceptance_scenario", scenario)
+    b = suite.run_benchmark(quick=True, only=["real_arms"])
+    s = b["real_arms"]["rs_panda"]
+    assert s["failures"] == 0 and s["same_optimum"]["instances"] > 0
+    assert s["replay_reproduces_loop_max_du_V"] == 0.0 and s["speedup"] > 0
+    assert s["peer"]["called"]["same_optimum"]["instances"] > 0
+    assert "MB limit" in s["peer"]["generated"]["skipped"]
+    assert "could not be downloaded" in b["real_arms"]["not_there"]["skipped"]
+    table = format_table(b)
+    assert table.count("rs_panda") >= 2 and "not_there" not in table  # solver and peer rows

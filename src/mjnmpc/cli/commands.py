@@ -248,7 +248,7 @@ def _register_views(sub) -> None:
         "--only",
         metavar="SECTIONS",
         default=None,
-        help="comma-separated sections: paper, paper_fuzzy, extended, arm7, horizon, "
+        help="comma-separated sections: paper, paper_fuzzy, extended, arm7, real_arms, horizon, "
         "scale, build, render (default: all)",
     )
     p.set_defaults(func=_cmd_bench)

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import contextlib
 from collections.abc import Callable, Iterator, Sequence
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -60,18 +61,20 @@ def recording() -> Iterator[tuple[list, Any]]:
 
 
 def closed_loop(
-    names: Sequence[str], sets: Sequence[str] = (), controller: str | None = None
+    names: Sequence[Any], sets: Sequence[str] = (), controller: str | None = None
 ) -> tuple[list, list]:
-    """The closed loops of the scenarios ``names`` (with the overrides ``sets``; ``controller``
-    sets ``controller.kind``): their results and, per scenario, the recorded solves."""
+    """The closed loops of the scenarios ``names`` (bundled names or files, with the overrides
+    ``sets``; ``controller`` sets ``controller.kind``; or parsed `Scenario` objects, run as
+    they are): their results and, per scenario, the recorded solves."""
     from mjnmpc.scenario.load import load_scenario
     from mjnmpc.sim.loop import simulate
 
     results, records = [], []
     for name in names:
         over = list(sets) + ([f'controller.kind="{controller}"'] if controller else [])
+        scenario = load_scenario(name, over) if isinstance(name, (str, Path)) else name
         with recording() as (rec, sample_done):
-            results.append(simulate(load_scenario(name, over), progress=sample_done))
+            results.append(simulate(scenario, progress=sample_done))
         records.append(rec)
     return results, records
 

@@ -7,15 +7,21 @@ __all__ = ["format_table", "SOLVER_SECTIONS"]
 SOLVER_SECTIONS = ("paper", "paper_fuzzy", "extended", "arm7")
 
 
-def _solver_rows(b: dict, keys: list[str]) -> list[str]:
+def _solver_sections(b: dict) -> list[tuple[str, dict]]:
+    """(label, section) of every solver section present, the real arms' one per arm."""
+    out = [(k, b[k]) for k in SOLVER_SECTIONS if k in b]
+    out += [(k, s) for k, s in b.get("real_arms", {}).items() if "skipped" not in s]
+    return out
+
+
+def _solver_rows(b: dict, sections: list[tuple[str, dict]]) -> list[str]:
     """The solver sections: closed-loop times, then the replay side by side with IPOPT."""
     rows = [
         f"{'[ms a sample]':<14} {'in the closed loop':^33} | {'replayed side by side, same instances':^63}".rstrip(),
         f"{'configuration':<14} {'ours median':>11} {'p95':>7} {'max':>7} {'iters':>5} |"
         f" {'ours median':>11} {'IPOPT median':>12} {'p95':>8} {'max':>8} {'speedup':>8} {'same opt':>9}",
     ]
-    for key in keys:
-        s = b[key]
+    for key, s in sections:
         o, i, r = s["solve_ms"], s["ipopt_ms"], s["replay_ms"]
         rows.append(
             f"{key:<14} {o['median']:>11.3f} {o['p95']:>7.2f} {o['max']:>7.2f} "
@@ -31,7 +37,7 @@ def _solver_rows(b: dict, keys: list[str]) -> list[str]:
         )
     rows.append(
         "  IPOPT's replayed median over our closed-loop median (caches cold after MuJoCo): "
-        + ", ".join(f"{k} {b[k]['speedup_vs_closed_loop_times']:.0f}x" for k in keys)
+        + ", ".join(f"{k} {s['speedup_vs_closed_loop_times']:.0f}x" for k, s in sections)
     )
     return rows
 
@@ -113,9 +119,7 @@ def _scale_rows(sc: dict) -> list[str]:
 def _peer_cases(b: dict) -> list[tuple[str, float, dict]]:
     """(label, our replayed median [ms], peer) for every section, cell and scene with a peer."""
     cases = [
-        (k, b[k]["replay_ms"]["median"], b[k]["peer"])
-        for k in SOLVER_SECTIONS
-        if k in b and "peer" in b[k]
+        (k, s["replay_ms"]["median"], s["peer"]) for k, s in _solver_sections(b) if "peer" in s
     ]
     for key, c in b.get("horizon", {}).items():
         if "peer" in c:
@@ -184,7 +188,7 @@ def _peer_rows(b: dict) -> list[str]:
 def format_table(b: dict) -> str:
     """The benchmark ``b`` (`mjnmpc.studies.bench.suite.run_benchmark`'s dict) as text."""
     rows = [f"machine: {b['machine']}", ""]
-    solver_keys = [k for k in SOLVER_SECTIONS if k in b]
+    solver_keys = _solver_sections(b)
     if solver_keys:
         rows += _solver_rows(b, solver_keys)
     rows.append("")
