@@ -2,6 +2,7 @@
 only the missing runs; failing runs are recorded; bad sweep files are one-line errors."""
 
 import csv
+import json
 import os
 import signal
 import subprocess
@@ -130,10 +131,15 @@ def test_killed_sweep_resumes_with_only_the_missing_runs(spec, tmp_path):
     p.wait()
     done = {f.stem for f in (out / "runs").glob("*.json")}
     assert 3 <= len(done) < 12
-    assert not list((out / "runs").glob("*.tmp"))  # no half-written result survived
+    for f in (out / "runs").glob("*.json"):  # every result is whole (written atomically) ...
+        json.loads(f.read_text())
+    # ... though a kill mid-write can leave its temporary file (as this one): the rerun
+    # removes it
+    (out / "runs" / ".d0000-g00-s0.abc123.tmp").write_text('{"id": "d0000-g0')
     s = run_sweep(spec, out, workers=2)
     assert s["skipped"] == len(done) and s["ran"] == 12 - len(done)
     assert len(_table(out)) == 12
+    assert not list(out.glob("**/.*.tmp"))
 
 
 def test_bad_sweep_files_are_one_line_errors(tmp_path):

@@ -3,6 +3,7 @@ recorded atomically in ``OUT/runs/``, then ``OUT/results.csv``."""
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import json
 import os
@@ -234,6 +235,7 @@ class _Sweep:
     def run(self, *, workers: int | None, scheduler: str | None, executor: Any) -> dict:
         """Plan, run what is missing, write ``results.csv``: this invocation's summary."""
         self._claim_directory()
+        self._remove_stale_temporaries()
         done = self._plan()
         self.t0 = time.perf_counter()
         self._execute(workers, scheduler, executor)
@@ -246,6 +248,15 @@ class _Sweep:
             "counts": self.counts,
             "table": str(table),
         }
+
+    def _remove_stale_temporaries(self) -> None:
+        """Temporary files (`mjnmpc.files.atomic_write`'s ``.NAME.*.tmp``) that a sweep killed
+        while writing left behind (SIGKILL cannot be caught): under the lock no other sweep
+        writes here, so every one is stale. They were never results."""
+        for folder in (self.out, self.out / "runs"):
+            for tmp in folder.glob(".*.tmp"):
+                with contextlib.suppress(OSError):
+                    tmp.unlink()
 
     def _claim_directory(self) -> None:
         """The manifest names the sweep: another sweep's directory is refused; this sweep's runs
