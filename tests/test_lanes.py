@@ -3,6 +3,7 @@ equals CasADi's own function (4 directions, and 7 with a padded lane), the solve
 the lanes evaluates what CasADi's VM evaluates and reaches its optimum, and the rewrite refuses
 code it does not know."""
 
+import os
 import platform
 
 import casadi as ca
@@ -27,7 +28,12 @@ def _has_avx2() -> bool:
         return False
 
 
-AVX2 = platform.machine() in ("x86_64", "AMD64") and _has_avx2()
+# the lanes run where GCC compiles for AVX2 (-march=native on such a CPU)
+AVX2 = (
+    platform.machine() in ("x86_64", "AMD64")
+    and _has_avx2()
+    and "clang" not in os.path.basename(compiler() or "")
+)
 
 
 def _fwd(step: ca.Function, nd: int, name: str) -> ca.Function:

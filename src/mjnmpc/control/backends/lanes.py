@@ -14,8 +14,8 @@ paper's step, |S| up to 0.64). Measured on the paper's step (4 directions, gcc -
 
 The rewrite accepts only the straight-line code CasADi generates for such functions (loads,
 stores, + - * /, parentheses and the functions in `FUNCTIONS`); anything else returns None and
-the scalar function stays. Compiled without ``__AVX2__`` (or by a compiler without the vector
-extension) the library runs the scalar body (`replace_bodies`).
+the scalar function stays. Compiled without ``__AVX2__``, or by a compiler other than GCC (clang's
+vector extension was not tried here), the library runs the scalar body (`replace_bodies`).
 """
 
 from __future__ import annotations
@@ -57,7 +57,7 @@ _TOKEN = re.compile(rf"\s*({_VAR}|{_NUMBER}|[A-Za-z_]\w*|[-+*/()])")
 
 PRELUDE = r"""
 /* mjnmpc: four directions per pass in vector lanes (mjnmpc.control.backends.lanes) */
-#if defined(__GNUC__) && defined(__AVX2__) && !defined(MJNMPC_NO_LANES)
+#if defined(__GNUC__) && !defined(__clang__) && defined(__AVX2__) && !defined(MJNMPC_NO_LANES)
 #define MJNMPC_LANES 1
 typedef double mj_v4d __attribute__((vector_size(32)));
 #define MJ_B(x) ((mj_v4d){(x), (x), (x), (x)})
