@@ -32,8 +32,10 @@ def test_concurrent_builds_of_one_library_compile_it_once(tmp_path):
     real = subprocess.run(["sh", "-c", "command -v gcc || command -v cc"], capture_output=True)
     if real.returncode != 0:
         pytest.skip("no C compiler")
-    cc.write_text(
-        f'#!/bin/sh\necho x >> "{log}"\nsleep 1\nexec {real.stdout.decode().strip()} "$@"\n'
+    gcc = real.stdout.decode().strip()
+    cc.write_text(  # counting compiles, not the cache key's `cc --version`
+        f'#!/bin/sh\n[ "$1" = --version ] && exec {gcc} "$@"\n'
+        f'echo x >> "{log}"\nsleep 1\nexec {gcc} "$@"\n'
     )
     cc.chmod(0o755)
     env = {**os.environ, "CC": str(cc), "MJNMPC_CACHE": str(tmp_path / "cache")}

@@ -5,6 +5,7 @@ code it does not know."""
 
 import os
 import platform
+import subprocess
 
 import casadi as ca
 import numpy as np
@@ -28,12 +29,17 @@ def _has_avx2() -> bool:
         return False
 
 
+def _is_gcc() -> bool:
+    """The compiler is GCC (its preprocessor defines __GNUC__ and not __clang__)."""
+    cc = compiler()
+    if cc is None:
+        return False
+    p = subprocess.run([cc, "-dM", "-E", "-x", "c", os.devnull], capture_output=True, text=True)
+    return "__GNUC__" in p.stdout and "__clang__" not in p.stdout
+
+
 # the lanes run where GCC compiles for AVX2 (-march=native on such a CPU)
-AVX2 = (
-    platform.machine() in ("x86_64", "AMD64")
-    and _has_avx2()
-    and "clang" not in os.path.basename(compiler() or "")
-)
+AVX2 = platform.machine() in ("x86_64", "AMD64") and _has_avx2() and _is_gcc()
 
 
 def _fwd(step: ca.Function, nd: int, name: str) -> ca.Function:
@@ -58,7 +64,7 @@ def test_lane_step_equals_casadi(am):
     of their largest entry (the lanes differ from scalar code only in fused multiply-adds)."""
     step = am.step_fn("rk4", 0.5, 1)
     fns = [_fwd(step, nd, f"step_fwd_{nd}") for nd in (4, 7)]
-    lanes = {f.name(): lane_step_source(step, f.size2_in(2), f) for f in fns}
+    lanes = {f.name(): lane_step_source(step, f) for f in fns}
     assert all(code is not None for code in lanes.values())
     lib = compile_library(fns, 4, c_loop=False, lanes=lanes)
     assert lib is not None
@@ -109,8 +115,23 @@ def test_rewrite_refuses_unknown_code():
     x, v = ca.SX.sym("x", 2), ca.SX.sym("v", 1)
     branchy = ca.Function("branchy", [x, v], [x + ca.fmax(v, 0) * ca.vertcat(x[1], 1)])
     f = _fwd(branchy, 4, "branchy_fwd")
-    assert lane_step_source(branchy, 4, f) is None
+    assert lane_step_source(branchy, f) is None
     smooth = ca.Function("smooth", [x, v], [x + ca.sin(x[::-1]) * v])
-    assert lane_step_source(smooth, 4, _fwd(smooth, 4, "smooth_fwd")) is not None
+    assert lane_step_source(smooth, _fwd(smooth, 4, "smooth_fwd")) is not None
     src = "/* g:(i0)->(o0) */\nstatic int casadi_f0(x) {\n  a0=frobnicate(a1);\n}\n"
     assert lane_body(src, "g", (0,)) is None
+
+
+def test_large_sources_keep_the_scalar_code(am, monkeypatch):
+    """A source above LARGE_SOURCE (compiled at -O1 without -march=native, so without AVX2)
+    gets no lanes: its library is another one, and reports none."""
+    from mjnmpc.control.backends import condensed_codegen
+
+    step = am.step_fn("rk4", 0.5, 1)
+    f = _fwd(step, 4, "step_fwd_large")
+    lanes = {f.name(): lane_step_source(step, f)}
+    small = compile_library([f], 4, c_loop=False, lanes=lanes)
+    monkeypatch.setattr(condensed_codegen, "LARGE_SOURCE", 1000)  # [bytes]: every source
+    large = compile_library([f], 4, c_loop=False, lanes=lanes)
+    assert small is not None and large is not None and small.path != large.path
+    assert lanes_enabled(small.path) == AVX2 and not lanes_enabled(large.path)

@@ -105,8 +105,10 @@ class CondensedSqp:
             (`csqp.c`, compiled into the same library); False keeps the loop in Python (the
             reference implementation; the tests compare the two).
         lanes: Compiled, run the steps' sensitivities four directions at a time in vector
-            lanes where the compiler has AVX2 (`mjnmpc.control.backends.lanes`); False keeps
-            CasADi's scalar code (the reference the tests compare the lanes with).
+            lanes where GCC compiles for AVX2 (sources up to ``LARGE_SOURCE``, the -O3
+            -march=native ones; `mjnmpc.control.backends.lanes`); False keeps CasADi's scalar
+            code (the reference the tests compare the lanes with). ``lanes_active`` says
+            whether the compiled library runs them.
         max_iter, tol: Iteration limit; stop when the constraint violation is below ``tol``
             and the QP's predicted decrease is below ``tol * (1 + |f|)``.
 

@@ -140,13 +140,13 @@ class CondensedBuild:
 
     def lane_sources(self) -> dict[str, str]:
         """C sources of the steps of `lane_steps` in vector lanes (`lanes.lane_step_source`),
-        for `condensed_codegen.compile_library` to call where the compiler has AVX2; a step
+        for `condensed_codegen.compile_library` to call where GCC compiles for AVX2; a step
         the rewrite does not apply to keeps its scalar code. Call after `functions`."""
         cfg = self.config
         step = self.model.step_fn(cfg.predictor, cfg.period, cfg.substeps)
         out = {}
         for fn in self.lane_steps:
-            code = lane_step_source(step, self.n, fn)
+            code = lane_step_source(step, fn)
             if code is not None:
                 out[fn.name()] = code
         return out

@@ -11,6 +11,7 @@ the functions stay in CasADi's virtual machine.
 from __future__ import annotations
 
 import ctypes
+import functools
 import hashlib
 import os
 import shutil
@@ -38,6 +39,7 @@ __all__ = [
     "Library",
     "compile_library",
     "compiler",
+    "compiler_version",
     "install_library",
     "c_maxn",
     "lanes_enabled",
@@ -126,6 +128,17 @@ def compiler() -> str | None:
     )
 
 
+@functools.lru_cache(maxsize=4)
+def compiler_version(cc: str) -> str:
+    """The first line of ``cc --version`` (part of the cache key: a library is never reused
+    across compilers), or "" if it does not say."""
+    try:
+        p = subprocess.run([cc, "--version"], capture_output=True, text=True, timeout=30)
+    except (OSError, subprocess.SubprocessError):
+        return ""
+    return (p.stdout.strip().splitlines() or [""])[0]
+
+
 def compile_library(
     functions: Sequence[ca.Function],
     n: int,
@@ -135,7 +148,9 @@ def compile_library(
     """The C library of ``functions`` for ``n`` decision variables, with csqp.c's loop if
     ``c_loop`` (and its source is there), from the cache or compiled into it; None (with a
     warning) without a compiler or if the compile fails. ``lanes``: generated functions that
-    run in vector lanes where the compiler has AVX2 (`lanes.replace_bodies`)."""
+    run in vector lanes where GCC compiles for AVX2 (`lanes.replace_bodies`); the flags are
+    chosen by the size of the source without them, and a source above `LARGE_SOURCE`
+    (compiled without ``-march=native``, so without AVX2) does not get them."""
     cc = compiler()
     if cc is None:
         warnings.warn(
@@ -150,18 +165,20 @@ def compile_library(
             cg.add(fn)
         cg.generate(tmp + os.sep)
         sources = [Path(tmp, "nmpc_solver.c")]
-        if lanes:
-            sources[0].write_text(replace_bodies(sources[0].read_text(), lanes))
         if c_loop and CSQP_SOURCE.is_file():
             sources.append(CSQP_SOURCE)  # the loop in C too
+        large = sum(f.stat().st_size for f in sources) > LARGE_SOURCE
+        if lanes and not large:
+            sources[0].write_text(replace_bodies(sources[0].read_text(), lanes))
         src = b"".join(f.read_bytes() for f in sources)
-        flags = (
-            *(CFLAGS if len(src) <= LARGE_SOURCE else CFLAGS_LARGE),
-            f"-DMJNMPC_MAXN={c_maxn(n)}",
-        )
+        flags = (*(CFLAGS_LARGE if large else CFLAGS), f"-DMJNMPC_MAXN={c_maxn(n)}")
         version = ca.__version__  # type: ignore[attr-defined]  # casadi's stubs omit it
         key = hashlib.sha256(
-            src + " ".join(flags).encode() + version.encode() + cpu_model().encode()
+            src
+            + " ".join(flags).encode()
+            + version.encode()
+            + cpu_model().encode()
+            + compiler_version(cc).encode()
         ).hexdigest()[:20]
         lib = cache_dir() / f"nmpc_{key}.so"
         cache_hit = lib.is_file()

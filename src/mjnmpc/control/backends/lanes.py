@@ -172,10 +172,10 @@ def one_direction(step: ca.Function) -> ca.Function:
     )
 
 
-def lane_step_source(step: ca.Function, nd: int, target: ca.Function) -> str | None:
+def lane_step_source(step: ca.Function, target: ca.Function) -> str | None:
     """C source of ``mjnmpc_lanes_<target>``: in lanes, ``target``, the condensed build's step
-    with its forward sensitivities (x, v, Sx (nx, nd), Su (nq, nd)) -> (x+, S+ (nx, nd)),
-    written into ``target``'s output sparsity. ``step`` is the plain SX step (x, v) -> x+.
+    with its forward sensitivities (x, v, Sx (nx, nd), Su (nq, nd)) -> (x+, S+ (nx, nd)), nd
+    the columns of its Sx, written into ``target``'s output sparsity. ``step`` is the plain SX step (x, v) -> x+.
     None if the rewrite does not apply.
 
     (Only this step: the larger problems' step Jacobians A and B, 12 unit directions for the
@@ -183,6 +183,7 @@ def lane_step_source(step: ca.Function, nd: int, target: ca.Function) -> str | N
     no faster than CasADi's scalar Jacobian, 0.262 ms a solve at Np = Nc = 5 either way.)"""
     one = one_direction(step)
     nx, nq, name = step.size1_in(0), step.size1_in(1), target.name()
+    nd = target.size2_in(2)
     if not target.sparsity_out(0).is_dense() or not all(
         target.sparsity_in(i).is_dense() for i in (2, 3)
     ):

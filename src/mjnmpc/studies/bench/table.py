@@ -191,6 +191,11 @@ def format_table(b: dict) -> str:
     solver_keys = _solver_sections(b)
     if solver_keys:
         rows += _solver_rows(b, solver_keys)
+    rows += [
+        f"  real arm {k} skipped: {s['skipped']}"
+        for k, s in b.get("real_arms", {}).items()
+        if "skipped" in s
+    ]
     rows.append("")
     rows += _system_rows(b)
     if solver_keys:
