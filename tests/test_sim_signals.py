@@ -29,8 +29,9 @@ def _start(tmp_path, *args, cache=None):
 
 
 def _compiler_started(pid: int, timeout: float) -> bool:
-    """A child process of ``pid`` that is a C compiler (gcc, cc, clang: not, say, the
-    ``ldconfig`` that ctypes' find_library runs at start-up) appears within ``timeout``."""
+    """A child process of ``pid`` that is a C compiler compiling (gcc, cc, clang; not, say,
+    the ``ldconfig`` that ctypes' find_library runs at start-up, nor the cache key's
+    ``cc --version``) appears within ``timeout``."""
     from pathlib import Path
 
     end = time.time() + timeout
@@ -40,7 +41,8 @@ def _compiler_started(pid: int, timeout: float) -> bool:
                 try:
                     stat = (d / "stat").read_text()
                     name, rest = stat.split("(", 1)[1].rsplit(")", 1)
-                    if int(rest.split()[1]) == pid and ("cc" in name or "clang" in name):
+                    child = int(rest.split()[1]) == pid and ("cc" in name or "clang" in name)
+                    if child and b"--version" not in (d / "cmdline").read_bytes():
                         return True
                 except (OSError, IndexError, ValueError):
                     continue
