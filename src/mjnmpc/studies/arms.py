@@ -23,9 +23,13 @@ import sys
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from mjnmpc.cache import entry_lock
 from mjnmpc.errors import MjnmpcError
+
+if TYPE_CHECKING:
+    from mjnmpc.scenario.model import Scenario
 
 __all__ = [
     "Arm",
@@ -262,17 +266,23 @@ def acceptance_scenario(
     return data
 
 
-def run_arm(name: str, **kw) -> dict:
-    """`acceptance_scenario` run in closed loop: its metrics (``metrics.json``'s keys)."""
+def acceptance_run_scenario(name: str, **kw) -> Scenario:
+    """`acceptance_scenario` parsed (a `Scenario`), its path's warnings silenced."""
     import warnings
 
     from mjnmpc.scenario.parse import ScenarioWarning, parse_scenario
-    from mjnmpc.sim.loop import simulate
 
+    data = acceptance_scenario(name, **kw)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ScenarioWarning)  # the circle repeats: meant
-        sc = parse_scenario(acceptance_scenario(name, **kw), default_name=name)
-    return simulate(sc).metrics
+        return parse_scenario(data, default_name=name)
+
+
+def run_arm(name: str, **kw) -> dict:
+    """`acceptance_scenario` run in closed loop: its metrics (``metrics.json``'s keys)."""
+    from mjnmpc.sim.loop import simulate
+
+    return simulate(acceptance_run_scenario(name, **kw)).metrics
 
 
 def _actuation(robot) -> str:

@@ -175,8 +175,8 @@ def one_direction(step: ca.Function) -> ca.Function:
 def lane_step_source(step: ca.Function, target: ca.Function) -> str | None:
     """C source of ``mjnmpc_lanes_<target>``: in lanes, ``target``, the condensed build's step
     with its forward sensitivities (x, v, Sx (nx, nd), Su (nq, nd)) -> (x+, S+ (nx, nd)), nd
-    the columns of its Sx, written into ``target``'s output sparsity. ``step`` is the plain SX step (x, v) -> x+.
-    None if the rewrite does not apply.
+    the columns of its Sx, written into ``target``'s output sparsity. ``step`` is the plain SX
+    step (x, v) -> x+. None if the rewrite does not apply.
 
     (Only this step: the larger problems' step Jacobians A and B, 12 unit directions for the
     paper's arm, took three passes of four lanes, each repeating the primal step, and measured

@@ -154,22 +154,16 @@ def _arm7(quick: bool, say: Say) -> dict:
 def _real_arms(quick: bool, say: Say) -> dict:
     """Per arm of `REAL_ARMS` a solver section, or ``{"skipped": why}`` without its file (the
     corpus is fetched from the package registry once)."""
-    import warnings
-
-    from mjnmpc.scenario.parse import ScenarioWarning, parse_scenario
-    from mjnmpc.studies.arms import CorpusUnavailable, acceptance_scenario
+    from mjnmpc.studies.arms import CorpusUnavailable, acceptance_run_scenario
 
     say(f"real arms as they come ({', '.join(REAL_ARMS)}: the #24 circle)")
     out: dict = {}
     for name in REAL_ARMS:
         try:
-            data = acceptance_scenario(name, duration=5.0 if quick else 20.0)
+            sc = acceptance_run_scenario(name, duration=5.0 if quick else 20.0)
         except CorpusUnavailable as exc:
             out[name] = {"skipped": str(exc)}
             continue
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", ScenarioWarning)  # the circle repeats: meant
-            sc = parse_scenario(data, default_name=name)
         res, recs = closed_loop([sc])
         out[name] = solver_section(res, recs, 4 if quick else 1, say)
     return {"real_arms": out}
