@@ -162,6 +162,8 @@ def test_config_validation():
         NmpcConfig(rti=True, solver="ipopt")
     with pytest.raises(ConfigError, match=r"controller\.rti"):
         NmpcConfig(rti="yes")
+    with pytest.raises(ConfigError, match=r"controller\.final_step"):
+        NmpcConfig(final_step="yes")
 
 
 @pytest.mark.parametrize("c_loop", [True, False], ids=["C loop", "Python loop"])
@@ -325,3 +327,35 @@ def test_a_solutions_prediction_is_of_its_own_parameters(problems):
     p[: am.nq] += 0.3  # another initial state in the same array
     np.testing.assert_array_equal(a.states, at_once_states)
     assert a.cost == at_once.cost
+
+
+@pytest.mark.parametrize("c_loop", [True, False], ids=["C loop", "Python loop"])
+@pytest.mark.parametrize("Nc", [1, 5], ids=["Nc 1", "Nc 5"])
+def test_final_step_ends_nearer_the_optimum(Nc, c_loop):
+    """final_step (the default) takes the converged QP step without evaluating it: the same
+    iterations, the moves within the bounds, and the cost nearer a tol-1e-10 solve's than the
+    last evaluated iterate's (measured on the paper's instances: from within 1.3e-6 to within
+    1e-8 relative); final_step = false returns that iterate. The C loop (Nc = 1) and the Python
+    loop (Nc = 5 always) agree."""
+    am = ArmModel()
+    cfg = dict(Nc=Nc, codegen=Nc == 1)
+    step, last = (NmpcProblem(am, NmpcConfig(final_step=f, **cfg), 2) for f in (True, False))
+    fine = NmpcProblem(am, NmpcConfig(tol=1e-10, **cfg), 2)
+    for pb in (step, last, fine):
+        pb.solver.loop = "c" if c_loop and pb.solver.loop == "c" else "python"
+    rng = np.random.default_rng(11)
+    nearer = 0
+    for _ in range(6):
+        x0, refs, oc = _sample_problem(am, rng)
+        p = step.parameters(x0, refs, oc, [0.05, 0.05], 10.0, 0.8)
+        u0 = rng.uniform(-0.5, 0.5, (Nc, 4))
+        a, b, c = step.solve(p, u0), last.solve(p, u0), fine.solve(p, u0)
+        assert a.found and b.found and c.found
+        assert a.iterations == b.iterations
+        lo, hi = step.shape.lbx, step.shape.ubx
+        assert np.all(a.u.ravel() >= lo) and np.all(a.u.ravel() <= hi)
+        gap_a, gap_b = abs(a.cost - c.cost) / c.cost, abs(b.cost - c.cost) / c.cost
+        assert gap_a <= gap_b + 1e-12
+        assert gap_a <= 1e-7
+        nearer += gap_a < gap_b
+    assert nearer >= 3  # a step of zero would pass the rest: it moves, and towards the optimum

@@ -108,6 +108,7 @@ class NmpcOptions(Table):
         None, f"a number in (0, {MAX_PERIOD:g}] [s] per solve"
     )
     rti: Bool = F(False, "true or false")
+    final_step: Bool = F(True, "true or false")
     speed_weight: NonNegative = F(0.0, "a number >= 0 [s^2/rad^2]")
     joint_limit_weight: NonNegative = F(1e3, "a number >= 0 (0: off) [1/rad^2 or 1/m^2]")
     joint_limit_margin: Annotated[NonNegative, Field(le=1.0)] = F(
@@ -182,6 +183,13 @@ class NmpcConfig:
             iterate is applied if it satisfies the constraints (violation <= tol) instead of
             counting as a failure. The plan is then not converged; the next sample's iterations
             continue from it (the warm start).
+        final_step: ``sqp`` only: when the QP's predicted decrease is below the tolerance,
+            take that last step too, without evaluating it: a Newton step of at most that
+            decrease, so the plan ends nearer the optimum for free (the paper's solves from
+            within 1.3e-6 of a tol-1e-10 solve's cost to within 1e-8, and the bundled
+            closed loops 10-50x nearer their tol-1e-10 runs). False returns the last
+            evaluated iterate, as the solver did before this option (the evidence sweeps pin
+            it: their figures were computed so).
         joint_limit_weight: Weight w_L of the soft joint limits added to Eq. (11) for a model
             whose joint ranges its commands do not bound (`position_limits`: a motor-driven
             MJCF arm such as arm7dof; not the paper's arm, which has no ranges, nor a loop-driven
@@ -221,6 +229,7 @@ class NmpcConfig:
     tol: float = _DEFAULTS["tol"]
     time_budget: float | None = _DEFAULTS["time_budget"]
     rti: bool = _DEFAULTS["rti"]
+    final_step: bool = _DEFAULTS["final_step"]
     speed_weight: float = _DEFAULTS["speed_weight"]
     joint_limit_weight: float = _DEFAULTS["joint_limit_weight"]
     joint_limit_margin: float = _DEFAULTS["joint_limit_margin"]

@@ -40,7 +40,14 @@ def make_backend(name: str, nlp: NmpcNlp) -> Backend:
     backend = getattr(import_module(module), cls)
     if name == "sqp":
         cfg = nlp.config
-        return backend(nlp, compile=cfg.codegen, max_iter=cfg.max_iter, tol=cfg.tol, rti=cfg.rti)
+        return backend(
+            nlp,
+            compile=cfg.codegen,
+            max_iter=cfg.max_iter,
+            tol=cfg.tol,
+            rti=cfg.rti,
+            final_step=cfg.final_step,
+        )
     if name == "fatrop":
         return backend(nlp, tol=nlp.config.tol, max_iter=nlp.config.max_iter)
     return backend(nlp)

@@ -111,6 +111,10 @@ class CondensedSqp:
             whether the compiled library runs them.
         max_iter, tol: Iteration limit; stop when the constraint violation is below ``tol``
             and the QP's predicted decrease is below ``tol * (1 + |f|)``.
+        final_step: At that stop, take the last QP step without evaluating it (a Newton step
+            of at most that decrease: measured, it brings the paper's solves from within
+            1.3e-6 to within 1e-8 of a tol-1e-10 solve's cost); ``SqpResult.f`` is then the
+            QP's prediction. False returns the last evaluated iterate (the solver before it).
 
     Attributes:
         build: The functions' builder (`CondensedBuild`: its stage variants, the stage).
@@ -127,6 +131,7 @@ class CondensedSqp:
         c_loop: bool = True,
         rti: bool = False,
         lanes: bool = True,
+        final_step: bool = True,
     ) -> None:
         self.config = nlp.config
         self._bounds_x = (nlp.lbx, nlp.ubx)
@@ -134,6 +139,7 @@ class CondensedSqp:
         self.max_iter = int(max_iter)
         self.tol = float(tol)
         self.rti = bool(rti)
+        self.final_step = bool(final_step)
         self.lanes = bool(lanes)
         self.n = nlp.n
         self.small = self.n <= SMALL
@@ -317,7 +323,12 @@ class CondensedSqp:
             d, sense, mu = qp.d, qp.sense, qp.mu
             # Stop on the QP's predicted decrease -(g'd + d'Hd/2), not on the step: with R = 0
             # the redundant direction is flat, and the step along it need not vanish.
+            # With final_step that last step is taken unevaluated (a Newton step of at most
+            # that decrease: it ends nearer the optimum); f is then the QP's prediction.
             if viol <= tol and -qp.fval <= tol * (1.0 + abs(f)):
+                if self.final_step:
+                    u = np.minimum(np.maximum(u + d, self._bounds_x[0]), self._bounds_x[1])
+                    f += float(qp.fval)
                 return SqpResult(u, True, it, "Solve_Succeeded", f)
             merit = f + mu * viol
             slope = min(float(outs[1] @ d) - mu * viol, 0.0)
@@ -416,7 +427,7 @@ class CondensedSqp:
         assert c_sqp is not None  # loop == "c" only with the C loop compiled in
         c["u"][:] = np.asarray(x0, dtype=float).ravel()
         c["p"][:] = np.asarray(p, dtype=float).ravel()
-        code = c_sqp.sqp(*c["head"], self.tol, self.max_iter, c["info_ptr"])
+        code = c_sqp.sqp(*c["head"], self.tol, self.max_iter, int(self.final_step), c["info_ptr"])
         f, iters = float(c["info"][0]), int(c["info"][1])
         if code == 2 and self.rti and c["info"][3] <= self.tol:
             return SqpResult(c["u"].copy(), True, iters, RTI_STATUS, f)

@@ -85,7 +85,7 @@ class CSqp:
         fn = self.dll.mjnmpc_sqp
         ptr = ctypes.c_void_p
         i = ctypes.c_int
-        fn.argtypes = [i, i, i, i, i, ptr, ptr, ptr, ptr, ctypes.c_double, i, ptr]
+        fn.argtypes = [i, i, i, i, i, ptr, ptr, ptr, ptr, ctypes.c_double, i, i, ptr]
         fn.restype = ctypes.c_int
         self.sqp: Callable[..., int] = fn
 

@@ -402,7 +402,8 @@ static double fg_merit(Call* cf, const double* xp, double mu) {
  * for ns stages of nq joints (f, grad, viol, J^T, qp_lo, qp_hi, S_q stacked (nq ns) x n,
  * the stage Hessians nq x (nq ns), and if speed the speed penalty's Hessian n x n). */
 int mjnmpc_sqp(int n, int m, int nq, int ns, int speed, const double* p, double* u,
-               const double* lbx, const double* ubx, double tol, int max_iter, double* info) {
+               const double* lbx, const double* ubx, double tol, int max_iter, int final_step,
+               double* info) {
   const int nc = n + m, stage = nq > 0, n_out = stage ? 8 + (speed != 0) : N_EVAL_OUT;
   casadi_int e_arg, e_res, e_iw, e_w, f_arg, f_res, f_iw, f_w;
   size_t sz_out, nd;
@@ -508,8 +509,14 @@ int mjnmpc_sqp(int n, int m, int nq, int ns, int speed, const double* p, double*
       for (k = n; k < nc; ++k)
         if (2.0 * fabs(lam[k]) > mu) mu = 2.0 * fabs(lam[k]);
     }
-    /* stop on the QP's predicted decrease (see condensed.py) */
+    /* stop on the QP's predicted decrease (see condensed.py); with final_step, this last
+     * step taken: a Newton step of at most that decrease, it ends nearer the optimum (not
+     * evaluated: f is the QP's prediction, viol the linearisation's, both within tol) */
     if (viol <= tol && -fval <= tol * (1.0 + fabs(f))) {
+      if (final_step) {
+        for (i = 0; i < n; ++i) u[i] = clip(u[i] + d[i], lbx[i], ubx[i]);
+        f += fval;
+      }
       status = SQP_SUCCESS;
       goto done;
     }
