@@ -167,7 +167,8 @@ def _parse(data, **kw):
         (
             ["controller.Npp=5"],
             "controller: got 'Npp'; expected one of ['Do_range', 'Do_sharpness', "
-            "'Dp_range', 'Dp_smoothing', 'Nc', 'Np', 'Q', 'R', 'codegen', 'joint_limit_margin', "
+            "'Dp_range', 'Dp_smoothing', 'Nc', 'Np', 'Q', 'R', 'codegen', 'final_step', "
+            "'joint_limit_margin', "
             "'joint_limit_weight', 'kind', 'max_iter', 'max_joint_speed_deg', 'min_clearance', 'obstacle_slots', 'period', 'predictor', 'rti', 'solver', "
             "'speed_weight', 'substeps', 'time_budget', 'tol']; did you mean 'Np'?",
         ),
