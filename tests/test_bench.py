@@ -155,7 +155,13 @@ def test_bench_real_arms_section_has_the_peer_and_the_table(monkeypatch):
     assert s["replay_reproduces_loop_max_du_V"] == 0.0 and s["speedup"] > 0
     assert s["peer"]["called"]["same_optimum"]["instances"] > 0
     assert "MB limit" in s["peer"]["generated"]["skipped"]
+    # without the eigen-clip convexification (which fails on most of these Hessians) the
+    # same peer reaches our optimum (measured: 99 % of the 20 s run's instances, 19 % with it)
+    plain = s["peer"]["called_unconvexified"]["same_optimum"]["share_within_1e-6"]
+    assert plain >= 0.75 and plain >= s["peer"]["called"]["same_optimum"]["share_within_1e-6"]
+    assert "MB limit" in s["peer"]["generated_unconvexified"]["skipped"]
     assert "could not be downloaded" in b["real_arms"]["not_there"]["skipped"]
     table = format_table(b)
-    assert table.count("rs_panda") >= 2  # its solver and peer rows
+    assert table.count("rs_panda") >= 3  # its solver row and both peer rows
+    assert "rs_panda (no cvx)" in table
     assert "real arm not_there skipped: the corpus wheel" in table

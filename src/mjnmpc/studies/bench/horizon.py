@@ -21,7 +21,7 @@ from typing import Any
 
 import numpy as np
 
-from mjnmpc.studies.bench.peer import PeerTally
+from mjnmpc.studies.bench.peer import ALL_VARIANTS, VARIANTS, PeerTally
 from mjnmpc.studies.bench.replay import REPLAY_BLOCK, Say, by_sample, closed_loop
 from mjnmpc.studies.bench.timing import stats
 
@@ -167,7 +167,10 @@ def _horizon_cell(
     cap = 10.0 if quick else 20.0  # [s] IPOPT's wall time a solve
     budget = 2.0 if quick else 8.0  # [s] per baseline and cell
     ipopt, fatrop, build_s, nlp = _baselines(pb, base, cap)
-    peers = PeerTally(lambda _: (ipopt.backend.nlp, nlp), say)  # the peer on IPOPT's NLP
+    # the peer on IPOPT's NLP; where the moves are more than one (its eigen-clip fails on a
+    # third of Np = Nc = 5's instances) also unconvexified, up to Np = 10
+    variants = ALL_VARIANTS if 1 < n_c and n_p <= 10 else VARIANTS
+    peers = PeerTally(lambda _: (ipopt.backend.nlp, nlp), say, variants)
     cell = _CellReplay({"ours": None, "ipopt": ipopt, "fatrop": fatrop}, peers)
     mid = len(samples) // 2
     cell.block([samples[mid]])  # the first block: one sample, which sizes the subset

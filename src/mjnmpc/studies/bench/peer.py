@@ -22,9 +22,21 @@ the 7-joint arm 63 MB; Np = Nc = 20 326 MB), so the generated variant is built o
 `generated_max_mb` (``$MJNMPC_BENCH_PEER_MAX_MB``, default `GENERATED_MAX_MB`); beyond it the
 variant says why it was skipped and the called one stands.
 
+Where the arm has more joints or the control horizon more moves, that configuration fails
+often, and not in the QP: its ``eigen-clip`` convexification stops with an error on Hessians
+that are finite and positive definite (measured on `rs_panda`'s first iterates: eigenvalues
+0.08 to 41, as numpy's ``eigh`` finds them), in CasADi 3.8.2's eigenvalue routine
+(``casadi_cvx_symm_schur``; ``max_iter_eig = 5000`` instead of 200 still fails on a quarter of
+`urdf_ur5`'s instances; ``eigen-reflect`` and ``regularize`` fail too). The called variant then
+returns its iterate with success false, the generated one raises. So those sections also run the
+same solver without the convexification (`UNCONVEXIFIED_OPTIONS`: ``convexify_strategy =
+"none"``, DAQP's ``error_on_fail`` off, so a QP with an indefinite Hessian gives its best step
+instead of ending the solve): the variants ``called_unconvexified`` and
+``generated_unconvexified`` (`EXTRA_VARIANTS`), which reach our optimum on 99 % of both real
+arms' instances (eigen-clip: 19 and 63 %) and 82 % at Np = Nc = 5 (62 %).
+
 The generated function returns no statistics: its success is unknown (None) unless it raised
-(its runtime returns -1000 when DAQP does not solve a QP to optimality, where CasADi's own
-``sqpmethod`` goes on: ``error_share``). Both variants are judged the same way against ours:
+(``error_share``). Both variants are judged the same way against ours:
 the cost of their moves under our predictor within 1e-6 (relative) of our cost ("same
 optimum"), and their constraint violation within ``tol_pr``.
 """
@@ -51,7 +63,10 @@ from mjnmpc.control.problem import NmpcNlp, split_parameters
 from mjnmpc.studies.bench.timing import stats
 
 __all__ = [
+    "ALL_VARIANTS",
+    "EXTRA_VARIANTS",
     "PEER_OPTIONS",
+    "UNCONVEXIFIED_OPTIONS",
     "VARIANTS",
     "CFLAGS",
     "GENERATED_MAX_MB",
@@ -74,8 +89,16 @@ PEER_OPTIONS: dict[str, Any] = {
     "beta": 0.5,
     "min_step_size": 1e-10,
 }
+# the same solver without the convexification that fails on the larger Hessians (module doc)
+UNCONVEXIFIED_OPTIONS: dict[str, Any] = {
+    **PEER_OPTIONS,
+    "convexify_strategy": "none",
+    "qpsol_options": {"error_on_fail": False},
+}
 _QUIET = dict(print_header=False, print_iteration=False, print_status=False, print_time=False)
-VARIANTS = ("called", "generated")
+VARIANTS = ("called", "generated")  # the issue's configuration, PEER_OPTIONS
+EXTRA_VARIANTS = ("called_unconvexified", "generated_unconvexified")  # UNCONVEXIFIED_OPTIONS
+ALL_VARIANTS = VARIANTS + EXTRA_VARIANTS
 CFLAGS = CONDENSED_CFLAGS  # the issue's -O3 -march=native: the flags our solver compiles with
 GENERATED_MAX_MB = 25.0  # [MB] of C: the paper shapes and Np = Nc = 5 (2-6 min of gcc each)
 _BYTES_PER_INSTRUCTION = 30.0  # measured 31-41 B of C per Hessian instruction: a pre-check
@@ -94,9 +117,12 @@ def peer_description() -> dict:
     return {
         "solver": "casadi.nlpsol('sqpmethod') on the flat NLP the IPOPT baseline solves",
         "options": {**PEER_OPTIONS, "print": "off"},
+        "unconvexified_options": {**UNCONVEXIFIED_OPTIONS, "print": "off"},
         "variants": {
             "called": "nlpsol over the SX expressions (the loop in CasADi's VM)",
             "generated": "the whole solver generated to C, gcc " + " ".join(CFLAGS[:2]),
+            "called_unconvexified": "called, with unconvexified_options (where eigen-clip fails)",
+            "generated_unconvexified": "generated, with unconvexified_options",
         },
         "generated_max_mb": generated_max_mb(),
         "same_optimum": "cost of the peer's moves within 1e-6 (relative) of ours",
@@ -108,8 +134,8 @@ class PeerSolve:
     """One solve of the peer: the moves ``x``, the constraint violation, the solver's success
     (None: the generated function reports none), iterations (None likewise), wall time [s]
     and whether it raised (``error``: CasADi's "Evaluation failed" -- the generated runtime
-    returns -1000 when DAQP's QP is not solved to optimality -- or NaN; ``x`` is then the warm
-    start)."""
+    returns an error where the eigen-clip convexification or, with DAQP's ``error_on_fail``,
+    a QP fails -- or NaN; ``x`` is then the warm start)."""
 
     x: np.ndarray
     violation: float
@@ -191,17 +217,18 @@ class PeerSqp:
     ) -> None:
         import casadi as ca
 
-        if variant not in VARIANTS:
-            raise ValueError(f"variant {variant!r}: one of {VARIANTS}")
+        if variant not in ALL_VARIANTS:
+            raise ValueError(f"variant {variant!r}: one of {ALL_VARIANTS}")
         self.variant = variant
+        opts = UNCONVEXIFIED_OPTIONS if variant in EXTRA_VARIANTS else PEER_OPTIONS
         self.lbx, self.ubx = np.asarray(shape.lbx, float), np.asarray(shape.ubx, float)
         self.lbg, self.ubg = np.asarray(shape.lbg, float), np.asarray(shape.ubg, float)
         self.skipped: str | None = None
         t0 = time.perf_counter()
-        self.solver = ca.nlpsol(_NAME, "sqpmethod", nlp, {**PEER_OPTIONS, **_QUIET})
+        self.solver = ca.nlpsol(_NAME, "sqpmethod", nlp, {**opts, **_QUIET})
         self.build: dict[str, Any] = {"nlpsol_s": time.perf_counter() - t0}
         self._generated: Any = None
-        if variant == "generated":
+        if variant.startswith("generated"):
             self._generate(say)
 
     def _generate(self, say: Callable[[str], None]) -> None:
@@ -306,13 +333,13 @@ class PeerTally:
         self.peers: dict[tuple, dict[str, PeerSqp]] = {}
         self.shapes: dict[tuple, Any] = {}
         self.k: dict[int, int] = {}  # the peer's obstacle count per problem (by id)
-        self.times: dict[str, list[float]] = {v: [] for v in VARIANTS}
-        self.nlp_times: dict[str, list[float]] = {v: [] for v in VARIANTS}
-        self.gaps: dict[str, list[float]] = {v: [] for v in VARIANTS}
-        self.success: dict[str, list[bool]] = {v: [] for v in VARIANTS}
-        self.violations: dict[str, list[float]] = {v: [] for v in VARIANTS}
-        self.errors: dict[str, list[bool]] = {v: [] for v in VARIANTS}
-        self.same_ms: dict[str, list[float]] = {v: [] for v in VARIANTS}  # at our optimum
+        self.times: dict[str, list[float]] = {v: [] for v in ALL_VARIANTS}
+        self.nlp_times: dict[str, list[float]] = {v: [] for v in ALL_VARIANTS}
+        self.gaps: dict[str, list[float]] = {v: [] for v in ALL_VARIANTS}
+        self.success: dict[str, list[bool]] = {v: [] for v in ALL_VARIANTS}
+        self.violations: dict[str, list[float]] = {v: [] for v in ALL_VARIANTS}
+        self.errors: dict[str, list[bool]] = {v: [] for v in ALL_VARIANTS}
+        self.same_ms: dict[str, list[float]] = {v: [] for v in ALL_VARIANTS}  # at our optimum
 
     def _peers(self, pb: Any, p: np.ndarray, k: int) -> tuple[dict[str, PeerSqp], np.ndarray]:
         """The peer for ``pb``'s instance ``p`` on the NLP with ``k`` obstacles (the most that
@@ -394,7 +421,8 @@ class PeerTally:
 
     def _variant(self, v: str, ours_median: float) -> dict:
         if v not in self.variants:
-            return {"skipped": self.why_not or "not run in this section", "build": []}
+            why = self.why_not if v in VARIANTS else ""
+            return {"skipped": why or "not run in this section", "build": []}
         builds = [peers[v].build for peers in self.peers.values()]
         skipped = [peers[v].skipped for peers in self.peers.values() if peers[v].skipped]
         if skipped or not self.times[v]:
@@ -428,4 +456,4 @@ class PeerTally:
         (None for the generated variant), "error_share", "feasible_share", "build"}}``, or
         ``{"skipped", "build"}`` for a variant not built."""
         med = float(np.median(ours_ms))
-        return {v: self._variant(v, med) for v in VARIANTS}
+        return {v: self._variant(v, med) for v in ALL_VARIANTS}

@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from mjnmpc.studies.bench.peer import PeerTally
+from mjnmpc.studies.bench.peer import VARIANTS, PeerTally
 from mjnmpc.studies.bench.timing import stats
 
 __all__ = ["closed_loop", "recording", "solver_section", "peer_replay", "stats", "REPLAY_BLOCK"]
@@ -105,14 +105,21 @@ def _ipopt_for(ipopt: dict, pb: Any) -> Any:
     return ipopt[key]
 
 
-def _replay(records: Sequence[list], every: int = 1, say: Say = _quiet) -> tuple[dict, PeerTally]:
+def _replay(
+    records: Sequence[list],
+    every: int = 1,
+    say: Say = _quiet,
+    variants: Sequence[str] = VARIANTS,
+) -> tuple[dict, PeerTally]:
     """The solvers on the recorded NLP instances, side by side: blocks of samples, each solved
     first by our solver (the problem object of the loop, same warm start), then by IPOPT
     (CasADi defaults, exact Hessian, the flat SX NLP), then by the peer's variants on IPOPT's
     NLP (`mjnmpc.studies.bench.peer`), so all meet the same instances under the same
     conditions. Per-sample times [ms] are sums over a sample's solves."""
     ipopt: dict = {}
-    peers = PeerTally(lambda pb: (_ipopt_for(ipopt, pb).nlp, _ipopt_for(ipopt, pb).shape), say)
+    peers = PeerTally(
+        lambda pb: (_ipopt_for(ipopt, pb).nlp, _ipopt_for(ipopt, pb).shape), say, variants
+    )
     out: dict[str, list[float]] = {
         k: [] for k in ("ours", "ipopt", "ours_nlp", "ipopt_nlp", "gaps", "du", "loop_du")
     }
@@ -167,13 +174,17 @@ def _same_optimum(gaps: list[float], du: list[float]) -> dict:
 
 
 def solver_section(
-    results: Sequence[Any], records: Sequence[list], ipopt_every: int, say: Say = _quiet
+    results: Sequence[Any],
+    records: Sequence[list],
+    ipopt_every: int,
+    say: Say = _quiet,
+    peer_variants: Sequence[str] = VARIANTS,
 ) -> dict:
     """One solver section: the closed loops' own solve times and outcome, and the replay of
-    every ``ipopt_every``-th sample side by side (module doc)."""
+    every ``ipopt_every``-th sample side by side (module doc); the peer's ``peer_variants``."""
     ours = np.concatenate([r.log["solve_time"] for r in results]) * 1e3
     iters = np.concatenate([r.log["iterations"] for r in results])
-    rp, peers = _replay(records, ipopt_every, say)
+    rp, peers = _replay(records, ipopt_every, say, peer_variants)
     return {
         "solve_ms": stats(ours),
         "iterations": {"median": float(np.median(iters)), "max": int(iters.max())},

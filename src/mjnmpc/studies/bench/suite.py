@@ -23,7 +23,7 @@ import time
 from collections.abc import Callable, Iterable
 
 from mjnmpc.studies.bench.horizon import horizon_cells, horizon_section, plot_horizon
-from mjnmpc.studies.bench.peer import peer_description
+from mjnmpc.studies.bench.peer import ALL_VARIANTS, peer_description
 from mjnmpc.studies.bench.replay import closed_loop, solver_section
 from mjnmpc.studies.bench.table import format_table
 
@@ -165,7 +165,8 @@ def _real_arms(quick: bool, say: Say) -> dict:
             out[name] = {"skipped": str(exc)}
             continue
         res, recs = closed_loop([sc])
-        out[name] = solver_section(res, recs, 4 if quick else 1, say)
+        # eigen-clip fails on most of these arms' Hessians: the unconvexified peer too
+        out[name] = solver_section(res, recs, 4 if quick else 1, say, ALL_VARIANTS)
     return {"real_arms": out}
 
 

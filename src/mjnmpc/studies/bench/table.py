@@ -164,22 +164,31 @@ def _peer_rows(b: dict) -> list[str]:
     reasons: dict[str, list[str]] = {}  # why the generated variant was skipped: the rows
     errors = []
     for label, ours, peer in cases:
-        for v in ("called", "generated"):
-            if peer[v].get("error_share"):
-                errors.append(f"{label} {v} {100 * peer[v]['error_share']:.0f} %")
-        gen = peer["generated"]
-        if "skipped" in gen:
-            reasons.setdefault(gen["skipped"], []).append(label)
-        rows.append(
-            f"{label:<22} {ours:>9.3f} | {_peer_variant(peer['called'])} |"
-            f" {_peer_variant(gen)} {_compile_s(gen)}"
-        )
+        pairs = [("", "called", "generated")]
+        if "skipped" not in peer.get("called_unconvexified", {"skipped": ""}):
+            pairs.append((" (no cvx)", "called_unconvexified", "generated_unconvexified"))
+        for tag, called, generated in pairs:
+            for v in (called, generated):
+                if peer[v].get("error_share"):
+                    errors.append(f"{label}{tag} {v} {100 * peer[v]['error_share']:.0f} %")
+            gen = peer[generated]
+            if "skipped" in gen:
+                reasons.setdefault(gen["skipped"], []).append(label + tag)
+            rows.append(
+                f"{label + tag:<22} {ours:>9.3f} | {_peer_variant(peer[called])} |"
+                f" {_peer_variant(gen)} {_compile_s(gen)}"
+            )
     rows.append(
         "  vs ours: the peer's median over ours (ours faster by); same opt: share of the "
         "instances where the peer's cost is within 1e-6 (relative) of ours"
     )
+    if any("(no cvx)" in r for r in rows):
+        rows.append(
+            "  (no cvx): the same peer without its eigen-clip convexification, which fails on "
+            "these Hessians (convexify_strategy=none, DAQP error_on_fail off)"
+        )
     if errors:
-        rows.append("  raised (a QP not solved to optimality; counted, at the warm start): ")
+        rows.append("  raised (the convexification or a QP failed; counted, at the warm start): ")
         rows[-1] += ", ".join(errors)
     rows += [f"  (*) {', '.join(labels)}: {r}" for r, labels in reasons.items()]
     return rows
