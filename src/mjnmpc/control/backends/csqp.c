@@ -9,8 +9,9 @@
  *     shifted bounds and, up to condensed.py's SMALL (12) variables (the "small" layout), the
  *     condensed exact Hessian H and its LDL Newton step (pivot test, predicted decrease, bound
  *     excess); beyond (the "stage" layout) the condensed sensitivities S_q,j and the exact
- *     stage Hessians d2 l_j/dq_j2, projected onto the PSD cone per nq x nq block and condensed
- *     here (condense_stages: CondensedSqp._hessian's large branch, step for step);
+ *     stage Hessians d2 l_j/dq_j2, projected onto the PSD cone per nq x nq block (tridiagonal
+ *     QL, eig_sym; numpy's eigh in Python) and condensed here (condense_stages:
+ *     CondensedSqp._hessian's large branch, step for step);
  *   - small layout: H positive definite and its Newton step within every bound: that step is
  *     the QP's solution. Otherwise H is projected (eigenvalues raised to 1e-9 of the largest,
  *     cyclic Jacobi) if it is not positive definite, and the QP is solved by a dense dual
@@ -124,6 +125,190 @@ static void project_psd(int n, double* h, double floor_rel) {
         h[i * n + j] = x;
       }
   }
+}
+
+#define V(i, j) v[(i) * n + (j)]
+/* tred2: v (symmetric, row-major) <- the orthogonal Q of Q' v Q = tridiag(d, e) */
+static void tred2(int n, double* v, double* d, double* e) {
+  double f, g, h, hh, scale;
+  int i, j, k;
+  for (j = 0; j < n; ++j) d[j] = V(n - 1, j);
+  for (i = n - 1; i > 0; --i) { /* tred2 */
+    scale = 0.0;
+    h = 0.0;
+    for (k = 0; k < i; ++k) scale += fabs(d[k]);
+    if (scale == 0.0) {
+      e[i] = d[i - 1];
+      for (j = 0; j < i; ++j) {
+        d[j] = V(i - 1, j);
+        V(i, j) = 0.0;
+        V(j, i) = 0.0;
+      }
+    } else {
+      for (k = 0; k < i; ++k) {
+        d[k] /= scale;
+        h += d[k] * d[k];
+      }
+      f = d[i - 1];
+      g = sqrt(h);
+      if (f > 0) g = -g;
+      e[i] = scale * g;
+      h -= f * g;
+      d[i - 1] = f - g;
+      for (j = 0; j < i; ++j) e[j] = 0.0;
+      for (j = 0; j < i; ++j) {
+        f = d[j];
+        V(j, i) = f;
+        g = e[j] + V(j, j) * f;
+        for (k = j + 1; k <= i - 1; ++k) {
+          g += V(k, j) * d[k];
+          e[k] += V(k, j) * f;
+        }
+        e[j] = g;
+      }
+      f = 0.0;
+      for (j = 0; j < i; ++j) {
+        e[j] /= h;
+        f += e[j] * d[j];
+      }
+      hh = f / (h + h);
+      for (j = 0; j < i; ++j) e[j] -= hh * d[j];
+      for (j = 0; j < i; ++j) {
+        f = d[j];
+        g = e[j];
+        for (k = j; k <= i - 1; ++k) V(k, j) -= (f * e[k] + g * d[k]);
+        d[j] = V(i - 1, j);
+        V(i, j) = 0.0;
+      }
+    }
+    d[i] = h;
+  }
+  for (i = 0; i < n - 1; ++i) { /* accumulate the transformations */
+    V(n - 1, i) = V(i, i);
+    V(i, i) = 1.0;
+    h = d[i + 1];
+    if (h != 0.0) {
+      for (k = 0; k <= i; ++k) d[k] = V(k, i + 1) / h;
+      for (j = 0; j <= i; ++j) {
+        g = 0.0;
+        for (k = 0; k <= i; ++k) g += V(k, i + 1) * V(k, j);
+        for (k = 0; k <= i; ++k) V(k, j) -= g * d[k];
+      }
+    }
+    for (k = 0; k <= i; ++k) V(k, i + 1) = 0.0;
+  }
+  for (j = 0; j < n; ++j) {
+    d[j] = V(n - 1, j);
+    V(n - 1, j) = 0.0;
+  }
+  V(n - 1, n - 1) = 1.0;
+  e[0] = 0.0;
+}
+
+/* tql2: the tridiagonal (d, e) diagonalised by implicit QL shifts, the rotations applied to v's
+ * columns; d <- the eigenvalues. 1 if an eigenvalue takes more than 60 iterations, else 0. */
+static int tql2(int n, double* v, double* d, double* e) {
+  double f, g, h, tst1, eps = 2.220446049250313e-16;
+  int i, k, l, m, iter;
+  for (i = 1; i < n; ++i) e[i - 1] = e[i];
+  e[n - 1] = 0.0;
+  f = 0.0;
+  tst1 = 0.0;
+  for (l = 0; l < n; ++l) {
+    tst1 = fmax(tst1, fabs(d[l]) + fabs(e[l]));
+    for (m = l; m < n; ++m)
+      if (fabs(e[m]) <= eps * tst1) break;
+    if (m == n) m = n - 1; /* e[n - 1] = 0 ends the search there */
+    iter = 0;
+    if (m > l) {
+      do {
+        double p, r, dl1, c, c2, c3, el1, s, s2;
+        if (++iter > 60) return 1;
+        g = d[l];
+        p = (d[l + 1] - g) / (2.0 * e[l]);
+        r = hypot(p, 1.0);
+        if (p < 0) r = -r;
+        d[l] = e[l] / (p + r);
+        d[l + 1] = e[l] * (p + r);
+        dl1 = d[l + 1];
+        h = g - d[l];
+        for (i = l + 2; i < n; ++i) d[i] -= h;
+        f += h;
+        p = d[m];
+        c = 1.0;
+        c2 = c;
+        c3 = c;
+        el1 = e[l + 1];
+        s = 0.0;
+        s2 = 0.0;
+        for (i = m - 1; i >= l; --i) {
+          c3 = c2;
+          c2 = c;
+          s2 = s;
+          g = c * e[i];
+          h = c * p;
+          r = hypot(p, e[i]);
+          e[i + 1] = s * r;
+          s = e[i] / r;
+          c = p / r;
+          p = c * d[i] - s * g;
+          d[i + 1] = h + s * (c * g + s * d[i]);
+          for (k = 0; k < n; ++k) {
+            h = V(k, i + 1);
+            V(k, i + 1) = s * V(k, i) + c * h;
+            V(k, i) = c * V(k, i) - s * h;
+          }
+        }
+        p = -s * s2 * c3 * el1 * e[l] / dl1;
+        e[l] = s * p;
+        d[l] = c * p;
+      } while (fabs(e[l]) > eps * tst1);
+    }
+    d[l] += f;
+    e[l] = 0.0;
+  }
+  return 0;
+}
+#undef V
+
+/* The eigen-decomposition of the symmetric n x n matrix in v (row-major; out: its eigenvectors
+ * as columns, eigenvalues in d): Householder tridiagonalisation and the implicit QL method, as
+ * the public-domain JAMA library's tred2 and tql2 (from EISPACK). For the stage blocks: a
+ * 7-joint arm's solves 1.16-1.19x faster than with the cyclic Jacobi (docs/design/solver.md).
+ * Returns 1 if QL did not converge in 60 iterations for an eigenvalue (the caller falls back to
+ * Jacobi), else 0. */
+static int eig_sym(int n, double* v, double* d) {
+  double e[MAXN];
+  tred2(n, v, d, e);
+  return tql2(n, v, d, e);
+}
+
+/* project_psd by eig_sym (Jacobi where QL does not converge): the stage blocks' projection */
+static void project_psd_ql(int n, double* h, double floor_rel) {
+  double v[MAXN * MAXN], lam[MAXN], top = 1e-12;
+  int i, j, k;
+  memcpy(v, h, sizeof(double) * n * n);
+  if (eig_sym(n, v, lam)) {
+    project_psd(n, h, floor_rel);
+    return;
+  }
+  for (i = 0; i < n; ++i)
+    if (fabs(lam[i]) > top) top = fabs(lam[i]);
+  for (i = 0; i < n; ++i)
+    if (lam[i] < floor_rel * top) lam[i] = floor_rel * top;
+  for (i = 0; i < n; ++i)
+    for (j = 0; j <= i; ++j) {
+      double x = 0.0;
+      for (k = 0; k < n; ++k) x += v[i * n + k] * lam[k] * v[j * n + k];
+      h[i * n + j] = h[j * n + i] = x;
+    }
+}
+
+/* for the tests: h (n x n, symmetric, row-major) projected as the stage blocks are */
+int mjnmpc_project_psd_stage(int n, double* h, double floor_rel) {
+  if (n < 1 || n > MAXN) return 1;
+  project_psd_ql(n, h, floor_rel);
+  return 0;
 }
 
 /* ---------------------------------------------------------------------------------------- */
@@ -348,7 +533,7 @@ static void condense_stages(int n, int nq, int ns, const double* s, const double
   for (j = 0; j < ns; ++j) {
     const double* sj = s + (size_t)j * nq; /* S_j[a][c] = sj[c rows + a] */
     memcpy(hc, hq + (size_t)j * nq * nq, sizeof(double) * nq * nq);
-    project_psd(nq, hc, 0.0);
+    project_psd_ql(nq, hc, 0.0);
     for (ncol = n; ncol > 0; --ncol) {
       for (a = 0; a < nq; ++a)
         if (sj[(size_t)(ncol - 1) * rows + a] != 0.0) break;
