@@ -20,17 +20,8 @@ import argparse
 import numpy as np
 
 from mjnmpc.control.backends.condensed import CondensedSqp
-from mjnmpc.control.problem import split_parameters
-from mjnmpc.scenario.load import load_scenario
-from mjnmpc.sim.loop import simulate
 from mjnmpc.studies.bench.peer import SAME_OPTIMUM, PeerTally
-from mjnmpc.studies.bench.replay import recording
-
-
-def _occupied(pb, p) -> int:
-    if not pb.shape.n_obstacles:
-        return 0
-    return int((split_parameters(np.asarray(p, dtype=float), pb.shape.sizes)["obs_r"] > 0).sum())
+from mjnmpc.studies.bench.replay import REPLAY_BLOCK, by_sample, closed_loop
 
 
 def main() -> int:
@@ -39,41 +30,36 @@ def main() -> int:
     ap.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE")
     ap.add_argument("--variant", choices=("generated", "called"), default="generated")
     args = ap.parse_args()
-    records = []
-    for name in args.scenarios:
-        with recording() as (rec, done):
-            simulate(load_scenario(name, args.sets), progress=done)
-        records += rec
+    _, records = closed_loop(args.scenarios, args.sets)
+    # the peer as the bench runs it: blocks of samples, as many obstacles as occupy a slot
     tally = PeerTally(lambda pb: (pb.shape.flat()[0], pb.shape), print, variants=(args.variant,))
     fine: dict[int, CondensedSqp] = {}
-    ours, best, peer, errors = [], [], [], []
-    for _, pb, p, u0, _ in records:
-        key = id(pb.solver)
-        if key not in fine:
-            fine[key] = CondensedSqp(pb.solver.build.nlp, tol=1e-10, max_iter=200)
-        mine = pb.solve(p, u0)
-        ref = fine[key].solve(np.asarray(u0, dtype=float).ravel(), p)
-        tally.k[id(pb)] = max(tally.k.get(id(pb), 0), _occupied(pb, p))
-        peers, p_peer = tally._peers(pb, p, tally.k[id(pb)])
-        r = peers[args.variant].solve(u0, p_peer)
-        cost = [float(pb.predict(x.reshape(pb.config.Nc, -1), p)[2]) for x in (mine.u, ref.x, r.x)]
-        ours.append(cost[0])
-        best.append(cost[1])
-        peer.append(cost[2])
-        errors.append(r.error)
-    ours_a, best_a, peer_a = (np.asarray(a) for a in (ours, best, peer))
-    to_best = (ours_a - best_a) / np.abs(best_a)
-    gap = (peer_a - ours_a) / np.abs(ours_a)
+    to_best = []
+    samples = by_sample(records)
+    for b in range(0, len(samples), REPLAY_BLOCK):
+        block = samples[b : b + REPLAY_BLOCK]
+        mine = [[pb.solve(p, u0) for pb, p, u0, _ in solves] for solves in block]
+        tally.block(block, [[(s.found, s.cost) for s in sols] for sols in mine])
+        for solves, sols in zip(block, mine):
+            for (pb, p, u0, _), sol in zip(solves, sols):
+                key = id(pb.solver)
+                if key not in fine:
+                    fine[key] = CondensedSqp(pb.solver.build.nlp, tol=1e-10, max_iter=200)
+                ref = fine[key].solve(np.asarray(u0, dtype=float).ravel(), p)
+                best = float(pb.predict(ref.x.reshape(pb.config.Nc, -1), p)[2])
+                to_best.append((sol.cost - best) / abs(best))
+    gap = np.asarray(tally.gaps[args.variant])  # the peer's cost against ours, relative
     q = np.quantile(to_best, [0.5, 0.99, 1.0])
     print(
-        f"{len(ours)} instances ({', '.join(args.scenarios)}; {' '.join(args.sets) or 'defaults'})"
+        f"{len(to_best)} instances ({', '.join(args.scenarios)}; "
+        f"{' '.join(args.sets) or 'defaults'})"
     )
     print(f"ours against our tol-1e-10 solve: median {q[0]:.2e}, p99 {q[1]:.2e}, max {q[2]:.2e}")
     print(
         f"the {args.variant} peer at our optimum (within {SAME_OPTIMUM:g}): "
         f"{np.mean(np.abs(gap) <= SAME_OPTIMUM):.1%}; lower than ours: "
         f"{np.mean(gap < -SAME_OPTIMUM):.1%}; higher: {np.mean(gap > SAME_OPTIMUM):.1%} "
-        f"(raised: {np.mean(errors):.1%})"
+        f"(raised: {np.mean(tally.errors[args.variant]):.1%})"
     )
     return 0
 

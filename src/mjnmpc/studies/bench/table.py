@@ -163,10 +163,13 @@ def _peer_rows(b: dict) -> list[str]:
     ]
     reasons: dict[str, list[str]] = {}  # why the generated variant was skipped: the rows
     errors = []
+    unconvexified = False  # a case ran the peer without its convexification (a legend then)
     for label, ours, peer in cases:
         pairs = [("", "called", "generated")]
-        if "skipped" not in peer.get("called_unconvexified", {"skipped": ""}):
+        plain = peer.get("called_unconvexified")  # absent from benches before it
+        if plain is not None and "skipped" not in plain:
             pairs.append((" (no cvx)", "called_unconvexified", "generated_unconvexified"))
+            unconvexified = True
         for tag, called, generated in pairs:
             for v in (called, generated):
                 if peer[v].get("error_share"):
@@ -182,7 +185,7 @@ def _peer_rows(b: dict) -> list[str]:
         "  vs ours: the peer's median over ours (ours faster by); same opt: share of the "
         "instances where the peer's cost is within 1e-6 (relative) of ours"
     )
-    if any("(no cvx)" in r for r in rows):
+    if unconvexified:
         rows.append(
             "  (no cvx): the same peer without its eigen-clip convexification, which fails on "
             "these Hessians (convexify_strategy=none, DAQP error_on_fail off)"
