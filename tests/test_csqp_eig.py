@@ -1,7 +1,9 @@
 """The stage blocks' PSD projection in csqp.c (Householder tridiagonalisation and implicit QL,
 `eig_sym`; Jacobi where QL does not converge) against numpy's eigh, on the matrices it meets
 and on the hard cases of an eigen-solver: rank-deficient (a redundant arm's stage Hessian),
-indefinite, repeated eigenvalues, diagonal, zero, 1 x 1, and the largest block size."""
+indefinite, repeated eigenvalues, diagonal, zero, 1 x 1, and the largest block size; and the
+stage layout's condensed Hessian (`condense_stages`, factored as W_j' W_j) against the plain
+sum of S_j' proj(H_j) S_j."""
 
 import ctypes
 import subprocess
@@ -9,7 +11,7 @@ import subprocess
 import numpy as np
 import pytest
 
-from mjnmpc.control.backends.condensed_codegen import CSQP_SOURCE, compiler
+from mjnmpc.control.backends.condensed_codegen import CFLAGS, CSQP_SOURCE, compiler
 
 STUBS = """
 typedef long long int casadi_int;
@@ -18,21 +20,28 @@ int nmpc_eval_work(casadi_int* a, casadi_int* r, casadi_int* iw, casadi_int* w) 
 int nmpc_fg(const double** a, double** r, casadi_int* iw, double* w, int m) { return 0; }
 int nmpc_fg_work(casadi_int* a, casadi_int* r, casadi_int* iw, casadi_int* w) { return 0; }
 """
-MAXN = 16
+MAXN = 36  # a 7-joint arm's Nc = 5 (the condensing test); the eigen tests' largest block
 
 
 @pytest.fixture(scope="module")
-def project(tmp_path_factory):
-    """mjnmpc_project_psd_stage of csqp.c compiled alone (stubs for the generated functions)."""
+def dll(tmp_path_factory):
+    """csqp.c compiled alone (stubs for the generated functions), at -O3 -march=native as the
+    solver's libraries are."""
     cc = compiler()
     if cc is None:
         pytest.skip("no C compiler")
     tmp = tmp_path_factory.mktemp("csqp")
     (tmp / "stubs.c").write_text(STUBS)
     lib = tmp / "csqp.so"
-    cmd = [cc, "-O2", "-shared", "-fPIC", f"-DMJNMPC_MAXN={MAXN}", str(CSQP_SOURCE)]
+    cmd = [cc, *CFLAGS, f"-DMJNMPC_MAXN={MAXN}", str(CSQP_SOURCE)]
     subprocess.run([*cmd, str(tmp / "stubs.c"), "-o", str(lib), "-lm"], check=True)
-    fn = ctypes.CDLL(str(lib)).mjnmpc_project_psd_stage
+    return ctypes.CDLL(str(lib))
+
+
+@pytest.fixture(scope="module")
+def project(dll):
+    """mjnmpc_project_psd_stage: h projected as the stage blocks are."""
+    fn = dll.mjnmpc_project_psd_stage
     fn.argtypes = [ctypes.c_int, ctypes.c_void_p, ctypes.c_double]
     fn.restype = ctypes.c_int
 
@@ -85,3 +94,70 @@ def test_stage_projection_keeps_a_positive_definite_block(project):
         a = rng.normal(size=(n, n))
         h = a @ a.T + n * np.eye(n)
         np.testing.assert_allclose(project(h), h, rtol=0, atol=1e-12 * np.abs(h).max())
+
+
+def _condense_expected(s, hq, hspeed):
+    """sum_j S_j' proj(H_j) S_j (+ the speed Hessian) + the Levenberg term, as written."""
+    ns, nq, n = s.shape
+    h = sum(s[j].T @ _expected(hq[j], 0.0) @ s[j] for j in range(ns))
+    if hspeed is not None:
+        h = h + hspeed
+    return h + (1e-9 * max(float(np.trace(h)) / n, 1e-12) + 1e-12) * np.eye(n)
+
+
+@pytest.mark.parametrize(("nq", "nc", "ns"), [(4, 5, 5), (7, 5, 10), (3, 5, 8), (7, 2, 3)])
+@pytest.mark.parametrize("speed", [False, True])
+def test_condensed_stage_hessian_equals_the_plain_sum(dll, nq, nc, ns, speed):
+    """condense_stages (eigenvectors of each block, rows sqrt(lam+) v' S_j, the upper triangle
+    accumulated and mirrored) equals the plain sum over stages of S_j' proj(H_j) S_j, to 1e-12
+    of its scale: causal S_j (move c acts from stage c on, the later columns zero, some stages
+    held at the last move), blocks indefinite, rank-deficient, zero or positive definite; the
+    result exactly symmetric."""
+    fn = dll.mjnmpc_condense_stages
+    fn.argtypes = [ctypes.c_int] * 3 + [ctypes.c_void_p] * 4
+    fn.restype = ctypes.c_int
+    rng = np.random.default_rng(nq * 100 + nc * 10 + ns)
+    n = nq * nc
+    assert n <= MAXN
+    for trial in range(6):
+        s = np.zeros((ns, nq, n))
+        for j in range(ns):
+            ncol = nq * min(j + 1, nc)  # causality: moves after stage j do not reach it
+            s[j, :, :ncol] = rng.normal(size=(nq, ncol))
+        hq = []
+        for j in range(ns):
+            a = rng.normal(size=(nq, nq))
+            jj = rng.normal(size=(min(3, nq), nq))
+            hq.append(
+                [
+                    a + a.T,
+                    jj.T @ jj,
+                    jj.T @ jj - 1e-3 * np.eye(nq),
+                    np.zeros((nq, nq)),
+                    a @ a.T + np.eye(nq),
+                ][(j + trial) % 5]
+            )
+        hq = np.array(hq)
+        hspeed = None
+        if speed:
+            b = rng.normal(size=(n, n))
+            hspeed = b @ b.T
+        # csqp.c's layouts: S stacked (nq ns) x n column-major, the blocks nq x (nq ns)
+        s_buf = np.asfortranarray(s.reshape(ns * nq, n)).ravel(order="F")
+        hq_buf = np.ascontiguousarray(hq.reshape(ns * nq, nq)).ravel()
+        hs_buf = None if hspeed is None else np.ascontiguousarray(hspeed).ravel()
+        out = np.zeros(n * n)
+        rc = fn(
+            n,
+            nq,
+            ns,
+            s_buf.ctypes.data,
+            hq_buf.ctypes.data,
+            None if hs_buf is None else hs_buf.ctypes.data,
+            out.ctypes.data,
+        )
+        assert rc == 0
+        got = out.reshape(n, n)
+        want = _condense_expected(s, hq, hspeed)
+        np.testing.assert_allclose(got, want, rtol=0, atol=1e-12 * max(1.0, np.abs(want).max()))
+        np.testing.assert_array_equal(got, got.T)

@@ -269,8 +269,9 @@ class CondensedSqp:
         Small n: H = sum_j S_q,j^T (d2 l_j/dq2) S_q,j + a tiny Levenberg term, from C, with
         its Newton step (`newton_step`); the caller projects H (eigenvalues clipped) only if
         it is not positive definite.
-        Large n: each nq x nq stage Hessian is projected onto the PSD cone, then condensed, plus
-        the Levenberg term (R = 0 leaves the redundant direction flat)."""
+        Large n: each nq x nq stage Hessian is projected onto the PSD cone, then condensed
+        (factored: W_j' W_j, see csqp.c's condense_stages), plus the Levenberg term (R = 0
+        leaves the redundant direction flat)."""
         n = self.n
         if self.small:
             return outs[6].reshape(n, n)  # symmetric: layout-free
@@ -278,8 +279,11 @@ class CondensedSqp:
         s = outs[6].reshape(n, nq * Np).T.reshape(Np, nq, n)  # CasADi is column-major
         hq = outs[7].reshape(nq * Np, nq).reshape(Np, nq, nq)  # symmetric blocks
         lam, vec = np.linalg.eigh(hq)
-        hc = (vec * np.maximum(lam, 0.0)[:, None, :]) @ vec.transpose(0, 2, 1)
-        h = s.reshape(nq * Np, n).T @ (hc @ s).reshape(nq * Np, n)
+        # S_j' V diag(lam+) V' S_j = W_j' W_j with W_j = diag(sqrt(lam+)) V' S_j (as csqp.c)
+        w = (np.sqrt(np.maximum(lam, 0.0))[:, :, None] * (vec.transpose(0, 2, 1) @ s)).reshape(
+            nq * Np, n
+        )
+        h = w.T @ w
         if self._speed_hessian:
             h = h + outs[8].reshape(n, n)
         return h + (1e-9 * max(float(np.trace(h)) / n, 1e-12) + 1e-12) * self._eye

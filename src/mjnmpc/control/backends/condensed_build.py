@@ -133,10 +133,52 @@ class CondensedBuild:
                 self.lane_steps = [fwd]
             return "fwd", fwd
         # the first step's A_0 multiplies S_0 = 0 (x0 is a parameter): nmpc_step_b leaves it out
-        self._step_b = ca.Function("nmpc_step_b", [x, v], [xn, ca.jacobian(xn, v)])
-        return "ab", ca.Function(
-            "nmpc_step_ab", [x, v], [xn, ca.jacobian(xn, x), ca.jacobian(xn, v)]
-        )
+        step_b = ca.Function("nmpc_step_b", [x, v], [xn, ca.jacobian(xn, v)])
+        step_ab = ca.Function("nmpc_step_ab", [x, v], [xn, ca.jacobian(xn, x), ca.jacobian(xn, v)])
+        if cfg.predictor == "rk4" and hasattr(model, "ode_fn"):
+            # the chain rule through RK4's stages on the ODE's Jacobian, where it is shorter
+            chained = self.rk4_ab_chained(model)
+            if chained[1].n_instructions() < step_ab.n_instructions():
+                step_b, step_ab = chained
+        self._step_b = step_b
+        return "ab", step_ab
+
+    def rk4_ab_chained(self, model: Any) -> tuple[ca.Function, ca.Function]:
+        """``nmpc_step_b`` and ``nmpc_step_ab`` of the RK4 step by the chain rule through its
+        stages: with J(z) = d ode / d(x, v) formed once per stage, dk_i/d(x, v) = J(z_i)
+        [dz_i/d(x, v); I_v] and dz_i = dx + c_i dk_(i-1): the exact Jacobians of the same step
+        (the derivative of the expanded step, to rounding), from 4 Jacobians of the ODE instead
+        of forward mode through the whole step in nx + nq directions -- the paper's arm's step
+        8 333 instructions instead of 18 282 (1.8 instead of 2.8 us compiled, -O3 -march=native).
+        Chosen by `step_functions` where it has fewer instructions (not for a 7-joint arm, whose
+        ODE Jacobian is 10x the ODE)."""
+        cfg, nx, nq = self.config, self.nx, self.nq
+        x, v = ca.SX.sym("x", nx), ca.SX.sym("v", nq)
+        xdot = model.ode_fn(x, v)
+        jac = ca.Function("ode_jac", [x, v], [xdot, ca.jacobian(xdot, ca.vertcat(x, v))])
+        h = cfg.period / cfg.substeps
+        out = []
+        for with_x in (False, True):
+            eye = ca.DM.eye(nx + nq)
+            cols = slice(0, nx + nq) if with_x else slice(nx, nx + nq)
+            dv = eye[nx:, cols]  # d v / d(columns)
+            xk, dk = x, eye[:nx, cols]  # x and d x / d(columns)
+            for _ in range(cfg.substeps):
+                k1, j1 = jac(xk, v)
+                d1 = j1 @ ca.vertcat(dk, dv)
+                k2, j2 = jac(xk + h / 2 * k1, v)
+                d2 = j2 @ ca.vertcat(dk + h / 2 * d1, dv)
+                k3, j3 = jac(xk + h / 2 * k2, v)
+                d3 = j3 @ ca.vertcat(dk + h / 2 * d2, dv)
+                k4, j4 = jac(xk + h * k3, v)
+                d4 = j4 @ ca.vertcat(dk + h * d3, dv)
+                xk = xk + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+                dk = dk + h / 6 * (d1 + 2 * d2 + 2 * d3 + d4)
+            if with_x:
+                out.append(ca.Function("nmpc_step_ab", [x, v], [xk, dk[:, :nx], dk[:, nx:]]))
+            else:
+                out.append(ca.Function("nmpc_step_b", [x, v], [xk, dk]))
+        return out[0], out[1]
 
     def lane_sources(self) -> dict[str, str]:
         """C sources of the steps of `lane_steps` in vector lanes (`lanes.lane_step_source`),

@@ -205,6 +205,14 @@ static void tred2(int n, double* v, double* d, double* e) {
   e[0] = 0.0;
 }
 
+/* sqrt(a^2 + b^2): by the plain formula where the squares neither overflow nor underflow
+ * (within 1 ulp of glibc's hypot on 10^6 draws over 16 decades, half its time here), else by
+ * hypot */
+static double hypot_fast(double a, double b) {
+  const double m = fmax(fabs(a), fabs(b));
+  return (m < 1e150 && m > 1e-150) ? sqrt(a * a + b * b) : hypot(a, b);
+}
+
 /* tql2: the tridiagonal (d, e) diagonalised by implicit QL shifts, the rotations applied to v's
  * columns; d <- the eigenvalues. 1 if an eigenvalue takes more than 60 iterations, else 0. */
 static int tql2(int n, double* v, double* d, double* e) {
@@ -226,7 +234,7 @@ static int tql2(int n, double* v, double* d, double* e) {
         if (++iter > 60) return 1;
         g = d[l];
         p = (d[l + 1] - g) / (2.0 * e[l]);
-        r = hypot(p, 1.0);
+        r = hypot_fast(p, 1.0);
         if (p < 0) r = -r;
         d[l] = e[l] / (p + r);
         d[l + 1] = e[l] * (p + r);
@@ -247,7 +255,7 @@ static int tql2(int n, double* v, double* d, double* e) {
           s2 = s;
           g = c * e[i];
           h = c * p;
-          r = hypot(p, e[i]);
+          r = hypot_fast(p, e[i]);
           e[i + 1] = s * r;
           s = e[i] / r;
           c = p / r;
@@ -523,40 +531,83 @@ int mjnmpc_project(int n, double* h, double floor_rel) {
  * to 0), then H = sum_j S_j' Hc_j S_j over the leading nonzero columns of S_j (rows j nq ..
  * j nq + nq - 1 of the column-major (nq ns) x n array s; causality leaves the rest zero), plus
  * the speed penalty's exact n x n Hessian if any, plus the Levenberg term
- * 1e-9 max(tr H / n, 1e-12) + 1e-12 on the diagonal. */
+ * 1e-9 max(tr H / n, 1e-12) + 1e-12 on the diagonal.
+ *
+ * Factored: with Hc_j = V diag(lam+) V' (eig_sym), S_j' Hc_j S_j = W_j' W_j for the rows
+ * W_j = sqrt(lam_k) v_k' S_j of the positive eigenvalues only (a rank-r block gives r rows),
+ * and H's upper triangle is accumulated row by row of W_j (contiguous, vectorised), then
+ * mirrored: about half the multiplications of S_j' (Hc_j S_j), which the Jacobi fallback
+ * (eig_sym not converged, not seen in practice) still does. */
 static void condense_stages(int n, int nq, int ns, const double* s, const double* hq,
                             const double* hspeed, double* h) {
   const size_t rows = (size_t)nq * ns;
-  double hc[MAXN * MAXN], t[MAXN * MAXN], tr = 0.0, lev;
-  int i, j, a, b, c, c2, ncol;
+  double hc[MAXN * MAXN], t[MAXN * MAXN], st[MAXN * MAXN], lam[MAXN], tr = 0.0, lev;
+  int i, j, a, b, c, c2, k, r, ncol;
   for (i = 0; i < n * n; ++i) h[i] = 0.0;
   for (j = 0; j < ns; ++j) {
     const double* sj = s + (size_t)j * nq; /* S_j[a][c] = sj[c rows + a] */
-    memcpy(hc, hq + (size_t)j * nq * nq, sizeof(double) * nq * nq);
-    project_psd_ql(nq, hc, 0.0);
     for (ncol = n; ncol > 0; --ncol) {
       for (a = 0; a < nq; ++a)
         if (sj[(size_t)(ncol - 1) * rows + a] != 0.0) break;
       if (a < nq) break;
     }
+    if (ncol == 0) continue;
+    memcpy(hc, hq + (size_t)j * nq * nq, sizeof(double) * nq * nq);
+    if (!eig_sym(nq, hc, lam)) { /* hc: the eigenvectors as columns */
+      for (a = 0; a < nq; ++a) /* S_j row-major, st[a n + c]; t holds W_j */
+        for (c = 0; c < ncol; ++c) st[a * n + c] = sj[(size_t)c * rows + a];
+      for (k = 0, r = 0; k < nq; ++k) {
+        double* w = t + (size_t)r * n;
+        double sk;
+        if (lam[k] <= 0.0) continue; /* (a NaN goes on, into H and the QP's failure) */
+        sk = sqrt(lam[k]);
+        for (c = 0; c < ncol; ++c) w[c] = 0.0;
+        for (a = 0; a < nq; ++a) {
+          const double va = sk * hc[a * nq + k];
+          for (c = 0; c < ncol; ++c) w[c] += va * st[a * n + c];
+        }
+        ++r;
+      }
+      for (k = 0; k < r; ++k) { /* h's upper triangle += W_j' W_j */
+        const double* w = t + (size_t)k * n;
+        for (c = 0; c < ncol; ++c) {
+          const double wc = w[c];
+          double* hr = h + (size_t)c * n;
+          for (c2 = c; c2 < ncol; ++c2) hr[c2] += wc * w[c2];
+        }
+      }
+      continue;
+    }
+    memcpy(hc, hq + (size_t)j * nq * nq, sizeof(double) * nq * nq);
+    project_psd(nq, hc, 0.0);
     for (a = 0; a < nq; ++a) /* t = Hc_j S_j */
       for (c = 0; c < ncol; ++c) {
         double x = 0.0;
         for (b = 0; b < nq; ++b) x += hc[a * nq + b] * sj[(size_t)c * rows + b];
         t[a * n + c] = x;
       }
-    for (c = 0; c < ncol; ++c) /* h += S_j' t */
-      for (c2 = 0; c2 < ncol; ++c2) {
+    for (c = 0; c < ncol; ++c) /* h's upper triangle += S_j' t */
+      for (c2 = c; c2 < ncol; ++c2) {
         double x = 0.0;
         for (a = 0; a < nq; ++a) x += sj[(size_t)c * rows + a] * t[a * n + c2];
         h[c * n + c2] += x;
       }
   }
+  for (c = 0; c < n; ++c) /* mirror the upper triangle */
+    for (c2 = c + 1; c2 < n; ++c2) h[c2 * n + c] = h[c * n + c2];
   if (hspeed)
     for (i = 0; i < n * n; ++i) h[i] += hspeed[i];
   for (i = 0; i < n; ++i) tr += h[i * n + i];
   lev = 1e-9 * (tr / n > 1e-12 ? tr / n : 1e-12) + 1e-12;
   for (i = 0; i < n; ++i) h[i * n + i] += lev;
+}
+
+/* for the tests: condense_stages on caller's arrays (0, or 1 for sizes beyond MAXN) */
+int mjnmpc_condense_stages(int n, int nq, int ns, const double* s, const double* hq,
+                           const double* hspeed, double* h) {
+  if (n < 1 || n > MAXN || nq < 1 || nq > MAXN || ns < 1) return 1;
+  condense_stages(n, nq, ns, s, hq, hspeed, h);
+  return 0;
 }
 
 int mjnmpc_maxn(void) { return MAXN; }
