@@ -261,3 +261,36 @@ def test_the_line_search_function_measures_what_the_derivative_evaluation_does(a
         violated += flat_viol > 0
     if clearance:  # the points do violate the floor (the paper's motors cannot reach Eq. 14)
         assert violated >= 6
+
+
+@pytest.mark.parametrize("substeps", [1, 3])
+def test_chained_rk4_jacobians_equal_the_expanded_steps(am, substeps):
+    """The stage layout's step Jacobians by the chain rule through RK4's stages
+    (`CondensedBuild.rk4_ab_chained`) equal forward mode through the expanded step: x+ to the
+    bit (the fg step's value) and A = dx+/dx, B = dx+/dv to 1e-12 of their scale, over states
+    and voltages across the bounds; and they are chosen, being shorter, for the paper's arm."""
+    import casadi as ca
+
+    from mjnmpc.control.backends.condensed_build import CondensedBuild
+    from mjnmpc.control.problem import NmpcNlp
+
+    cfg = NmpcConfig(Nc=5, substeps=substeps)
+    build = CondensedBuild(NmpcNlp(am, cfg, 2))
+    step_b, step_ab = build.rk4_ab_chained(am)
+    x, v = ca.SX.sym("x", 8), ca.SX.sym("v", 4)
+    xn = am.step_fn("rk4", cfg.period, substeps)(x, v)
+    ref = ca.Function("ref", [x, v], [xn, ca.jacobian(xn, x), ca.jacobian(xn, v)])
+    kind, chosen = build.step_functions()
+    assert kind == "ab" and chosen.n_instructions() == step_ab.n_instructions()
+    assert step_ab.n_instructions() < ref.n_instructions()
+    rng = np.random.default_rng(11)
+    for _ in range(20):
+        xx = np.concatenate([rng.uniform(-2.5, 2.5, 4), rng.uniform(-3, 3, 4)])
+        vv = rng.uniform(-24, 24, 4)
+        want = [np.asarray(a) for a in ref(xx, vv)]
+        got = [np.asarray(a) for a in step_ab(xx, vv)]
+        got_b = [np.asarray(a) for a in step_b(xx, vv)]
+        np.testing.assert_array_equal(got[0], want[0])
+        np.testing.assert_array_equal(got_b[0], want[0])
+        for g, w in ((got[1], want[1]), (got[2], want[2]), (got_b[1], want[2])):
+            np.testing.assert_allclose(g, w, rtol=0, atol=1e-12 * max(1.0, np.abs(w).max()))
