@@ -526,6 +526,25 @@ int mjnmpc_project(int n, double* h, double floor_rel) {
   return 0;
 }
 
+/* In place, the lower triangle of the symmetric n x n (row-major) a <- L of a = L L', if a is
+ * positive definite (every pivot > 0, NaN failing): returns 1; else 0 (a partly overwritten). */
+static int cholesky(int n, double* a) {
+  int i, j, k;
+  for (j = 0; j < n; ++j) {
+    double d = a[j * n + j];
+    for (k = 0; k < j; ++k) d -= a[j * n + k] * a[j * n + k];
+    if (!(d > 0.0)) return 0;
+    d = sqrt(d);
+    a[j * n + j] = d;
+    for (i = j + 1; i < n; ++i) {
+      double x = a[i * n + j];
+      for (k = 0; k < j; ++k) x -= a[i * n + k] * a[j * n + k];
+      a[i * n + j] = x / d;
+    }
+  }
+  return 1;
+}
+
 /* The stage layout's QP Hessian (CondensedSqp._hessian for n > SMALL): each stage Hessian
  * (block j of hq, nq x nq, symmetric) projected onto the PSD cone (eigenvalues below 0 raised
  * to 0), then H = sum_j S_j' Hc_j S_j over the leading nonzero columns of S_j (rows j nq ..
@@ -533,7 +552,9 @@ int mjnmpc_project(int n, double* h, double floor_rel) {
  * the speed penalty's exact n x n Hessian if any, plus the Levenberg term
  * 1e-9 max(tr H / n, 1e-12) + 1e-12 on the diagonal.
  *
- * Factored: with Hc_j = V diag(lam+) V' (eig_sym), S_j' Hc_j S_j = W_j' W_j for the rows
+ * Factored: S_j' Hc_j S_j = W_j' W_j, with W_j = L' S_j if the block is positive definite
+ * (Hc_j = L L', Cholesky: it is its own projection; 96 % of the paper arm's blocks at Np = Nc
+ * = 5, a quarter of a 7-joint arm's), else, with Hc_j = V diag(lam+) V' (eig_sym), the rows
  * W_j = sqrt(lam_k) v_k' S_j of the positive eigenvalues only (a rank-r block gives r rows),
  * and H's upper triangle is accumulated row by row of W_j (contiguous, vectorised), then
  * mirrored: about half the multiplications of S_j' (Hc_j S_j), which the Jacobi fallback
@@ -552,11 +573,25 @@ static void condense_stages(int n, int nq, int ns, const double* s, const double
       if (a < nq) break;
     }
     if (ncol == 0) continue;
+    for (a = 0; a < nq; ++a) /* S_j row-major, st[a n + c]; t holds W_j */
+      for (c = 0; c < ncol; ++c) st[a * n + c] = sj[(size_t)c * rows + a];
     memcpy(hc, hq + (size_t)j * nq * nq, sizeof(double) * nq * nq);
-    if (!eig_sym(nq, hc, lam)) { /* hc: the eigenvectors as columns */
-      for (a = 0; a < nq; ++a) /* S_j row-major, st[a n + c]; t holds W_j */
-        for (c = 0; c < ncol; ++c) st[a * n + c] = sj[(size_t)c * rows + a];
-      for (k = 0, r = 0; k < nq; ++k) {
+    r = -1; /* W_j's rows; -1: the fallback below */
+    if (cholesky(nq, hc)) { /* positive definite, its own projection: W_j = L' S_j */
+      r = nq;
+      for (k = 0; k < nq; ++k) {
+        double* w = t + (size_t)k * n;
+        for (c = 0; c < ncol; ++c) w[c] = 0.0;
+        for (a = k; a < nq; ++a) {
+          const double la = hc[a * nq + k];
+          for (c = 0; c < ncol; ++c) w[c] += la * st[a * n + c];
+        }
+      }
+    } else {
+      memcpy(hc, hq + (size_t)j * nq * nq, sizeof(double) * nq * nq);
+      if (!eig_sym(nq, hc, lam)) /* hc: the eigenvectors as columns */
+        r = 0;
+      for (k = 0; r >= 0 && k < nq; ++k) {
         double* w = t + (size_t)r * n;
         double sk;
         if (lam[k] <= 0.0) continue; /* (a NaN goes on, into H and the QP's failure) */
@@ -568,6 +603,8 @@ static void condense_stages(int n, int nq, int ns, const double* s, const double
         }
         ++r;
       }
+    }
+    if (r >= 0) {
       for (k = 0; k < r; ++k) { /* h's upper triangle += W_j' W_j */
         const double* w = t + (size_t)k * n;
         for (c = 0; c < ncol; ++c) {
