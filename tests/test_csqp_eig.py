@@ -161,3 +161,39 @@ def test_condensed_stage_hessian_equals_the_plain_sum(dll, nq, nc, ns, speed):
         want = _condense_expected(s, hq, hspeed)
         np.testing.assert_allclose(got, want, rtol=0, atol=1e-12 * max(1.0, np.abs(want).max()))
         np.testing.assert_array_equal(got, got.T)
+
+
+def test_next_step_length_is_the_safeguarded_quadratic_minimiser(dll):
+    """The stage layout's backtracking step (csqp.c and `condensed.next_step_length`): on a
+    merit that is exactly quadratic in alpha the minimiser, where it lies within [0.1, 0.5] of
+    the rejected step, else the nearer end; half the step where the merit is not finite or the
+    quadratic has no minimum; the C and Python functions agree to 1 ulp-scale rounding."""
+    from mjnmpc.control.backends.condensed import next_step_length
+
+    fn = dll.mjnmpc_next_step_length
+    fn.argtypes = [ctypes.c_double] * 4
+    fn.restype = ctypes.c_double
+    rng = np.random.default_rng(3)
+    inside = 0
+    for _ in range(2000):
+        a_prev = 10.0 ** rng.uniform(-6, 0)
+        merit, slope, c = (
+            rng.normal() * 10,
+            -(10.0 ** rng.uniform(-3, 3)),
+            10.0 ** rng.uniform(-3, 5),
+        )
+        m_prev = merit + slope * a_prev + c * a_prev**2
+        a = next_step_length(a_prev, m_prev, merit, slope)
+        star = -slope / (2 * c)
+        assert 0.1 * a_prev * (1 - 1e-12) <= a <= 0.5 * a_prev * (1 + 1e-12)
+        if 0.1 * a_prev < star < 0.5 * a_prev:
+            inside += 1
+            assert a == pytest.approx(star, rel=1e-6)
+        else:
+            assert a == pytest.approx(0.1 * a_prev if star <= 0.1 * a_prev else 0.5 * a_prev)
+        assert fn(a_prev, m_prev, merit, slope) == pytest.approx(a, rel=1e-12)
+    assert inside > 50  # the draws reach the interior (128 of 2000), not only the clamps
+    for bad in (np.nan, np.inf):
+        assert next_step_length(0.5, bad, 1.0, -1.0) == 0.25 == fn(0.5, bad, 1.0, -1.0)
+    # no minimum (the merit at a_prev below the tangent line): half the step
+    assert next_step_length(1.0, -5.0, 0.0, -1.0) == 0.5 == fn(1.0, -5.0, 0.0, -1.0)

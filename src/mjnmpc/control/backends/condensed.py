@@ -79,6 +79,21 @@ RTI_STATUS = "RTI_ITERATION_LIMIT"  # a feasible iterate at the limit, accepted 
 Call = tuple[Any, Any, list[np.ndarray], list[np.ndarray]]
 
 
+def next_step_length(a_prev: float, m_prev: float, merit: float, slope: float) -> float:
+    """The next trial step length of the stage layout's backtracking: the minimiser of the
+    quadratic through the merit at 0 (``merit``, slope ``slope`` < 0) and at the rejected
+    ``a_prev`` (``m_prev``), kept within [0.1, 0.5] a_prev (Nocedal & Wright, Numerical
+    Optimization, 2nd ed., Sec. 3.5, with their safeguards); half of a_prev where the
+    quadratic has no minimum or the merit is not finite. csqp.c's ``next_step_length`` is the
+    same arithmetic."""
+    if not math.isfinite(m_prev):
+        return 0.5 * a_prev
+    den = 2.0 * (m_prev - merit - slope * a_prev)
+    if not den > 0.0:
+        return 0.5 * a_prev
+    return min(max(-slope * a_prev * a_prev / den, 0.1 * a_prev), 0.5 * a_prev)
+
+
 class QpStep(NamedTuple):
     """One QP of the loop: the step ``d``, the QP's objective there ``fval`` = g'd + d'Hd/2
     (minus the predicted decrease), the next QP's warm-start active set ``sense``, the l1
@@ -336,12 +351,12 @@ class CondensedSqp:
                 return SqpResult(u, True, it, "Solve_Succeeded", f)
             merit = f + mu * viol
             slope = min(float(outs[1] @ d) - mu * viol, 0.0)
-            ut, trial = self._full_step(u, d, mu, merit + 1e-4 * slope, rejected, 1 - cur)
+            ut, trial, m_full = self._full_step(u, d, mu, merit + 1e-4 * slope, rejected, 1 - cur)
             if trial is not None:
                 u, f, outs, cur, rejected = ut, float(trial[0][0]), trial, 1 - cur, False
                 continue
             rejected = True
-            back = self._backtrack(u, d, mu, merit, slope)
+            back = self._backtrack(u, d, mu, merit, slope, m_full)
             if back is None:
                 if float(np.abs(d).max()) <= 1e3 * tol and viol <= tol:
                     return SqpResult(u, True, it, "Solve_Succeeded (no further decrease)", f)
@@ -392,10 +407,11 @@ class CondensedSqp:
 
     def _full_step(
         self, u: np.ndarray, d: np.ndarray, mu: float, bound: float, rejected: bool, which: int
-    ) -> tuple[np.ndarray, list[np.ndarray] | None]:
-        """The full step u + d (clipped to the bounds) and, if its l1 merit is at most
-        ``bound`` (Armijo's), its nmpc_eval outputs (output set ``which``), else None. After a
-        ``rejected`` full step it is tested on the cheap fg first and evaluated only if kept."""
+    ) -> tuple[np.ndarray, list[np.ndarray] | None, float]:
+        """The full step u + d (clipped to the bounds), its nmpc_eval outputs (output set
+        ``which``) if its l1 merit is at most ``bound`` (Armijo's), else None, and that merit.
+        After a ``rejected`` full step it is tested on the cheap fg first and evaluated only if
+        kept."""
         lo, hi = self._bounds_x
         ut = np.minimum(np.maximum(u + d, lo), hi)
         if rejected:  # the last full step was: test this one on the cheap fg first
@@ -404,25 +420,27 @@ class CondensedSqp:
             trial = self._call("eval", ut, None, which)
             mt = float(trial[0][0]) + mu * float(trial[2][0])
         if not (math.isfinite(mt) and mt <= bound):
-            return ut, None
+            return ut, None, mt
         if rejected:
             trial = self._call("eval", ut, None, which)
-        return ut, trial
+        return ut, trial, mt
 
     def _backtrack(
-        self, u: np.ndarray, d: np.ndarray, mu: float, merit: float, slope: float
+        self, u: np.ndarray, d: np.ndarray, mu: float, merit: float, slope: float, m_full: float
     ) -> np.ndarray | None:
-        """Backtracking from half the step on the cheap fg: the first u + alpha d (clipped,
-        alpha = 1/2, 1/4, ... 30 times) whose l1 merit decreases enough (Armijo's condition
-        on ``slope``), or None."""
+        """Backtracking on the cheap fg after the full step (merit ``m_full``) was rejected:
+        the first u + alpha d (clipped, 30 trials at most) whose l1 merit decreases enough
+        (Armijo's condition on ``slope``), or None. Each alpha is `next_step_length` of the
+        last trial in the stage layout, half the last one in the small layout."""
         lo, hi = self._bounds_x
-        alpha = 0.5
+        a_prev, m_prev = 1.0, m_full
         for _ in range(30):
+            alpha = 0.5 * a_prev if self.small else next_step_length(a_prev, m_prev, merit, slope)
             ut = np.minimum(np.maximum(u + alpha * d, lo), hi)
             mt = self._fg_merit(ut, mu)
             if math.isfinite(mt) and mt <= merit + 1e-4 * alpha * slope:
                 return ut
-            alpha *= 0.5
+            a_prev, m_prev = alpha, mt
         return None
 
     def _solve_c(self, x0: ArrayLike, p: ArrayLike) -> SqpResult:

@@ -19,7 +19,8 @@
  *     change). It starts from the unconstrained minimum, so in the stage layout a Newton step
  *     within every bound is its first and last iterate;
  *   - l1-merit backtracking line search, the full step tried with nmpc_eval, shorter ones
- *     with the cheap nmpc_fg; after a rejected full step the next full step is tested on
+ *     with the cheap nmpc_fg (halving in the small layout; in the stage layout each trial the
+ *     safeguarded minimiser of the quadratic through the last one, next_step_length); after a rejected full step the next full step is tested on
  *     nmpc_fg first too, and nmpc_eval runs only if it is accepted (condensed.py: the same
  *     f and violation, so the same iterates, and 2.4 of 8.3 evaluations a solve saved at
  *     Np = Nc = 5, where half the full steps are rejected).
@@ -669,6 +670,26 @@ static double fg_merit(Call* cf, const double* xp, double mu) {
   return fo[0] + mu * fo[1];
 }
 
+/* The stage layout's next backtracking step length after a rejected a_prev (merit m_prev):
+ * the minimiser of the quadratic through (0, merit) with slope `slope` and (a_prev, m_prev),
+ * kept within [0.1, 0.5] a_prev (Nocedal & Wright, Sec. 3.5); half of a_prev where that
+ * quadratic has no minimum or m_prev is not finite. condensed.next_step_length's arithmetic. */
+static double next_step_length(double a_prev, double m_prev, double merit, double slope) {
+  double den, a;
+  if (!isfinite(m_prev)) return 0.5 * a_prev;
+  den = 2.0 * (m_prev - merit - slope * a_prev);
+  if (!(den > 0.0)) return 0.5 * a_prev;
+  a = -slope * a_prev * a_prev / den;
+  if (a < 0.1 * a_prev) a = 0.1 * a_prev;
+  if (a > 0.5 * a_prev) a = 0.5 * a_prev;
+  return a;
+}
+
+/* for the tests */
+double mjnmpc_next_step_length(double a_prev, double m_prev, double merit, double slope) {
+  return next_step_length(a_prev, m_prev, merit, slope);
+}
+
 /* One solve. u: in, the initial guess; out, the solution. info: [f, iterations, QP solves,
  * violation at u]. Returns an SQP_* status. nmpc_eval's outputs: nq = 0, the small layout (f,
  * grad, viol, J^T, qp_lo, qp_hi, H, d, pivot, predicted, excess); nq > 0, the stage layout
@@ -741,7 +762,7 @@ int mjnmpc_sqp(int n, int m, int nq, int ns, int speed, const double* p, double*
   f = O(cur, 0)[0];
   for (it = 1; it <= max_iter; ++it) {
     const double* grad = O(cur, 1);
-    double viol = O(cur, 2)[0], merit, slope, mt, alpha, dmax;
+    double viol = O(cur, 2)[0], merit, slope, mt, alpha, a_prev, dmax;
     int accepted = 0, k;
     if (!isfinite(f)) {
       status = SQP_NONFINITE;
@@ -813,15 +834,16 @@ int mjnmpc_sqp(int n, int m, int nq, int ns, int speed, const double* p, double*
       continue;
     }
     tried_cheap = 1;
-    alpha = 0.5;
+    a_prev = 1.0; /* mt: the rejected full step's merit */
     for (k = 0; k < 30; ++k) {
+      alpha = stage ? next_step_length(a_prev, mt, merit, slope) : 0.5 * a_prev;
       for (i = 0; i < n; ++i) ut[i] = clip(u[i] + alpha * d[i], lbx[i], ubx[i]);
       mt = fg_merit(&cf, ut, mu);
       if (isfinite(mt) && mt <= merit + 1e-4 * alpha * slope) {
         accepted = 1;
         break;
       }
-      alpha *= 0.5;
+      a_prev = alpha;
     }
     if (!accepted) {
       dmax = 0.0;
