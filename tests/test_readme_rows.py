@@ -49,3 +49,24 @@ def test_readme_row_holds(name, sets):
 def test_every_recorded_row_is_run():
     """The recorded set and the rows run are the same rows."""
     assert set(RECORDED) == {row_key(n, s) for n, s in ROWS}
+
+
+def test_compare_rows_reads_the_recorded_rows_without_times():
+    """`compare_rows` (scripts/readme_rows.py --compare) against the recorded set, which carries
+    no solve times: no error; IDENTICAL for an equal row, and a moved metric or count beyond
+    the tolerance reported and returned."""
+    from mjnmpc.studies.regression import compare_rows
+
+    key = "paper-workspace"
+    before = {key: dict(RECORDED[key])}
+    after = {key: {**RECORDED[key], "solve_ms": {"median": 0.05}}}
+    lines: list[str] = []
+    assert compare_rows(before, after, say=lines.append) == []
+    assert lines and lines[0].endswith("IDENTICAL")
+    moved = dict(after[key])
+    moved["rms_tracking_error_m"] += 2e-4
+    moved["collisions"] += 1
+    lines.clear()
+    out = compare_rows(before, {key: moved}, say=lines.append)
+    assert len(out) == 2 and "rms_tracking_error_m" in out[0] and "collisions" in out[1]
+    assert "IDENTICAL" not in lines[0]

@@ -116,6 +116,8 @@ def compare_rows(
                 diffs.append(f"{x} {u} -> {v}")
                 moved.append(f"{key}: {x} {u} -> {v}")
         if say is not None:
-            times = f"solve {ra['solve_ms']['median']:.3f} -> {rb['solve_ms']['median']:.3f} ms"
-            say(f"{key:<60} {times}  " + ("IDENTICAL" if not diffs else "; ".join(diffs)))
+            # the recorded rows (tests/data/readme_rows.json) carry no times
+            ta, tb = (r.get("solve_ms", {}).get("median") for r in (ra, rb))
+            times = "" if ta is None or tb is None else f"solve {ta:.3f} -> {tb:.3f} ms  "
+            say(f"{key:<60} {times}" + ("IDENTICAL" if not diffs else "; ".join(diffs)))
     return moved
