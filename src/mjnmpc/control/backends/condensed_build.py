@@ -162,7 +162,8 @@ class CondensedBuild:
             eye = ca.DM.eye(nx + nq)
             cols = slice(0, nx + nq) if with_x else slice(nx, nx + nq)
             dv = eye[nx:, cols]  # d v / d(columns)
-            xk, dk = x, eye[:nx, cols]  # x and d x / d(columns)
+            xk: Expr = x
+            dk: Expr = eye[:nx, cols]  # d x / d(columns), then SX
             for _ in range(cfg.substeps):
                 k1, j1 = jac(xk, v)
                 d1 = j1 @ ca.vertcat(dk, dv)
