@@ -96,10 +96,12 @@ def test_stage_projection_keeps_a_positive_definite_block(project):
         np.testing.assert_allclose(project(h), h, rtol=0, atol=1e-12 * np.abs(h).max())
 
 
-def _condense_expected(s, hq, hspeed):
-    """sum_j S_j' proj(H_j) S_j (+ the speed Hessian) + the Levenberg term, as written."""
+def _condense_expected(s, hq, hspeed, projected=True):
+    """sum_j S_j' proj(H_j) S_j (or S_j' H_j S_j) (+ the speed Hessian) + the Levenberg term,
+    as written."""
     ns, nq, n = s.shape
-    h = sum(s[j].T @ _expected(hq[j], 0.0) @ s[j] for j in range(ns))
+    block = (lambda b: _expected(b, 0.0)) if projected else (lambda b: b)
+    h = sum(s[j].T @ block(hq[j]) @ s[j] for j in range(ns))
     if hspeed is not None:
         h = h + hspeed
     return h + (1e-9 * max(float(np.trace(h)) / n, 1e-12) + 1e-12) * np.eye(n)
@@ -107,14 +109,16 @@ def _condense_expected(s, hq, hspeed):
 
 @pytest.mark.parametrize(("nq", "nc", "ns"), [(4, 5, 5), (7, 5, 10), (3, 5, 8), (7, 2, 3)])
 @pytest.mark.parametrize("speed", [False, True])
-def test_condensed_stage_hessian_equals_the_plain_sum(dll, nq, nc, ns, speed):
-    """condense_stages (eigenvectors of each block, rows sqrt(lam+) v' S_j, the upper triangle
-    accumulated and mirrored) equals the plain sum over stages of S_j' proj(H_j) S_j, to 1e-12
-    of its scale: causal S_j (move c acts from stage c on, the later columns zero, some stages
-    held at the last move), blocks indefinite, rank-deficient, zero or positive definite; the
-    result exactly symmetric."""
+@pytest.mark.parametrize("projected", [True, False])
+def test_condensed_stage_hessian_equals_the_plain_sum(dll, nq, nc, ns, speed, projected):
+    """condense_stages (a Cholesky factor or the eigenvectors of each block, rows of W_j, the
+    upper triangle accumulated and mirrored) equals the plain sum over stages of
+    S_j' proj(H_j) S_j, and condense_stages_plain that of S_j' H_j S_j, to 1e-12 of its scale:
+    causal S_j (move c acts from stage c on, the later columns zero, some stages held at the
+    last move), blocks indefinite, rank-deficient, zero or positive definite; the result
+    exactly symmetric."""
     fn = dll.mjnmpc_condense_stages
-    fn.argtypes = [ctypes.c_int] * 3 + [ctypes.c_void_p] * 4
+    fn.argtypes = [ctypes.c_int] * 3 + [ctypes.c_void_p] * 4 + [ctypes.c_int]
     fn.restype = ctypes.c_int
     rng = np.random.default_rng(nq * 100 + nc * 10 + ns)
     n = nq * nc
@@ -155,10 +159,11 @@ def test_condensed_stage_hessian_equals_the_plain_sum(dll, nq, nc, ns, speed):
             hq_buf.ctypes.data,
             None if hs_buf is None else hs_buf.ctypes.data,
             out.ctypes.data,
+            int(projected),
         )
         assert rc == 0
         got = out.reshape(n, n)
-        want = _condense_expected(s, hq, hspeed)
+        want = _condense_expected(s, hq, hspeed, projected)
         np.testing.assert_allclose(got, want, rtol=0, atol=1e-12 * max(1.0, np.abs(want).max()))
         np.testing.assert_array_equal(got, got.T)
 
@@ -197,3 +202,44 @@ def test_next_step_length_is_the_safeguarded_quadratic_minimiser(dll):
         assert next_step_length(0.5, bad, 1.0, -1.0) == 0.25 == fn(0.5, bad, 1.0, -1.0)
     # no minimum (the merit at a_prev below the tangent line): half the step
     assert next_step_length(1.0, -5.0, 0.0, -1.0) == 0.5 == fn(1.0, -5.0, 0.0, -1.0)
+
+
+def test_positive_definite_test_is_the_small_layouts(dll):
+    """The stage layout's positive definite test (csqp.c's qp_solve with pivot_rel 1e-12;
+    `condensed.pd_relative` in Python) accepts a matrix iff every LDL
+    pivot exceeds 1e-12 of its largest |H_kk|: positive definite matrices down to a smallest
+    eigenvalue of 1e-9 of the largest pass (the Levenberg term keeps the condensed H there),
+    indefinite ones down to -1e-6 of it and NaN fail, and the C and Python tests agree on
+    every draw."""
+    from mjnmpc.control.backends.condensed import pd_relative
+
+    fn = dll.mjnmpc_pd_relative
+    fn.argtypes = [ctypes.c_int, ctypes.c_void_p]
+    fn.restype = ctypes.c_int
+    rng = np.random.default_rng(9)
+    seen = {True: 0, False: 0}
+    for trial in range(300):
+        n = int(rng.integers(1, MAXN + 1))
+        q, _ = np.linalg.qr(rng.normal(size=(n, n)))
+        kind = trial % 4
+        lam = 10.0 ** rng.uniform(-2, 2, n)
+        if kind == 1:
+            lam[0] = -abs(lam[0]) * 1e-3  # slightly indefinite
+        elif kind == 2:
+            lam[0] = -1e-6 * lam.max()  # barely indefinite (an exactly singular matrix's
+            # pivot is rounding, ~1e-16 x its condition: on either side of 1e-12)
+        elif kind == 3:
+            lam[0] = 1e-9 * lam.max()  # ill-conditioned but positive definite
+        h = np.ascontiguousarray((q * lam) @ q.T)
+        h = (h + h.T) / 2
+        py, c = pd_relative(h), bool(fn(n, h.ctypes.data))
+        assert py == c, (trial, kind, n, np.linalg.eigvalsh(h)[0] / lam.max())
+        seen[py] += 1
+        if kind == 0 or (kind == 3 and n > 1):
+            assert py, (kind, n)
+        if kind in (1, 2):
+            assert not py
+    assert seen[True] > 100 and seen[False] > 100
+    bad = np.eye(3)
+    bad[1, 1] = np.nan
+    assert not pd_relative(bad) and not fn(3, np.ascontiguousarray(bad).ctypes.data)

@@ -79,6 +79,23 @@ RTI_STATUS = "RTI_ITERATION_LIMIT"  # a feasible iterate at the limit, accepted 
 Call = tuple[Any, Any, list[np.ndarray], list[np.ndarray]]
 
 
+def pd_relative(h: np.ndarray) -> bool:
+    """True if the symmetric ``h`` is positive definite by the small layout's test
+    (`newton_step`): every LDL pivot above 1e-12 of the largest |H_kk|, the pivots as
+    Cholesky's squares (csqp.c's qp_solve with pivot_rel 1e-12, the same order of operations;
+    NaN fails)."""
+    n = h.shape[0]
+    top = float(np.abs(np.diag(h)).max()) if n else 0.0
+    low = np.zeros_like(h)
+    for j in range(n):
+        d = h[j, j] - float(low[j, :j] @ low[j, :j])
+        if not d > 1e-12 * top:
+            return False
+        low[j, j] = d = math.sqrt(d)
+        low[j + 1 :, j] = (h[j + 1 :, j] - low[j + 1 :, :j] @ low[j, :j]) / d
+    return True
+
+
 def next_step_length(a_prev: float, m_prev: float, merit: float, slope: float) -> float:
     """The next trial step length of the stage layout's backtracking: the minimiser of the
     quadratic through the merit at 0 (``merit``, slope ``slope`` < 0) and at the rejected
@@ -284,15 +301,23 @@ class CondensedSqp:
         Small n: H = sum_j S_q,j^T (d2 l_j/dq2) S_q,j + a tiny Levenberg term, from C, with
         its Newton step (`newton_step`); the caller projects H (eigenvalues clipped) only if
         it is not positive definite.
-        Large n: each nq x nq stage Hessian is projected onto the PSD cone, then condensed
-        (factored: W_j' W_j, see csqp.c's condense_stages), plus the Levenberg term (R = 0
-        leaves the redundant direction flat)."""
+        Large n: the exact stage Hessians condensed plus the Levenberg term (R = 0 leaves the
+        redundant direction flat), if that is positive definite (`pd_relative`); else each
+        nq x nq stage Hessian is projected onto the PSD cone first (factored: W_j' W_j, see
+        csqp.c's condense_stages)."""
         n = self.n
         if self.small:
             return outs[6].reshape(n, n)  # symmetric: layout-free
         Np, nq = self.config.Np, self.nq
         s = outs[6].reshape(n, nq * Np).T.reshape(Np, nq, n)  # CasADi is column-major
         hq = outs[7].reshape(nq * Np, nq).reshape(Np, nq, nq)  # symmetric blocks
+        # first the exact blocks' sum, kept if positive definite (csqp.c: condense_stages_plain)
+        h = (s.transpose(0, 2, 1) @ hq @ s).sum(axis=0)
+        if self._speed_hessian:
+            h = h + outs[8].reshape(n, n)
+        h = h + (1e-9 * max(float(np.trace(h)) / n, 1e-12) + 1e-12) * self._eye
+        if pd_relative(h):
+            return h
         lam, vec = np.linalg.eigh(hq)
         # S_j' V diag(lam+) V' S_j = W_j' W_j with W_j = diag(sqrt(lam+)) V' S_j (as csqp.c)
         w = (np.sqrt(np.maximum(lam, 0.0))[:, :, None] * (vec.transpose(0, 2, 1) @ s)).reshape(

@@ -11,7 +11,9 @@
  *     excess); beyond (the "stage" layout) the condensed sensitivities S_q,j and the exact
  *     stage Hessians d2 l_j/dq_j2, projected onto the PSD cone per nq x nq block (tridiagonal
  *     QL, eig_sym; numpy's eigh in Python) and condensed here (condense_stages:
- *     CondensedSqp._hessian's large branch, step for step);
+ *     CondensedSqp._hessian's large branch, step for step) -- unless the exact blocks'
+ *     condensed sum is positive definite already (condense_stages_plain), which
+ *     is then used (by the QP's own Cholesky test);
  *   - small layout: H positive definite and its Newton step within every bound: that step is
  *     the QP's solution. Otherwise H is projected (eigenvalues raised to 1e-9 of the largest,
  *     cyclic Jacobi) if it is not positive definite, and the QP is solved by a dense dual
@@ -325,10 +327,14 @@ int mjnmpc_project_psd_stage(int n, double* h, double floor_rel) {
  * c_k = e_k for k < n and c_k = row k - n of the m x n Jacobian, stored as jt (n x m,
  * column-major: row r of the Jacobian is jt[r n .. r n + n - 1]). Goldfarb-Idnani dual
  * active set on one-sided constraints s'(c_k x) >= s b_k. Returns the QP status; x, fval and
- * lam (lam_k > 0 at an active upper bound, < 0 at a lower one) on QP_OK. */
+ * lam (lam_k > 0 at an active upper bound, < 0 at a lower one) on QP_OK. QP_NONCONVEX if a
+ * Cholesky pivot of H (its square, an LDL pivot) is not above pivot_rel times the largest
+ * |H_kk| (0: not above 0; 1e-12: the small layout's test of newton_step, which the stage
+ * layout applies to its unprojected H here, without factoring it twice). */
 typedef struct {
   int n, m;
   const double *h, *g, *jt, *lo, *hi;
+  double pivot_rel;
 } Qp;
 
 static void qp_normal(const Qp* qp, int k, double* out) { /* c_k */
@@ -354,11 +360,17 @@ static int qp_solve(const Qp* qp, double* x, double* fval, double* lam) {
   double L[MAXN * MAXN], B[MAXN * MAXN], Q[MAXN * MAXN], R[MAXN * MAXN];
   double w[MAXN], v[MAXN], z[MAXN], r[MAXN], u_act[MAXN], tmp[MAXN], np_[MAXN];
   int act[MAXN], q = 0, n_qr = 0, i, j, k, it, max_it = 10 * (nc + n) + 50;
+  double piv_min = 0.0;
+  if (qp->pivot_rel > 0.0) {
+    for (i = 0; i < n; ++i)
+      if (fabs(qp->h[i * n + i]) > piv_min) piv_min = fabs(qp->h[i * n + i]);
+    piv_min *= qp->pivot_rel;
+  }
   /* Cholesky H = L L' */
   for (j = 0; j < n; ++j) {
     double d = qp->h[j * n + j];
     for (k = 0; k < j; ++k) d -= L[j * n + k] * L[j * n + k];
-    if (!(d > 0.0)) return QP_NONCONVEX;
+    if (!(d > piv_min)) return QP_NONCONVEX;
     d = sqrt(d);
     L[j * n + j] = d;
     for (i = j + 1; i < n; ++i) {
@@ -516,7 +528,7 @@ static int qp_solve(const Qp* qp, double* x, double* fval, double* lam) {
 /* exported for the tests: one QP, the arguments as above */
 int mjnmpc_qp(int n, int m, const double* h, const double* g, const double* jt, const double* lo,
               const double* hi, double* x, double* fval, double* lam) {
-  Qp qp = {n, m, h, g, jt, lo, hi};
+  Qp qp = {n, m, h, g, jt, lo, hi, 0.0};
   if (n < 1 || n > MAXN || m < 0) return -1;
   return qp_solve(&qp, x, fval, lam);
 }
@@ -546,6 +558,20 @@ static int cholesky(int n, double* a) {
   return 1;
 }
 
+/* Both condensings' end: h's upper triangle mirrored, the speed penalty's exact Hessian
+ * added if any, and the Levenberg term 1e-9 max(tr H / n, 1e-12) + 1e-12 on the diagonal. */
+static void finish_condensed(int n, const double* hspeed, double* h) {
+  double tr = 0.0, lev;
+  int i, c, c2;
+  for (c = 0; c < n; ++c)
+    for (c2 = c + 1; c2 < n; ++c2) h[c2 * n + c] = h[c * n + c2];
+  if (hspeed)
+    for (i = 0; i < n * n; ++i) h[i] += hspeed[i];
+  for (i = 0; i < n; ++i) tr += h[i * n + i];
+  lev = 1e-9 * (tr / n > 1e-12 ? tr / n : 1e-12) + 1e-12;
+  for (i = 0; i < n; ++i) h[i * n + i] += lev;
+}
+
 /* The stage layout's QP Hessian (CondensedSqp._hessian for n > SMALL): each stage Hessian
  * (block j of hq, nq x nq, symmetric) projected onto the PSD cone (eigenvalues below 0 raised
  * to 0), then H = sum_j S_j' Hc_j S_j over the leading nonzero columns of S_j (rows j nq ..
@@ -563,7 +589,7 @@ static int cholesky(int n, double* a) {
 static void condense_stages(int n, int nq, int ns, const double* s, const double* hq,
                             const double* hspeed, double* h) {
   const size_t rows = (size_t)nq * ns;
-  double hc[MAXN * MAXN], t[MAXN * MAXN], st[MAXN * MAXN], lam[MAXN], tr = 0.0, lev;
+  double hc[MAXN * MAXN], t[MAXN * MAXN], st[MAXN * MAXN], lam[MAXN];
   int i, j, a, b, c, c2, k, r, ncol;
   for (i = 0; i < n * n; ++i) h[i] = 0.0;
   for (j = 0; j < ns; ++j) {
@@ -631,21 +657,86 @@ static void condense_stages(int n, int nq, int ns, const double* s, const double
         h[c * n + c2] += x;
       }
   }
-  for (c = 0; c < n; ++c) /* mirror the upper triangle */
-    for (c2 = c + 1; c2 < n; ++c2) h[c2 * n + c] = h[c * n + c2];
-  if (hspeed)
-    for (i = 0; i < n * n; ++i) h[i] += hspeed[i];
-  for (i = 0; i < n; ++i) tr += h[i * n + i];
-  lev = 1e-9 * (tr / n > 1e-12 ? tr / n : 1e-12) + 1e-12;
-  for (i = 0; i < n; ++i) h[i * n + i] += lev;
+  finish_condensed(n, hspeed, h);
 }
+
+/* The stage layout's first Hessian: H = sum_j S_j' H_j S_j with the exact stage Hessians, not
+ * projected, plus the speed Hessian and the Levenberg term as in condense_stages. The stage
+ * Hessians' negative curvature is mostly outweighed in the sum: this H is positive definite
+ * (by that test) at 99.5 % of rs_panda's iterations and 96 % of the paper arm's at Np = Nc = 5,
+ * and then the loop uses it, without any eigen-decomposition; where it is not, the loop falls
+ * back to condense_stages (CondensedSqp._hessian the same). The test is the small layout's
+ * (newton_step): every LDL pivot above 1e-12 of the largest |H_kk|, made by the QP's own
+ * Cholesky factorisation (Qp.pivot_rel). */
+static void condense_stages_plain(int n, int nq, int ns, const double* s, const double* hq,
+                                  const double* hspeed, double* h) {
+  const size_t rows = (size_t)nq * ns;
+  double t[MAXN * MAXN], st[MAXN * MAXN];
+  int i, j, a, b, c, c2, ncol;
+  for (i = 0; i < n * n; ++i) h[i] = 0.0;
+  for (j = 0; j < ns; ++j) {
+    const double* sj = s + (size_t)j * nq;
+    const double* hj = hq + (size_t)j * nq * nq;
+    for (ncol = n; ncol > 0; --ncol) {
+      for (a = 0; a < nq; ++a)
+        if (sj[(size_t)(ncol - 1) * rows + a] != 0.0) break;
+      if (a < nq) break;
+    }
+    if (ncol == 0) continue;
+    for (a = 0; a < nq; ++a) /* S_j row-major */
+      for (c = 0; c < ncol; ++c) st[a * n + c] = sj[(size_t)c * rows + a];
+    for (a = 0; a < nq; ++a) { /* t = H_j S_j, row by row */
+      double* ta = t + (size_t)a * n;
+      for (c = 0; c < ncol; ++c) ta[c] = 0.0;
+      for (b = 0; b < nq; ++b) {
+        const double hab = hj[a * nq + b];
+        for (c = 0; c < ncol; ++c) ta[c] += hab * st[b * n + c];
+      }
+    }
+    for (a = 0; a < nq; ++a) /* h's upper triangle += S_j' t */
+      for (c = 0; c < ncol; ++c) {
+        const double sa = st[a * n + c];
+        const double* ta = t + (size_t)a * n;
+        double* hr = h + (size_t)c * n;
+        for (c2 = c; c2 < ncol; ++c2) hr[c2] += sa * ta[c2];
+      }
+  }
+  finish_condensed(n, hspeed, h);
+}
+
 
 /* for the tests: condense_stages on caller's arrays (0, or 1 for sizes beyond MAXN) */
 int mjnmpc_condense_stages(int n, int nq, int ns, const double* s, const double* hq,
-                           const double* hspeed, double* h) {
+                           const double* hspeed, double* h, int projected) {
   if (n < 1 || n > MAXN || nq < 1 || nq > MAXN || ns < 1) return 1;
-  condense_stages(n, nq, ns, s, hq, hspeed, h);
+  if (projected)
+    condense_stages(n, nq, ns, s, hq, hspeed, h);
+  else
+    condense_stages_plain(n, nq, ns, s, hq, hspeed, h);
   return 0;
+}
+
+/* for the tests: 1 if the stage layout's loop takes h as positive definite (qp_solve's
+ * Cholesky with pivot_rel 1e-12, on the QP min x'Hx/2 without constraints), else 0 */
+int mjnmpc_pd_relative(int n, const double* h) {
+  double g[MAXN], lo[MAXN], hi[MAXN], x[MAXN], lam[MAXN], fval;
+  int i;
+  Qp qp;
+  if (n < 1 || n > MAXN) return 0;
+  for (i = 0; i < n; ++i) {
+    g[i] = 0.0;
+    lo[i] = -INFINITY;
+    hi[i] = INFINITY;
+  }
+  qp.n = n;
+  qp.m = 0;
+  qp.h = h;
+  qp.g = g;
+  qp.jt = 0;
+  qp.lo = lo;
+  qp.hi = hi;
+  qp.pivot_rel = 1e-12;
+  return qp_solve(&qp, x, &fval, lam) != QP_NONCONVEX;
 }
 
 int mjnmpc_maxn(void) { return MAXN; }
@@ -775,12 +866,6 @@ int mjnmpc_sqp(int n, int m, int nq, int ns, int speed, const double* p, double*
     } else {
       Qp qp;
       int rc;
-      if (stage) {
-        condense_stages(n, nq, ns, O(cur, 6), O(cur, 7), speed ? O(cur, 8) : 0, hw);
-      } else {
-        memcpy(hw, O(cur, 6), sizeof(double) * n * n);
-        if (!(O(cur, 8)[0] > 1e-12)) project_psd(n, hw, 1e-9);
-      }
       qp.n = n;
       qp.m = m;
       qp.h = hw;
@@ -788,7 +873,23 @@ int mjnmpc_sqp(int n, int m, int nq, int ns, int speed, const double* p, double*
       qp.jt = O(cur, 3);
       qp.lo = O(cur, 4);
       qp.hi = O(cur, 5);
-      rc = qp_solve(&qp, x, &fval, lam);
+      qp.pivot_rel = 0.0;
+      if (stage) {
+        /* the exact blocks' condensed sum where it is positive definite (the QP's own
+         * Cholesky, pivot_rel 1e-12: condensed.pd_relative's test), else the projected blocks' */
+        condense_stages_plain(n, nq, ns, O(cur, 6), O(cur, 7), speed ? O(cur, 8) : 0, hw);
+        qp.pivot_rel = 1e-12;
+        rc = qp_solve(&qp, x, &fval, lam);
+        qp.pivot_rel = 0.0;
+        if (rc == QP_NONCONVEX) {
+          condense_stages(n, nq, ns, O(cur, 6), O(cur, 7), speed ? O(cur, 8) : 0, hw);
+          rc = qp_solve(&qp, x, &fval, lam);
+        }
+      } else {
+        memcpy(hw, O(cur, 6), sizeof(double) * n * n);
+        if (!(O(cur, 8)[0] > 1e-12)) project_psd(n, hw, 1e-9);
+        rc = qp_solve(&qp, x, &fval, lam);
+      }
       ++n_qp;
       if (rc == QP_NONCONVEX) {
         project_psd(n, hw, 1e-9);
