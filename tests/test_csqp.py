@@ -294,3 +294,30 @@ def test_chained_rk4_jacobians_equal_the_expanded_steps(am, substeps):
         np.testing.assert_array_equal(got_b[0], want[0])
         for g, w in ((got[1], want[1]), (got[2], want[2]), (got_b[1], want[2])):
             np.testing.assert_allclose(g, w, rtol=0, atol=1e-12 * max(1.0, np.abs(w).max()))
+
+
+def test_the_stage_layouts_backtracking_stops_at_the_shortest_step(am):
+    """With the interpolating backtracking a trial step can shrink tenfold a time; it never goes
+    below `MIN_STEP_LENGTH` (halving's 30th trial, 2^-30), where a step would pass Armijo's test
+    on rounding alone: against a merit that never decreases, every trial is at least that long
+    and the search gives up (None) before its 30 trials."""
+    from mjnmpc.control.backends.condensed import MIN_STEP_LENGTH
+
+    pb = NmpcProblem(am, NmpcConfig(Nc=4, codegen=False), 2)
+    solver = pb.solver
+    assert not solver.small
+    rng = np.random.default_rng(2)
+    u = rng.uniform(-3, 3, solver.n)
+    d = rng.uniform(-1, 1, solver.n)  # small: no trial reaches a bound
+    merit, slope = 1.0, -1e-3
+    trials: list[float] = []
+
+    def merit_above(ut, mu):
+        trials.append(float(np.max(np.abs(ut - u)) / np.max(np.abs(d))))
+        return merit + 1.0  # never below the current merit
+
+    solver._fg_merit = merit_above
+    assert solver._backtrack(u, d, 10.0, merit, slope, merit + 1.0) is None
+    assert 1 < len(trials) < 30
+    assert min(trials) >= MIN_STEP_LENGTH * (1 - 1e-9)
+    assert min(trials) < 1e-8  # it did shrink faster than halving would in as many trials

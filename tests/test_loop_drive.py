@@ -93,6 +93,30 @@ def test_the_loop_model_is_the_plant(loop_arm):
     assert np.abs(np.r_[m.q, m.qd] - x).max() < 1e-9
 
 
+def test_the_loop_models_step_is_not_rebuilt_from_its_ode(loop_arm):
+    """The condensed solver rebuilds a model's rk4 step from its ODE (the called sensitivities of
+    large models, the chained step Jacobians) only where that step is RK4 of the ODE: not for
+    the loop model, whose rk4 step is the loop's exact discrete law (it has an ODE too, and RK4
+    of it is another step); the paper's arm, yes."""
+    from mjnmpc.control.backends.condensed_build import rk4_by_ode
+    from mjnmpc.model import ArmModel
+
+    model = robot_model(loop_arm)
+    assert hasattr(model, "ode_fn") and not rk4_by_ode(model)
+    assert rk4_by_ode(ArmModel())
+    x0 = np.r_[loop_arm.home + 0.1, np.zeros(4)]
+    r = loop_arm.home + np.array([0.05, -0.04, 0.03, 0.1])
+    exact = np.asarray(model.step_fn("rk4", LOOP_PERIOD)(x0, r)).ravel()
+    import casadi as ca
+
+    from mjnmpc.model.predictors import Predictors
+
+    x, v = ca.SX.sym("x", 8), ca.SX.sym("v", 4)
+    rk4 = ca.Function("rk4", [x, v], [Predictors.rk4_step_expr(model, x, v, LOOP_PERIOD, 1)])
+    by_ode = np.asarray(rk4(x0, r)).ravel()
+    assert np.abs(by_ode - exact).max() > 1e-6  # rebuilding it would change the predictor
+
+
 def test_setpoints_inside_the_ranges_keep_the_joints_inside():
     """Critically damped: from rest, any sequence of set-points inside the set-point range keeps
     the predicted joints inside the joint ranges (the set-point bounds are the planner's joint

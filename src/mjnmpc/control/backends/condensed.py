@@ -79,6 +79,10 @@ RTI_STATUS = "RTI_ITERATION_LIMIT"  # a feasible iterate at the limit, accepted 
 Call = tuple[Any, Any, list[np.ndarray], list[np.ndarray]]
 
 
+# the shortest trial step of the backtracking: halving's 30th, 2^-30 (csqp.c: the same)
+MIN_STEP_LENGTH = 0.5**30
+
+
 def pd_relative(h: np.ndarray) -> bool:
     """True if the symmetric ``h`` is positive definite by the small layout's test
     (`newton_step`): every LDL pivot above 1e-12 of the largest |H_kk|, the pivots as
@@ -456,11 +460,14 @@ class CondensedSqp:
         """Backtracking on the cheap fg after the full step (merit ``m_full``) was rejected:
         the first u + alpha d (clipped, 30 trials at most) whose l1 merit decreases enough
         (Armijo's condition on ``slope``), or None. Each alpha is `next_step_length` of the
-        last trial in the stage layout, half the last one in the small layout."""
+        last trial in the stage layout, half the last one in the small layout; none below
+        `MIN_STEP_LENGTH` (a step that small passes Armijo's test on rounding alone)."""
         lo, hi = self._bounds_x
         a_prev, m_prev = 1.0, m_full
         for _ in range(30):
             alpha = 0.5 * a_prev if self.small else next_step_length(a_prev, m_prev, merit, slope)
+            if not alpha >= MIN_STEP_LENGTH:  # (halving's 30th trial is that floor)
+                return None
             ut = np.minimum(np.maximum(u + alpha * d, lo), hi)
             mt = self._fg_merit(ut, mu)
             if math.isfinite(mt) and mt <= merit + 1e-4 * alpha * slope:

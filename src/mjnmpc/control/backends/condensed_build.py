@@ -28,8 +28,9 @@ from mjnmpc.control.problem import (
     split_parameters,
 )
 from mjnmpc.control.slots import stage_variants
+from mjnmpc.model.predictors import Predictors
 
-__all__ = ["CondensedBuild", "newton_step", "SMALL", "EXPANDED_STEP_LIMIT"]
+__all__ = ["CondensedBuild", "newton_step", "rk4_by_ode", "SMALL", "EXPANDED_STEP_LIMIT"]
 
 # Up to this many decision variables the step's sensitivities are propagated as directions
 # (``fwd``) and the exact Hessian is condensed in the generated C (n x n output, with its LDL
@@ -43,6 +44,19 @@ SMALL = 12
 EXPANDED_STEP_LIMIT = 30_000
 
 StageCall = Callable[..., Any]  # (j, q[, stage function]) -> the stage's outputs at step j
+
+
+def rk4_by_ode(model: Any) -> bool:
+    """True if the model's ``rk4`` step is `Predictors`' RK4 of its ``ode_fn`` (neither
+    ``step_fn`` nor ``rk4_step_expr`` overridden): what `CondensedBuild.rk4_fwd_called` and
+    `CondensedBuild.rk4_ab_chained` rebuild from the ODE. Not so for `LoopModel`, whose ``rk4``
+    step is its loop's exact discrete law (its ``ode_fn`` the continuous loop)."""
+    cls = type(model)
+    return (
+        hasattr(model, "ode_fn")
+        and getattr(cls, "step_fn", None) is Predictors.step_fn
+        and getattr(cls, "rk4_step_expr", None) is Predictors.rk4_step_expr
+    )
 
 
 def newton_step(n: int, m: int) -> ca.Function:
@@ -127,7 +141,11 @@ class CondensedBuild:
             su = ca.SX.sym("Su", self.nq, nd)
             sn = ca.jtimes(xn, ca.vertcat(x, v), ca.vertcat(sx, su))
             fwd = ca.Function("nmpc_step_fwd", [x, v, sx, su], [xn, sn])
-            if cfg.predictor == "rk4" and fwd.n_instructions() > EXPANDED_STEP_LIMIT:
+            if (
+                cfg.predictor == "rk4"
+                and fwd.n_instructions() > EXPANDED_STEP_LIMIT
+                and rk4_by_ode(model)
+            ):
                 fwd = self.rk4_fwd_called(model)
             else:
                 self.lane_steps = [fwd]
@@ -135,7 +153,7 @@ class CondensedBuild:
         # the first step's A_0 multiplies S_0 = 0 (x0 is a parameter): nmpc_step_b leaves it out
         step_b = ca.Function("nmpc_step_b", [x, v], [xn, ca.jacobian(xn, v)])
         step_ab = ca.Function("nmpc_step_ab", [x, v], [xn, ca.jacobian(xn, x), ca.jacobian(xn, v)])
-        if cfg.predictor == "rk4" and hasattr(model, "ode_fn"):
+        if cfg.predictor == "rk4" and rk4_by_ode(model):
             # the chain rule through RK4's stages on the ODE's Jacobian, where it is shorter
             chained = self.rk4_ab_chained(model)
             if chained[1].n_instructions() < step_ab.n_instructions():

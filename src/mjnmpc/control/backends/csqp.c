@@ -70,6 +70,9 @@ enum { QP_OK = 0, QP_NONCONVEX = 1, QP_INFEASIBLE = 2, QP_MAX_ITER = 3 };
 #define MAXN MJNMPC_MAXN
 #define QP_PRIMAL_TOL 1e-9 /* a constraint counts as violated past this (scaled by |c_k|) */
 #define N_EVAL_OUT 11
+/* the backtracking's shortest trial step, halving's 30th (condensed.MIN_STEP_LENGTH): below it a
+ * step can pass Armijo's test on rounding alone */
+#define MIN_STEP_LENGTH 9.313225746154785e-10 /* 2^-30 */
 
 /* ---------------------------------------------------------------------------------------- */
 /* symmetric eigenvalue projection: h <- V max(lambda, floor * max|lambda|) V^T (cyclic Jacobi) */
@@ -938,6 +941,7 @@ int mjnmpc_sqp(int n, int m, int nq, int ns, int speed, const double* p, double*
     a_prev = 1.0; /* mt: the rejected full step's merit */
     for (k = 0; k < 30; ++k) {
       alpha = stage ? next_step_length(a_prev, mt, merit, slope) : 0.5 * a_prev;
+      if (!(alpha >= MIN_STEP_LENGTH)) break; /* (halving's 30th trial is that floor) */
       for (i = 0; i < n; ++i) ut[i] = clip(u[i] + alpha * d[i], lbx[i], ubx[i]);
       mt = fg_merit(&cf, ut, mu);
       if (isfinite(mt) && mt <= merit + 1e-4 * alpha * slope) {
