@@ -58,8 +58,9 @@ enum { QP_OK = 0, QP_NONCONVEX = 1, QP_INFEASIBLE = 2, QP_MAX_ITER = 3 };
 
 /* The work arrays' size, passed by the build as -DMJNMPC_MAXN: condensed.py's SMALL (12) for
  * up to SMALL variables, else the problem's own n (<= C_LOOP_MAXN = 64). The arrays are on the
- * stack: at the deepest call (mjnmpc_sqp -> qp_solve, 4 MAXN^2 doubles there) 12 kB at 12 and
- * 139 kB at 64 (gcc 12 -O3 -fstack-usage; a thread's stack is 8 MB on Linux, 512 kB for
+ * stack: at the deepest call (mjnmpc_sqp -> condense_stages -> project_psd, the stage blocks'
+ * Jacobi fallback, 5 MAXN^2 doubles) 169 kB at 64; mjnmpc_sqp -> qp_solve (4 MAXN^2) 138 kB at
+ * 64 and 9 kB at 12 (gcc 12 -O3 -fstack-usage; a thread's stack is 8 MB on Linux, 512 kB for
  * macOS's secondary threads). Each library is built for
  * one problem shape, so MAXN costs no more than that shape needs; and a library of the
  * paper's shape is compiled from the same arrays as before, to the same bits (gcc's
