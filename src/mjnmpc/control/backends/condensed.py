@@ -315,11 +315,14 @@ class CondensedSqp:
         Np, nq = self.config.Np, self.nq
         s = outs[6].reshape(n, nq * Np).T.reshape(Np, nq, n)  # CasADi is column-major
         hq = outs[7].reshape(nq * Np, nq).reshape(Np, nq, nq)  # symmetric blocks
+
+        def finish(h: np.ndarray) -> np.ndarray:  # csqp.c's finish_condensed
+            if self._speed_hessian:
+                h = h + outs[8].reshape(n, n)
+            return h + (1e-9 * max(float(np.trace(h)) / n, 1e-12) + 1e-12) * self._eye
+
         # first the exact blocks' sum, kept if positive definite (csqp.c: condense_stages_plain)
-        h = (s.transpose(0, 2, 1) @ hq @ s).sum(axis=0)
-        if self._speed_hessian:
-            h = h + outs[8].reshape(n, n)
-        h = h + (1e-9 * max(float(np.trace(h)) / n, 1e-12) + 1e-12) * self._eye
+        h = finish((s.transpose(0, 2, 1) @ hq @ s).sum(axis=0))
         if pd_relative(h):
             return h
         lam, vec = np.linalg.eigh(hq)
@@ -327,10 +330,7 @@ class CondensedSqp:
         w = (np.sqrt(np.maximum(lam, 0.0))[:, :, None] * (vec.transpose(0, 2, 1) @ s)).reshape(
             nq * Np, n
         )
-        h = w.T @ w
-        if self._speed_hessian:
-            h = h + outs[8].reshape(n, n)
-        return h + (1e-9 * max(float(np.trace(h)) / n, 1e-12) + 1e-12) * self._eye
+        return finish(w.T @ w)
 
     @staticmethod
     def _project(h: np.ndarray) -> np.ndarray:

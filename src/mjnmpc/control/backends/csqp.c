@@ -327,6 +327,27 @@ int mjnmpc_project_psd_stage(int n, double* h, double floor_rel) {
 }
 
 /* ---------------------------------------------------------------------------------------- */
+/* Cholesky a = L L' of the symmetric n x n (row-major) a into l's lower triangle (l may be a:
+ * in place; l's upper triangle is left as it was), if every pivot (an LDL pivot, L_jj^2) is
+ * above piv_min (NaN failing): returns 1; else 0, l partly written. The QP's factorisation and
+ * the stage blocks' positive definite test. */
+static int cholesky(int n, const double* a, double* l, double piv_min) {
+  int i, j, k;
+  for (j = 0; j < n; ++j) {
+    double d = a[j * n + j];
+    for (k = 0; k < j; ++k) d -= l[j * n + k] * l[j * n + k];
+    if (!(d > piv_min)) return 0;
+    d = sqrt(d);
+    l[j * n + j] = d;
+    for (i = j + 1; i < n; ++i) {
+      double x = a[i * n + j];
+      for (k = 0; k < j; ++k) x -= l[i * n + k] * l[j * n + k];
+      l[i * n + j] = x / d;
+    }
+  }
+  return 1;
+}
+
 /* Dense strictly convex QP: min g'x + x'Hx/2  s.t.  lo_k <= c_k'x <= hi_k, k < n + m, where
  * c_k = e_k for k < n and c_k = row k - n of the m x n Jacobian, stored as jt (n x m,
  * column-major: row r of the Jacobian is jt[r n .. r n + n - 1]). Goldfarb-Idnani dual
@@ -370,20 +391,9 @@ static int qp_solve(const Qp* qp, double* x, double* fval, double* lam) {
       if (fabs(qp->h[i * n + i]) > piv_min) piv_min = fabs(qp->h[i * n + i]);
     piv_min *= qp->pivot_rel;
   }
-  /* Cholesky H = L L' */
-  for (j = 0; j < n; ++j) {
-    double d = qp->h[j * n + j];
-    for (k = 0; k < j; ++k) d -= L[j * n + k] * L[j * n + k];
-    if (!(d > piv_min)) return QP_NONCONVEX;
-    d = sqrt(d);
-    L[j * n + j] = d;
-    for (i = j + 1; i < n; ++i) {
-      double s = qp->h[i * n + j];
-      for (k = 0; k < j; ++k) s -= L[i * n + k] * L[j * n + k];
-      L[i * n + j] = s / d;
-    }
+  if (!cholesky(n, qp->h, L, piv_min)) return QP_NONCONVEX; /* H = L L' */
+  for (j = 0; j < n; ++j)
     for (i = 0; i < j; ++i) L[i * n + j] = 0.0;
-  }
   /* unconstrained minimum x = -H^-1 g */
   for (i = 0; i < n; ++i) { /* L y = -g */
     double s = -qp->g[i];
@@ -543,25 +553,6 @@ int mjnmpc_project(int n, double* h, double floor_rel) {
   return 0;
 }
 
-/* In place, the lower triangle of the symmetric n x n (row-major) a <- L of a = L L', if a is
- * positive definite (every pivot > 0, NaN failing): returns 1; else 0 (a partly overwritten). */
-static int cholesky(int n, double* a) {
-  int i, j, k;
-  for (j = 0; j < n; ++j) {
-    double d = a[j * n + j];
-    for (k = 0; k < j; ++k) d -= a[j * n + k] * a[j * n + k];
-    if (!(d > 0.0)) return 0;
-    d = sqrt(d);
-    a[j * n + j] = d;
-    for (i = j + 1; i < n; ++i) {
-      double x = a[i * n + j];
-      for (k = 0; k < j; ++k) x -= a[i * n + k] * a[j * n + k];
-      a[i * n + j] = x / d;
-    }
-  }
-  return 1;
-}
-
 /* Both condensings' end: h's upper triangle mirrored, the speed penalty's exact Hessian
  * added if any, and the Levenberg term 1e-9 max(tr H / n, 1e-12) + 1e-12 on the diagonal. */
 static void finish_condensed(int n, const double* hspeed, double* h) {
@@ -574,6 +565,47 @@ static void finish_condensed(int n, const double* hspeed, double* h) {
   for (i = 0; i < n; ++i) tr += h[i * n + i];
   lev = 1e-9 * (tr / n > 1e-12 ? tr / n : 1e-12) + 1e-12;
   for (i = 0; i < n; ++i) h[i * n + i] += lev;
+}
+
+/* The stage layout's per-stage pieces, shared by condense_stages and condense_stages_plain:
+ * S_j's leading nonzero columns (rows j nq .. j nq + nq - 1 of the column-major (nq ns) x n
+ * array s; causality leaves the rest zero), S_j row-major into st (row stride n), and
+ * h's upper triangle += S_j' H_j S_j for a symmetric block H_j (t: scratch, H_j S_j; the
+ * arrays distinct, restrict, as the local arrays they replaced were for the compiler). */
+static int stage_columns(int n, int nq, size_t rows, const double* sj) {
+  int ncol, a;
+  for (ncol = n; ncol > 0; --ncol) {
+    for (a = 0; a < nq; ++a)
+      if (sj[(size_t)(ncol - 1) * rows + a] != 0.0) return ncol;
+  }
+  return 0;
+}
+
+static void stage_rows(int n, int nq, int ncol, size_t rows, const double* restrict sj,
+                       double* restrict st) {
+  int a, c;
+  for (a = 0; a < nq; ++a)
+    for (c = 0; c < ncol; ++c) st[a * n + c] = sj[(size_t)c * rows + a];
+}
+
+static void add_stage(int n, int nq, int ncol, const double* restrict hj,
+                      const double* restrict st, double* restrict t, double* restrict h) {
+  int a, b, c, c2;
+  for (a = 0; a < nq; ++a) { /* t = H_j S_j, row by row */
+    double* ta = t + (size_t)a * n;
+    for (c = 0; c < ncol; ++c) ta[c] = 0.0;
+    for (b = 0; b < nq; ++b) {
+      const double hab = hj[a * nq + b];
+      for (c = 0; c < ncol; ++c) ta[c] += hab * st[b * n + c];
+    }
+  }
+  for (a = 0; a < nq; ++a) /* h's upper triangle += S_j' t */
+    for (c = 0; c < ncol; ++c) {
+      const double sa = st[a * n + c];
+      const double* ta = t + (size_t)a * n;
+      double* hr = h + (size_t)c * n;
+      for (c2 = c; c2 < ncol; ++c2) hr[c2] += sa * ta[c2];
+    }
 }
 
 /* The stage layout's QP Hessian (CondensedSqp._hessian for n > SMALL): each stage Hessian
@@ -589,26 +621,21 @@ static void finish_condensed(int n, const double* hspeed, double* h) {
  * W_j = sqrt(lam_k) v_k' S_j of the positive eigenvalues only (a rank-r block gives r rows),
  * and H's upper triangle is accumulated row by row of W_j (contiguous, vectorised), then
  * mirrored: about half the multiplications of S_j' (Hc_j S_j), which the Jacobi fallback
- * (eig_sym not converged, not seen in practice) still does. */
+ * (eig_sym not converged, not seen in practice) still does (add_stage). */
 static void condense_stages(int n, int nq, int ns, const double* s, const double* hq,
                             const double* hspeed, double* h) {
   const size_t rows = (size_t)nq * ns;
   double hc[MAXN * MAXN], t[MAXN * MAXN], st[MAXN * MAXN], lam[MAXN];
-  int i, j, a, b, c, c2, k, r, ncol;
+  int i, j, a, c, c2, k, r, ncol;
   for (i = 0; i < n * n; ++i) h[i] = 0.0;
   for (j = 0; j < ns; ++j) {
     const double* sj = s + (size_t)j * nq; /* S_j[a][c] = sj[c rows + a] */
-    for (ncol = n; ncol > 0; --ncol) {
-      for (a = 0; a < nq; ++a)
-        if (sj[(size_t)(ncol - 1) * rows + a] != 0.0) break;
-      if (a < nq) break;
-    }
+    ncol = stage_columns(n, nq, rows, sj);
     if (ncol == 0) continue;
-    for (a = 0; a < nq; ++a) /* S_j row-major, st[a n + c]; t holds W_j */
-      for (c = 0; c < ncol; ++c) st[a * n + c] = sj[(size_t)c * rows + a];
+    stage_rows(n, nq, ncol, rows, sj, st); /* t holds W_j */
     memcpy(hc, hq + (size_t)j * nq * nq, sizeof(double) * nq * nq);
     r = -1; /* W_j's rows; -1: the fallback below */
-    if (cholesky(nq, hc)) { /* positive definite, its own projection: W_j = L' S_j */
+    if (cholesky(nq, hc, hc, 0.0)) { /* positive definite, its own projection: W_j = L' S_j */
       r = nq;
       for (k = 0; k < nq; ++k) {
         double* w = t + (size_t)k * n;
@@ -647,19 +674,8 @@ static void condense_stages(int n, int nq, int ns, const double* s, const double
       continue;
     }
     memcpy(hc, hq + (size_t)j * nq * nq, sizeof(double) * nq * nq);
-    project_psd(nq, hc, 0.0);
-    for (a = 0; a < nq; ++a) /* t = Hc_j S_j */
-      for (c = 0; c < ncol; ++c) {
-        double x = 0.0;
-        for (b = 0; b < nq; ++b) x += hc[a * nq + b] * sj[(size_t)c * rows + b];
-        t[a * n + c] = x;
-      }
-    for (c = 0; c < ncol; ++c) /* h's upper triangle += S_j' t */
-      for (c2 = c; c2 < ncol; ++c2) {
-        double x = 0.0;
-        for (a = 0; a < nq; ++a) x += sj[(size_t)c * rows + a] * t[a * n + c2];
-        h[c * n + c2] += x;
-      }
+    project_psd(nq, hc, 0.0); /* QL did not converge: Jacobi's projected block, condensed */
+    add_stage(n, nq, ncol, hc, st, t, h);
   }
   finish_condensed(n, hspeed, h);
 }
@@ -676,38 +692,17 @@ static void condense_stages_plain(int n, int nq, int ns, const double* s, const 
                                   const double* hspeed, double* h) {
   const size_t rows = (size_t)nq * ns;
   double t[MAXN * MAXN], st[MAXN * MAXN];
-  int i, j, a, b, c, c2, ncol;
+  int i, j, ncol;
   for (i = 0; i < n * n; ++i) h[i] = 0.0;
   for (j = 0; j < ns; ++j) {
     const double* sj = s + (size_t)j * nq;
-    const double* hj = hq + (size_t)j * nq * nq;
-    for (ncol = n; ncol > 0; --ncol) {
-      for (a = 0; a < nq; ++a)
-        if (sj[(size_t)(ncol - 1) * rows + a] != 0.0) break;
-      if (a < nq) break;
-    }
+    ncol = stage_columns(n, nq, rows, sj);
     if (ncol == 0) continue;
-    for (a = 0; a < nq; ++a) /* S_j row-major */
-      for (c = 0; c < ncol; ++c) st[a * n + c] = sj[(size_t)c * rows + a];
-    for (a = 0; a < nq; ++a) { /* t = H_j S_j, row by row */
-      double* ta = t + (size_t)a * n;
-      for (c = 0; c < ncol; ++c) ta[c] = 0.0;
-      for (b = 0; b < nq; ++b) {
-        const double hab = hj[a * nq + b];
-        for (c = 0; c < ncol; ++c) ta[c] += hab * st[b * n + c];
-      }
-    }
-    for (a = 0; a < nq; ++a) /* h's upper triangle += S_j' t */
-      for (c = 0; c < ncol; ++c) {
-        const double sa = st[a * n + c];
-        const double* ta = t + (size_t)a * n;
-        double* hr = h + (size_t)c * n;
-        for (c2 = c; c2 < ncol; ++c2) hr[c2] += sa * ta[c2];
-      }
+    stage_rows(n, nq, ncol, rows, sj, st);
+    add_stage(n, nq, ncol, hq + (size_t)j * nq * nq, st, t, h);
   }
   finish_condensed(n, hspeed, h);
 }
-
 
 /* for the tests: condense_stages on caller's arrays (0, or 1 for sizes beyond MAXN) */
 int mjnmpc_condense_stages(int n, int nq, int ns, const double* s, const double* hq,
