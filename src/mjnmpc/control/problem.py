@@ -34,6 +34,8 @@ __all__ = [
     "NmpcNlp",
     "Horizon",
     "eq11_stage",
+    "tracking_term",
+    "obstacle_term",
     "limit_stage",
     "speed_stage",
     "split_parameters",
@@ -66,14 +68,8 @@ def eq11_stage(
     D_o, the others give their distances only (the condensed backend's stages for empty slots,
     whose terms are exactly zero: `mjnmpc.control.slots`).
     """
-    dp_lo, dp_hi = cfg.Dp_range
-    do_lo, do_hi = cfg.Do_range
-    delta = cfg.Dp_smoothing
     tool, capsules = model.tool_and_capsules(q)
-    e = tool - ref
-    d_p = ca.sqrt(ca.dot(e, e) + delta**2) - delta
-    # Eq. (11), tracking term
-    cost = wq * (ca.exp(d_p) - math.exp(dp_lo)) / (math.exp(dp_hi) - math.exp(dp_lo))
+    cost = tracking_term(cfg, tool - ref, wq)
     radii_c = [float(x) for x in model.capsule_radii]
     ds = [
         capsule_sphere_distance(a, b, rc, c, r)
@@ -81,13 +77,28 @@ def eq11_stage(
         for (a, b), rc in zip(capsules, radii_c)
     ]
     if ds:
-        # Eq. (11), obstacle term
         d_o = soft_min(ds if in_cost is None else ds[: len(radii_c) * in_cost], cfg.Do_sharpness)
-        cost = cost + wr * (ca.exp(-d_o) - math.exp(-do_hi)) / (math.exp(-do_lo) - math.exp(-do_hi))
+        cost = cost + obstacle_term(cfg, d_o, wr)
     limits = limit_stage(model, cfg, q)
     if limits is not None:
         cost = cost + limits
     return cost, ds
+
+
+def tracking_term(cfg: NmpcConfig, e: Expr, wq: Expr) -> Expr:
+    """Eq. (11)'s tracking term of the tool's error ``e`` = tool - reference (3-vector): Q
+    times exp(D_p) scaled to [0, 1] over ``Dp_range``, D_p = |e| smoothed at 0."""
+    dp_lo, dp_hi = cfg.Dp_range
+    delta = cfg.Dp_smoothing
+    d_p = ca.sqrt(ca.dot(e, e) + delta**2) - delta
+    return wq * (ca.exp(d_p) - math.exp(dp_lo)) / (math.exp(dp_hi) - math.exp(dp_lo))
+
+
+def obstacle_term(cfg: NmpcConfig, d_o: Expr, wr: Expr) -> Expr:
+    """Eq. (11)'s obstacle term of D_o (the soft minimum of the pair distances): R times
+    exp(-D_o) scaled to [0, 1] over ``Do_range``."""
+    do_lo, do_hi = cfg.Do_range
+    return wr * (ca.exp(-d_o) - math.exp(-do_hi)) / (math.exp(-do_lo) - math.exp(-do_hi))
 
 
 def limit_stage(model: RobotModel, cfg: NmpcConfig, q: Expr) -> Expr | None:

@@ -9,7 +9,13 @@ from typing import Any
 
 import casadi as ca
 
-__all__ = ["point_segment_distance", "capsule_sphere_distance", "soft_min"]
+__all__ = [
+    "point_segment_distance",
+    "segment_projection",
+    "capsule_sphere_distance",
+    "soft_min",
+    "soft_min_weights",
+]
 
 
 def point_segment_distance(p: Any, a: Any, b: Any) -> Any:
@@ -18,10 +24,17 @@ def point_segment_distance(p: Any, a: Any, b: Any) -> Any:
     The clamp of the projection parameter makes this C^1 (distance to a convex set), which is
     what a derivative-based solver needs; the norm is only non-smooth on the segment itself.
     """
+    _, _, x = segment_projection(p, a, b)
+    return ca.norm_2(p - x)
+
+
+def segment_projection(p: Any, a: Any, b: Any) -> tuple[Any, Any, Any]:
+    """The point of the segment ``a``-``b`` nearest to ``p``: ``(s, t, x)`` with s the
+    projection parameter on the line, t = s clamped to [0, 1] and x = a + t (b - a)."""
     ab = b - a
-    t = ca.dot(p - a, ab) / ca.dot(ab, ab)
-    t = ca.fmin(ca.fmax(t, 0), 1)
-    return ca.norm_2(p - (a + t * ab))
+    s = ca.dot(p - a, ab) / ca.dot(ab, ab)
+    t = ca.fmin(ca.fmax(s, 0), 1)
+    return s, t, a + t * ab
 
 
 def capsule_sphere_distance(
@@ -36,3 +49,11 @@ def soft_min(values: Any, sharpness: float) -> Any:
     v = ca.vertcat(*values) if isinstance(values, (list, tuple)) else values
     lo = ca.mmin(v)
     return lo - ca.log(ca.sum1(ca.exp(-sharpness * (v - lo)))) / sharpness
+
+
+def soft_min_weights(values: Any, sharpness: float) -> Any:
+    """The gradient of `soft_min` in ``values``: the weights w = softmax(-k v) (they sum to 1).
+    Its Hessian is k (w w' - diag(w)), which `mjnmpc.control.backends.chain_stage` uses."""
+    v = ca.vertcat(*values) if isinstance(values, (list, tuple)) else values
+    ex = ca.exp(-sharpness * (v - ca.mmin(v)))
+    return ex / ca.sum1(ex)

@@ -86,6 +86,10 @@ class MjcfModel(ModelBase):
         """The tool site and the capsule axes, as SX."""
         return self.twin.site_position(q), self.twin.capsule_segments(q)
 
+    def chain(self, q: Any) -> Any:
+        """The kinematic structure (`MjcfTwin.chain`), for the stage's structured Hessian."""
+        return self.twin.chain(q)
+
     def eq12_step_expr(self, q: Any, v: Any, dt: float) -> Any:
         """Eq. (12) read quasi-statically, as for the paper's arm:
         damping (q(k+1) - q(k))/T = gear u - G(q(k))."""

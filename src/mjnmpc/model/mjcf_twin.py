@@ -35,7 +35,7 @@ from mjnmpc.errors import ConfigError
 from mjnmpc.model.dynamics import DRY_FRICTION_SMOOTHING
 from mjnmpc.robot.tree import _Tree, read_tree
 
-__all__ = ["MjcfTwin", "derive_twin"]
+__all__ = ["MjcfTwin", "Chain", "derive_twin"]
 
 
 # ---------------------------------------------------------------------------------------------
@@ -49,6 +49,17 @@ class _Inertia(NamedTuple):
     m: float  # [kg] (always a number: masses are constant)
     h: Any  # first moment m c, 3x1 [kg m]
     rot: Any  # rotational inertia about the frame origin, symmetric 3x3 [kg m^2]
+
+
+class Chain(NamedTuple):
+    """`MjcfTwin.chain`: the kinematic tree at symbolic joint positions (world frame, SX)."""
+
+    kinds: tuple[str, ...]  # per DOF: "hinge" or "slide"
+    parent: tuple[int, ...]  # per DOF: its parent DOF, -1 at the base
+    axes: list[Any]  # per DOF: its unit axis z_j (3x1)
+    origins: list[Any]  # per DOF: a point o_j of its axis (3x1) [m]
+    site: tuple[int, Any]  # (DOF the tool site is fixed to or -1, its position) [m]
+    capsules: list[tuple[int, Any, Any]]  # per capsule: (DOF or -1, end a, end b) [m]
 
 
 def _const(x) -> ca.DM | None:
@@ -296,6 +307,25 @@ class MjcfTwin:
             (self._point(frames, node, a), self._point(frames, node, b))
             for node, a, b in self._tree.capsule_frames
         ]
+
+    def chain(self, q: Any) -> Chain:
+        """The kinematic structure at SX joint positions ``q``: per DOF its parent, kind, world
+        axis and a point on it, and the tool site's and capsules' world points with the DOF
+        they are fixed to (what `mjnmpc.control.backends.chain_stage` differentiates by the
+        chain's structure). The points are those of `site_position` and `capsule_segments`."""
+        frames = self._world_frames(q)
+        node, x = self._tree.site_frame
+        return Chain(
+            kinds=tuple(d.kind for d in self._tree.dofs),
+            parent=self._parent,
+            axes=[rw[:, 2] for rw, _ in frames],  # the joint's z, unchanged by its own motion
+            origins=[pw for _, pw in frames],
+            site=(node, self._point(frames, node, x)),
+            capsules=[
+                (node, self._point(frames, node, a), self._point(frames, node, b))
+                for node, a, b in self._tree.capsule_frames
+            ],
+        )
 
     # -- dynamics --------------------------------------------------------------------------------
     def _axis(self, i: int):

@@ -19,6 +19,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from mjnmpc.control.backends.chain_stage import chain_stage, has_chain
 from mjnmpc.control.backends.lanes import lane_step_source
 from mjnmpc.control.problem import (
     Expr,
@@ -109,6 +110,10 @@ class CondensedBuild:
             (`mjnmpc.control.slots.stage_variants` for more than one slot), chosen at run time
             by `occupied`.
     """
+
+    # the stage layout's Hessian by the kinematic chain's structure (`chain_stage`) where the
+    # model has one (`has_chain`); False: CasADi's Hessian of eq11_stage, the same to rounding
+    chain_hessian = True
 
     def __init__(self, nlp: NmpcNlp) -> None:
         self.nlp = nlp
@@ -284,13 +289,22 @@ class CondensedBuild:
         model, cfg, n_obs, nq = self.model, self.config, self.n_obs, self.nq
         q, ref, oc, orad, wq, wr = ins
         centres, radii = [oc[:, i] for i in range(n_obs)], [orad[i] for i in range(n_obs)]
-        cost, ds = eq11_stage(model, cfg, q, ref, centres, radii, wq, wr, in_cost)
+        chained = self.chain_hessian and not self.small and has_chain(model)
+        if chained:  # the stage layout's Hessian by the chain's structure
+            cost, grad, hess, ds, jac_c = chain_stage(
+                model, cfg, q, ref, centres, radii, wq, wr, in_cost, self.with_clearance
+            )
+        else:
+            cost, ds = eq11_stage(model, cfg, q, ref, centres, radii, wq, wr, in_cost)
+            hess, grad = ca.hessian(cost, q)
         outs_d: list[Expr] = [ca.SX.zeros(0, 1), ca.SX.zeros(0, nq), ca.SX(ca.inf)]
         if n_obs:
             dsv: Expr = ca.vertcat(*ds)
             jac: Expr
             if not self.with_clearance:
                 jac = ca.SX(dsv.numel(), nq)
+            elif chained:
+                jac = jac_c
             elif in_cost is None or in_cost == n_obs:
                 jac = ca.jacobian(dsv, q)
             else:  # the empty slots' rows are zero: no row of the QP they bound is active
@@ -299,7 +313,6 @@ class CondensedBuild:
             if jac_sparsity is not None:
                 jac = ca.project(jac, jac_sparsity)
             outs_d = [dsv, jac, ca.mmin(dsv)]
-        hess, grad = ca.hessian(cost, q)
         return (
             ca.Function(name, ins, [cost, grad, hess, *outs_d]),
             ca.Function(name + "_cost", ins, [cost, outs_d[0], outs_d[2]]),

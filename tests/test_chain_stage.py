@@ -1,0 +1,121 @@
+"""The stage's Hessian by the chain's structure (`mjnmpc.control.backends.chain_stage`) equals
+CasADi's Hessian of `eq11_stage`: on trees with slides, branches and offsets, with and without
+obstacles, with empty slots, with the soft joint limits and the clearance's Jacobian."""
+
+from __future__ import annotations
+
+import casadi as ca
+import mujoco
+import numpy as np
+import pytest
+
+from mjnmpc.control.backends.chain_stage import chain_stage, has_chain
+from mjnmpc.control.backends.condensed_build import CondensedBuild
+from mjnmpc.control.config import NmpcConfig
+from mjnmpc.control.problem import NmpcNlp, eq11_stage
+from mjnmpc.model.arm4dof import ArmModel
+from mjnmpc.model.mjcf_model import MjcfModel
+from mjnmpc.model.mjcf_twin import derive_twin
+from test_mjcf_twin import MIXED_XML, chain_xml, random_tree_xml
+
+# relative to the largest entry: CasADi's Hessian and the structured one add the same terms in
+# other orders (measured: 1.1e-13 at worst over 300 draws on robosuite's Panda)
+REL = 1e-11
+
+
+def _model(xml: str, site: str) -> MjcfModel:
+    m = mujoco.MjModel.from_xml_string(xml)
+    return MjcfModel(derive_twin(m, site))
+
+
+def _pair(model, cfg, n_obs: int, in_cost=None):
+    q = ca.SX.sym("q", model.nq)
+    ref, wq, wr = ca.SX.sym("ref", 3), ca.SX.sym("wq"), ca.SX.sym("wr")
+    oc, orad = ca.SX.sym("oc", 3, max(n_obs, 1)), ca.SX.sym("orad", max(n_obs, 1))
+    ins = [q, ref, oc, orad, wq, wr]
+    cen, rad = [oc[:, i] for i in range(n_obs)], [orad[i] for i in range(n_obs)]
+    cost, ds = eq11_stage(model, cfg, q, ref, cen, rad, wq, wr, in_cost)
+    hess, grad = ca.hessian(cost, q)
+    dv = ca.vertcat(*ds) if ds else ca.SX(0, 1)
+    n_in = len(ds) if in_cost is None else len(model.capsule_radii) * in_cost
+    jac = ca.vertcat(ca.jacobian(dv[:n_in], q), ca.SX(dv.numel() - n_in, model.nq))
+    ref_fn = ca.Function("reference", ins, [cost, grad, hess, dv, jac])
+    c2, g2, h2, ds2, j2 = chain_stage(model, cfg, q, ref, cen, rad, wq, wr, in_cost, True)
+    j2 = ca.SX(0, model.nq) if j2 is None else j2
+    chain_fn = ca.Function("chained", ins, [c2, g2, h2, ca.vertcat(*ds2) if ds2 else dv, j2])
+    return ref_fn, chain_fn
+
+
+def _compare(model, cfg, n_obs, in_cost=None, draws=40, seed=0):
+    ref_fn, chain_fn = _pair(model, cfg, n_obs, in_cost)
+    rng = np.random.default_rng(seed)
+    worst = np.zeros(5)
+    for _ in range(draws):
+        q = rng.uniform(-2, 2, model.nq)
+        tool = np.asarray(model.fk_fn(q)).ravel()
+        args = [
+            q,
+            tool + rng.normal(0, 0.1, 3),
+            tool[:, None] + rng.normal(0, 0.25, (3, max(n_obs, 1))),  # near the arm
+            rng.uniform(0.02, 0.15, max(n_obs, 1)),
+            rng.uniform(0, 1),
+            rng.uniform(0, 1),
+        ]
+        a = [np.asarray(x) for x in ref_fn(*args)]
+        b = [np.asarray(x) for x in chain_fn(*args)]
+        for k, (x, y) in enumerate(zip(a, b)):
+            if x.size:
+                worst[k] = max(worst[k], np.max(np.abs(x - y)) / max(np.max(np.abs(x)), 1e-300))
+    return worst
+
+
+ARMS = {
+    "mixed": (MIXED_XML, "tool_site"),  # slide, branch, two joints in a body, refs
+    "chain7": (chain_xml(7), "ee_site"),
+    **{f"tree{s}": (random_tree_xml(s), "ee_site") for s in (1, 4, 6)},
+}
+
+
+@pytest.mark.parametrize("arm", sorted(ARMS))
+@pytest.mark.parametrize("n_obs", [0, 1, 3])
+def test_structured_hessian_equals_casadis(arm, n_obs):
+    model = _model(*ARMS[arm])
+    assert has_chain(model)
+    worst = _compare(model, NmpcConfig(), n_obs)
+    assert worst[0] == 0 and worst[3] == 0, worst  # the cost and distances: the same arithmetic
+    assert worst[1] <= REL and worst[2] <= REL and worst[4] <= REL, worst
+
+
+def test_empty_slots_and_joint_limits():
+    """Slots after ``in_cost`` give distances only (zero Jacobian rows); the soft joint limits'
+    Hessian is added (the mixed tree has ranges)."""
+    model = _model(*ARMS["mixed"])
+    assert model.position_limits is not None
+    cfg = NmpcConfig(joint_limit_weight=50.0)
+    worst = _compare(model, cfg, 3, in_cost=2, seed=3)
+    assert worst[0] == 0 and worst[3] == 0, worst
+    assert max(worst[1], worst[2], worst[4]) <= REL, worst
+
+
+def test_a_missing_second_order_term_is_caught(monkeypatch):
+    """The comparison can fail: without the chain's second derivatives (g . d2p/dq2) the
+    Hessian is far from CasADi's."""
+    from mjnmpc.control.backends import chain_stage as cs
+
+    monkeypatch.setattr(cs._Tree, "second_order", lambda self, loads: ca.SX(self.nq, self.nq))
+    worst = _compare(_model(*ARMS["chain7"]), NmpcConfig(), 1, draws=5)
+    assert worst[1] <= REL and worst[2] > 1e-3, worst
+
+
+def test_the_stage_layout_builds_it_where_the_model_has_a_chain(monkeypatch):
+    """`CondensedBuild` takes the structured stage for the stage layout of a model with a chain
+    (fewer instructions), and CasADi's Hessian otherwise: the paper's ArmModel has none."""
+    model = _model(*ARMS["chain7"])
+    cfg = NmpcConfig(Np=5, Nc=2)  # 14 variables: the stage layout
+    counts = {}
+    for flag in (True, False):
+        monkeypatch.setattr(CondensedBuild, "chain_hessian", flag)
+        full, _ = CondensedBuild(NmpcNlp(model, cfg, 1)).stage_function()
+        counts[flag] = full.n_instructions()
+    assert counts[True] < 0.6 * counts[False], counts
+    assert not has_chain(ArmModel())
