@@ -142,8 +142,8 @@ def chain_stage(
     # the tracking term (Eq. 11) and its derivatives in e
     cost = tracking_term(cfg, tool - ref, wq)
     es, ws = ca.SX.sym("e", 3), ca.SX.sym("w")
-    he, ge = ca.hessian(tracking_term(cfg, es, ws), es)
-    ge, he = ca.Function("tracking", [es, ws], [ge, he])(tool - ref, wq)
+    he_sym, ge_sym = ca.hessian(tracking_term(cfg, es, ws), es)
+    ge, he = ca.Function("tracking", [es, ws], [ge_sym, he_sym])(tool - ref, wq)
     jt = tree.point_jacobian(tool, site_node)
     grad = jt.T @ ge
     hess = jt.T @ he @ jt
@@ -209,8 +209,8 @@ def _obstacle(
     nq = pieces[0][0].numel()
     ks = cfg.Do_sharpness
     dsym, ws = ca.SX.sym("d"), ca.SX.sym("w")
-    h_o, g_o = ca.hessian(obstacle_term(cfg, dsym, ws), dsym)
-    g_o, h_o = ca.Function("obstacle", [dsym, ws], [g_o, h_o])(d_o, wr)
+    h_sym, g_sym = ca.hessian(obstacle_term(cfg, dsym, ws), dsym)
+    g_o, h_o = ca.Function("obstacle", [dsym, ws], [g_sym, h_sym])(d_o, wr)
     w = soft_min_weights(ds, ks)
     gs: Expr = ca.SX.zeros(nq, 1)
     spread: Expr = ca.SX.zeros(nq, nq)  # sum w_i grad d_i grad d_i'
