@@ -53,8 +53,15 @@ __all__ = [
 # bundled workcells) take -O1,
 # whose compile time grows more slowly. The cache key includes the CPU model, so a cache is
 # never shared across CPUs.
-CFLAGS = ("-O3", "-march=native", "-shared", "-fPIC")
-CFLAGS_LARGE = ("-O1", "-shared", "-fPIC")
+# -fno-semantic-interposition: the generated code's helpers (casadi_sq, casadi_mtimes, ...) are
+# global functions, which -fPIC alone calls through the PLT and never inlines (the stage's 468
+# casadi_sq calls, one PLT jump each, were 4 % of a rs_panda solve). Measured side by side on
+# the closed loops' own instances, the libraries with and without the flag in one process:
+# rs_panda 1.18x, the paper's shape 1.19x, Np = Nc = 5 1.17x (the moves within 1.2e-10 V:
+# gcc now fuses the inlined products into FMAs). The peer compiles with these flags too
+# (`mjnmpc.studies.bench.peer.CFLAGS`): 1.10x on the paper's shape.
+CFLAGS = ("-O3", "-march=native", "-fno-semantic-interposition", "-shared", "-fPIC")
+CFLAGS_LARGE = ("-O1", "-fno-semantic-interposition", "-shared", "-fPIC")
 LARGE_SOURCE = 1_300_000  # [bytes]
 # Up to this many decision variables the whole SQP loop runs in C (csqp.c): Nc nq <= 64 covers
 # the 7-joint arm at Nc = 5 (35) and the paper arm at Nc = Np = 16. csqp.c's work arrays are on

@@ -120,7 +120,7 @@ def peer_description() -> dict:
         "unconvexified_options": {**UNCONVEXIFIED_OPTIONS, "print": "off"},
         "variants": {
             "called": "nlpsol over the SX expressions (the loop in CasADi's VM)",
-            "generated": "the whole solver generated to C, gcc " + " ".join(CFLAGS[:2]),
+            "generated": "the whole solver generated to C, gcc " + " ".join(CFLAGS[:3]),
             "called_unconvexified": "called, with unconvexified_options (where eigen-clip fails)",
             "generated_unconvexified": "generated, with unconvexified_options",
         },
@@ -183,7 +183,7 @@ def _compile_peer(
     cc = compiler()
     if cc is None:
         raise RuntimeError("no C compiler found (gcc, cc, clang or $CC)")
-    say(f"  peer: gcc {' '.join(CFLAGS[:2])} on {len(source) / 1e6:.1f} MB of generated C")
+    say(f"  peer: gcc {' '.join(CFLAGS[:3])} on {len(source) / 1e6:.1f} MB of generated C")
     src, out = Path(tmp, f"{_NAME}.c"), Path(tmp, "lib.so")
     t0 = time.perf_counter()
     p = subprocess.run(
