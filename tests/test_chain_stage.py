@@ -107,15 +107,35 @@ def test_a_missing_second_order_term_is_caught(monkeypatch):
     assert worst[1] <= REL and worst[2] > 1e-3, worst
 
 
-def test_the_stage_layout_builds_it_where_the_model_has_a_chain(monkeypatch):
-    """`CondensedBuild` takes the structured stage for the stage layout of a model with a chain
-    (fewer instructions), and CasADi's Hessian otherwise: the paper's ArmModel has none."""
+def test_the_paper_arms_chain_equals_casadis():
+    """The paper arm's closed-form kinematics (Table I) as a chain: the same Hessian."""
+    model = ArmModel()
+    assert has_chain(model)
+    for n_obs in (1, 2, 8):
+        worst = _compare(model, NmpcConfig(), n_obs, seed=n_obs)
+        assert worst[0] == 0 and worst[3] == 0, worst
+        assert max(worst[1], worst[2], worst[4]) <= REL, worst
+
+
+@pytest.mark.parametrize("Nc", [1, 2])  # the small layout (7 variables) and the stage layout
+def test_the_build_takes_it_where_the_model_has_a_chain(monkeypatch, Nc):
+    """`CondensedBuild` takes the structured stage where the model has a chain (fewer
+    instructions), and CasADi's Hessian where it has none."""
     model = _model(*ARMS["chain7"])
-    cfg = NmpcConfig(Np=5, Nc=2)  # 14 variables: the stage layout
+    cfg = NmpcConfig(Np=5, Nc=Nc)
     counts = {}
     for flag in (True, False):
         monkeypatch.setattr(CondensedBuild, "chain_hessian", flag)
         full, _ = CondensedBuild(NmpcNlp(model, cfg, 1)).stage_function()
         counts[flag] = full.n_instructions()
     assert counts[True] < 0.6 * counts[False], counts
-    assert not has_chain(ArmModel())
+    monkeypatch.setattr(CondensedBuild, "chain_hessian", True)
+    plain = ArmModel()
+    plain.chain = None  # a model without one
+    assert not has_chain(plain)
+    full, _ = CondensedBuild(NmpcNlp(plain, cfg, 1)).stage_function()
+    monkeypatch.setattr(CondensedBuild, "chain_hessian", False)
+    assert (
+        full.n_instructions()
+        == CondensedBuild(NmpcNlp(ArmModel(), cfg, 1)).stage_function()[0].n_instructions()
+    )

@@ -10,7 +10,7 @@ import numpy as np
 
 from mjnmpc.errors import ConfigError
 from mjnmpc.model import dynamics, kinematics
-from mjnmpc.model.base import PREDICTORS
+from mjnmpc.model.base import PREDICTORS, Chain
 from mjnmpc.model.predictors import ModelBase
 from mjnmpc.robot.geometry import capsule_clearance, joint_points_np
 from mjnmpc.robot.params import PAPER_ARM, ArmParams
@@ -89,6 +89,26 @@ class ArmModel(ModelBase):
         elbow-wrist, wrist-end-effector), as SX."""
         pts = self.points_fn(q)
         return pts[:, 3], [(pts[:, k], pts[:, k + 1]) for k in range(3)]
+
+    def chain(self, q: Any) -> Chain:
+        """The kinematic tree of Table I (`Chain`): joint 1 about the base's z, joints 2-4
+        about the rotated -y, (sin q1, -cos q1, 0), through the shoulder, elbow and wrist
+        (positive angles raise the arm, `mjnmpc.model.kinematics`); the points of
+        `tool_and_capsules`."""
+        pts = self.points_fn(q)
+        pitch = ca.vertcat(ca.sin(q[0]), -ca.cos(q[0]), 0)
+        return Chain(
+            kinds=("hinge",) * 4,
+            parent=(-1, 0, 1, 2),
+            axes=[ca.SX(ca.DM([0, 0, 1])), pitch, pitch, pitch],
+            origins=[pts[:, 0], pts[:, 0], pts[:, 1], pts[:, 2]],
+            site=(3, pts[:, 3]),
+            capsules=[
+                (1, pts[:, 0], pts[:, 1]),
+                (2, pts[:, 1], pts[:, 2]),
+                (3, pts[:, 2], pts[:, 3]),
+            ],
+        )
 
     def hold(self, q: Any) -> np.ndarray:
         """Gravity-compensating voltages V = G(theta) / (K_T/(r R_a)) [V]."""

@@ -5,14 +5,28 @@ description calls for."""
 
 from __future__ import annotations
 
-from typing import Any, Protocol, runtime_checkable
+from typing import Any, NamedTuple, Protocol, runtime_checkable
 
 import numpy as np
 from numpy.typing import ArrayLike
 
-__all__ = ["RobotModel", "PREDICTORS"]
+__all__ = ["RobotModel", "Chain", "PREDICTORS"]
 
 PREDICTORS = ("rk4", "eq12")  # the one-period predictors of Eq. (7): RK4, or the paper's Eq. (12)
+
+
+class Chain(NamedTuple):
+    """A model's kinematic tree at symbolic joint positions (world frame, SX), optional
+    (``chain(q)``, `MjcfTwin.chain`, `ArmModel.chain`): what
+    `mjnmpc.control.backends.chain_stage` differentiates by the tree's structure. Its points
+    are those of ``tool_and_capsules``."""
+
+    kinds: tuple[str, ...]  # per DOF: "hinge" or "slide"
+    parent: tuple[int, ...]  # per DOF: its parent DOF, -1 at the base (parents first)
+    axes: list[Any]  # per DOF: its unit axis z_j (3x1)
+    origins: list[Any]  # per DOF: a point o_j of its axis (3x1) [m]
+    site: tuple[int, Any]  # (DOF the tool is fixed to or -1, its position) [m]
+    capsules: list[tuple[int, Any, Any]]  # per capsule: (DOF or -1, end a, end b) [m]
 
 
 @runtime_checkable

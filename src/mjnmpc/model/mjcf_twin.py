@@ -32,10 +32,11 @@ import casadi as ca
 import numpy as np
 
 from mjnmpc.errors import ConfigError
+from mjnmpc.model.base import Chain
 from mjnmpc.model.dynamics import DRY_FRICTION_SMOOTHING
 from mjnmpc.robot.tree import _Tree, read_tree
 
-__all__ = ["MjcfTwin", "Chain", "derive_twin"]
+__all__ = ["MjcfTwin", "derive_twin"]
 
 
 # ---------------------------------------------------------------------------------------------
@@ -49,17 +50,6 @@ class _Inertia(NamedTuple):
     m: float  # [kg] (always a number: masses are constant)
     h: Any  # first moment m c, 3x1 [kg m]
     rot: Any  # rotational inertia about the frame origin, symmetric 3x3 [kg m^2]
-
-
-class Chain(NamedTuple):
-    """`MjcfTwin.chain`: the kinematic tree at symbolic joint positions (world frame, SX)."""
-
-    kinds: tuple[str, ...]  # per DOF: "hinge" or "slide"
-    parent: tuple[int, ...]  # per DOF: its parent DOF, -1 at the base
-    axes: list[Any]  # per DOF: its unit axis z_j (3x1)
-    origins: list[Any]  # per DOF: a point o_j of its axis (3x1) [m]
-    site: tuple[int, Any]  # (DOF the tool site is fixed to or -1, its position) [m]
-    capsules: list[tuple[int, Any, Any]]  # per capsule: (DOF or -1, end a, end b) [m]
 
 
 def _const(x) -> ca.DM | None:

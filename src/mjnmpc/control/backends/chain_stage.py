@@ -1,5 +1,6 @@
 """Eq. (11)'s stage with its exact gradient and Hessian in q by the kinematic chain's structure,
-for the condensed SQP's stage layout (`mjnmpc.control.backends.condensed_build`).
+for the condensed SQP (`mjnmpc.control.backends.condensed_build`), where the model has a chain
+(`mjnmpc.model.base.Chain`: the paper arm's and every MJCF twin's).
 
 `eq11_stage` depends on the joint positions q through the tool site and the capsules' end points
 (and the soft joint limits, which are separable in q). With p(q) those points and g = dl/dp the
@@ -34,7 +35,8 @@ The pieces (Eq. 11 in `mjnmpc.control.problem`: `tracking_term`, `obstacle_term`
 The same values as CasADi's Hessian of `eq11_stage` to rounding (``tests/test_chain_stage.py``:
 1e-12 relative over arms with hinges, slides and branches), in half its instructions or fewer:
 robosuite's Panda (7 joints, 11 capsules, one obstacle) 22 717 -> 6 957 instructions, the
-UR5 of ROS's description (6 joints, 7 capsules) 11 016 -> 3 749.
+UR5 of ROS's description (6 joints, 7 capsules) 11 016 -> 3 749, the paper's arm with two
+obstacles 3 946 -> 1 964 (eight slots: 14 314 -> 6 494).
 """
 
 from __future__ import annotations

@@ -111,8 +111,9 @@ class CondensedBuild:
             by `occupied`.
     """
 
-    # the stage layout's Hessian by the kinematic chain's structure (`chain_stage`) where the
-    # model has one (`has_chain`); False: CasADi's Hessian of eq11_stage, the same to rounding
+    # the stage's Hessian by the kinematic chain's structure (`chain_stage`) where the model
+    # has one (`has_chain`: the paper arm and every MJCF twin); False: CasADi's Hessian of
+    # eq11_stage, the same to rounding (1e-13 relative)
     chain_hessian = True
 
     def __init__(self, nlp: NmpcNlp) -> None:
@@ -289,8 +290,8 @@ class CondensedBuild:
         model, cfg, n_obs, nq = self.model, self.config, self.n_obs, self.nq
         q, ref, oc, orad, wq, wr = ins
         centres, radii = [oc[:, i] for i in range(n_obs)], [orad[i] for i in range(n_obs)]
-        chained = self.chain_hessian and not self.small and has_chain(model)
-        if chained:  # the stage layout's Hessian by the chain's structure
+        chained = self.chain_hessian and has_chain(model)
+        if chained:  # the Hessian by the chain's structure
             cost, grad, hess, ds, jac_c = chain_stage(
                 model, cfg, q, ref, centres, radii, wq, wr, in_cost, self.with_clearance
             )
