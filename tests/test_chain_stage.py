@@ -69,7 +69,23 @@ def _compare(model, cfg, n_obs, in_cost=None, draws=40, seed=0):
     return worst
 
 
+# a capsule fixed to the world (a jointless base: its points depend on no joint), a slide last
+# (MuJoCo refuses zero-length capsules, so chain_stage's guard for them is not reachable here)
+BASE_XML = """<mujoco><compiler angle="radian"/><worldbody>
+  <body name="base"><geom name="base_collision" type="capsule" size="0.05"
+      fromto="0 0 0 0 0 0.2"/>
+    <body name="l1" pos="0 0 0.2"><joint name="j1" axis="0 0 1"/>
+      <geom name="l1_collision" type="capsule" size="0.04" fromto="0 0 0 0.3 0 0.1"/>
+      <body name="l2" pos="0.3 0 0.1"><joint name="j2" axis="0 1 0"/>
+        <geom name="l2_collision" type="capsule" size="0.03" fromto="0 0 0 0.25 0 0"/>
+        <body name="l3" pos="0.25 0 0"><joint name="j3" type="slide" axis="1 0 0"/>
+          <geom name="l3_collision" type="capsule" size="0.03 0.02" pos="0.1 0 0"/>
+          <site name="ee_site" pos="0.12 0 0"/></body></body></body></body>
+</worldbody><actuator><motor joint="j1"/><motor joint="j2"/><motor joint="j3"/></actuator>
+</mujoco>"""
+
 ARMS = {
+    "base": (BASE_XML, "ee_site"),
     "mixed": (MIXED_XML, "tool_site"),  # slide, branch, two joints in a body, refs
     "chain7": (chain_xml(7), "ee_site"),
     **{f"tree{s}": (random_tree_xml(s), "ee_site") for s in (1, 4, 6)},
@@ -139,3 +155,29 @@ def test_the_build_takes_it_where_the_model_has_a_chain(monkeypatch, Nc):
         full.n_instructions()
         == CondensedBuild(NmpcNlp(ArmModel(), cfg, 1)).stage_function()[0].n_instructions()
     )
+
+
+def test_the_built_stage_equals_casadis_with_its_slot_variants(monkeypatch):
+    """The stage `CondensedBuild` compiles (with the occupied-slot variants and the clearance's
+    Jacobian, projected to the full variant's sparsity) gives CasADi's values."""
+    model = _model(*ARMS["mixed"])
+    cfg = NmpcConfig(Np=5, Nc=2, min_clearance=0.01)
+    fns = {}
+    for flag in (True, False):
+        monkeypatch.setattr(CondensedBuild, "chain_hessian", flag)
+        build = CondensedBuild(NmpcNlp(model, cfg, 4))
+        assert len(build.stage_variants) == 2  # (2, 4): a conditional over two variants
+        fns[flag] = build.stage_function()[0]
+    rng = np.random.default_rng(5)
+    for variant in (0, 1):
+        for _ in range(10):
+            q = rng.uniform(-2, 2, model.nq)
+            tool = np.asarray(model.fk_fn(q)).ravel()
+            args = [variant, q, tool + rng.normal(0, 0.1, 3)]
+            args += [tool[:, None] + rng.normal(0, 0.25, (3, 4)), rng.uniform(0.02, 0.15, 4)]
+            args += [0.7, 0.4]
+            a, b = (fns[f](*args) for f in (True, False))
+            for x, y in zip(a, b):
+                x, y = np.asarray(x), np.asarray(y)
+                scale = max(float(np.max(np.abs(y))), 1e-300) if y.size else 1.0
+                assert x.shape == y.shape and np.max(np.abs(x - y), initial=0) <= REL * scale

@@ -32,8 +32,9 @@ The pieces (Eq. 11 in `mjnmpc.control.problem`: `tracking_term`, `obstacle_term`
   obstacle term O(D_o) has (O'' + k O') gs gs' - k O' sum w_i grad d_i grad d_i'
   + O' sum w_i d2 d_i, gs = sum w_i grad d_i.
 
-The same values as CasADi's Hessian of `eq11_stage` to rounding (``tests/test_chain_stage.py``:
-1e-12 relative over arms with hinges, slides and branches), in half its instructions or fewer:
+The same values as CasADi's Hessian of `eq11_stage` to rounding (``tests/test_chain_stage.py``
+holds them within 1e-11 of the largest entry on trees with hinges, slides, branches and
+world-fixed capsules; measured at worst 1.1e-13 on robosuite's Panda), in fewer instructions:
 robosuite's Panda (7 joints, 11 capsules, one obstacle) 22 717 -> 6 957 instructions, the
 UR5 of ROS's description (6 joints, 7 capsules) 11 016 -> 3 749, the paper's arm with two
 obstacles 3 946 -> 1 964 (eight slots: 14 314 -> 6 494).
@@ -62,6 +63,8 @@ class _Tree:
     """The chain's ancestry and its point Jacobians (world frame, SX)."""
 
     def __init__(self, chain: Any, nq: int) -> None:
+        if any(p >= j for j, p in enumerate(chain.parent)):  # second_order sums leaves first
+            raise ValueError(f"chain.parent {chain.parent}: every DOF's parent must come first")
         self.c, self.nq = chain, nq
         self.ancestors: list[list[int]] = []
         for j in range(nq):
@@ -166,9 +169,9 @@ def chain_stage(
     # one triangle: the upper one's arithmetic is left out of the generated code
     hess = ca.tril2symm(ca.tril(hess))
     jac = None
-    if with_jacobian and ds:
+    if with_jacobian:
         rows = [gd.T for gd, *_ in pieces[:n_in]] + [ca.SX(1, nq)] * (len(ds) - n_in)
-        jac = ca.vertcat(*rows)
+        jac = ca.vertcat(*rows) if rows else ca.SX(0, nq)
     return cost, grad, hess, ds, jac
 
 
@@ -193,7 +196,10 @@ def _distances(
             ab = b - a
             v = (ab.T @ jx) / dist - n.T @ tree.vector_jacobian(ab, node)
             inner = ca.logic_and(s > 0, s < 1)  # the envelope's term where t is not clamped
-            h1 = (jx.T @ jx - nj.T @ nj) / dist - inner * (v.T @ v) * (dist / ca.dot(ab, ab))
+            # (not a product with the indicator: a zero-length axis has s = 0/0, t = 0, and
+            # its clamped Hessian must not become 0 * inf)
+            envelope = ca.if_else(inner, (v.T @ v) * (dist / ca.dot(ab, ab)), 0)
+            h1 = (jx.T @ jx - nj.T @ nj) / dist - envelope
             pieces.append((-nj.T, h1, node, x, n))
     return ds, pieces
 

@@ -113,7 +113,7 @@ class CondensedBuild:
 
     # the stage's Hessian by the kinematic chain's structure (`chain_stage`) where the model
     # has one (`has_chain`: the paper arm and every MJCF twin); False: CasADi's Hessian of
-    # eq11_stage, the same to rounding (1e-13 relative)
+    # eq11_stage, the same to rounding (`chain_stage`: within 1.1e-13 of its largest entry)
     chain_hessian = True
 
     def __init__(self, nlp: NmpcNlp) -> None:

@@ -99,7 +99,8 @@ _QUIET = dict(print_header=False, print_iteration=False, print_status=False, pri
 VARIANTS = ("called", "generated")  # the configuration, PEER_OPTIONS
 EXTRA_VARIANTS = ("called_unconvexified", "generated_unconvexified")  # UNCONVEXIFIED_OPTIONS
 ALL_VARIANTS = VARIANTS + EXTRA_VARIANTS
-CFLAGS = CONDENSED_CFLAGS  # the issue's -O3 -march=native: the flags our solver compiles with
+CFLAGS = CONDENSED_CFLAGS  # the issue's -O3 -march=native, and the rest of our solver's flags
+_SHOWN = tuple(f for f in CFLAGS if f not in ("-shared", "-fPIC"))  # the optimisation flags
 GENERATED_MAX_MB = 25.0  # [MB] of C: the paper shapes and Np = Nc = 5 (2-6 min of gcc each)
 _BYTES_PER_INSTRUCTION = 30.0  # measured 31-41 B of C per Hessian instruction: a pre-check
 _NAME = "mjnmpc_peer"
@@ -120,7 +121,7 @@ def peer_description() -> dict:
         "unconvexified_options": {**UNCONVEXIFIED_OPTIONS, "print": "off"},
         "variants": {
             "called": "nlpsol over the SX expressions (the loop in CasADi's VM)",
-            "generated": "the whole solver generated to C, gcc " + " ".join(CFLAGS[:3]),
+            "generated": "the whole solver generated to C, gcc " + " ".join(_SHOWN),
             "called_unconvexified": "called, with unconvexified_options (where eigen-clip fails)",
             "generated_unconvexified": "generated, with unconvexified_options",
         },
@@ -183,7 +184,7 @@ def _compile_peer(
     cc = compiler()
     if cc is None:
         raise RuntimeError("no C compiler found (gcc, cc, clang or $CC)")
-    say(f"  peer: gcc {' '.join(CFLAGS[:3])} on {len(source) / 1e6:.1f} MB of generated C")
+    say(f"  peer: gcc {' '.join(_SHOWN)} on {len(source) / 1e6:.1f} MB of generated C")
     src, out = Path(tmp, f"{_NAME}.c"), Path(tmp, "lib.so")
     t0 = time.perf_counter()
     p = subprocess.run(
