@@ -34,6 +34,9 @@ __all__ = [
     "NmpcNlp",
     "Horizon",
     "eq11_stage",
+    "eq11_cost",
+    "pair_distances",
+    "cost_pairs",
     "tracking_term",
     "obstacle_term",
     "limit_stage",
@@ -69,20 +72,62 @@ def eq11_stage(
     whose terms are exactly zero: `mjnmpc.control.slots`).
     """
     tool, capsules = model.tool_and_capsules(q)
-    cost = tracking_term(cfg, tool - ref, wq)
+
+    def distance(capsule: tuple[Expr, Expr], rc: float, c: Expr, r: Expr) -> Expr:
+        return capsule_sphere_distance(*capsule, rc, c, r)
+
+    ds = pair_distances(model, capsules, centres, radii, distance)
+    return eq11_cost(model, cfg, q, tool - ref, ds, wq, wr, in_cost), ds
+
+
+def pair_distances(
+    model: RobotModel,
+    capsules: Sequence[Any],
+    centres: Sequence[Expr],
+    radii: Sequence[Expr],
+    distance: Callable[..., Expr],
+) -> list[Expr]:
+    """The capsule-obstacle pairs' ``distance(capsule, r_capsule, centre, r_sphere)`` in Eq.
+    (11)'s order, obstacles outer, capsules inner (``capsules``: one entry per capsule, as
+    ``distance`` takes it); `eq11_stage` and `mjnmpc.control.backends.chain_stage` (which
+    records each pair's geometry through ``distance``) list them so."""
     radii_c = [float(x) for x in model.capsule_radii]
-    ds = [
-        capsule_sphere_distance(a, b, rc, c, r)
+    return [
+        distance(cap, rc, c, r)
         for c, r in zip(centres, radii)
-        for (a, b), rc in zip(capsules, radii_c)
+        for cap, rc in zip(capsules, radii_c)
     ]
+
+
+def cost_pairs(model: RobotModel, n_pairs: int, in_cost: int | None) -> int:
+    """How many of the ``n_pairs`` distances enter D_o: those of the first ``in_cost``
+    obstacles (None: all)."""
+    return n_pairs if in_cost is None else len(model.capsule_radii) * in_cost
+
+
+def eq11_cost(
+    model: RobotModel,
+    cfg: NmpcConfig,
+    q: Expr,
+    e: Expr,
+    ds: list[Expr],
+    wq: Expr,
+    wr: Expr,
+    in_cost: int | None = None,
+) -> Expr:
+    """Eq. (11)'s stage cost from the tool's error ``e`` and the pair distances ``ds``: the
+    tracking term, the obstacle term of their soft minimum, and the optional soft joint limits
+    at ``q``. `mjnmpc.control.backends.chain_stage` differentiates these same terms by hand
+    (a term added here needs its derivatives there: ``tests/test_chain_stage.py`` compares
+    them with CasADi's)."""
+    cost = tracking_term(cfg, e, wq)
     if ds:
-        d_o = soft_min(ds if in_cost is None else ds[: len(radii_c) * in_cost], cfg.Do_sharpness)
+        d_o = soft_min(ds[: cost_pairs(model, len(ds), in_cost)], cfg.Do_sharpness)
         cost = cost + obstacle_term(cfg, d_o, wr)
     limits = limit_stage(model, cfg, q)
     if limits is not None:
         cost = cost + limits
-    return cost, ds
+    return cost
 
 
 def tracking_term(cfg: NmpcConfig, e: Expr, wq: Expr) -> Expr:

@@ -35,9 +35,9 @@ The pieces (Eq. 11 in `mjnmpc.control.problem`: `tracking_term`, `obstacle_term`
 The same values as CasADi's Hessian of `eq11_stage` to rounding (``tests/test_chain_stage.py``
 holds them within 1e-11 of the largest entry on trees with hinges, slides, branches and
 world-fixed capsules; measured at worst 1.1e-13 on robosuite's Panda), in fewer instructions:
-robosuite's Panda (7 joints, 11 capsules, one obstacle) 22 717 -> 6 957 instructions, the
-UR5 of ROS's description (6 joints, 7 capsules) 11 016 -> 3 749, the paper's arm with two
-obstacles 3 946 -> 1 964 (eight slots: 14 314 -> 6 494).
+robosuite's Panda (7 joints, 11 capsules, one obstacle) 22 717 -> 6 632 instructions, the
+UR5 of ROS's description (6 joints, 7 capsules) 11 016 -> 3 409, the paper's arm with two
+obstacles 3 946 -> 1 727 (eight slots: 14 314 -> 5 555).
 """
 
 from __future__ import annotations
@@ -48,7 +48,15 @@ from typing import Any
 import casadi as ca
 
 from mjnmpc.control.config import NmpcConfig
-from mjnmpc.control.problem import Expr, limit_stage, obstacle_term, tracking_term
+from mjnmpc.control.problem import (
+    Expr,
+    cost_pairs,
+    eq11_cost,
+    limit_stage,
+    obstacle_term,
+    pair_distances,
+    tracking_term,
+)
 from mjnmpc.model.distance import segment_projection, soft_min, soft_min_weights
 
 __all__ = ["chain_stage", "has_chain"]
@@ -144,8 +152,9 @@ def chain_stage(
     chain = model.chain(q)
     tree = _Tree(chain, nq)
     site_node, tool = chain.site
-    # the tracking term (Eq. 11) and its derivatives in e
-    cost = tracking_term(cfg, tool - ref, wq)
+    ds, pieces = _distances(tree, model, centres, radii)
+    cost = eq11_cost(model, cfg, q, tool - ref, ds, wq, wr, in_cost)
+    # the tracking term's derivatives in e
     es, ws = ca.SX.sym("e", 3), ca.SX.sym("w")
     he_sym, ge_sym = ca.hessian(tracking_term(cfg, es, ws), es)
     ge, he = ca.Function("tracking", [es, ws], [ge_sym, he_sym])(tool - ref, wq)
@@ -153,55 +162,54 @@ def chain_stage(
     grad = jt.T @ ge
     hess = jt.T @ he @ jt
     loads: list[tuple[int, Expr, Expr]] = [(site_node, tool, ge)]
-    ds, pieces = _distances(tree, model, centres, radii)
-    n_in = len(ds) if in_cost is None else len(model.capsule_radii) * in_cost
-    if ds:
-        d_o = soft_min(ds if in_cost is None else ds[:n_in], cfg.Do_sharpness)
-        cost = cost + obstacle_term(cfg, d_o, wr)
+    n_in = cost_pairs(model, len(ds), in_cost)
+    if ds:  # the obstacle term's, through D_o (eq11_cost's soft minimum)
+        d_o = soft_min(ds[:n_in], cfg.Do_sharpness)
         g_obs, h_obs = _obstacle(cfg, d_o, wr, ds[:n_in], pieces[:n_in], loads)
         grad, hess = grad + g_obs, hess + h_obs
     hess = hess + tree.second_order(loads)
     limits = limit_stage(model, cfg, q)
-    if limits is not None:
-        cost = cost + limits
+    if limits is not None:  # separable in q: CasADi's own (a diagonal)
         hl, gl = ca.hessian(limits, q)
         grad, hess = grad + gl, hess + hl
-    # one triangle: the upper one's arithmetic is left out of the generated code
-    hess = ca.tril2symm(ca.tril(hess))
     jac = None
     if with_jacobian:
         rows = [gd.T for gd, *_ in pieces[:n_in]] + [ca.SX(1, nq)] * (len(ds) - n_in)
         jac = ca.vertcat(*rows) if rows else ca.SX(0, nq)
-    return cost, grad, hess, ds, jac
+    # one triangle: the upper one's arithmetic is left out of the generated code; cse merges
+    # the soft minimum the cost (eq11_cost) and its derivatives each build
+    outs = [cost, grad, ca.tril2symm(ca.tril(hess)), ca.vertcat(*ds) if ds else ca.SX(0, 1)]
+    cost, grad, hess, dv, *rest = ca.cse(outs + ([jac] if jac is not None else []))
+    return cost, grad, hess, [dv[i] for i in range(len(ds))], rest[0] if rest else None
 
 
 def _distances(
     tree: _Tree, model: Any, centres: Sequence[Expr], radii: Sequence[Expr]
 ) -> tuple[list[Expr], list[tuple]]:
-    """The capsule-sphere distances in `eq11_stage`'s order (obstacles outer, capsules inner),
-    with `capsule_sphere_distance`'s arithmetic, and per distance (grad d (nq x 1), its
-    first-order Hessian, the capsule's DOF, the nearest point x, the unit normal n)."""
-    radii_c = [float(x) for x in model.capsule_radii]
-    ds: list[Expr] = []
+    """The pair distances as `eq11_stage` lists them (`pair_distances`), with
+    `capsule_sphere_distance`'s arithmetic, and per distance (grad d (nq x 1), its first-order
+    Hessian, the capsule's DOF, the nearest point x, the unit normal n)."""
     pieces = []
-    for c, r in zip(centres, radii):
-        for (node, a, b), rc in zip(tree.c.capsules, radii_c):
-            s, _, x = segment_projection(c, a, b)
-            rv = c - x
-            dist = ca.norm_2(rv)
-            ds.append(dist - rc - r)
-            n = rv / dist
-            jx = tree.point_jacobian(x, node)
-            nj = n.T @ jx
-            ab = b - a
-            v = (ab.T @ jx) / dist - n.T @ tree.vector_jacobian(ab, node)
-            inner = ca.logic_and(s > 0, s < 1)  # the envelope's term where t is not clamped
-            # (not a product with the indicator: a zero-length axis has s = 0/0, t = 0, and
-            # its clamped Hessian must not become 0 * inf)
-            envelope = ca.if_else(inner, (v.T @ v) * (dist / ca.dot(ab, ab)), 0)
-            h1 = (jx.T @ jx - nj.T @ nj) / dist - envelope
-            pieces.append((-nj.T, h1, node, x, n))
-    return ds, pieces
+
+    def distance(capsule: tuple[int, Expr, Expr], rc: float, c: Expr, r: Expr) -> Expr:
+        node, a, b = capsule
+        s, _, x = segment_projection(c, a, b)
+        rv = c - x
+        dist = ca.norm_2(rv)
+        n = rv / dist
+        jx = tree.point_jacobian(x, node)
+        nj = n.T @ jx
+        ab = b - a
+        v = (ab.T @ jx) / dist - n.T @ tree.vector_jacobian(ab, node)
+        inner = ca.logic_and(s > 0, s < 1)  # the envelope's term where t is not clamped
+        # (not a product with the indicator: a zero-length axis has s = 0/0, t = 0, and its
+        # clamped Hessian must not become 0 * inf)
+        envelope = ca.if_else(inner, (v.T @ v) * (dist / ca.dot(ab, ab)), 0)
+        h1 = (jx.T @ jx - nj.T @ nj) / dist - envelope
+        pieces.append((-nj.T, h1, node, x, n))
+        return dist - rc - r
+
+    return pair_distances(model, tree.c.capsules, centres, radii, distance), pieces
 
 
 def _obstacle(

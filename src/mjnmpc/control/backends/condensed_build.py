@@ -25,6 +25,7 @@ from mjnmpc.control.problem import (
     Expr,
     Horizon,
     NmpcNlp,
+    cost_pairs,
     eq11_stage,
     split_parameters,
 )
@@ -309,7 +310,7 @@ class CondensedBuild:
             elif in_cost is None or in_cost == n_obs:
                 jac = ca.jacobian(dsv, q)
             else:  # the empty slots' rows are zero: no row of the QP they bound is active
-                n_in = len(model.capsule_radii) * in_cost
+                n_in = cost_pairs(model, dsv.numel(), in_cost)
                 jac = ca.vertcat(ca.jacobian(dsv[:n_in], q), ca.SX(dsv.numel() - n_in, nq))
             if jac_sparsity is not None:
                 jac = ca.project(jac, jac_sparsity)
