@@ -181,3 +181,12 @@ def test_the_built_stage_equals_casadis_with_its_slot_variants(monkeypatch):
                 x, y = np.asarray(x), np.asarray(y)
                 scale = max(float(np.max(np.abs(y))), 1e-300) if y.size else 1.0
                 assert x.shape == y.shape and np.max(np.abs(x - y), initial=0) <= REL * scale
+
+
+def test_a_chain_method_that_is_not_a_chain_is_refused():
+    """A model whose ``chain`` is some other method gets a clear error, not a wrong Hessian."""
+    model = ArmModel()
+    model.chain = lambda q: ("not", "a", "chain")
+    q = ca.SX.sym("q", 4)
+    with pytest.raises(TypeError, match="expected mjnmpc.model.base.Chain"):
+        chain_stage(model, NmpcConfig(), q, ca.SX.sym("r", 3), [], [], 1.0, 1.0)

@@ -57,6 +57,7 @@ from mjnmpc.control.problem import (
     pair_distances,
     tracking_term,
 )
+from mjnmpc.model.base import Chain
 from mjnmpc.model.distance import segment_projection, soft_min, soft_min_weights
 
 __all__ = ["chain_stage", "has_chain"]
@@ -150,6 +151,11 @@ def chain_stage(
     (`has_chain`)."""
     nq = int(q.numel())
     chain = model.chain(q)
+    if not isinstance(chain, Chain):  # has_chain only saw a method of that name
+        raise TypeError(
+            f"{type(model).__name__}.chain(q) gave {type(chain).__name__}: "
+            "expected mjnmpc.model.base.Chain"
+        )
     tree = _Tree(chain, nq)
     site_node, tool = chain.site
     ds, pieces = _distances(tree, model, centres, radii)
