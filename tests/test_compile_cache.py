@@ -87,3 +87,27 @@ def test_concurrent_fetches_of_one_wheel_download_it_once(tmp_path):
     assert all(p.returncode == 0 for p in procs)
     assert outs == ["['.extracted', 'arm.xml']"] * 3
     assert log.read_text() == "x"  # one download; two processes waited for it
+
+
+def test_a_compiler_that_rejects_an_optional_flag_still_compiles(tmp_path):
+    """A compiler without -fno-semantic-interposition (an old clang) gets the compile again
+    without it: a library, no fallback to CasADi's VM."""
+    real = subprocess.run(["sh", "-c", "command -v gcc || command -v cc"], capture_output=True)
+    if real.returncode != 0:
+        pytest.skip("no C compiler")
+    gcc = real.stdout.decode().strip()
+    cc, log = tmp_path / "cc", tmp_path / "calls"
+    cc.write_text(  # rejects the flag as an unknown argument, and logs each compile
+        f'#!/bin/sh\n[ "$1" = --version ] && exec {gcc} "$@"\necho x >> "{log}"\n'
+        'for a in "$@"; do [ "$a" = -fno-semantic-interposition ] && '
+        '{ echo "unknown argument: $a" >&2; exit 1; }; done\n'
+        f'exec {gcc} "$@"\n'
+    )
+    cc.chmod(0o755)
+    env = {**os.environ, "CC": str(cc), "MJNMPC_CACHE": str(tmp_path / "cache")}
+    code = "import warnings; warnings.simplefilter('error')\n" + _BUILD.format(salt=2.5)
+    p = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr  # no warning either (they are errors here)
+    path, hit = p.stdout.split()
+    assert Path(path).is_file() and hit == "False"
+    assert log.read_text().count("x") == 2  # with the flag, then without it

@@ -61,6 +61,8 @@ __all__ = [
 # gcc now fuses the inlined products into FMAs). The peer compiles with these flags too
 # (`mjnmpc.studies.bench.peer.CFLAGS`): 1.10x on the paper's shape.
 CFLAGS = ("-O3", "-march=native", "-fno-semantic-interposition", "-shared", "-fPIC")
+# flags a compiler may not know (an old clang): the compile is tried again without them
+OPTIONAL_FLAGS = ("-fno-semantic-interposition",)
 CFLAGS_LARGE = ("-O1", "-fno-semantic-interposition", "-shared", "-fPIC")
 LARGE_SOURCE = 1_300_000  # [bytes]
 # Up to this many decision variables the whole SQP loop runs in C (csqp.c): Nc nq <= 64 covers
@@ -199,12 +201,18 @@ def compile_library(
 
 def _compile(cc: str, flags: Sequence[str], sources: list[Path], lib: Path, out: Path) -> bool:
     """Compile ``sources`` to ``out`` and move it to ``lib`` atomically (False, with a
-    warning, if the compiler fails)."""
-    p = subprocess.run(
-        [cc, *flags, "-o", str(out), *map(str, sources), "-lm"],
-        capture_output=True,
-        text=True,
-    )
+    warning, if the compiler fails; a compiler that fails with `OPTIONAL_FLAGS` is asked again
+    without them: the same library, a little slower)."""
+
+    def run(fl: Sequence[str]) -> subprocess.CompletedProcess:
+        return subprocess.run(
+            [cc, *fl, "-o", str(out), *map(str, sources), "-lm"], capture_output=True, text=True
+        )
+
+    p = run(flags)
+    plain = [f for f in flags if f not in OPTIONAL_FLAGS]
+    if p.returncode != 0 and len(plain) < len(flags):
+        p = run(plain)
     if p.returncode != 0:
         first = (p.stderr.strip().splitlines() or ["?"])[0]
         warnings.warn(
