@@ -83,8 +83,10 @@ class MjcfModel(ModelBase):
 
     # -- the robot seam -----------------------------------------------------------------------
     def tool_and_capsules(self, q: Any) -> Any:
-        """The tool site and the capsule axes, as SX."""
-        return self.twin.site_position(q), self.twin.capsule_segments(q)
+        """The tool site and the capsule axes, as SX (from one `MjcfTwin.chain`: the frames
+        built once for both)."""
+        ch = self.twin.chain(q)
+        return ch.site[1], [(a, b) for _, a, b in ch.capsules]
 
     def chain(self, q: Any) -> Any:
         """The kinematic structure (`MjcfTwin.chain`), for the stage's structured Hessian."""

@@ -284,25 +284,20 @@ class MjcfTwin:
 
     def site_position(self, q: Any) -> ca.SX:
         """World position of the tool site [m], 3x1, for SX joint positions ``q`` [rad or m]."""
-        node, x = self._tree.site_frame
-        return self._point(self._world_frames(q), node, x)
+        return self.chain(q).site[1]
 
     def capsule_segments(self, q: Any) -> list[tuple[ca.SX, ca.SX]]:
         """World end points (a, b) of each collision capsule's axis [m], 3x1 each.
 
         a is MJCF ``fromto``'s `from`, b its `to`; a capsule given by pos/quat/size has a at +z.
         """
-        frames = self._world_frames(q)
-        return [
-            (self._point(frames, node, a), self._point(frames, node, b))
-            for node, a, b in self._tree.capsule_frames
-        ]
+        return [(a, b) for _, a, b in self.chain(q).capsules]
 
     def chain(self, q: Any) -> Chain:
         """The kinematic structure at SX joint positions ``q``: per DOF its parent, kind, world
         axis and a point on it, and the tool site's and capsules' world points with the DOF
         they are fixed to (what `mjnmpc.control.backends.chain_stage` differentiates by the
-        chain's structure). The points are those of `site_position` and `capsule_segments`."""
+        chain's structure). `site_position` and `capsule_segments` read their points from it."""
         frames = self._world_frames(q)
         node, x = self._tree.site_frame
         return Chain(

@@ -160,10 +160,7 @@ def chain_stage(
     site_node, tool = chain.site
     ds, pieces = _distances(tree, model, centres, radii)
     cost = eq11_cost(model, cfg, q, tool - ref, ds, wq, wr, in_cost)
-    # the tracking term's derivatives in e
-    es, ws = ca.SX.sym("e", 3), ca.SX.sym("w")
-    he_sym, ge_sym = ca.hessian(tracking_term(cfg, es, ws), es)
-    ge, he = ca.Function("tracking", [es, ws], [ge_sym, he_sym])(tool - ref, wq)
+    ge, he = _term_derivatives(tracking_term, cfg, tool - ref, wq)  # in the tool's error
     jt = tree.point_jacobian(tool, site_node)
     grad = jt.T @ ge
     hess = jt.T @ he @ jt
@@ -187,6 +184,15 @@ def chain_stage(
     outs = [cost, grad, ca.tril2symm(ca.tril(hess)), ca.vertcat(*ds) if ds else ca.SX(0, 1)]
     cost, grad, hess, dv, *rest = ca.cse(outs + ([jac] if jac is not None else []))
     return cost, grad, hess, [dv[i] for i in range(len(ds))], rest[0] if rest else None
+
+
+def _term_derivatives(term: Any, cfg: NmpcConfig, at: Expr, weight: Expr) -> tuple[Expr, Expr]:
+    """The gradient and Hessian of Eq. (11)'s ``term(cfg, x, weight)`` in x at ``at`` (CasADi's,
+    in x's own small space: 3 for the tracking term, 1 for the obstacle term)."""
+    x, w = ca.SX.sym("x", at.numel()), ca.SX.sym("w")
+    hess, grad = ca.hessian(term(cfg, x, w), x)
+    g, h = ca.Function("term", [x, w], [grad, hess])(at, weight)
+    return g, h
 
 
 def _distances(
@@ -230,9 +236,7 @@ def _obstacle(
     appends its loads (the gradient at each nearest point) for the chain's second order."""
     nq = pieces[0][0].numel()
     ks = cfg.Do_sharpness
-    dsym, ws = ca.SX.sym("d"), ca.SX.sym("w")
-    h_sym, g_sym = ca.hessian(obstacle_term(cfg, dsym, ws), dsym)
-    g_o, h_o = ca.Function("obstacle", [dsym, ws], [g_sym, h_sym])(d_o, wr)
+    g_o, h_o = _term_derivatives(obstacle_term, cfg, d_o, wr)
     w = soft_min_weights(ds, ks)
     gs: Expr = ca.SX.zeros(nq, 1)
     spread: Expr = ca.SX.zeros(nq, nq)  # sum w_i grad d_i grad d_i'
