@@ -24,6 +24,7 @@ __all__ = [
     "coriolis_forces",
     "friction_forces",
     "joint_acceleration",
+    "ltdl_solve",
     "appendix_mass_matrix",
     "appendix_gravity",
     "appendix_coriolis",
@@ -131,6 +132,38 @@ def friction_forces(arm: ArmParams, qd: Any) -> Any:
     return dv * qd + dd * ca.tanh(qd / DRY_FRICTION_SMOOTHING)
 
 
+def ltdl_solve(h: list[list], parent: tuple[int, ...], b: list) -> ca.SX:
+    """Solve H x = b for SPD H by H = L' D L, L unit lower triangular (Featherstone Ch. 6).
+
+    The factorisation runs from the leaves up and only touches ancestor pairs, so a branched
+    tree has no fill-in. ``h`` is the full matrix as nested lists (overwritten).
+    """
+    n = len(b)
+    for k in reversed(range(n)):
+        i = parent[k]
+        while i >= 0:
+            a = h[k][i] / h[k][k]
+            j = i
+            while j >= 0:
+                h[i][j] = h[i][j] - h[k][j] * a
+                j = parent[j]
+            h[k][i] = a
+            i = parent[i]
+    x = list(b)
+    for k in reversed(range(n)):  # L' y = b
+        i = parent[k]
+        while i >= 0:
+            x[i] = x[i] - h[k][i] * x[k]
+            i = parent[i]
+    x = [x[k] / h[k][k] for k in range(n)]  # D z = y
+    for k in range(n):  # L x = z
+        i = parent[k]
+        while i >= 0:
+            x[k] = x[k] - h[k][i] * x[i]
+            i = parent[i]
+    return ca.vertcat(*[ca.SX(e) for e in x])
+
+
 def joint_acceleration(
     arm: ArmParams, q: Any, qd: Any, v: Any, *, m: Any | None = None, bias: Any | None = None
 ) -> Any:
@@ -145,7 +178,12 @@ def joint_acceleration(
         bias = bias_forces(arm, q, qd)
     lhs = m + ca.diag(ca.DM(mot.armature))
     rhs = ca.DM(mot.gain) * v - ca.DM(mot.damping) * qd - bias - friction_forces(arm, qd)
-    return ca.solve(lhs, rhs)
+    # Table I's joints are a chain, so L'DL has no fill-in: the RK4 step's one-direction
+    # derivative 4 009 -> 3 195 instructions and 180 -> 60 divisions against ca.solve's
+    # symbolic QR (CasADi 3.8.2), the same solution to rounding
+    n = lhs.size1()
+    h = [[lhs[i, j] for j in range(n)] for i in range(n)]
+    return ltdl_solve(h, tuple(range(-1, n - 1)), [rhs[i] for i in range(n)])
 
 
 # ---------------------------------------------------------------------------------------------

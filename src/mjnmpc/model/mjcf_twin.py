@@ -33,7 +33,7 @@ import numpy as np
 
 from mjnmpc.errors import ConfigError
 from mjnmpc.model.base import Chain
-from mjnmpc.model.dynamics import DRY_FRICTION_SMOOTHING
+from mjnmpc.model.dynamics import DRY_FRICTION_SMOOTHING, ltdl_solve
 from mjnmpc.robot.tree import _Tree, read_tree
 
 __all__ = ["MjcfTwin", "derive_twin"]
@@ -134,38 +134,6 @@ def _add_inertia(a: _Inertia, b: _Inertia) -> _Inertia:
 
 _EZ = ca.DM([0.0, 0.0, 1.0])
 _ZERO3 = ca.DM.zeros(3, 1)
-
-
-def _ltdl_solve(h: list[list], parent: tuple[int, ...], b: list) -> ca.SX:
-    """Solve H x = b for SPD H by H = L' D L, L unit lower triangular (Featherstone Ch. 6).
-
-    The factorisation runs from the leaves up and only touches ancestor pairs, so a branched
-    tree has no fill-in. ``h`` is the full matrix as nested lists (overwritten).
-    """
-    n = len(b)
-    for k in reversed(range(n)):
-        i = parent[k]
-        while i >= 0:
-            a = h[k][i] / h[k][k]
-            j = i
-            while j >= 0:
-                h[i][j] = h[i][j] - h[k][j] * a
-                j = parent[j]
-            h[k][i] = a
-            i = parent[i]
-    x = list(b)
-    for k in reversed(range(n)):  # L' y = b
-        i = parent[k]
-        while i >= 0:
-            x[i] = x[i] - h[k][i] * x[k]
-            i = parent[i]
-    x = [x[k] / h[k][k] for k in range(n)]  # D z = y
-    for k in range(n):  # L x = z
-        i = parent[k]
-        while i >= 0:
-            x[k] = x[k] - h[k][i] * x[i]
-            i = parent[i]
-    return ca.vertcat(*[ca.SX(e) for e in x])
 
 
 # ---------------------------------------------------------------------------------------------
@@ -396,7 +364,7 @@ class MjcfTwin:
         dynamics without constraints:
         (M + diag(armature)) qdd = gear ctrl - damping qd - bias - frictionloss tanh(qd / eps).
 
-        The solve is the tree-sparse L'DL of `_ltdl_solve`. Measured on the 7-joint chain of
+        The solve is the tree-sparse L'DL of `mjnmpc.model.dynamics.ltdl_solve`. Measured on the 7-joint chain of
         tests/test_mjcf_twin.py (ode_fn after ca.cse, CasADi 3.8.2): ca.solve (SX: a symbolic
         QR) 3488 instructions and 0.79 us per evaluation compiled with gcc -O2; this L'DL 2858
         and 0.52-0.57 us (ca.ldl + ca.ldl_solve builds the same operations on a chain: 2858).
@@ -410,7 +378,7 @@ class MjcfTwin:
         tau = ca.DM(self.gear) * ctrl - ca.DM(self.damping) * qd - self._rnea(motions, qd)
         if np.any(self.frictionloss):
             tau = tau - ca.DM(self.frictionloss) * ca.tanh(qd / DRY_FRICTION_SMOOTHING)
-        return _ltdl_solve(h, self._parent, [tau[i] for i in range(self.nq)])
+        return ltdl_solve(h, self._parent, [tau[i] for i in range(self.nq)])
 
     # -- numpy conveniences ----------------------------------------------------------------------
     def fk(self, q: Any) -> np.ndarray:
