@@ -43,6 +43,7 @@ __all__ = [
     "install_library",
     "c_maxn",
     "lanes_enabled",
+    "inline_min_max",
 ]
 
 # -O3 -march=native against -O1, measured side by side on one closed loop's own instances
@@ -65,6 +66,15 @@ CFLAGS = ("-O3", "-march=native", "-fno-semantic-interposition", "-shared", "-fP
 OPTIONAL_FLAGS = ("-fno-semantic-interposition",)
 CFLAGS_LARGE = ("-O1", "-fno-semantic-interposition", "-shared", "-fPIC")
 LARGE_SOURCE = 1_300_000  # [bytes]
+# CasADi's generated casadi_fmax / casadi_fmin call C99's fmax / fmin, which gcc does not
+# inline without -ffinite-math-only (a libm call each: the capsule-segment projections' clamps,
+# 451 calls in the paper's source). `inline_min_max` gives them glibc's x86-64 semantics inline:
+# a NaN argument yields the other one, and equal arguments (-0 and +0) the second, as maxsd /
+# minsd do -- the same results to the bit.
+LIBM_MIN_MAX = {
+    "  return fmax(x, y);\n": "  return x != x ? y : (y != y ? x : (x > y ? x : y));\n",
+    "  return fmin(x, y);\n": "  return x != x ? y : (y != y ? x : (x < y ? x : y));\n",
+}
 # Up to this many decision variables the whole SQP loop runs in C (csqp.c): Nc nq <= 64 covers
 # the 7-joint arm at Nc = 5 (35) and the paper arm at Nc = Np = 16. csqp.c's work arrays are on
 # the stack, sized at compile time (-DMJNMPC_MAXN, `c_maxn`): SMALL up to SMALL variables (the
@@ -148,6 +158,14 @@ def compiler_version(cc: str) -> str:
     return (p.stdout.strip().splitlines() or [""])[0]
 
 
+def inline_min_max(source: str) -> str:
+    """``source`` (CasADi's generated C) with casadi_fmax's and casadi_fmin's libm calls
+    replaced by the inline expressions of `LIBM_MIN_MAX` (a source without them unchanged)."""
+    for call, inline in LIBM_MIN_MAX.items():
+        source = source.replace(call, inline)
+    return source
+
+
 def compile_library(
     functions: Sequence[ca.Function],
     n: int,
@@ -177,8 +195,10 @@ def compile_library(
         if c_loop and CSQP_SOURCE.is_file():
             sources.append(CSQP_SOURCE)  # the loop in C too
         large = sum(f.stat().st_size for f in sources) > LARGE_SOURCE
+        text = inline_min_max(sources[0].read_text())
         if lanes and not large:
-            sources[0].write_text(replace_bodies(sources[0].read_text(), lanes))
+            text = replace_bodies(text, lanes)
+        sources[0].write_text(text)
         src = b"".join(f.read_bytes() for f in sources)
         flags = (*(CFLAGS_LARGE if large else CFLAGS), f"-DMJNMPC_MAXN={c_maxn(n)}")
         version = ca.__version__  # type: ignore[attr-defined]  # casadi's stubs omit it
