@@ -50,6 +50,7 @@ against 1.36 ms (before the slot variants). The Python loop stays as the referen
 
 from __future__ import annotations
 
+import ctypes
 import math
 import time
 from pathlib import Path
@@ -66,6 +67,7 @@ from mjnmpc.control.backends.condensed_codegen import (
     C_STATUS,
     CFLAGS,
     CSqp,
+    SqpArgs,
     compile_library,
     lanes_enabled,
 )
@@ -258,18 +260,11 @@ class CondensedSqp:
             # the eval outputs' layout: small (nq = 0) or per stage (nq joints, Np stages)
             nq, ns = (0, 0) if self.small else (self.nq, self.config.Np)
             speed = int(self._speed_hessian and not self.small)
-            # mjnmpc_sqp's fixed arguments, before the tolerance and the iteration limit
-            c["head"] = (
-                self.n,
-                self.m,
-                nq,
-                ns,
-                speed,
-                c["p_ptr"],
-                c["u_ptr"],
-                c["lo_ptr"],
-                c["hi_ptr"],
-            )
+            # mjnmpc_sqp's arguments (SqpArgs; tol, max_iter and final_step set at each solve)
+            c["args"] = args = SqpArgs(n=self.n, m=self.m, nq=nq, ns=ns, speed=speed)
+            args.p, args.u, args.lbx, args.ubx = c["p_ptr"], c["u_ptr"], c["lo_ptr"], c["hi_ptr"]
+            args.info = c["info_ptr"]
+            c["args_ptr"] = ctypes.addressof(args)
             self._c_args = c
 
     def _call(
@@ -481,7 +476,9 @@ class CondensedSqp:
         assert c_sqp is not None  # loop == "c" only with the C loop compiled in
         c["u"][:] = np.asarray(x0, dtype=float).ravel()
         c["p"][:] = np.asarray(p, dtype=float).ravel()
-        code = c_sqp.sqp(*c["head"], self.tol, self.max_iter, int(self.final_step), c["info_ptr"])
+        args = c["args"]
+        args.tol, args.max_iter, args.final_step = self.tol, self.max_iter, self.final_step
+        code = c_sqp.packed(c["args_ptr"])
         f, iters = float(c["info"][0]), int(c["info"][1])
         if code == 2 and self.rti and c["info"][3] <= self.tol:
             return SqpResult(c["u"].copy(), True, iters, RTI_STATUS, f)

@@ -36,6 +36,7 @@ __all__ = [
     "CSQP_SOURCE",
     "C_STATUS",
     "CSqp",
+    "SqpArgs",
     "Library",
     "compile_library",
     "compiler",
@@ -95,9 +96,21 @@ C_STATUS = {
 }
 
 
+class SqpArgs(ctypes.Structure):
+    """csqp.c's ``SqpArgs``: `mjnmpc_sqp`'s arguments, passed as one pointer."""
+
+    _fields_ = [
+        *((name, ctypes.c_int) for name in ("n", "m", "nq", "ns", "speed", "max_iter")),
+        ("final_step", ctypes.c_int),
+        ("tol", ctypes.c_double),
+        *((name, ctypes.c_void_p) for name in ("p", "u", "lbx", "ubx", "info")),
+    ]
+
+
 class CSqp:
-    """``mjnmpc_sqp`` of a compiled library (csqp.c) as a ctypes function ``sqp``; ``dll``
-    keeps the library loaded (and gives its other entry points)."""
+    """``mjnmpc_sqp`` of a compiled library (csqp.c) as a ctypes function ``sqp``, and
+    ``packed``, the same with its arguments in one `SqpArgs` (its address); ``dll`` keeps the
+    library loaded (and gives its other entry points)."""
 
     def __init__(self, lib: Path) -> None:
         self.dll = ctypes.CDLL(str(lib))
@@ -107,6 +120,10 @@ class CSqp:
         fn.argtypes = [i, i, i, i, i, ptr, ptr, ptr, ptr, ctypes.c_double, i, i, ptr]
         fn.restype = ctypes.c_int
         self.sqp: Callable[..., int] = fn
+        packed = self.dll.mjnmpc_sqp_packed
+        packed.argtypes = [ptr]
+        packed.restype = ctypes.c_int
+        self.packed: Callable[[int], int] = packed
 
 
 @dataclass(frozen=True)

@@ -970,3 +970,20 @@ done:
 #undef EVAL
 #undef O
 }
+
+/* mjnmpc_sqp's arguments in one struct (condensed_codegen.SqpArgs, the same fields in the same
+ * order): a ctypes call converts each argument it is given, 2.3 us for mjnmpc_sqp's thirteen
+ * against 0.4 us for one pointer, measured -- 6 % of a paper solve. */
+typedef struct {
+  int n, m, nq, ns, speed, max_iter, final_step;
+  double tol;
+  const double* p;
+  double* u;
+  const double *lbx, *ubx;
+  double* info;
+} SqpArgs;
+
+int mjnmpc_sqp_packed(const SqpArgs* a) {
+  return mjnmpc_sqp(a->n, a->m, a->nq, a->ns, a->speed, a->p, a->u, a->lbx, a->ubx, a->tol,
+                    a->max_iter, a->final_step, a->info);
+}
