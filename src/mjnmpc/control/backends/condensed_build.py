@@ -42,7 +42,7 @@ __all__ = ["CondensedBuild", "newton_step", "rk4_by_ode", "SMALL", "EXPANDED_STE
 SMALL = 12
 # Above this many instructions the step's forward sensitivities are built from a called ODE
 # derivative instead of one expansion (`CondensedBuild.rk4_fwd_called`). The paper's arm
-# (10 951) stays expanded, so its generated code and results are those of before.
+# (8 697 with its L'DL solve, 10 951 before) stays expanded.
 EXPANDED_STEP_LIMIT = 30_000
 
 StageCall = Callable[..., Any]  # (j, q[, stage function]) -> the stage's outputs at step j

@@ -69,9 +69,10 @@ CFLAGS_LARGE = ("-O1", "-fno-semantic-interposition", "-shared", "-fPIC")
 LARGE_SOURCE = 1_300_000  # [bytes]
 # CasADi's generated casadi_fmax / casadi_fmin call C99's fmax / fmin, which gcc does not
 # inline without -ffinite-math-only (a libm call each: the capsule-segment projections' clamps,
-# 451 calls in the paper's source). `inline_min_max` gives them glibc's x86-64 semantics inline:
-# a NaN argument yields the other one, and equal arguments (-0 and +0) the second, as maxsd /
-# minsd do -- the same results to the bit.
+# 451 calls in the paper's source). `inline_min_max` gives them C99's semantics inline: a NaN
+# argument yields the other one; of -0 and +0 either may come (unspecified, and gcc, taking fmax
+# as commutative, may swap libm's arguments), here the second, as glibc's maxsd / minsd. The same
+# values (tests/test_codegen_min_max.py); the paper's solves the same to the bit.
 LIBM_MIN_MAX = {
     "  return fmax(x, y);\n": "  return x != x ? y : (y != y ? x : (x > y ? x : y));\n",
     "  return fmin(x, y);\n": "  return x != x ? y : (y != y ? x : (x < y ? x : y));\n",
