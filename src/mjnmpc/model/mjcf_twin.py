@@ -364,10 +364,11 @@ class MjcfTwin:
         dynamics without constraints:
         (M + diag(armature)) qdd = gear ctrl - damping qd - bias - frictionloss tanh(qd / eps).
 
-        The solve is the tree-sparse L'DL of `mjnmpc.model.dynamics.ltdl_solve`. Measured on the 7-joint chain of
-        tests/test_mjcf_twin.py (ode_fn after ca.cse, CasADi 3.8.2): ca.solve (SX: a symbolic
-        QR) 3488 instructions and 0.79 us per evaluation compiled with gcc -O2; this L'DL 2858
-        and 0.52-0.57 us (ca.ldl + ca.ldl_solve builds the same operations on a chain: 2858).
+        The solve is the tree-sparse L'DL of `mjnmpc.model.dynamics.ltdl_solve`. Measured on
+        the 7-joint chain of tests/test_mjcf_twin.py (ode_fn after ca.cse, CasADi 3.8.2):
+        ca.solve (SX: a symbolic QR) 3488 instructions and 0.79 us per evaluation compiled with
+        gcc -O2; this L'DL 2858 and 0.52-0.57 us (ca.ldl + ca.ldl_solve builds the same
+        operations on a chain: 2858).
         Times in CasADi's virtual machine (map over 2000 points) scattered between 9 and 17 us
         for all three on this shared machine, so the instruction count decided.
         """

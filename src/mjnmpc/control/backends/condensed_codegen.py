@@ -42,6 +42,7 @@ __all__ = [
     "compiler",
     "compiler_version",
     "install_library",
+    "run_compiler",
     "c_maxn",
     "lanes_enabled",
     "inline_min_max",
@@ -101,8 +102,10 @@ class SqpArgs(ctypes.Structure):
     """csqp.c's ``SqpArgs``: `mjnmpc_sqp`'s arguments, passed as one pointer."""
 
     _fields_ = [
-        *((name, ctypes.c_int) for name in ("n", "m", "nq", "ns", "speed", "max_iter")),
-        ("final_step", ctypes.c_int),
+        *(
+            (name, ctypes.c_int)
+            for name in ("n", "m", "nq", "ns", "speed", "max_iter", "final_step")
+        ),
         ("tol", ctypes.c_double),
         *((name, ctypes.c_void_p) for name in ("p", "u", "lbx", "ubx", "info")),
     ]
@@ -237,20 +240,30 @@ def compile_library(
     return Library(lib, cache_hit, len(sources) > 1)
 
 
+def run_compiler(
+    cc: str, flags: Sequence[str], out: Path, inputs: Sequence[str | Path]
+) -> tuple[subprocess.CompletedProcess, list[str]]:
+    """``cc flags -o out inputs -lm``, and again without `OPTIONAL_FLAGS` if that fails with
+    them (a compiler that does not know one: the same library, a little slower): the last run
+    and the flags it had. Ours (`compile_library`) and the benchmark's peer compile by it."""
+
+    def run(fl: list[str]) -> subprocess.CompletedProcess:
+        cmd = [cc, *fl, "-o", str(out), *map(str, inputs), "-lm"]
+        return subprocess.run(cmd, capture_output=True, text=True)
+
+    used = list(flags)
+    p = run(used)
+    plain = [f for f in used if f not in OPTIONAL_FLAGS]
+    if p.returncode != 0 and len(plain) < len(used):
+        used = plain
+        p = run(used)
+    return p, used
+
+
 def _compile(cc: str, flags: Sequence[str], sources: list[Path], lib: Path, out: Path) -> bool:
-    """Compile ``sources`` to ``out`` and move it to ``lib`` atomically (False, with a
-    warning, if the compiler fails; a compiler that fails with `OPTIONAL_FLAGS` is asked again
-    without them: the same library, a little slower)."""
-
-    def run(fl: Sequence[str]) -> subprocess.CompletedProcess:
-        return subprocess.run(
-            [cc, *fl, "-o", str(out), *map(str, sources), "-lm"], capture_output=True, text=True
-        )
-
-    p = run(flags)
-    plain = [f for f in flags if f not in OPTIONAL_FLAGS]
-    if p.returncode != 0 and len(plain) < len(flags):
-        p = run(plain)
+    """Compile ``sources`` to ``out`` (`run_compiler`) and move it to ``lib`` atomically
+    (False, with a warning, if the compiler fails)."""
+    p, _ = run_compiler(cc, flags, out, sources)
     if p.returncode != 0:
         first = (p.stderr.strip().splitlines() or ["?"])[0]
         warnings.warn(

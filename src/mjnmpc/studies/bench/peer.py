@@ -46,7 +46,6 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-import subprocess
 import tempfile
 import time
 from collections.abc import Callable, Sequence
@@ -58,7 +57,7 @@ import numpy as np
 
 from mjnmpc.cache import entry_lock
 from mjnmpc.control.backends.condensed_codegen import CFLAGS as CONDENSED_CFLAGS
-from mjnmpc.control.backends.condensed_codegen import compiler, install_library
+from mjnmpc.control.backends.condensed_codegen import compiler, install_library, run_compiler
 from mjnmpc.control.problem import NmpcNlp, split_parameters
 from mjnmpc.studies.bench.timing import stats
 
@@ -187,14 +186,10 @@ def _compile_peer(
     say(f"  peer: gcc {' '.join(_SHOWN)} on {len(source) / 1e6:.1f} MB of generated C")
     src, out = Path(tmp, f"{_NAME}.c"), Path(tmp, "lib.so")
     t0 = time.perf_counter()
-    p = subprocess.run(
-        [cc, *CFLAGS, "-o", str(out), str(src), *_daqp_flags(), "-lm"],
-        capture_output=True,
-        text=True,
-    )
+    p, flags = run_compiler(cc, CFLAGS, out, [src, *_daqp_flags()])
     if p.returncode != 0:
         raise RuntimeError(f"gcc failed: {(p.stderr.strip().splitlines() or ['?'])[0]}")
-    info = {"compile_s": time.perf_counter() - t0, "compiler": cc, "flags": list(CFLAGS)}
+    info = {"compile_s": time.perf_counter() - t0, "compiler": cc, "flags": flags}
     meta.write_text(json.dumps(info))
     install_library(out, lib)
     return {**info, "cache_hit": False}
